@@ -1,0 +1,79 @@
+"""The `granval` command line: plan, run (and, as they land, stats, bench, report)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from granval.scene import SceneError, load_scene
+
+
+def _plan(args) -> int:
+    from granval.solver.effects import effects_of
+    from granval.solver.parameters import time_step
+    scene = load_scene(args.scene)
+    ts = time_step(scene)
+    print(f"scene: {args.scene} ({scene.particles.count} particles, {int(scene.particles.fixed.sum())} fixed)")
+    for line in effects_of(scene).describe():
+        print(f"  {line}")
+    print(f"  collision time tau (Eq. 17, smallest pair): {ts.collision_time:.6e} s")
+    print(f"  dt = tau/N lowered to fit the output interval: {ts.dt:.6e} s "
+          f"(N = {ts.collision_time / ts.dt:.2f} >= {scene.time.steps_per_collision:g})")
+    print(f"  {ts.frames} frames of {ts.steps_per_frame} steps: {ts.total_steps} steps")
+    return 0
+
+
+def _run(args) -> int:
+    scene = load_scene(args.scene)
+    out = Path(args.out)
+    _check_writable(out)
+    if args.engine == "numba":
+        from granval.solver.engine import run_scene
+        meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene))
+    else:
+        from granval.liggghts_inputs.runner import run_liggghts
+        meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np)
+    print(f"wrote {out}: {meta['steps']} steps in {meta['wall_s']:.2f} s "
+          f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s)")
+    return 0
+
+
+def _check_writable(out: Path):
+    parent = out.parent if str(out.parent) else Path(".")
+    if out.is_dir():
+        raise SceneError(f"--out {out}: is a folder; give a file name such as RUN.h5")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        probe = parent / f".{out.name}.probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise SceneError(f"--out {out}: cannot write there ({err.strerror})") from None
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="granval", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    plan = sub.add_parser("plan", help="print the effects a scene switches on and the dt it will use")
+    plan.add_argument("scene")
+    plan.set_defaults(func=_plan)
+    run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
+    run.add_argument("scene")
+    run.add_argument("--engine", choices=["numba", "liggghts"], default="numba")
+    run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
+    run.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SceneError as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("granval: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

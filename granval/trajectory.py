@@ -1,0 +1,148 @@
+"""Trajectories in HDF5 laid out per H5MD 1.1, written by both engines and read by everything downstream.
+
+Layout (F frames, N particles):
+  /h5md                                   version [1, 1], author, creator (granval + version)
+  /particles/all/box                      dimension = 3, boundary = periodic|none per axis, edges (3,), origin (3,)
+  /particles/all/position/{step,time,value}          value (F, N, 3), wrapped into periodic boxes
+  /particles/all/image/{step,time,value}             value (F, N, 3) int32: periodic image counts
+  /particles/all/velocity/{step,time,value}          (F, N, 3)
+  /particles/all/angular_velocity/{step,time,value}  (F, N, 3)
+  /particles/all/{radius, mass, fixed, id}           time-independent, (N,)
+  /observables/kinetic_energy/{step,time,value}      (F,) translational + rotational, J
+  /parameters/granval                     attributes: scene (TOML text), engine, engine_version, dt, ...
+
+The file is written to `<out>.partial` and renamed on `close()`, so a crash never leaves a truncated file under the
+final name and never overwrites a good earlier run.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from granval import __version__
+
+TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
+
+
+class TrajectoryWriter:
+    """Stream frames into an H5MD file; the file appears under its final name only on `close()`."""
+
+    def __init__(self, out: str | Path, *, radius, mass, fixed, box_lo, box_hi, periodic, attrs: dict):
+        self.out = Path(out)
+        self.partial = self.out.with_name(self.out.name + ".partial")
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.file = h5py.File(self.partial, "w")
+        n = len(radius)
+        self.n = n
+        f = self.file
+        h5md = f.create_group("h5md")
+        h5md.attrs["version"] = np.array([1, 1])
+        h5md.create_group("author").attrs["name"] = "granval"
+        creator = h5md.create_group("creator")
+        creator.attrs["name"] = "granval"
+        creator.attrs["version"] = __version__
+        group = f.create_group("particles/all")
+        box = group.create_group("box")
+        box.attrs["dimension"] = 3
+        box.attrs["boundary"] = np.array([b"periodic" if p else b"none" for p in periodic])
+        box.create_dataset("edges", data=np.asarray(box_hi, float) - np.asarray(box_lo, float))
+        box.create_dataset("origin", data=np.asarray(box_lo, float))
+        group.create_dataset("radius", data=np.asarray(radius, float))
+        group.create_dataset("mass", data=np.asarray(mass, float))
+        group.create_dataset("fixed", data=np.asarray(fixed, np.int8))
+        group.create_dataset("id", data=np.arange(n, dtype=np.int64))
+        self.series = {}
+        for name in TIME_SERIES:
+            dtype = np.int32 if name == "image" else np.float64
+            self.series[name] = self._element(group, name, (n, 3), dtype)
+        self.series["kinetic_energy"] = self._element(f.require_group("observables"), "kinetic_energy", (), np.float64)
+        params = f.create_group("parameters/granval")
+        for key, value in attrs.items():
+            params.attrs[key] = value
+        self.frames = 0
+
+    @staticmethod
+    def _element(parent, name, shape, dtype):
+        g = parent.create_group(name)
+        chunk_frames = max(1, min(64, int(4e6 // max(1, 8 * int(np.prod(shape, dtype=np.int64))))))
+        return (g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,)),
+                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)),
+                g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                                 chunks=(chunk_frames,) + shape))
+
+    def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, kinetic_energy):
+        values = dict(position=position, image=image, velocity=velocity, angular_velocity=angular_velocity,
+                      kinetic_energy=kinetic_energy)
+        k = self.frames
+        for name, (s, t, v) in self.series.items():
+            for ds in (s, t, v):
+                ds.resize(k + 1, axis=0)
+            s[k], t[k], v[k] = step, time, values[name]
+        self.frames += 1
+
+    def set_attrs(self, **attrs):
+        for key, value in attrs.items():
+            self.file["parameters/granval"].attrs[key] = value
+
+    def close(self):
+        """Finish the file and move it to its final name (atomic on POSIX)."""
+        self.file.attrs["complete"] = True
+        self.file.close()
+        os.replace(self.partial, self.out)
+
+    def abort(self):
+        """Drop the partial file; an earlier complete run under the final name is left untouched."""
+        try:
+            self.file.close()
+        finally:
+            self.partial.unlink(missing_ok=True)
+
+
+@dataclass
+class Trajectory:
+    """A trajectory read back into memory (engine-blind)."""
+    step: np.ndarray
+    time: np.ndarray
+    position: np.ndarray
+    image: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    kinetic_energy: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    fixed: np.ndarray
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    periodic: tuple[bool, bool, bool]
+    attrs: dict = field(default_factory=dict)
+
+    @property
+    def unwrapped_position(self) -> np.ndarray:
+        """Positions continued across periodic boundaries (image counts times box edges added)."""
+        return self.position + self.image * (self.box_hi - self.box_lo)
+
+
+def read_trajectory(path: str | Path) -> Trajectory:
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such trajectory file")
+    with h5py.File(path, "r") as f:
+        if not f.attrs.get("complete", False):
+            raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
+        g = f["particles/all"]
+        box = g["box"]
+        origin = box["origin"][()]
+        edges = box["edges"][()]
+        boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
+        return Trajectory(
+            step=g["position/step"][()], time=g["position/time"][()], position=g["position/value"][()],
+            image=g["image/value"][()], velocity=g["velocity/value"][()],
+            angular_velocity=g["angular_velocity/value"][()],
+            kinetic_energy=f["observables/kinetic_energy/value"][()],
+            radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
+            box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
+            attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["parameters/granval"].attrs.items()})

@@ -1,0 +1,63 @@
+"""Which physics a scene switches on: the engine compiles kernels for exactly these effects and nothing else."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from granval.scene import Scene
+
+TANGENTIAL_CODE = {"none": 0, "static": 1, "history": 2}
+VARIANT_CODE = {"paper": 0, "liggghts": 1}
+INTEGRATOR_CODE = {"verlet": 0, "rk2": 1}
+
+
+@dataclass(frozen=True)
+class Effects:
+    """Compile-time switches; two scenes with equal Effects share compiled kernels."""
+    tangential: int   # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
+    variant: int      # 0 paper laws, 1 LIGGGHTS hooke/stiffness laws
+    integrator: int   # 0 velocity Verlet, 1 RK2 (Heun)
+    planes: bool
+    segments: bool
+    fixed_particles: bool
+    periodic: bool
+    drag: bool
+    gravity: bool
+
+    @property
+    def rotation(self) -> bool:
+        """Torque and angular velocity exist only when a tangential force can create them (Eqs. 2, 4)."""
+        return self.tangential != 0
+
+    @property
+    def history(self) -> bool:
+        return self.tangential == 2
+
+    @property
+    def walls(self) -> bool:
+        return self.planes or self.segments
+
+    def describe(self) -> list[str]:
+        names = {0: "none", 1: "static friction (Eq. 16)", 2: "tangential spring with history (Eqs. 12-15)"}
+        lines = [f"tangential model: {names[self.tangential]}",
+                 f"force laws: {'LIGGGHTS hooke/stiffness' if self.variant else 'paper (Eqs. 5-16)'}",
+                 f"integrator: {'RK2 (Heun)' if self.integrator else 'velocity Verlet'}",
+                 f"rotation and torque: {'on' if self.rotation else 'off (frictionless: no rotation arrays)'}",
+                 f"contact history storage: {'on' if self.history else 'off'}"]
+        for flag, name in [(self.planes, "plane walls"), (self.segments, "plane segments"),
+                           (self.fixed_particles, "fixed particles"), (self.periodic, "periodic boundaries"),
+                           (self.drag, "drag zone (Eq. 18)"), (self.gravity, "gravity")]:
+            lines.append(f"{name}: {'on' if flag else 'off'}")
+        return lines
+
+
+def effects_of(scene: Scene) -> Effects:
+    # With mu = 0 both tangential models give exactly zero force, so a frictionless scene compiles none.
+    tangential = TANGENTIAL_CODE[scene.contact.tangential] if scene.material.friction > 0.0 else 0
+    return Effects(tangential=tangential,
+                   variant=VARIANT_CODE[scene.contact.variant],
+                   integrator=INTEGRATOR_CODE[scene.time.integrator],
+                   planes=bool(scene.planes), segments=bool(scene.segments),
+                   fixed_particles=bool(scene.particles.fixed.any()),
+                   periodic=scene.box is not None and any(scene.box.periodic),
+                   drag=scene.drag is not None,
+                   gravity=bool(abs(scene.gravity).sum() > 0.0))

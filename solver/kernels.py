@@ -1,0 +1,283 @@
+"""The compiled kernels: forces (Eqs. 3-18) and time integration (Section 2.3), specialised on a scene's Effects.
+
+This file is a template. `granval.solver.specialise.kernels_for(effects)` writes a copy of it with the switches
+below set to the scene's values and imports that copy; Numba then folds the disabled branches away (a frictionless
+scene computes no torque, a scene without walls has no wall loop, one without a drag zone no drag) and caches the
+machine code of each copy on disk. Imported as it is, the template has every effect switched on.
+
+Integrators: velocity Verlet as LIGGGHTS' fix nve/sphere (half kick, drift, forces, half kick) and the paper's RK2
+(Heun). The neighbour list is rebuilt whenever a particle has moved 0.45 skin; periodic coordinates are wrapped and
+image counts kept.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from granval.solver.geometry import minimum_image, plane_contact, segment_contact
+from granval.solver.laws import PAPER, contact
+from granval.solver.neighbours import build_neighbours, max_displacement_squared
+
+# --- switches (rewritten per scene by specialise.py) ---
+TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
+VARIANT = 0         # 0 paper, 1 liggghts
+INTEGRATOR = 0      # 0 velocity Verlet, 1 RK2
+ROTATION = True
+WALLS = True
+PERIODIC = True
+DRAG = True
+GRAVITY = True
+# --- end of switches ---
+
+HISTORY = TANGENTIAL == 2
+TRACK_SLIP = HISTORY and INTEGRATOR == 1  # RK2 averages the springs' rate over its two stages
+PREDICT = VARIANT == PAPER  # the paper's laws see a full-step velocity, not Verlet's half step
+RK2 = INTEGRATOR == 1
+
+
+@njit(cache=True, parallel=True)
+def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
+                   planes, segments, wall_shear_in, wall_shear_out, wall_slip_out,
+                   box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force, torque):
+    """Force and torque on every free particle (Eqs. 3-18); springs written to shear_out (may be shear_in)."""
+    k_n, k_t, mu = params[0], params[1], params[2]
+    n_planes = planes.shape[0]
+    n_walls = n_planes + segments.shape[0]
+    for i in prange(x.shape[0]):
+        fx = fy = fz = 0.0
+        tx = ty = tz = 0.0
+        if fixed[i]:
+            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+            continue
+        mi = mass[i]
+        ri = radius[i]
+        if GRAVITY:
+            fx = mi * gravity[0]
+            fy = mi * gravity[1]
+            fz = mi * gravity[2]
+        if DRAG:
+            if (drag_box[0] <= x[i, 0] <= drag_box[3] and drag_box[1] <= x[i, 1] <= drag_box[4]
+                    and drag_box[2] <= x[i, 2] <= drag_box[5]):
+                # Eq. 18: F = -c |v| v with c = m |g| / v_terminal^2
+                c = mi * drag_coefficient * math.sqrt(v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+                fx -= c * v[i, 0]
+                fy -= c * v[i, 1]
+                fz -= c * v[i, 2]
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            if PERIODIC:
+                dx = minimum_image(dx, box_len[0])
+                dy = minimum_image(dy, box_len[1])
+                dz = minimum_image(dz, box_len[2])
+            r2 = dx * dx + dy * dy + dz * dz
+            rsum = ri + radius[j]
+            if r2 >= rsum * rsum:
+                if HISTORY:
+                    shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
+                continue
+            r = math.sqrt(r2)
+            overlap = rsum - r
+            if fixed[j]:  # a fixed particle has infinite mass
+                m_eff = mi
+                species = 1
+            else:
+                m_eff = mi * mass[j] / (mi + mass[j])
+                species = 0
+            wx = wy = wz = 0.0
+            ci = 0.0
+            if ROTATION:
+                if VARIANT == PAPER:
+                    ci, cj = ri, radius[j]
+                else:
+                    ci, cj = ri - 0.5 * overlap, radius[j] - 0.5 * overlap
+                wx = ci * w[i, 0] + cj * w[j, 0]
+                wy = ci * w[i, 1] + cj * w[j, 1]
+                wz = ci * w[i, 2] + cj * w[j, 2]
+            sx = sy = sz = 0.0
+            if HISTORY:
+                sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
+            res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
+                          v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz, ci, m_eff,
+                          k_n, params[3 + species], k_t, params[5 + species], mu, sx, sy, sz, dt_shear)
+            fx += res[0]
+            fy += res[1]
+            fz += res[2]
+            if ROTATION:
+                tx += res[3]
+                ty += res[4]
+                tz += res[5]
+            if HISTORY:
+                shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
+            if TRACK_SLIP:
+                slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
+        if WALLS:
+            for wall in range(n_walls):
+                if wall < n_planes:
+                    overlap, nx, ny, nz = plane_contact(x[i, 0], x[i, 1], x[i, 2], ri, planes[wall])
+                else:
+                    overlap, nx, ny, nz = segment_contact(x[i, 0], x[i, 1], x[i, 2], ri,
+                                                          segments[wall - n_planes])
+                if overlap <= 0.0:
+                    if HISTORY:
+                        wall_shear_out[i, wall, 0] = 0.0
+                        wall_shear_out[i, wall, 1] = 0.0
+                        wall_shear_out[i, wall, 2] = 0.0
+                    continue
+                wx = wy = wz = 0.0
+                ci = 0.0
+                if ROTATION:
+                    ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
+                    wx, wy, wz = ci * w[i, 0], ci * w[i, 1], ci * w[i, 2]
+                sx = sy = sz = 0.0
+                if HISTORY:
+                    sx, sy, sz = wall_shear_in[i, wall, 0], wall_shear_in[i, wall, 1], wall_shear_in[i, wall, 2]
+                res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2],
+                              wx, wy, wz, ci, mi, k_n, params[4], k_t, params[6], mu, sx, sy, sz, dt_shear)
+                fx += res[0]
+                fy += res[1]
+                fz += res[2]
+                if ROTATION:
+                    tx += res[3]
+                    ty += res[4]
+                    tz += res[5]
+                if HISTORY:
+                    wall_shear_out[i, wall, 0] = res[6]
+                    wall_shear_out[i, wall, 1] = res[7]
+                    wall_shear_out[i, wall, 2] = res[8]
+                if TRACK_SLIP:
+                    wall_slip_out[i, wall, 0] = res[9]
+                    wall_slip_out[i, wall, 1] = res[10]
+                    wall_slip_out[i, wall, 2] = res[11]
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+        if ROTATION:
+            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
+
+
+@njit(cache=True)
+def wrap_periodic(x, image, fixed, box_lo, box_len):
+    for i in range(x.shape[0]):
+        if fixed[i]:
+            continue
+        for a in range(3):
+            if box_len[a] > 0.0:
+                while x[i, a] >= box_lo[a] + box_len[a]:
+                    x[i, a] -= box_len[a]
+                    image[i, a] += 1
+                while x[i, a] < box_lo[a]:
+                    x[i, a] += box_len[a]
+                    image[i, a] -= 1
+
+
+@njit(cache=True)
+def rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built):
+    start, index, shear = build_neighbours(x, radius, fixed, box_lo, box_len, skin, HISTORY,
+                                           nbr[0], nbr[1], nbr[2])
+    x_built[:] = x
+    return (start, index, shear)
+
+@njit(cache=True)
+def half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, h):
+    for i in range(v.shape[0]):
+        if fixed[i]:
+            continue
+        for a in range(3):
+            v[i, a] += h * force[i, a] * inv_mass[i]
+            if ROTATION:
+                w[i, a] += h * torque[i, a] * inv_inertia[i]
+
+@njit(cache=True)
+def predicted(out, base, rate, inv, fixed, h):
+    for i in range(base.shape[0]):
+        for a in range(3):
+            out[i, a] = base[i, a] if fixed[i] else base[i, a] + h * rate[i, a] * inv[i]
+
+@njit(cache=True)
+def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed,
+            nbr, x_built, wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
+            params, skin, scratch):
+    """Advance n_steps; returns the (possibly rebuilt) neighbour list and the number of rebuilds."""
+    rebuilds = 0
+    trigger = (0.45 * skin) ** 2
+    v_eval, w_eval = scratch[0], scratch[1]
+    no_slip = np.zeros((0, 3))
+    no_wall_slip = np.zeros((0, 0, 3))
+    for _ in range(n_steps):
+        if not RK2:
+            half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
+            for i in range(x.shape[0]):
+                if not fixed[i]:
+                    x[i, 0] += dt * v[i, 0]
+                    x[i, 1] += dt * v[i, 1]
+                    x[i, 2] += dt * v[i, 2]
+            if PERIODIC:
+                wrap_periodic(x, image, fixed, box_lo, box_len)
+            if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
+                nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
+                rebuilds += 1
+            if PREDICT:
+                predicted(v_eval, v, force, inv_mass, fixed, 0.5 * dt)
+                if ROTATION:
+                    predicted(w_eval, w, torque, inv_inertia, fixed, 0.5 * dt)
+                vv, ww = v_eval, w_eval if ROTATION else w
+            else:
+                vv, ww = v, w
+            compute_forces(x, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
+                           planes, segments, wall_shear, wall_shear, no_wall_slip, box_len, gravity, drag_box,
+                           drag_coefficient, params, dt, force, torque)
+            half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
+        else:
+            if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
+                nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
+                rebuilds += 1
+            heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
+                      wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
+                      params, scratch)
+    return nbr, rebuilds
+
+@njit(cache=True)
+def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
+              wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient, params,
+              scratch):
+    """y_{n+1} = y_n + dt/2 (f(y_n) + f(y_n + dt f(y_n))); springs integrate v_t the same way."""
+    x0, v0, w0 = x.copy(), v.copy(), w.copy()
+    shear = nbr[2]
+    stage_shear, slip1, slip2 = np.empty_like(shear), np.empty_like(shear), np.empty_like(shear)
+    wall_stage, wall_slip1, wall_slip2 = (np.empty_like(wall_shear), np.empty_like(wall_shear),
+                                          np.empty_like(wall_shear))
+    # stage 1 at y_n: the stored springs, projected and capped, without increment
+    compute_forces(x0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1, planes,
+                   segments, wall_shear, wall_stage, wall_slip1, box_len, gravity, drag_box,
+                   drag_coefficient, params, 0.0, force, torque)
+    f1, t1 = force.copy(), torque.copy()
+    for i in range(x.shape[0]):
+        if fixed[i]:
+            continue
+        for a in range(3):
+            x[i, a] = x0[i, a] + dt * v0[i, a]
+            v[i, a] = v0[i, a] + dt * f1[i, a] * inv_mass[i]
+            if ROTATION:
+                w[i, a] = w0[i, a] + dt * t1[i, a] * inv_inertia[i]
+    if HISTORY:
+        stage_shear += dt * slip1
+        wall_stage += dt * wall_slip1
+    compute_forces(x, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2, planes,
+                   segments, wall_stage, wall_stage, wall_slip2, box_len, gravity, drag_box,
+                   drag_coefficient, params, 0.0, force, torque)
+    vs, ws = v.copy(), w.copy()
+    for i in range(x.shape[0]):
+        if fixed[i]:
+            continue
+        for a in range(3):
+            x[i, a] = x0[i, a] + 0.5 * dt * (v0[i, a] + vs[i, a])
+            v[i, a] = v0[i, a] + 0.5 * dt * (f1[i, a] + force[i, a]) * inv_mass[i]
+            if ROTATION:
+                w[i, a] = w0[i, a] + 0.5 * dt * (t1[i, a] + torque[i, a]) * inv_inertia[i]
+    if HISTORY:
+        shear[:] = stage_shear + 0.5 * dt * (slip2 - slip1)
+        wall_shear[:] = wall_stage + 0.5 * dt * (wall_slip2 - wall_slip1)
+    if PERIODIC:
+        wrap_periodic(x, image, fixed, box_lo, box_len)
+

@@ -1,0 +1,143 @@
+"""Contact force laws, one small function per sub-model, shared by particle pairs and walls (Section 2.2).
+
+Conventions (physically consistent; the paper's Eqs. 5, 8 and 16 mix the signs of "j relative to i"):
+  n      unit normal pointing from the partner j (particle or wall point) to particle i
+  vr     v_i - v_j, translational relative velocity
+  w      c_i omega_i + c_j omega_j, lever-weighted spin sum (c = R for "paper", R - overlap/2 for "liggghts")
+  v_t    vr - (vr.n) n - w x n: the sliding velocity of i's surface over j's at the contact (Eqs. 8, 13)
+The result is the force on i and the torque on i, -c_i n x F_t (Eq. 4); the partner gets the opposite force.
+
+`tangential` and `variant` are compile-time constants in the kernels that call these, so Numba folds the branches
+away and a scene pays only for its own model.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+NONE, STATIC, HISTORY = 0, 1, 2
+PAPER, LIGGGHTS = 0, 1
+
+
+@njit(cache=True)
+def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
+    """Eq. 5 (scalar along n): k_n d - eta_n v_n, with eta_n from Eq. 10 ("paper") or m* gamman ("liggghts").
+
+    Not clipped: a contact may go tensile just before it ends, as in Eq. 5 and in LIGGGHTS (limitForce off),
+    so the rebound restitution is exactly e in continuous time.
+    """
+    if variant == PAPER:
+        eta_n = damping_n * math.sqrt(m_eff * k_n)
+    else:
+        eta_n = m_eff * damping_n
+    return k_n * overlap - eta_n * vn
+
+
+@njit(cache=True)
+def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat):
+    """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history: -min(m* gammat |v_t|, mu |F_n|) t."""
+    speed = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
+    if speed == 0.0:
+        return 0.0, 0.0, 0.0
+    if variant == PAPER:
+        g = mu * fn_abs / speed
+    else:
+        g = m_eff * gammat
+        if mu * fn_abs < g * speed:
+            g = mu * fn_abs / speed
+    return -g * vtx, -g * vty, -g * vtz
+
+
+@njit(cache=True)
+def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t):
+    """Eqs. 12-15: linear tangential spring with dashpot and Coulomb cap; returns (F_t, updated spring s).
+
+    "paper": the stored displacement is rotated into the current tangent plane keeping its length (the 3-D frame
+    rotation of Section 2.2), then s += v_t dt; the trial force -k_t s - eta_t v_t is capped at mu |F_n| and s is
+    reset to match the capped force.
+    "liggghts" (tangential history): s += v_t dt, then projected (length not kept); only the spring is compared with
+    mu |F_n|; when sliding F_t = spring rescaled and s = -F_t / k_t, else F_t = spring - m* gammat v_t.
+    """
+    if variant == PAPER:
+        eta_t = damping_t
+        length = math.sqrt(sx * sx + sy * sy + sz * sz)
+        sn = sx * nx + sy * ny + sz * nz
+        sx -= sn * nx
+        sy -= sn * ny
+        sz -= sn * nz
+        plane_length = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if plane_length > 0.0:
+            scale = length / plane_length
+            sx *= scale
+            sy *= scale
+            sz *= scale
+        sx += vtx * dt_shear
+        sy += vty * dt_shear
+        sz += vtz * dt_shear
+        fx = -k_t * sx - eta_t * vtx
+        fy = -k_t * sy - eta_t * vty
+        fz = -k_t * sz - eta_t * vtz
+        trial = math.sqrt(fx * fx + fy * fy + fz * fz)
+        cap = mu * fn_abs
+        if trial > cap:
+            ratio = cap / trial
+            fx *= ratio
+            fy *= ratio
+            fz *= ratio
+            sx = -(fx + eta_t * vtx) / k_t
+            sy = -(fy + eta_t * vty) / k_t
+            sz = -(fz + eta_t * vtz) / k_t
+        return fx, fy, fz, sx, sy, sz
+    sx += vtx * dt_shear
+    sy += vty * dt_shear
+    sz += vtz * dt_shear
+    sn = sx * nx + sy * ny + sz * nz
+    sx -= sn * nx
+    sy -= sn * ny
+    sz -= sn * nz
+    shear_length = math.sqrt(sx * sx + sy * sy + sz * sz)
+    fx = -k_t * sx
+    fy = -k_t * sy
+    fz = -k_t * sz
+    cap = mu * fn_abs
+    if k_t * shear_length > cap:
+        if shear_length != 0.0:
+            ratio = cap / (k_t * shear_length)
+            fx *= ratio
+            fy *= ratio
+            fz *= ratio
+            sx = -fx / k_t
+            sy = -fy / k_t
+            sz = -fz / k_t
+        else:
+            fx = fy = fz = 0.0
+    else:
+        gammat = m_eff * damping_t
+        fx -= gammat * vtx
+        fy -= gammat * vty
+        fz -= gammat * vtz
+    return fx, fy, fz, sx, sy, sz
+
+
+@njit(cache=True)
+def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, lever_i, m_eff,
+            k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
+    """One contact: returns force on i (3), torque on i (3), spring s (3) and sliding velocity v_t (3)."""
+    vn = vrx * nx + vry * ny + vrz * nz
+    # v_t = vr - vn n - w x n  (Eqs. 8, 13)
+    vtx = vrx - vn * nx - (wy * nz - wz * ny)
+    vty = vry - vn * ny - (wz * nx - wx * nz)
+    vtz = vrz - vn * nz - (wx * ny - wy * nx)
+    fn = normal_force(variant, overlap, vn, m_eff, k_n, damping_n)
+    ftx = fty = ftz = 0.0
+    if tangential == STATIC:
+        ftx, fty, ftz = static_friction(variant, abs(fn), vtx, vty, vtz, m_eff, mu, damping_t)
+    elif tangential == HISTORY:
+        ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, sx, sy, sz,
+                                                      dt_shear, m_eff, k_t, mu, damping_t)
+    # torque on i: -c_i n x F_t  (Eq. 4 with n pointing from j to i)
+    tx = -lever_i * (ny * ftz - nz * fty)
+    ty = -lever_i * (nz * ftx - nx * ftz)
+    tz = -lever_i * (nx * fty - ny * ftx)
+    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz, sx, sy, sz, vtx, vty, vtz)

@@ -1,0 +1,181 @@
+"""Linked cells (Section 2.3) feeding a Verlet neighbour list with a skin.
+
+The list is "full": each free particle lists every partner within R_i + R_j + skin (fixed partners included), so
+each particle's force is summed by one thread with no atomics and Newton's third law holds to the bit (both sides
+evaluate the same expressions with negated inputs). Contact history lives beside the list, one spring per entry,
+and is carried over when the list is rebuilt.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .geometry import minimum_image
+
+
+@njit(cache=True)
+def _grid(x, box_lo, box_len, cell):
+    """Cell origin, count and size per axis; periodic axes tile the box, others the particles' bounding box."""
+    n = x.shape[0]
+    lo = np.zeros(3)
+    count = np.ones(3, np.int64)
+    size = np.ones(3)
+    for a in range(3):
+        if box_len[a] > 0.0:
+            lo[a] = box_lo[a]
+            extent = box_len[a]
+        else:
+            mn, mx = 1e300, -1e300
+            for i in range(n):
+                mn = min(mn, x[i, a])
+                mx = max(mx, x[i, a])
+            lo[a] = mn
+            extent = mx - mn
+        count[a] = max(1, int(extent / cell))
+        size[a] = max(cell, extent / count[a])
+    # Particles that flew far apart must not ask for a huge, mostly empty grid.
+    while count[0] * count[1] * count[2] > 8 * n + 1000:
+        for a in range(3):
+            extent = count[a] * size[a]
+            count[a] = max(1, count[a] // 2)
+            size[a] = extent / count[a]
+    return lo, count, size
+
+
+@njit(cache=True)
+def _cell_axis(value, lo, count, size, length):
+    k = int(math.floor((value - lo) / size))
+    if length > 0.0:
+        return k % count
+    return min(count - 1, max(0, k))
+
+
+@njit(cache=True)
+def _cell_of(x, i, lo, count, size, box_len):
+    return (_cell_axis(x[i, 0], lo[0], count[0], size[0], box_len[0]),
+            _cell_axis(x[i, 1], lo[1], count[1], size[1], box_len[1]),
+            _cell_axis(x[i, 2], lo[2], count[2], size[2], box_len[2]))
+
+
+@njit(cache=True)
+def _offsets(count, periodic):
+    """Distinct neighbouring-cell offsets per axis (fewer than three cells: no offset twice)."""
+    out = np.zeros((3, 3), np.int64)
+    n = np.zeros(3, np.int64)
+    for a in range(3):
+        if count[a] >= 3 or not periodic[a]:
+            out[a, 0], out[a, 1], out[a, 2] = -1, 0, 1
+            n[a] = 3
+        elif count[a] == 2:
+            out[a, 0], out[a, 1] = 0, 1
+            n[a] = 2
+        else:
+            n[a] = 1
+    return out, n
+
+
+@njit(cache=True)
+def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
+          index, first, write):
+    """Count (and with `write`, store from `first`) the partners of particle i within R_i + R_j + skin."""
+    if fixed[i]:
+        return 0
+    ci = _cell_of(x, i, lo, count, size, box_len)
+    found = 0
+    for oa in range(n_off[0]):
+        for ob in range(n_off[1]):
+            for oc in range(n_off[2]):
+                a = ci[0] + offsets[0, oa]
+                b = ci[1] + offsets[1, ob]
+                c = ci[2] + offsets[2, oc]
+                if periodic[0]:
+                    a %= count[0]
+                elif a < 0 or a >= count[0]:
+                    continue
+                if periodic[1]:
+                    b %= count[1]
+                elif b < 0 or b >= count[1]:
+                    continue
+                if periodic[2]:
+                    c %= count[2]
+                elif c < 0 or c >= count[2]:
+                    continue
+                cid = (a * count[1] + b) * count[2] + c
+                for p in range(cell_start[cid], cell_start[cid + 1]):
+                    j = order[p]
+                    if j == i:
+                        continue
+                    dx = minimum_image(x[i, 0] - x[j, 0], box_len[0])
+                    dy = minimum_image(x[i, 1] - x[j, 1], box_len[1])
+                    dz = minimum_image(x[i, 2] - x[j, 2], box_len[2])
+                    cut = radius[i] + radius[j] + skin
+                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                        if write:
+                            index[first + found] = j
+                        found += 1
+    return found
+
+
+@njit(cache=True, parallel=True)
+def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start, old_index, old_shear):
+    """Rebuild the full neighbour list; returns (start, index, shear) with shear carried from the old list."""
+    n = x.shape[0]
+    cell = 2.0 * radius.max() + skin
+    lo, count, size = _grid(x, box_lo, box_len, cell)
+    periodic = box_len > 0.0
+    ncell = count[0] * count[1] * count[2]
+    cell_id = np.empty(n, np.int64)
+    for i in range(n):
+        c = _cell_of(x, i, lo, count, size, box_len)
+        cell_id[i] = (c[0] * count[1] + c[1]) * count[2] + c[2]
+    cell_start = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        cell_start[cell_id[i] + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[fill[cell_id[i]]] = i
+        fill[cell_id[i]] += 1
+    offsets, n_off = _offsets(count, periodic)
+
+    counts = np.zeros(n + 1, np.int64)
+    index = np.empty(0, np.int64)
+    for i in prange(n):
+        counts[i + 1] = _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
+                              cell_start, order, index, 0, False)
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    index = np.empty(counts[n], np.int64)
+    for i in prange(n):
+        _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
+              cell_start, order, index, counts[i], True)
+    shear = np.zeros((counts[n] if history else 0, 3))
+    if history and old_shear.shape[0] > 0:
+        for i in prange(n):
+            for k in range(counts[i], counts[i + 1]):
+                j = index[k]
+                for m in range(old_start[i], old_start[i + 1]):
+                    if old_index[m] == j:
+                        shear[k, 0] = old_shear[m, 0]
+                        shear[k, 1] = old_shear[m, 1]
+                        shear[k, 2] = old_shear[m, 2]
+                        break
+    return counts, index, shear
+
+
+@njit(cache=True)
+def max_displacement_squared(x, x_built, fixed, box_len):
+    """Largest squared displacement of a free particle since the list was built (minimum image)."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        if fixed[i]:
+            continue
+        dx = minimum_image(x[i, 0] - x_built[i, 0], box_len[0])
+        dy = minimum_image(x[i, 1] - x_built[i, 1], box_len[1])
+        dz = minimum_image(x[i, 2] - x_built[i, 2], box_len[2])
+        worst = max(worst, dx * dx + dy * dy + dz * dz)
+    return worst
