@@ -1,0 +1,97 @@
+"""Velocity-profile figures in the style of the paper's Figs. 3-4 and 12-14.
+
+Panel (a): mean velocities <u>, <v>; panel (b): fluctuations u', v'; both against x/W from -1 to 1. One marker
+style per run (open symbols, block-averaging error bars), one colour per component (u transverse, v streamwise).
+A profile that covers only half the channel (all x/W >= 0) is mirrored about the centre line, as the paper does
+with the experiment's half-channel data (Section 3.3).
+
+Experimental points (Natarajan et al. 1995) come from an optional CSV, drawn as filled black-edged symbols:
+    x_over_W   position across the channel, x/W (half channel: mirrored)
+    quantity   one of u_mean, v_mean, u_std, v_std
+    value      m/s
+    error      optional, m/s. Where absent, fluctuations get the paper's error bars: 7 % of u' (transverse) and
+               4 % of v' (streamwise) (Section 3.3); means get none.
+No digitized tables are public (see notes/verification.md): a user with digitized profiles supplies this file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+EXPERIMENT_ERROR = {"u_std": 0.07, "v_std": 0.04}   # relative, Natarajan et al. (1995) via Section 3.3
+QUANTITIES = ("u_mean", "v_mean", "u_std", "v_std")
+COLOURS = {"u": "tab:blue", "v": "tab:red"}
+MARKERS = ("s", "o", "^", "D", "v", "P", "X", "<", ">")
+LABELS = {"u_mean": r"$\langle u \rangle$", "v_mean": r"$\langle v \rangle$", "u_std": r"$u'$", "v_std": r"$v'$"}
+
+
+def read_experiment(path: str | Path) -> pd.DataFrame:
+    """Digitized experimental points (columns above); the paper's relative errors filled in where none is given."""
+    data = pd.read_csv(path)
+    missing = {"x_over_W", "quantity", "value"} - set(data.columns)
+    if missing:
+        raise ValueError(f"{path}: experimental CSV lacks column(s) {sorted(missing)} "
+                         f"(needs x_over_W, quantity, value[, error])")
+    unknown = set(data["quantity"]) - set(QUANTITIES)
+    if unknown:
+        raise ValueError(f"{path}: unknown quantity {sorted(unknown)}; use one of {QUANTITIES}")
+    relative = data["quantity"].map(EXPERIMENT_ERROR).fillna(0.0)
+    default = (relative * data["value"]).abs()
+    data["error"] = data["error"].fillna(default) if "error" in data else default
+    return data
+
+
+def _mirrored(x: np.ndarray, *columns: np.ndarray):
+    """Half-channel data (all x/W >= 0) reflected to -x/W as well; full-width data unchanged."""
+    if len(x) and np.nanmin(x) >= 0:
+        return (np.concatenate([-x[::-1], x]),) + tuple(np.concatenate([c[::-1], c]) for c in columns)
+    return (x,) + columns
+
+
+def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | None = None,
+                   out: str | Path | None = None, title: str | None = None) -> plt.Figure:
+    """Two panels, (a) <u>, <v> and (b) u', v' against x/W, one marker per run; saved as PNG if `out` is given.
+
+    profiles maps a run's legend label (e.g. "numba", "LIGGGHTS") to its channel-profile DataFrame.
+    """
+    fig, (ax_mean, ax_fluct) = plt.subplots(1, 2, figsize=(11, 5.5), constrained_layout=True)
+    panels = {"mean": ax_mean, "std": ax_fluct}
+    for k, (label, table) in enumerate(profiles.items()):
+        marker = MARKERS[k % len(MARKERS)]
+        for quantity in QUANTITIES:
+            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), table[quantity].to_numpy(float),
+                                      table[f"{quantity}_err"].to_numpy(float))
+            component, kind = quantity.split("_")
+            panels[kind].errorbar(x, value, yerr=err, fmt=marker, mfc="none", ms=6, capsize=2,
+                                  color=COLOURS[component], label=f"{LABELS[quantity]} {label}")
+    if experiment is not None:
+        data = read_experiment(experiment)
+        for quantity, rows in data.groupby("quantity"):
+            x, value, err = _mirrored(rows["x_over_W"].to_numpy(float), rows["value"].to_numpy(float),
+                                      rows["error"].to_numpy(float))
+            component, kind = quantity.split("_")
+            panels[kind].errorbar(x, value, yerr=err, fmt="o" if component == "u" else "s", ms=6, capsize=2,
+                                  color=COLOURS[component], mec="black",
+                                  label=f"{LABELS[quantity]} Natarajan et al. (1995)")
+    ax_mean.set_ylabel(r"mean velocity $\langle u \rangle$, $\langle v \rangle$ (m/s)")
+    ax_fluct.set_ylabel(r"fluctuation velocity $u'$, $v'$ (m/s)")
+    for name, ax in zip("ab", (ax_mean, ax_fluct)):
+        ax.set_xlabel("x / W")
+        ax.set_xlim(-1.05, 1.05)
+        ax.axhline(0.0, color="0.7", lw=0.8, zorder=0)
+        ax.set_title(f"({name})", loc="left")
+        ax.grid(alpha=0.3)
+        # below the panel: inside it the legend would hide points near the walls, where the profiles differ most
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    if title:
+        fig.suptitle(title)
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=150)
+    return fig

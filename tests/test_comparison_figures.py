@@ -1,0 +1,54 @@
+"""Velocity-profile figures (Figs. 3-4, 12-14 style) are written, readable, and draw the experimental overlay."""
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+
+from granval.comparison.figures import profile_figure, read_experiment
+from test_comparison_agreement import profile
+
+
+def count_errorbars(ax):
+    return len(ax.containers)
+
+
+def test_profile_figure_has_both_panels_one_series_per_run_and_component(tmp_path):
+    out = tmp_path / "fig" / "profiles.png"
+    fig = profile_figure({"numba": profile(0), "LIGGGHTS": profile(1)}, out=out, title="smooth channel")
+    assert out.exists() and out.stat().st_size > 10_000
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    mean_ax, fluct_ax = fig.axes[:2]
+    assert mean_ax.get_xlabel() == "x / W" and "(m/s)" in mean_ax.get_ylabel() and "(m/s)" in fluct_ax.get_ylabel()
+    assert count_errorbars(mean_ax) == 4 and count_errorbars(fluct_ax) == 4       # 2 runs x (u, v)
+    labels = [t.get_text() for t in fluct_ax.get_legend().get_texts()]
+    assert any("LIGGGHTS" in s for s in labels) and any("numba" in s for s in labels)
+    plt.close(fig)
+
+
+def test_half_channel_experiment_is_mirrored_with_the_papers_error_bars(tmp_path):
+    csv = tmp_path / "natarajan.csv"
+    pd.DataFrame(dict(x_over_W=[0.1, 0.5, 0.9, 0.1, 0.5, 0.9, 0.5, 0.5],
+                      quantity=["v_mean"] * 3 + ["v_std"] * 3 + ["u_std", "u_mean"],
+                      value=[-0.1, -0.1, -0.09, 0.02, 0.021, 0.025, 0.01, 0.0])).to_csv(csv, index=False)
+    data = read_experiment(csv)
+    np.testing.assert_allclose(data.loc[data.quantity == "v_std", "error"], [0.04 * 0.02, 0.04 * 0.021, 0.04 * 0.025])
+    assert data.loc[data.quantity == "u_std", "error"].item() == pytest.approx(0.07 * 0.01)
+    assert data.loc[data.quantity == "u_mean", "error"].item() == 0.0
+
+    out = tmp_path / "with_experiment.png"
+    fig = profile_figure({"numba": profile(0)}, experiment=csv, out=out)
+    assert out.stat().st_size > 10_000
+    mean_ax, fluct_ax = fig.axes[:2]
+    assert count_errorbars(mean_ax) == 4 and count_errorbars(fluct_ax) == 4       # 1 run x 2 + experiment x 2
+    [v_std_exp] = [c for c in fluct_ax.containers if "v'" in c.get_label() and "Natarajan" in c.get_label()]
+    x = v_std_exp.lines[0].get_xdata()
+    np.testing.assert_allclose(sorted(x), [-0.9, -0.5, -0.1, 0.1, 0.5, 0.9])      # mirrored about x/W = 0
+    assert any("Natarajan" in t.get_text() for t in fluct_ax.get_legend().get_texts())
+    plt.close(fig)
+
+
+def test_experiment_csv_with_wrong_columns_is_refused(tmp_path):
+    csv = tmp_path / "bad.csv"
+    pd.DataFrame(dict(x=[0.1], value=[1.0])).to_csv(csv, index=False)
+    with pytest.raises(ValueError, match="x_over_W"):
+        read_experiment(csv)
