@@ -38,6 +38,28 @@ def _run(args) -> int:
     return 0
 
 
+def _stats(args) -> int:
+    """Channel-flow profiles of a run (Section 3.3) to CSV; with --slit-y also the mass flow rate there."""
+    from granval.comparison.flow import mass_flow_rate
+    from granval.comparison.profiles import channel_profile, profile_path, write_profile
+    from granval.trajectory import read_trajectory
+    try:
+        traj = read_trajectory(args.run)
+        table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
+                                depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
+        out = write_profile(table, args.out or profile_path(args.run))
+        print(f"wrote {out}: {len(table)} bins {args.bin_width_diameters:g} D wide "
+              f"(D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
+        if args.slit_y is not None:
+            flow = mass_flow_rate(traj, args.slit_y, t_start=args.t_start, n_blocks=args.blocks)
+            print(f"mass flow rate through y = {args.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
+                  f"({flow.crossings} passages in {flow.duration:.4g} s)")
+    except (OSError, ValueError) as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -64,6 +86,16 @@ def main(argv=None) -> int:
     run.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
+    stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
+    stats.add_argument("run", help="trajectory file (H5MD) written by either engine")
+    stats.add_argument("--out", help="profile CSV to write (default: RUN.profiles.csv next to the run)")
+    stats.add_argument("--y-window", nargs=2, type=float, metavar=("LO", "HI"), help="y range of the bins, m")
+    stats.add_argument("--slit-y", type=float, metavar="Y", help="also print the mass flow rate through y = Y, m")
+    stats.add_argument("--bin-width-diameters", type=float, default=1.5, help="bin width in mean diameters D")
+    stats.add_argument("--depth", type=float, help="domain depth along z for the volume fraction, m (default: box)")
+    stats.add_argument("--t-start", type=float, default=0.0, help="skip the start-up transient before this time, s")
+    stats.add_argument("--blocks", type=int, default=10, help="blocks for the block-averaging uncertainty")
+    stats.set_defaults(func=_stats)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
