@@ -73,8 +73,7 @@ def z_scores(a: pd.DataFrame, b: pd.DataFrame, quantities=MEANS + FLUCTUATIONS +
     """Per bin z = (a - b)/sqrt(ea^2 + eb^2) for each quantity; bins matched on (ix, iy), which must agree in x, y."""
     both = a.merge(b, on=BIN_KEYS, suffixes=("_a", "_b"), how="inner")
     for axis in ("x", "y"):
-        scale = max(float(np.nanmax(np.abs(both[[f"{axis}_a", f"{axis}_b"]].to_numpy()))), 1e-300)
-        if not np.allclose(both[f"{axis}_a"], both[f"{axis}_b"], rtol=0, atol=1e-9 * scale + 1e-12):
+        if not np.allclose(both[f"{axis}_a"], both[f"{axis}_b"], rtol=1e-9, atol=1e-12):
             raise ValueError(f"the two profiles use different bins along {axis}: bin them alike to compare")
     out = both[BIN_KEYS + ["x_a", "y_a"]].rename(columns={"x_a": "x", "y_a": "y"})
     if "x_over_W_a" in both:
@@ -108,7 +107,9 @@ def compare_profiles(a: pd.DataFrame, b: pd.DataFrame, *, flow_a: FlowRate | Non
     ratio = None
     if flow_a is not None and flow_b is not None:
         ratio = flow_rate_ratio(flow_a, flow_b)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            deviation = abs(ratio[0] - 1.0) / ratio[1] if ratio[1] > 0 else (0.0 if ratio[0] == 1 else np.inf)
+        if ratio[1] > 0:
+            deviation = abs(ratio[0] - 1.0) / ratio[1]
+        else:   # two exact rates (no scatter at all): they agree only if equal
+            deviation = 0.0 if ratio[0] == 1.0 else np.inf
         passed["mass_flow_rate"] = bool(deviation < thresholds.flow_ratio_z)
     return Agreement(z=z, z_rms=z_rms, passed=passed, flow_ratio=ratio, thresholds=thresholds)

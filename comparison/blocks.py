@@ -36,8 +36,8 @@ def standard_error_of_blocks(block_values: np.ndarray, axis: int = 0) -> np.ndar
     return np.where(valid >= 2, err, np.nan)
 
 
-def block_average(series: np.ndarray, n_blocks: int = DEFAULT_BLOCKS) -> tuple[float, float]:
-    """Time average of a series (samples along axis 0) and its block-averaging standard error."""
+def block_average(series: np.ndarray, n_blocks: int = DEFAULT_BLOCKS):
+    """Time average of a series (samples along axis 0) and its block-averaging standard error (scalars or arrays)."""
     series = np.asarray(series, float)
     blocks = block_index(len(series), n_blocks)
     means = np.array([series[blocks == b].mean(axis=0) for b in range(n_blocks)])

@@ -198,7 +198,8 @@ def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, f
     for k in range(frames):
         inside = frame_bins[k] >= 0
         occupied[k] = np.bincount(frame_bins[k][inside], weights=volume[inside], minlength=nbins)
-    bin_volume = (np.diff(x_edges)[None, :] * np.diff(y_edges)[:, None]).ravel() * _depth(traj, depth)
+    depth = _depth(traj, depth)
+    bin_volume = (np.diff(x_edges)[None, :] * np.diff(y_edges)[:, None]).ravel() * depth
     beta = occupied / bin_volume
     frame_blocks = np.minimum(np.arange(frames), pairs - 1)
     block_beta = np.array([beta[blocks[frame_blocks] == b].mean(axis=0) for b in range(n_blocks)])
@@ -210,7 +211,7 @@ def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, f
         ix=ix, iy=iy, x=x, x_lo=x_edges[ix], x_hi=x_edges[ix + 1], x_over_W=(x - x_centre) / half_width,
         y=0.5 * (y_edges[iy] + y_edges[iy + 1]), y_lo=y_edges[iy], y_hi=y_edges[iy + 1], n=n, **stats,
         beta=beta.mean(axis=0), beta_err=standard_error_of_blocks(block_beta)))[COLUMNS]
-    table.attrs.update(D=d, W=half_width, x_centre=x_centre, depth=_depth(traj, depth), stride=samples.stride,
+    table.attrs.update(D=d, W=half_width, x_centre=x_centre, depth=depth, stride=samples.stride,
                        interval=samples.interval, n_blocks=n_blocks, t_start=t_start)
     return table
 
