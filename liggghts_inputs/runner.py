@@ -1,0 +1,199 @@
+"""Run a scene in LIGGGHTS and convert its dump into the same H5MD trajectory the Numba engine writes.
+
+`run_liggghts(scene, out)` renders the scene into a scratch folder, runs `liggghts -in explicit.in` there
+(under `mpirun -np K` for K > 1 ranks), streams the step count to a progress bar, and on success converts the
+dump frame by frame with `granval.trajectory.TrajectoryWriter`. A failed run raises `LiggghtsError` with the
+ERROR line of LIGGGHTS and leaves no trajectory behind (the scratch folder is kept for inspection).
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+import time as wallclock
+from pathlib import Path
+
+import numpy as np
+
+from granval.scene import Scene
+from granval.solver.effects import effects_of
+from granval.solver.parameters import INERTIA_FACTOR, particle_masses, time_step
+from granval.trajectory import TrajectoryWriter
+
+from .render import DUMP_FILE, LiggghtsError, render_scene
+
+INSTALL_HINT = "apt-get install -y --no-install-recommends liggghts"
+COLUMNS = ("id", "x", "y", "z", "ix", "iy", "iz", "vx", "vy", "vz", "omegax", "omegay", "omegaz")
+
+
+def find_liggghts() -> str:
+    """Path of the `liggghts` binary; LiggghtsError with the install command when it is missing."""
+    path = shutil.which("liggghts")
+    if path is None:
+        raise LiggghtsError(f"the LIGGGHTS binary `liggghts` is not on PATH; install it with `{INSTALL_HINT}` "
+                            "(run `apt-get update` first)")
+    return path
+
+
+def _command(binary: str, deck: str, ranks: int) -> list[str]:
+    cmd = [binary, "-in", deck, "-log", "log.liggghts"]
+    if ranks > 1:
+        mpirun = shutil.which("mpirun")
+        if mpirun is None:
+            raise LiggghtsError(f"--np {ranks} needs `mpirun` (apt-get install -y openmpi-bin)")
+        cmd = [mpirun, "--allow-run-as-root", "-np", str(ranks)] + cmd
+    return cmd
+
+
+def _error_text(lines: list[str]) -> str:
+    """The ERROR line(s) LIGGGHTS printed, else the last lines of its output."""
+    errors = [line.strip() for line in lines if "ERROR" in line]
+    if errors:
+        return "\n".join(dict.fromkeys(errors))
+    tail = [line.rstrip() for line in lines[-15:]]
+    return "no ERROR line; the output ended with:\n" + "\n".join(tail)
+
+
+def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool) -> tuple[list[str], str]:
+    """Run LIGGGHTS in `folder`, streaming its thermo lines into a progress bar; returns (output lines, version)."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total_steps, unit="step", desc="liggghts", leave=False)
+    lines: list[str] = []
+    version = ""
+    thermo = re.compile(r"^\s*(\d+)\s+\d+\s+\S+\s*$")  # "step atoms ke"
+    done = 0
+    proc = subprocess.Popen(cmd, cwd=folder, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, errors="replace", bufsize=1)
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if not version and line.startswith("LIGGGHTS (Version"):
+                version = line.strip()[len("LIGGGHTS ("):].split(",")[0].replace("Version ", "")
+            m = thermo.match(line)
+            if m and bar is not None:
+                step = int(m.group(1))
+                bar.update(max(0, step - done))
+                done = max(done, step)
+        rc = proc.wait()
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if rc != 0 or not any(line.startswith("Loop time") for line in lines):
+        raise LiggghtsError(f"LIGGGHTS failed (exit status {rc}); its folder {folder} is kept for inspection "
+                            f"(log.liggghts):\n{_error_text(lines)}")
+    return lines, version
+
+
+def _rebuilds(lines: list[str]) -> int:
+    """LIGGGHTS' "Neighbor list builds = K" (the Numba engine's `rebuilds`)."""
+    for line in reversed(lines):
+        if line.startswith("Neighbor list builds"):
+            return int(line.split("=")[1])
+    return -1
+
+
+def read_dump_frames(path: Path, n: int):
+    """Yield (step, columns (n, 13) float array) per frame of a `dump custom` file sorted by id."""
+    with open(path) as f:
+        while True:
+            line = f.readline()
+            if not line:
+                return
+            if not line.startswith("ITEM: TIMESTEP"):
+                raise LiggghtsError(f"{path}: unexpected dump line {line!r}")
+            step = int(f.readline())
+            f.readline()
+            count = int(f.readline())
+            if count != n:
+                raise LiggghtsError(f"{path}: step {step} has {count} atoms, the scene has {n} (atoms lost?)")
+            for _ in range(4):  # BOX BOUNDS + 3 lines
+                f.readline()
+            header = f.readline().split()[2:]
+            if tuple(header) != COLUMNS:
+                raise LiggghtsError(f"{path}: dump columns {header} are not {COLUMNS}")
+            rows = np.array([f.readline().split() for _ in range(n)], dtype=float).reshape(n, len(COLUMNS))
+            yield step, rows[np.argsort(rows[:, 0], kind="stable")]
+
+
+def wrap(x: np.ndarray, image: np.ndarray, lo: np.ndarray, hi: np.ndarray, periodic) -> tuple[np.ndarray, np.ndarray]:
+    """Wrap coordinates into the periodic box, adjusting image counts (LIGGGHTS wraps only at re-neighbouring)."""
+    x, image = x.copy(), image.copy()
+    for a in range(3):
+        if not periodic[a]:
+            continue
+        length = hi[a] - lo[a]
+        shift = np.floor((x[:, a] - lo[a]) / length)
+        x[:, a] -= shift * length
+        image[:, a] += shift.astype(np.int32)
+        # floor() of a value just below 0 can leave x == hi after the shift
+        edge = x[:, a] >= hi[a]
+        x[edge, a] -= length
+        image[edge, a] += 1
+    return x, image
+
+
+def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = "", ranks: int = 1,
+                 keep_folder=None) -> dict:
+    """Run `scene` in LIGGGHTS and write an H5MD trajectory to `out`; returns run metadata.
+
+    `keep_folder`: render and run there instead of a scratch folder, and keep it (for inspection).
+    """
+    if ranks < 1:
+        raise LiggghtsError(f"--np {ranks}: the number of MPI ranks must be >= 1")
+    binary = find_liggghts()
+    folder = Path(keep_folder) if keep_folder is not None else Path(tempfile.mkdtemp(prefix="granval-liggghts-"))
+    t0 = wallclock.perf_counter()
+    rendered = render_scene(scene, folder)
+    ts = time_step(scene)
+    t1 = wallclock.perf_counter()
+    lines, version = _run_process(_command(binary, rendered.deck, ranks), folder, rendered.steps, progress)
+    run_s = wallclock.perf_counter() - t1
+
+    p = scene.particles
+    mass = particle_masses(scene)
+    free = ~p.fixed
+    inertia = INERTIA_FACTOR * mass * p.radius ** 2
+    box_lo = scene.box.lo if scene.box is not None else np.zeros(3)
+    box_hi = scene.box.hi if scene.box is not None else np.zeros(3)
+    periodic = scene.box.periodic if scene.box is not None else (False, False, False)
+    attrs = dict(scene=scene.text, scene_path=scene_path, engine="liggghts", engine_version=version,
+                 variant=scene.contact.variant, tangential=scene.contact.tangential,
+                 integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
+                 steps_per_collision=scene.time.steps_per_collision, effects="; ".join(effects_of(scene).describe()),
+                 liggghts_tangential=rendered.tangential, ranks=ranks,
+                 model_differences="; ".join(rendered.model_differences) or "none")
+    writer = TrajectoryWriter(out, radius=p.radius, mass=mass, fixed=p.fixed, box_lo=box_lo, box_hi=box_hi,
+                              periodic=periodic, attrs=attrs)
+    try:
+        frames = 0
+        expected = 0
+        for step, rows in read_dump_frames(folder / DUMP_FILE, p.count):
+            if step != expected:
+                raise LiggghtsError(f"dump frame at step {step}, expected step {expected}")
+            x, image = wrap(rows[:, 1:4], rows[:, 4:7].astype(np.int32), box_lo, box_hi, periodic)
+            v, w = rows[:, 7:10], rows[:, 10:13]
+            ke = 0.5 * float(np.sum(mass[free] * np.sum(v[free] ** 2, axis=1)))
+            ke += 0.5 * float(np.sum(inertia[free] * np.sum(w[free] ** 2, axis=1)))
+            writer.append(step, step * ts.dt, position=x, image=image, velocity=v, angular_velocity=w,
+                          kinetic_energy=ke)
+            frames += 1
+            expected += rendered.steps_per_frame
+        if frames != ts.frames + 1:
+            raise LiggghtsError(f"the dump has {frames} frames, expected {ts.frames + 1}")
+        meta = dict(wall_s=run_s, setup_s=t1 - t0, steps=ts.total_steps, frames=frames, rebuilds=_rebuilds(lines),
+                    particle_steps_per_s=ts.total_steps * p.count / max(run_s, 1e-12))
+        writer.set_attrs(**meta)
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    if keep_folder is None:
+        shutil.rmtree(folder, ignore_errors=True)
+    return meta

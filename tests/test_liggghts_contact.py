@@ -1,0 +1,256 @@
+"""Like-for-like: the Numba engine's "liggghts" variant against LIGGGHTS itself, frame by frame.
+
+Every scene is tiny (one or two particles, a few hundred steps), so each test takes about a second.
+"""
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from granval.liggghts_inputs.runner import run_liggghts
+from granval.scene import parse_scene
+from granval.solver.engine import run_scene
+from granval.trajectory import read_trajectory
+
+INSTALL = "apt-get install -y --no-install-recommends liggghts"
+
+
+@pytest.fixture(autouse=True)
+def liggghts_binary():
+    """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
+    if shutil.which("liggghts") is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{INSTALL}`")
+        pytest.skip(f"`liggghts` is not installed ({INSTALL})")
+
+
+def run_both(text, tmp_path):
+    scene = parse_scene(text)
+    run_scene(scene, tmp_path / "numba.h5", progress=False)
+    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
+    numba, liggghts = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    assert np.array_equal(numba.step, liggghts.step)
+    return numba, liggghts
+
+
+def relative_difference(numba, liggghts, name):
+    """max |x - y| over all frames and particles, relative to the scale max |y| of the quantity."""
+    x, y = getattr(numba, name), getattr(liggghts, name)
+    scale = np.abs(y).max()
+    return float(np.abs(x - y).max() / scale) if scale > 0 else float(np.abs(x).max())
+
+
+def assert_like_for_like(numba, liggghts, tol=1e-8):
+    for name in ("position", "velocity", "angular_velocity"):
+        diff = relative_difference(numba, liggghts, name)
+        assert diff <= tol, f"{name}: max relative difference {diff:.3e} > {tol:g}"
+    np.testing.assert_allclose(numba.kinetic_energy, liggghts.kinetic_energy, rtol=1e-8)
+
+
+def contact_text(variant, tangential, mu, k_t_ratio, e=0.9, damping_t=0.0):
+    return f"""
+[material]
+density = 2500.0
+restitution = {e}
+friction = {mu}
+[contact]
+normal_stiffness = 1.0e4
+tangential = "{tangential}"
+tangential_stiffness = {k_t_ratio * 1.0e4}
+tangential_damping = {damping_t}
+variant = "{variant}"
+[time]
+steps_per_collision = 50
+duration = 3.0e-4
+output_interval = 1.0e-5
+"""
+
+
+def pair_scene(variant="liggghts", tangential="history", mu=0.5, k_t_ratio=2 / 7, **kw):
+    """Two unequal, spinning particles meeting off-centre (the contact normal is not along the velocity)."""
+    return contact_text(variant, tangential, mu, k_t_ratio, **kw) + """
+[[particles]]
+position = [0.0, 0.0, 0.0]
+velocity = [0.3, 0.05, 0.0]
+angular_velocity = [10.0, -30.0, 50.0]
+radius = 0.002
+[[particles]]
+position = [0.0029525, 0.0013122, 0.0005577]
+velocity = [-0.4, 0.0, 0.1]
+angular_velocity = [0.0, 20.0, -40.0]
+radius = 0.0012
+"""
+
+
+def plane_scene(variant="liggghts", tangential="history", mu=0.5, k_t_ratio=2 / 7, **kw):
+    """A spinning sphere hitting the floor obliquely, under gravity."""
+    return contact_text(variant, tangential, mu, k_t_ratio, **kw) + """
+[gravity]
+acceleration = [0.0, 0.0, -9.81]
+[[walls.plane]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+[[particles]]
+position = [0.0, 0.0, 0.00205]
+velocity = [0.3, -0.2, -0.5]
+angular_velocity = [20.0, 40.0, -10.0]
+radius = 0.002
+"""
+
+
+def friction_ratio(traj):
+    """|tangential impulse| / |normal impulse| of the plane collision: = mu while sliding, < mu once it sticks."""
+    dv = traj.velocity[-1, 0] - traj.velocity[0, 0]
+    return float(np.hypot(dv[0], dv[1]) / abs(dv[2]))
+
+
+SLIDING_MU, STICKING_MU = 0.05, 0.8
+
+
+@pytest.mark.parametrize("k_t_ratio", [2 / 7, 1.0], ids=["kt=2/7kn", "kt=kn"])
+@pytest.mark.parametrize("mu", [SLIDING_MU, STICKING_MU], ids=["slides", "sticks"])
+@pytest.mark.parametrize("scene", [pair_scene, plane_scene], ids=["pair", "plane"])
+def test_history_like_for_like(scene, mu, k_t_ratio, tmp_path):
+    numba, liggghts = run_both(scene(mu=mu, k_t_ratio=k_t_ratio), tmp_path)
+    assert np.abs(liggghts.angular_velocity[-1] - liggghts.angular_velocity[0]).max() > 1.0  # friction acted
+    assert_like_for_like(numba, liggghts)
+    if scene is plane_scene:  # the two friction values really are the two regimes
+        ratio = friction_ratio(liggghts)
+        if mu == SLIDING_MU:
+            assert ratio == pytest.approx(mu, rel=0.05)
+        else:
+            assert ratio < 0.5 * mu
+
+
+@pytest.mark.parametrize("mu", [SLIDING_MU, STICKING_MU], ids=["low-mu", "high-mu"])
+@pytest.mark.parametrize("scene", [pair_scene, plane_scene], ids=["pair", "plane"])
+def test_static_friction_like_for_like(scene, mu, tmp_path):
+    numba, liggghts = run_both(scene(tangential="static", mu=mu), tmp_path)
+    assert np.abs(liggghts.angular_velocity[-1] - liggghts.angular_velocity[0]).max() > 1.0
+    assert_like_for_like(numba, liggghts)
+
+
+@pytest.mark.parametrize("scene", [pair_scene, plane_scene], ids=["pair", "plane"])
+def test_tangential_dashpot_like_for_like(scene, tmp_path):
+    numba, liggghts = run_both(scene(damping_t=1e-3, mu=0.5), tmp_path)
+    assert_like_for_like(numba, liggghts)
+
+
+def test_no_friction_like_for_like(tmp_path):
+    numba, liggghts = run_both(pair_scene(tangential="none", mu=0.5), tmp_path)
+    assert_like_for_like(numba, liggghts)
+    # without friction nothing changes a spin
+    np.testing.assert_array_equal(liggghts.angular_velocity[-1], liggghts.angular_velocity[0])
+
+
+# --- head-on restitution against every kind of partner -----------------------------------------------
+
+HEAD_ON = """
+[material]
+density = 2600.0
+restitution = 0.97
+friction = 0.0
+[contact]
+normal_stiffness = 1.0e5
+variant = "{variant}"
+[time]
+steps_per_collision = 50
+duration = 2.0e-4
+output_interval = 2.0e-6
+[[particles]]
+position = [0.0, 0.0, 0.00151]
+velocity = [0.0, 0.0, -1.0]
+radius = 0.0015
+"""
+
+PARTNERS = {
+    "sphere": """
+[[particles]]
+position = [0.0, 0.0, -0.00151]
+velocity = [0.0, 0.0, 1.0]
+radius = 0.0015
+""",
+    "plane": """
+[[walls.plane]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+""",
+    # hit at (a, b) = (0.3, 0.6), away from the diagonal that splits the STL into two triangles
+    "segment": """
+[[walls.segment]]
+corner = [-0.003, -0.006, 0.0]
+edge1 = [0.01, 0.0, 0.0]
+edge2 = [0.0, 0.01, 0.0]
+""",
+    "frozen": """
+[[particles]]
+position = [0.0, 0.0, -0.00151]
+radius = 0.0015
+fixed = true
+""",
+}
+
+
+MEASURED_E = {"sphere": 0.970933925187079, "plane": 0.9704237276170316, "segment": 0.9704237276170316,
+              "frozen": 0.9704237276170187}
+
+
+def restitution(traj):
+    """e = -(normal rebound velocity) / (normal approach velocity) of particle 0 relative to its partner."""
+    v = traj.velocity[:, 0, 2] - (traj.velocity[:, 1, 2] if traj.velocity.shape[1] > 1 else 0.0)
+    return float(-v[-1] / v[0])
+
+
+@pytest.mark.parametrize("partner", list(PARTNERS))
+def test_head_on_restitution(partner, tmp_path):
+    numba, liggghts = run_both(HEAD_ON.format(variant="liggghts") + PARTNERS[partner], tmp_path)
+    e_numba, e_liggghts = restitution(numba), restitution(liggghts)
+    assert abs(e_numba - e_liggghts) <= 1e-6, (e_numba, e_liggghts)
+    # pinned LIGGGHTS values (target e = 0.97; dt = tau/60 here): a plane, a mesh and a frozen particle all
+    # give the same e because LIGGGHTS uses the mobile mass as m_eff against each of them
+    assert e_liggghts == pytest.approx(MEASURED_E[partner], abs=1e-9)
+    assert_like_for_like(numba, liggghts)
+
+
+# --- the paper's laws against LIGGGHTS: measured differences, pinned ------------------------------------
+# The numbers were measured with LIGGGHTS 3.8.0 and the solver of this commit; a change of either law (or of the
+# deck) moves them out of their +-20 % bands. Where they come from:
+#  - head-on: the paper's dashpot sees a predicted full-step velocity, LIGGGHTS' the Verlet half-step one;
+#  - oblique pair: unequal radii, so Eq. 10's per-pair eta_n differs from LIGGGHTS' m_eff * gamman of the mean
+#    particle (about 2 % in the rebound); plus lever arms R vs R - d/2 and the spring's rotation vs projection;
+#  - oblique plane: one particle (gamman exact), so only the lever arms, the spring and the velocity seen differ.
+BAND = 0.2
+
+PAPER_HEAD_ON = {"sphere": 2.79e-5, "plane": 6.91e-6, "segment": 6.91e-6, "frozen": 6.91e-6}
+
+
+@pytest.mark.parametrize("partner", list(PARTNERS))
+def test_paper_head_on_restitution_band(partner, tmp_path):
+    numba, liggghts = run_both(HEAD_ON.format(variant="paper") + PARTNERS[partner], tmp_path)
+    assert "paper" in liggghts.attrs["model_differences"]
+    diff = abs(restitution(numba) - restitution(liggghts))
+    measured = PAPER_HEAD_ON[partner]
+    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, diff
+
+
+def rebound_difference(numba, liggghts):
+    """|v_numba - v_liggghts| / |v_liggghts| of the final velocities, the worst particle."""
+    a, b = numba.velocity[-1], liggghts.velocity[-1]
+    return float((np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)).max())
+
+
+PAPER_OBLIQUE = {("pair", "history", SLIDING_MU): 0.02193, ("pair", "history", STICKING_MU): 0.02457,
+                 ("pair", "static", SLIDING_MU): 0.02193, ("pair", "static", STICKING_MU): 0.02258,
+                 ("plane", "history", SLIDING_MU): 0.001715, ("plane", "history", STICKING_MU): 0.003391,
+                 ("plane", "static", SLIDING_MU): 0.001715, ("plane", "static", STICKING_MU): 0.001968}
+
+
+@pytest.mark.parametrize("key", list(PAPER_OBLIQUE), ids=lambda k: "-".join(map(str, k)))
+def test_paper_oblique_rebound_band(key, tmp_path):
+    partner, tangential, mu = key
+    scene = pair_scene if partner == "pair" else plane_scene
+    numba, liggghts = run_both(scene(variant="paper", tangential=tangential, mu=mu), tmp_path)
+    diff = rebound_difference(numba, liggghts)
+    measured = PAPER_OBLIQUE[key]
+    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, diff

@@ -1,0 +1,258 @@
+"""The LIGGGHTS engine: rendering, running by hand and through the runner/CLI, errors, periodic box, drag."""
+import os
+import shutil
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+from granval import cli
+from granval.liggghts_inputs import runner as runner_module
+from granval.liggghts_inputs.render import LiggghtsError, render_scene
+from granval.liggghts_inputs.runner import run_liggghts
+from granval.scene import SceneError, parse_scene
+from granval.solver.engine import run_scene
+from granval.solver.parameters import time_step
+from granval.trajectory import read_trajectory
+
+INSTALL = "apt-get install -y --no-install-recommends liggghts"
+
+
+@pytest.fixture
+def liggghts():
+    """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
+    path = shutil.which("liggghts")
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{INSTALL}`")
+        pytest.skip(f"`liggghts` is not installed ({INSTALL})")
+    return path
+
+
+BASE = """
+[material]
+density = 2500.0
+restitution = 0.9
+friction = 0.3
+[contact]
+normal_stiffness = 1.0e4
+tangential = "history"
+variant = "liggghts"
+[time]
+steps_per_collision = 50
+duration = 2.0e-4
+output_interval = 2.0e-5
+"""
+
+FLOOR = """
+[gravity]
+acceleration = [0.0, 0.0, -9.81]
+[[walls.plane]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+[[walls.segment]]
+corner = [-0.01, -0.01, 0.01]
+edge1 = [0.02, 0.0, 0.0]
+edge2 = [0.0, 0.02, 0.0]
+[[particles]]
+position = [0.0, 0.0, 0.00205]
+velocity = [0.3, 0.0, -0.5]
+angular_velocity = [0.0, 20.0, 0.0]
+radius = 0.002
+[[particles]]
+position = [0.005, 0.0, 0.0021]
+radius = 0.002
+fixed = true
+"""
+
+
+def like_for_like(a, b, tol=1e-8):
+    for name in ("position", "velocity", "angular_velocity"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = np.abs(y).max()
+        diff = np.abs(x - y).max() / scale if scale > 0 else np.abs(x).max()
+        assert diff <= tol, f"{name}: {diff:.3e}"
+
+
+def test_rendered_folder_runs_by_hand(liggghts, tmp_path):
+    scene = parse_scene(BASE + FLOOR)
+    rendered = render_scene(scene, tmp_path)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["explicit.in", "params.in", "particles.data", "segment_1.stl", "walls.in"]
+    data = (tmp_path / "particles.data").read_text()
+    assert "Velocities" in data and "2 atom types" in data
+    assert (tmp_path / "segment_1.stl").read_text().count("facet normal") == 2
+    walls = (tmp_path / "walls.in").read_text()
+    assert "primitive type 2 zplane 0.0" in walls and "mesh n_meshes 1 meshes segment_1" in walls
+    # exactly what a user types, from inside the folder
+    done = subprocess.run(["liggghts", "-in", "explicit.in"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stdout[-2000:]
+    dump = (tmp_path / "frames.dump").read_text()
+    assert dump.count("ITEM: TIMESTEP") == time_step(scene).frames + 1
+    assert rendered.steps == time_step(scene).total_steps
+
+
+def test_runner_writes_the_numba_layout(liggghts, tmp_path):
+    scene = parse_scene(BASE + FLOOR)
+    run_scene(scene, tmp_path / "numba.h5", progress=False, scene_path="floor.toml")
+    meta = run_liggghts(scene, tmp_path / "liggghts.h5", progress=False, scene_path="floor.toml")
+    assert {"steps", "wall_s", "particle_steps_per_s"} <= set(meta)
+    assert meta["steps"] == time_step(scene).total_steps
+    with h5py.File(tmp_path / "numba.h5") as fa, h5py.File(tmp_path / "liggghts.h5") as fb:
+        names_a, names_b = [], []
+        fa.visit(names_a.append)
+        fb.visit(names_b.append)
+        assert names_a == names_b
+        keys_a = set(fa["parameters/granval"].attrs)
+        keys_b = set(fb["parameters/granval"].attrs)
+        assert keys_a <= keys_b
+    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    assert b.attrs["engine"] == "liggghts" and b.attrs["engine_version"].startswith("LIGGGHTS")
+    assert b.attrs["scene"] == scene.text and b.attrs["scene_path"] == "floor.toml"
+    assert b.attrs["dt"] == a.attrs["dt"] and b.attrs["model_differences"] == "none"
+    assert b.step[0] == 0 and np.array_equal(a.step, b.step)
+    np.testing.assert_array_equal(b.position[0], scene.particles.position)
+    np.testing.assert_array_equal(b.mass, a.mass)
+    like_for_like(a, b)
+    np.testing.assert_allclose(b.kinetic_energy, a.kinetic_energy, rtol=1e-8)
+    np.testing.assert_array_equal(b.velocity[:, 1], 0.0)  # the fixed particle stays put
+    assert not list(tmp_path.glob("*.partial"))
+
+
+PERIODIC = """
+[box]
+lo = [0.0, -0.01, -0.01]
+hi = [0.02, 0.01, 0.01]
+periodic = [true, false, true]
+[[particles]]
+position = [0.0195, 0.0, 0.0095]
+velocity = [0.4, 0.01, 0.5]
+angular_velocity = [5.0, 0.0, 0.0]
+radius = 0.002
+[[particles]]
+position = [0.0033, 0.0006, 0.0093]
+velocity = [-0.4, 0.0, 0.0]
+radius = 0.0015
+"""
+
+
+def test_periodic_box_wraps_like_numba(liggghts, tmp_path):
+    """Two particles meet across the periodic x boundary, one crosses z; wrapped, image counts as in Numba."""
+    scene = parse_scene(BASE.replace("duration = 2.0e-4", "duration = 1.2e-3") + PERIODIC)
+    run_scene(scene, tmp_path / "numba.h5", progress=False)
+    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
+    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    assert b.periodic == (True, False, True)
+    assert (b.position[:, :, 0] >= 0.0).all() and (b.position[:, :, 0] < 0.02).all()
+    assert (b.position[:, :, 2] >= -0.01).all() and (b.position[:, :, 2] < 0.01).all()
+    assert b.image[:, 0, 2].max() == 1  # particle 0 crossed z
+    np.testing.assert_array_equal(a.image, b.image)
+    assert np.abs(b.velocity[-1, 1] - b.velocity[0, 1]).max() > 0.1  # they did collide
+    like_for_like(a, b)
+
+
+DRAG = """
+[material]
+density = 2500.0
+restitution = 0.9
+[contact]
+normal_stiffness = 1.0e4
+variant = "liggghts"
+[time]
+duration = 0.05
+output_interval = 1.0e-3
+[gravity]
+acceleration = [0.0, -9.81, 0.0]
+[drag]
+lo = [-1.0, -1.0, -1.0]
+hi = [1.0, 0.0, 1.0]
+terminal_velocity = 0.2
+[[particles]]
+position = [0.0, 0.002, 0.0]
+velocity = [0.1, 0.0, 0.0]
+radius = 0.001
+"""
+
+
+def test_drag_zone_like_numba(liggghts, tmp_path):
+    scene = parse_scene(DRAG)
+    run_scene(scene, tmp_path / "numba.h5", progress=False)
+    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
+    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    like_for_like(a, b, tol=1e-10)
+    assert np.linalg.norm(b.velocity[-1, 0]) == pytest.approx(0.2, rel=0.02)  # terminal velocity
+
+
+def test_cli_runs_liggghts(liggghts, tmp_path):
+    path = tmp_path / "floor.toml"
+    path.write_text(BASE + FLOOR)
+    out = tmp_path / "run.h5"
+    assert cli.main(["run", str(path), "--engine", "liggghts", "--out", str(out), "--quiet"]) == 0
+    assert read_trajectory(out).attrs["scene_path"] == str(path)
+
+
+def test_two_ranks_match_one(liggghts, tmp_path):
+    if shutil.which("mpirun") is None:
+        pytest.skip("mpirun is not installed")
+    scene = parse_scene(BASE + FLOOR)
+    run_liggghts(scene, tmp_path / "one.h5", progress=False)
+    run_liggghts(scene, tmp_path / "two.h5", progress=False, ranks=2)
+    one, two = read_trajectory(tmp_path / "one.h5"), read_trajectory(tmp_path / "two.h5")
+    assert two.attrs["ranks"] == 2
+    like_for_like(two, one, tol=1e-12)
+
+
+def test_liggghts_error_is_surfaced_and_no_file_left(liggghts, tmp_path, monkeypatch):
+    def broken_render(scene, folder, **kw):
+        rendered = render_scene(scene, folder, **kw)
+        with open(folder / "walls.in", "a") as f:
+            f.write("fix broken all no_such_fix_style\n")
+        return rendered
+    monkeypatch.setattr(runner_module, "render_scene", broken_render)
+    out = tmp_path / "run.h5"
+    with pytest.raises(LiggghtsError, match="ERROR: Invalid fix style"):
+        run_liggghts(parse_scene(BASE + FLOOR), out, progress=False)
+    assert not out.exists() and not list(tmp_path.glob("*.partial"))
+
+
+def test_missing_binary_names_the_install_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(LiggghtsError, match="apt-get install -y --no-install-recommends liggghts"):
+        run_liggghts(parse_scene(BASE + FLOOR), tmp_path / "run.h5", progress=False)
+    path = tmp_path / "floor.toml"
+    path.write_text(BASE + FLOOR)
+    assert cli.main(["run", str(path), "--engine", "liggghts", "--out", str(tmp_path / "r.h5")]) == 2
+    assert "apt-get install" in capsys.readouterr().err
+
+
+def test_oblique_infinite_plane_is_refused(tmp_path):
+    text = BASE + """
+[[walls.plane]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 1.0, 1.0]
+[[particles]]
+position = [0.0, 0.01, 0.01]
+radius = 0.002
+"""
+    with pytest.raises(SceneError, match="not along x, y or z"):
+        render_scene(parse_scene(text), tmp_path)
+
+
+def test_inexpressible_scene_is_declared(tmp_path):
+    text = (BASE + FLOOR).replace('variant = "liggghts"', 'variant = "paper"').replace(
+        "steps_per_collision = 50", 'steps_per_collision = 50\nintegrator = "rk2"')
+    rendered = render_scene(parse_scene(text), tmp_path)
+    assert any("rk2" in line for line in rendered.model_differences)
+    assert any("paper" in line for line in rendered.model_differences)
+    deck = (tmp_path / "explicit.in").read_text()
+    assert deck.startswith("# MODEL DIFFERENCES") and "rk2" in deck and "rk2" in (tmp_path / "params.in").read_text()
+
+
+def test_none_and_frictionless_use_zero_friction_not_tangential_damping_off(tmp_path):
+    for text in ((BASE + FLOOR).replace('"history"', '"none"'), (BASE + FLOOR).replace("0.3", "0.0")):
+        render_scene(parse_scene(text), tmp_path)
+        params = (tmp_path / "params.in").read_text()
+        assert "variable tangential index no_history" in params and "variable mu index 0.0" in params
+        assert "tangential_damping off" not in (tmp_path / "explicit.in").read_text()
