@@ -58,7 +58,7 @@ def _error_text(lines: list[str]) -> str:
 def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool) -> tuple[list[str], str]:
     """Run LIGGGHTS in `folder`, streaming its thermo lines into a progress bar; returns (output lines, version)."""
     bar = None
-    if progress:
+    if progress:  # (only for runs long enough to watch, as in the Numba engine)
         from tqdm import tqdm
         bar = tqdm(total=total_steps, unit="step", desc="liggghts", leave=False)
     lines: list[str] = []
@@ -91,6 +91,14 @@ def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool)
     return lines, version
 
 
+def _loop_time(lines: list[str]) -> float:
+    """LIGGGHTS' own "Loop time of T on P procs": the time stepping and dumps, without start-up."""
+    for line in reversed(lines):
+        if line.startswith("Loop time of"):
+            return float(line.split()[3])
+    return 0.0
+
+
 def _rebuilds(lines: list[str]) -> int:
     """LIGGGHTS' "Neighbor list builds = K" (the Numba engine's `rebuilds`)."""
     for line in reversed(lines):
@@ -118,7 +126,8 @@ def read_dump_frames(path: Path, n: int):
             header = f.readline().split()[2:]
             if tuple(header) != COLUMNS:
                 raise LiggghtsError(f"{path}: dump columns {header} are not {COLUMNS}")
-            rows = np.array([f.readline().split() for _ in range(n)], dtype=float).reshape(n, len(COLUMNS))
+            text = "".join(f.readline() for _ in range(n))
+            rows = np.array(text.split(), dtype=float).reshape(n, len(COLUMNS))
             yield step, rows[np.argsort(rows[:, 0], kind="stable")]
 
 
@@ -153,8 +162,10 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     rendered = render_scene(scene, folder)
     ts = time_step(scene)
     t1 = wallclock.perf_counter()
-    lines, version = _run_process(_command(binary, rendered.deck, ranks), folder, rendered.steps, progress)
-    run_s = wallclock.perf_counter() - t1
+    watch = progress and ts.total_steps * scene.particles.count > 2e7
+    lines, version = _run_process(_command(binary, rendered.deck, ranks), folder, rendered.steps, watch)
+    process_s = wallclock.perf_counter() - t1
+    run_s = _loop_time(lines) or process_s
 
     p = scene.particles
     mass = particle_masses(scene)
@@ -187,7 +198,8 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
             expected += rendered.steps_per_frame
         if frames != ts.frames + 1:
             raise LiggghtsError(f"the dump has {frames} frames, expected {ts.frames + 1}")
-        meta = dict(wall_s=run_s, setup_s=t1 - t0, steps=ts.total_steps, frames=frames, rebuilds=_rebuilds(lines),
+        meta = dict(wall_s=run_s, process_s=process_s, setup_s=t1 - t0, steps=ts.total_steps, frames=frames,
+                    rebuilds=_rebuilds(lines),
                     particle_steps_per_s=ts.total_steps * p.count / max(run_s, 1e-12))
         writer.set_attrs(**meta)
         writer.close()

@@ -144,6 +144,46 @@ def test_no_friction_like_for_like(tmp_path):
     np.testing.assert_array_equal(liggghts.angular_velocity[-1], liggghts.angular_velocity[0])
 
 
+SEGMENT = """
+[material]
+density = 2500.0
+restitution = 0.9
+friction = 0.3
+[contact]
+normal_stiffness = 1.0e4
+tangential = "history"
+variant = "liggghts"
+[time]
+duration = 3.0e-4
+output_interval = 1.0e-5
+[gravity]
+acceleration = [0.0, -9.81, 0.0]
+[[walls.segment]]
+corner = [-0.01, 0.0, -0.01]
+edge1 = [0.02, 0.005, 0.0]
+edge2 = [0.0, 0.0, 0.02]
+[[particles]]
+position = {position}
+velocity = [0.2, -0.5, 0.1]
+angular_velocity = [20.0, 40.0, -10.0]
+radius = 0.002
+"""
+
+
+@pytest.mark.parametrize("where", ["face", "edge"])
+def test_tilted_segment_like_for_like(where, tmp_path):
+    """A tilted STL segment, hit on its face and just beyond its edge (LIGGGHTS' mesh edge contact)."""
+    corner, e1, e2 = np.array([-0.01, 0.0, -0.01]), np.array([0.02, 0.005, 0.0]), np.array([0.0, 0.0, 0.02])
+    normal = np.cross(e2, e1) / np.linalg.norm(np.cross(e2, e1))
+    if where == "face":
+        position = corner + 0.4 * e1 + 0.3 * e2 + 0.00205 * normal
+    else:
+        position = corner + e1 + 0.5 * e2 + 0.0016 * normal + 0.0012 * e1 / np.linalg.norm(e1)
+    numba, liggghts = run_both(SEGMENT.format(position=[float(c) for c in position]), tmp_path)
+    assert np.abs(liggghts.velocity[-1, 0, 1] - liggghts.velocity[0, 0, 1]) > 0.5  # it bounced
+    assert_like_for_like(numba, liggghts)
+
+
 # --- head-on restitution against every kind of partner -----------------------------------------------
 
 HEAD_ON = """

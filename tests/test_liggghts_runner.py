@@ -256,3 +256,38 @@ def test_none_and_frictionless_use_zero_friction_not_tangential_damping_off(tmp_
         params = (tmp_path / "params.in").read_text()
         assert "variable tangential index no_history" in params and "variable mu index 0.0" in params
         assert "tangential_damping off" not in (tmp_path / "explicit.in").read_text()
+
+
+def test_many_particles_periodic_like_numba(liggghts, tmp_path):
+    """60 unequal beads falling on a floor in an x-z periodic box: many simultaneous contacts, frozen ones too."""
+    rng = np.random.default_rng(7)
+    text = BASE.replace("duration = 2.0e-4", "duration = 3.0e-2").replace("output_interval = 2.0e-5",
+                                                                         "output_interval = 1.0e-3") + """
+[gravity]
+acceleration = [0.0, -9.81, 0.0]
+[box]
+lo = [0.0, -0.01, 0.0]
+hi = [0.024, 0.1, 0.018]
+periodic = [true, false, true]
+[[walls.plane]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+"""
+    for i in range(4):
+        for k in range(3):
+            text += f"[[particles]]\nposition = [{0.003 + 0.006 * i}, 0.0015, {0.003 + 0.006 * k}]\n" \
+                    "radius = 0.0015\nfixed = true\n"
+            for j in range(1, 5):
+                v = [float(c) for c in rng.normal(0.0, 0.1, 3)]
+                r = 0.0014 * (1.0 + 0.1 * rng.random())
+                text += f"[[particles]]\nposition = [{0.003 + 0.006 * i}, {0.0015 + 0.0045 * j}, " \
+                        f"{0.003 + 0.006 * k}]\nvelocity = {v}\nradius = {r}\n"
+    scene = parse_scene(text)
+    run_scene(scene, tmp_path / "numba.h5", progress=False)
+    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
+    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    np.testing.assert_array_equal(a.image, b.image)
+    spinning = (np.linalg.norm(b.angular_velocity[-1], axis=1) > 1.0).sum()
+    assert spinning > 20  # they start without spin: friction at many contacts
+    like_for_like(a, b)
+    np.testing.assert_allclose(b.kinetic_energy, a.kinetic_energy, rtol=1e-8)
