@@ -64,6 +64,7 @@ class TrajectoryWriter:
         for key, value in attrs.items():
             params.attrs[key] = value
         self.frames = 0
+        self.pending = []
 
     @staticmethod
     def _element(parent, name, shape, dtype):
@@ -75,14 +76,29 @@ class TrajectoryWriter:
                                  chunks=(chunk_frames,) + shape))
 
     def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, kinetic_energy):
-        values = dict(position=position, image=image, velocity=velocity, angular_velocity=angular_velocity,
-                      kinetic_energy=kinetic_energy)
-        k = self.frames
+        """Queue one frame; frames are written in blocks (resizing HDF5 datasets per frame is slow)."""
+        self.pending.append((step, time, dict(position=np.array(position, float), image=np.array(image, np.int32),
+                                              velocity=np.array(velocity, float),
+                                              angular_velocity=np.array(angular_velocity, float),
+                                              kinetic_energy=float(kinetic_energy))))
+        if len(self.pending) * self.n * 100 > 32e6 or len(self.pending) >= 256:
+            self.flush()
+
+    def flush(self):
+        if not self.pending:
+            return
+        k, m = self.frames, len(self.pending)
+        steps = np.array([p[0] for p in self.pending], np.int64)
+        times = np.array([p[1] for p in self.pending], float)
         for name, (s, t, v) in self.series.items():
             for ds in (s, t, v):
-                ds.resize(k + 1, axis=0)
-            s[k], t[k], v[k] = step, time, values[name]
-        self.frames += 1
+                ds.resize(k + m, axis=0)
+            s[k:] = steps
+            t[k:] = times
+            v[k:] = np.array([p[2][name] for p in self.pending])
+        self.frames += m
+        self.pending = []
+        self.file.flush()
 
     def set_attrs(self, **attrs):
         for key, value in attrs.items():
@@ -90,6 +106,7 @@ class TrajectoryWriter:
 
     def close(self):
         """Finish the file and move it to its final name (atomic on POSIX)."""
+        self.flush()
         self.file.attrs["complete"] = True
         self.file.close()
         os.replace(self.partial, self.out)

@@ -18,7 +18,7 @@ from granval.trajectory import TrajectoryWriter
 from .effects import Effects, effects_of
 from .geometry import plane_rows, segment_rows
 from .parameters import INERTIA_FACTOR, TimeStep, contact_parameters, particle_masses, time_step
-from .specialise import kernels_for
+from .specialise import PARALLEL_FROM, kernels_for
 
 
 class SimulationError(RuntimeError):
@@ -79,7 +79,7 @@ def build_model(scene: Scene) -> Model:
     if scene.drag is not None:
         drag_box = np.concatenate([scene.drag.lo, scene.drag.hi])
         drag_coefficient = float(np.linalg.norm(scene.gravity)) / scene.drag.terminal_velocity ** 2
-    kernels = kernels_for(effects)
+    kernels = kernels_for(effects, parallel=p.count >= PARALLEL_FROM)
     return Model(scene=scene, effects=effects, timestep=time_step(scene), radius=p.radius.copy(), mass=mass,
                  inv_mass=inv_mass, inv_inertia=inv_inertia, fixed=fixed,
                  planes=plane_rows(scene.planes), segments=segment_rows(scene.segments),
@@ -116,8 +116,8 @@ def initial_state(model: Model) -> State:
 def evaluate_forces(model: Model, state: State):
     """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts)."""
     m = model
-    m.compute_forces(state.x, state.v, state.w, m.radius, m.mass, m.fixed, state.nbr[0], state.nbr[1],
-                     state.nbr[2], state.nbr[2].copy(), np.zeros((0, 3)), m.planes, m.segments, state.wall_shear,
+    m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, state.nbr[0],
+                     state.nbr[1], state.nbr[2], state.nbr[2].copy(), np.zeros((0, 3)), m.planes, m.segments, state.wall_shear,
                      state.wall_shear.copy(), np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box,
                      m.drag_coefficient, m.params, 0.0, state.force, state.torque)
 

@@ -19,6 +19,7 @@ from granval.solver.laws import PAPER, contact
 from granval.solver.neighbours import build_neighbours, max_displacement_squared
 
 # --- switches (rewritten per scene by specialise.py) ---
+PARALLEL = True     # threads over particles in the force kernel
 TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
 VARIANT = 0         # 0 paper, 1 liggghts
 INTEGRATOR = 0      # 0 velocity Verlet, 1 RK2
@@ -35,11 +36,14 @@ PREDICT = VARIANT == PAPER  # the paper's laws see a full-step velocity, not Ver
 RK2 = INTEGRATOR == 1
 
 
-@njit(cache=True, parallel=True)
-def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
+@njit(cache=True, parallel=PARALLEL)
+def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
                    planes, segments, wall_shear_in, wall_shear_out, wall_slip_out,
                    box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force, torque):
-    """Force and torque on every free particle (Eqs. 3-18); springs written to shear_out (may be shear_in)."""
+    """Force and torque on every free particle (Eqs. 3-18); springs written to shear_out (may be shear_in).
+
+    Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same arrays.
+    """
     k_n, k_t, mu = params[0], params[1], params[2]
     n_planes = planes.shape[0]
     n_walls = n_planes + segments.shape[0]
@@ -59,10 +63,10 @@ def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_o
             if (drag_box[0] <= x[i, 0] <= drag_box[3] and drag_box[1] <= x[i, 1] <= drag_box[4]
                     and drag_box[2] <= x[i, 2] <= drag_box[5]):
                 # Eq. 18: F = -c |v| v with c = m |g| / v_terminal^2
-                c = mi * drag_coefficient * math.sqrt(v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
-                fx -= c * v[i, 0]
-                fy -= c * v[i, 1]
-                fz -= c * v[i, 2]
+                c = mi * drag_coefficient * math.sqrt(v_dash[i, 0] ** 2 + v_dash[i, 1] ** 2 + v_dash[i, 2] ** 2)
+                fx -= c * v_dash[i, 0]
+                fy -= c * v_dash[i, 1]
+                fz -= c * v_dash[i, 2]
         for k in range(start[i], start[i + 1]):
             j = index[k]
             dx = x[i, 0] - x[j, 0]
@@ -87,6 +91,7 @@ def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_o
                 m_eff = mi * mass[j] / (mi + mass[j])
                 species = 0
             wx = wy = wz = 0.0
+            dwx = dwy = dwz = 0.0
             ci = 0.0
             if ROTATION:
                 if VARIANT == PAPER:
@@ -96,12 +101,17 @@ def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_o
                 wx = ci * w[i, 0] + cj * w[j, 0]
                 wy = ci * w[i, 1] + cj * w[j, 1]
                 wz = ci * w[i, 2] + cj * w[j, 2]
+                dwx = ci * w_dash[i, 0] + cj * w_dash[j, 0]
+                dwy = ci * w_dash[i, 1] + cj * w_dash[j, 1]
+                dwz = ci * w_dash[i, 2] + cj * w_dash[j, 2]
             sx = sy = sz = 0.0
             if HISTORY:
                 sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
             res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
-                          v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz, ci, m_eff,
-                          k_n, params[3 + species], k_t, params[5 + species], mu, sx, sy, sz, dt_shear)
+                          v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
+                          v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
+                          dwx, dwy, dwz, ci, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,
+                          sx, sy, sz, dt_shear)
             fx += res[0]
             fy += res[1]
             fz += res[2]
@@ -127,15 +137,18 @@ def compute_forces(x, v, w, radius, mass, fixed, start, index, shear_in, shear_o
                         wall_shear_out[i, wall, 2] = 0.0
                     continue
                 wx = wy = wz = 0.0
+                dwx = dwy = dwz = 0.0
                 ci = 0.0
                 if ROTATION:
                     ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
                     wx, wy, wz = ci * w[i, 0], ci * w[i, 1], ci * w[i, 2]
+                    dwx, dwy, dwz = ci * w_dash[i, 0], ci * w_dash[i, 1], ci * w_dash[i, 2]
                 sx = sy = sz = 0.0
                 if HISTORY:
                     sx, sy, sz = wall_shear_in[i, wall, 0], wall_shear_in[i, wall, 1], wall_shear_in[i, wall, 2]
-                res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2],
-                              wx, wy, wz, ci, mi, k_n, params[4], k_t, params[6], mu, sx, sy, sz, dt_shear)
+                res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
+                              v_dash[i, 0], v_dash[i, 1], v_dash[i, 2], dwx, dwy, dwz, ci, mi, k_n, params[4],
+                              k_t, params[6], mu, sx, sy, sz, dt_shear)
                 fx += res[0]
                 fy += res[1]
                 fz += res[2]
@@ -224,7 +237,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
                 vv, ww = v, w
-            compute_forces(x, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
+            compute_forces(x, v, w, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
                            planes, segments, wall_shear, wall_shear, no_wall_slip, box_len, gravity, drag_box,
                            drag_coefficient, params, dt, force, torque)
             half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
@@ -248,7 +261,7 @@ def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_ine
     wall_stage, wall_slip1, wall_slip2 = (np.empty_like(wall_shear), np.empty_like(wall_shear),
                                           np.empty_like(wall_shear))
     # stage 1 at y_n: the stored springs, projected and capped, without increment
-    compute_forces(x0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1, planes,
+    compute_forces(x0, v0, w0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1, planes,
                    segments, wall_shear, wall_stage, wall_slip1, box_len, gravity, drag_box,
                    drag_coefficient, params, 0.0, force, torque)
     f1, t1 = force.copy(), torque.copy()
@@ -263,7 +276,7 @@ def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_ine
     if HISTORY:
         stage_shear += dt * slip1
         wall_stage += dt * wall_slip1
-    compute_forces(x, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2, planes,
+    compute_forces(x, v, w, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2, planes,
                    segments, wall_stage, wall_stage, wall_slip2, box_len, gravity, drag_box,
                    drag_coefficient, params, 0.0, force, torque)
     vs, ws = v.copy(), w.copy()

@@ -50,7 +50,8 @@ def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat):
 
 
 @njit(cache=True)
-def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t):
+def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, sx, sy, sz, dt_shear, m_eff, k_t,
+                     mu, damping_t):
     """Eqs. 12-15: linear tangential spring with dashpot and Coulomb cap; returns (F_t, updated spring s).
 
     "paper": the stored displacement is rotated into the current tangent plane keeping its length (the 3-D frame
@@ -58,6 +59,8 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_
     reset to match the capped force.
     "liggghts" (tangential history): s += v_t dt, then projected (length not kept); only the spring is compared with
     mu |F_n|; when sliding F_t = spring rescaled and s = -F_t / k_t, else F_t = spring - m* gammat v_t.
+    The spring grows with v_t (Verlet's half-step velocity: time-centred, so a sticking contact keeps its energy);
+    the dashpot sees d = v_t evaluated where the dashpots are (a predicted full-step velocity for "paper").
     """
     if variant == PAPER:
         eta_t = damping_t
@@ -75,9 +78,9 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_
         sx += vtx * dt_shear
         sy += vty * dt_shear
         sz += vtz * dt_shear
-        fx = -k_t * sx - eta_t * vtx
-        fy = -k_t * sy - eta_t * vty
-        fz = -k_t * sz - eta_t * vtz
+        fx = -k_t * sx - eta_t * dvx
+        fy = -k_t * sy - eta_t * dvy
+        fz = -k_t * sz - eta_t * dvz
         trial = math.sqrt(fx * fx + fy * fy + fz * fz)
         cap = mu * fn_abs
         if trial > cap:
@@ -85,9 +88,9 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_
             fx *= ratio
             fy *= ratio
             fz *= ratio
-            sx = -(fx + eta_t * vtx) / k_t
-            sy = -(fy + eta_t * vty) / k_t
-            sz = -(fz + eta_t * vtz) / k_t
+            sx = -(fx + eta_t * dvx) / k_t
+            sy = -(fy + eta_t * dvy) / k_t
+            sz = -(fz + eta_t * dvz) / k_t
         return fx, fy, fz, sx, sy, sz
     sx += vtx * dt_shear
     sy += vty * dt_shear
@@ -114,28 +117,37 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, sx, sy, sz, dt_
             fx = fy = fz = 0.0
     else:
         gammat = m_eff * damping_t
-        fx -= gammat * vtx
-        fy -= gammat * vty
-        fz -= gammat * vtz
+        fx -= gammat * dvx
+        fy -= gammat * dvy
+        fz -= gammat * dvz
     return fx, fy, fz, sx, sy, sz
 
 
 @njit(cache=True)
-def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, lever_i, m_eff,
-            k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
-    """One contact: returns force on i (3), torque on i (3), spring s (3) and sliding velocity v_t (3)."""
+def sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz):
+    """(v_n, v_t): normal and tangential relative velocity at the contact, v_t = vr - v_n n - w x n (Eqs. 8, 9, 13)."""
     vn = vrx * nx + vry * ny + vrz * nz
-    # v_t = vr - vn n - w x n  (Eqs. 8, 13)
-    vtx = vrx - vn * nx - (wy * nz - wz * ny)
-    vty = vry - vn * ny - (wz * nx - wx * nz)
-    vtz = vrz - vn * nz - (wx * ny - wy * nx)
-    fn = normal_force(variant, overlap, vn, m_eff, k_n, damping_n)
+    return (vn, vrx - vn * nx - (wy * nz - wz * ny), vry - vn * ny - (wz * nx - wx * nz),
+            vrz - vn * nz - (wx * ny - wy * nx))
+
+
+@njit(cache=True)
+def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, drx, dry, drz, dwx, dwy, dwz,
+            lever_i, m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
+    """One contact: returns force on i (3), torque on i (3), spring s (3) and the dashpots' sliding velocity (3).
+
+    (vr, w) are the velocities the springs integrate; (dr, dw) those the dashpots and the static friction see.
+    Both are the same state for RK2 and for the "liggghts" laws (which damp with Verlet's half step).
+    """
+    _, vtx, vty, vtz = sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz)
+    dvn, dvx, dvy, dvz = sliding_velocity(nx, ny, nz, drx, dry, drz, dwx, dwy, dwz)
+    fn = normal_force(variant, overlap, dvn, m_eff, k_n, damping_n)
     ftx = fty = ftz = 0.0
     if tangential == STATIC:
-        ftx, fty, ftz = static_friction(variant, abs(fn), vtx, vty, vtz, m_eff, mu, damping_t)
+        ftx, fty, ftz = static_friction(variant, abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t)
     elif tangential == HISTORY:
-        ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, sx, sy, sz,
-                                                      dt_shear, m_eff, k_t, mu, damping_t)
+        ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz,
+                                                      sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t)
     # torque on i: -c_i n x F_t  (Eq. 4 with n pointing from j to i)
     tx = -lever_i * (ny * ftz - nz * fty)
     ty = -lever_i * (nz * ftx - nx * ftz)

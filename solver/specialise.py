@@ -26,8 +26,8 @@ def cache_folder() -> Path:
     return Path(os.environ.get("GRANVAL_KERNEL_CACHE", default))
 
 
-def switches_of(effects: Effects) -> dict:
-    return dict(TANGENTIAL=effects.tangential, VARIANT=effects.variant, INTEGRATOR=effects.integrator,
+def switches_of(effects: Effects, parallel: bool) -> dict:
+    return dict(PARALLEL=parallel, TANGENTIAL=effects.tangential, VARIANT=effects.variant, INTEGRATOR=effects.integrator,
                 ROTATION=effects.rotation, WALLS=effects.walls, PERIODIC=effects.periodic, DRAG=effects.drag,
                 GRAVITY=effects.gravity)
 
@@ -40,10 +40,14 @@ def _solver_digest() -> str:
     return h.hexdigest()[:12]
 
 
+# Below this many particles a thread pool's start-up per step costs more than it saves.
+PARALLEL_FROM = 2000
+
+
 @lru_cache(maxsize=None)
-def kernels_for(effects: Effects):
+def kernels_for(effects: Effects, parallel: bool = True):
     """The kernels module specialised on `effects` (written once, compiled once, cached on disk)."""
-    switches = switches_of(effects)
+    switches = switches_of(effects, parallel)
     block = "# --- switches (written by specialise.py) ---\n" + "".join(
         f"{k} = {v!r}\n" for k, v in switches.items()) + "# --- end of switches ---"
     source = SWITCHES.sub(lambda _: block, TEMPLATE.read_text(), count=1)

@@ -1,0 +1,22 @@
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from granval.scene import parse_scene  # noqa: E402
+from granval.solver.engine import run_scene  # noqa: E402
+from granval.trajectory import read_trajectory  # noqa: E402
+
+
+@pytest.fixture
+def run_numba(tmp_path):
+    """Run scene text with the Numba engine; returns the trajectory read back from its H5MD file."""
+    counter = iter(range(10 ** 6))
+
+    def run(text: str):
+        out = tmp_path / f"run{next(counter)}.h5"
+        run_scene(parse_scene(text), out, progress=False)
+        return read_trajectory(out)
+    return run
