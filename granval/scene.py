@@ -44,6 +44,7 @@ class Time:
     integrator: str
     duration: float
     output_interval: float
+    dt: float | None = None    # explicit time step; refused above the stability limit (default: tau/N)
 
 
 @dataclass(frozen=True)
@@ -198,14 +199,15 @@ def _contact(t: dict) -> Contact:
 
 def _time(t: dict) -> Time:
     w = "[time]"
-    _check_keys(t, {"steps_per_collision", "integrator", "duration", "output_interval"}, w)
+    _check_keys(t, {"steps_per_collision", "integrator", "duration", "output_interval", "dt"}, w)
     duration = _number(t, "duration", w, lo=0.0, lo_open=True)
     interval = _number(t, "output_interval", w, lo=0.0, lo_open=True)
     if interval > duration:
         _fail(w, "output_interval", interval, f"a number in (0, duration = {duration}]")
     return Time(steps_per_collision=_number(t, "steps_per_collision", w, default=50, lo=4.0),
                 integrator=_choice(t, "integrator", w, INTEGRATORS, "verlet"),
-                duration=duration, output_interval=interval)
+                duration=duration, output_interval=interval,
+                dt=_number(t, "dt", w, lo=0.0, lo_open=True) if "dt" in t else None)
 
 
 def _walls(t: dict) -> tuple[tuple[Plane, ...], tuple[Segment, ...]]:

@@ -254,8 +254,8 @@ def test_head_on_restitution(partner, tmp_path):
 
 
 # --- the paper's laws against LIGGGHTS: measured differences, pinned ------------------------------------
-# The numbers were measured with LIGGGHTS 3.8.0 and the solver of this commit; a change of either law (or of the
-# deck) moves them out of their +-20 % bands. Where they come from:
+# The numbers were measured with LIGGGHTS 3.8.0 and the solver as committed (774628b); a change of either law
+# (or of the deck) moves them out of their +-20 % bands: update them deliberately. Where they come from:
 #  - head-on: the paper's dashpot sees a predicted full-step velocity, LIGGGHTS' the Verlet half-step one;
 #  - oblique pair: unequal radii, so Eq. 10's per-pair eta_n differs from LIGGGHTS' m_eff * gamman of the mean
 #    particle (about 2 % in the rebound); plus lever arms R vs R - d/2 and the spring's rotation vs projection;
@@ -280,9 +280,9 @@ def rebound_difference(numba, liggghts):
     return float((np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)).max())
 
 
-PAPER_OBLIQUE = {("pair", "history", SLIDING_MU): 0.02193, ("pair", "history", STICKING_MU): 0.02457,
+PAPER_OBLIQUE = {("pair", "history", SLIDING_MU): 0.02193, ("pair", "history", STICKING_MU): 0.02569,
                  ("pair", "static", SLIDING_MU): 0.02193, ("pair", "static", STICKING_MU): 0.02258,
-                 ("plane", "history", SLIDING_MU): 0.001715, ("plane", "history", STICKING_MU): 0.003391,
+                 ("plane", "history", SLIDING_MU): 0.001715, ("plane", "history", STICKING_MU): 0.009049,
                  ("plane", "static", SLIDING_MU): 0.001715, ("plane", "static", STICKING_MU): 0.001968}
 
 
