@@ -254,7 +254,7 @@ def test_head_on_restitution(partner, tmp_path):
 
 
 # --- the paper's laws against LIGGGHTS: measured differences, pinned ------------------------------------
-# The numbers were measured with LIGGGHTS 3.8.0 and the solver as committed (774628b); a change of either law
+# The numbers were measured with LIGGGHTS 3.8.0 and the solver of 45cfe26; a change of either law
 # (or of the deck) moves them out of their +-20 % bands: update them deliberately. Where they come from:
 #  - head-on: the paper's dashpot sees a predicted full-step velocity, LIGGGHTS' the Verlet half-step one;
 #  - oblique pair: unequal radii, so Eq. 10's per-pair eta_n differs from LIGGGHTS' m_eff * gamman of the mean
@@ -271,7 +271,9 @@ def test_paper_head_on_restitution_band(partner, tmp_path):
     assert "paper" in liggghts.attrs["model_differences"]
     diff = abs(restitution(numba) - restitution(liggghts))
     measured = PAPER_HEAD_ON[partner]
-    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, diff
+    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, (
+        f"paper-vs-LIGGGHTS restitution difference {diff:.4g} left its band around {measured:.4g}: if a law was "
+        "changed on purpose, re-measure and update PAPER_HEAD_ON")
 
 
 def rebound_difference(numba, liggghts):
@@ -280,9 +282,9 @@ def rebound_difference(numba, liggghts):
     return float((np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)).max())
 
 
-PAPER_OBLIQUE = {("pair", "history", SLIDING_MU): 0.02193, ("pair", "history", STICKING_MU): 0.02569,
+PAPER_OBLIQUE = {("pair", "history", SLIDING_MU): 0.02193, ("pair", "history", STICKING_MU): 0.02457,
                  ("pair", "static", SLIDING_MU): 0.02193, ("pair", "static", STICKING_MU): 0.02258,
-                 ("plane", "history", SLIDING_MU): 0.001715, ("plane", "history", STICKING_MU): 0.009049,
+                 ("plane", "history", SLIDING_MU): 0.001715, ("plane", "history", STICKING_MU): 0.003391,
                  ("plane", "static", SLIDING_MU): 0.001715, ("plane", "static", STICKING_MU): 0.001968}
 
 
@@ -293,4 +295,6 @@ def test_paper_oblique_rebound_band(key, tmp_path):
     numba, liggghts = run_both(scene(variant="paper", tangential=tangential, mu=mu), tmp_path)
     diff = rebound_difference(numba, liggghts)
     measured = PAPER_OBLIQUE[key]
-    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, diff
+    assert (1 - BAND) * measured <= diff <= (1 + BAND) * measured, (
+        f"paper-vs-LIGGGHTS rebound difference {diff:.4g} left its band around {measured:.4g}: if a law was "
+        "changed on purpose, re-measure and update PAPER_OBLIQUE")
