@@ -45,11 +45,12 @@ def model_differences(scene: Scene) -> list[str]:
     c = scene.contact
     if c.variant == "paper":
         notes.append('variant "paper" is run with LIGGGHTS hooke/stiffness laws: normal damping m_eff*gamman with '
-                     'gamman from the mean particle (not Eq. 10 per pair), lever arms R - d/2 (not R), and the '
-                     'dashpots see the half-step velocity')
+                     'gamman from the mean particle (not Eq. 10 per pair), lever arms R - d/2 (not R), and '
+                     "dashpots that see Verlet's half-step velocity (not a predicted full-step one)")
         if c.tangential == "history":
-            notes.append('history spring is projected onto the tangent plane (length not kept) and only the spring '
-                         'is capped at mu|F_n|; eta_t is mapped to gammat = eta_t/m_eff of the mean particle')
+            notes.append('LIGGGHTS projects the history spring onto the tangent plane (the paper rotates it, keeping '
+                         'its length) and caps only the spring at mu|F_n| (the paper: spring + dashpot); eta_t is '
+                         'mapped to gammat = eta_t/m_eff of the mean particle')
         if c.tangential == "static":
             notes.append(f'static friction is no_history with gammat = {STATIC_GAMMAT:g}: '
                          'F_t = -min(m_eff gammat |v_t|, mu |F_n|) t')
