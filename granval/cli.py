@@ -11,7 +11,7 @@ from granval.scene import SceneError, load_scene
 def _plan(args) -> int:
     from granval.solver.effects import effects_of
     from granval.solver.parameters import time_step
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, args.preset)
     ts = time_step(scene)
     print(f"scene: {args.scene} ({scene.particles.count} particles, {int(scene.particles.fixed.sum())} fixed)")
     for line in effects_of(scene).describe():
@@ -24,9 +24,12 @@ def _plan(args) -> int:
 
 
 def _run(args) -> int:
-    scene = load_scene(args.scene)
+    from granval.protocol import prepare
+    scene = load_scene(args.scene, args.preset)
     out = Path(args.out)
     _check_writable(out)
+    # settle once with the slit closed (Section 2.4); both engines then start from the same saved bed
+    scene, _ = prepare(scene, Path(args.states) if args.states else out.parent / "states", progress=not args.quiet)
     if args.engine == "numba":
         from granval.solver.engine import run_scene
         meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene))
@@ -78,6 +81,7 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     plan = sub.add_parser("plan", help="print the effects a scene switches on and the dt it will use")
     plan.add_argument("scene")
+    plan.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     run.add_argument("scene")
@@ -85,6 +89,8 @@ def main(argv=None) -> int:
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
     run.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
+    run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.set_defaults(func=_run)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")

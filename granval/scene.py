@@ -2,7 +2,8 @@
 
 `load_scene(path)` reads and validates a file and returns a `Scene` of plain dataclasses in SI units.
 Every bad value raises `SceneError` naming the key, the value and the allowed range; the schema is in
-scenes/README.md. Generated packings (issue "The paper's scenes") are expanded in `granval.generators`.
+scenes/README.md. A `[presets.NAME]` table is merged in first when a preset is asked for; generated packings
+(`[sample]`, `[[rough_wall]]`) and the `[hopper]` plates are expanded by `granval.generators`.
 """
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from granval.generators import (GeneratorError, hcp_layer, hopper_segments, lattice_positions,
+                                random_positions, truncated_gaussian_diameters)
 
 TANGENTIAL_MODELS = ("none", "static", "history")
 VARIANTS = ("paper", "liggghts")
@@ -78,6 +82,35 @@ class DragZone:
 
 
 @dataclass(frozen=True)
+class Hopper:
+    """Two plates at angle alpha (degrees from horizontal) closing a channel of half-width W to a slit at height y."""
+    half_width: float
+    slit: float
+    angle: float
+    y: float
+
+
+@dataclass(frozen=True)
+class Settle:
+    """Section 2.4: settle with the slit closed by a temporary floor at `floor_y`, optionally with larger e and mu,
+    until the fastest free particle is slower than `rest_speed` (or `duration` has passed), then open."""
+    duration: float
+    rest_speed: float
+    floor_y: float
+    restitution: float | None
+    friction: float | None
+
+
+@dataclass(frozen=True)
+class Statistics:
+    """Where the paper's statistics are taken (Section 3.3): a y window for channel profiles, the slit plane for
+    the mass flow rate, and the time averaging starts from."""
+    y_window: tuple[float, float] | None
+    slit_y: float | None
+    start: float
+
+
+@dataclass(frozen=True)
 class Particles:
     """Struct of arrays, one row per particle."""
     position: np.ndarray          # (n, 3)
@@ -103,6 +136,10 @@ class Scene:
     drag: DragZone | None
     particles: Particles
     skin: float                   # neighbour-list skin as a fraction of the largest diameter
+    hopper: Hopper | None = None
+    settle: Settle | None = None
+    statistics: Statistics | None = None
+    preset: str = ""
     text: str = field(default="", compare=False)  # the file as written, stored with every run
     source: str = field(default="<string>", compare=False)
 
@@ -272,41 +309,180 @@ def _particles(rows: list) -> Particles:
                      radius=np.array(rad), fixed=np.array(fix, dtype=bool))
 
 
-SECTIONS = {"material", "contact", "time", "gravity", "walls", "box", "drag", "particles", "neighbours"}
+SECTIONS = {"material", "contact", "time", "gravity", "walls", "box", "drag", "particles", "neighbours",
+            "sample", "rough_wall", "hopper", "settle", "statistics", "presets"}
 
 
-def parse_scene(text: str, source: str = "<string>") -> Scene:
-    """Validate TOML text and build a Scene; raises SceneError with the key and allowed range."""
+def parse_scene(text: str, source: str = "<string>", preset: str | None = None) -> Scene:
+    """Validate TOML text (with `preset` merged in) and build a Scene; SceneError names the key and allowed range."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SceneError(f"{source}: not valid TOML: {err}") from None
     try:
-        return _build(data, text, source)
-    except SceneError as err:
+        data = _apply_preset(data, preset)
+        return _build(data, text, source, preset or "")
+    except (SceneError, GeneratorError) as err:
         raise SceneError(f"{source}: {err}") from None
 
 
-def _build(data: dict, text: str, source: str) -> Scene:
+def _apply_preset(data: dict, preset: str | None) -> dict:
+    """Merge [presets.NAME] into the scene: tables merge key by key, other values replace."""
+    presets = data.pop("presets", {})
+    if not isinstance(presets, dict) or not all(isinstance(p, dict) for p in presets.values()):
+        raise SceneError("[presets]: expected tables [presets.NAME]")
+    if preset is None:
+        return data
+    if preset not in presets:
+        available = ", ".join(sorted(presets)) or "none"
+        raise SceneError(f"--preset {preset!r} is not defined in this scene; its presets are: {available}")
+
+    def merge(base: dict, over: dict) -> dict:
+        out = dict(base)
+        for key, value in over.items():
+            out[key] = merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+        return out
+    return merge(data, presets[preset])
+
+
+def _build(data: dict, text: str, source: str, preset: str) -> Scene:
     _check_keys(data, SECTIONS, "scene")
-    for required in ("material", "contact", "time", "particles"):
+    for required in ("material", "contact", "time"):
         if required not in data:
             raise SceneError(f"missing section [{required}]")
+    if "particles" not in data and "sample" not in data:
+        raise SceneError("the scene has no particles; add [[particles]] tables or a [sample] generator")
     gravity = data.get("gravity", {})
     _check_keys(gravity, {"acceleration"}, "[gravity]")
     neighbours = data.get("neighbours", {})
     _check_keys(neighbours, {"skin"}, "[neighbours]")
     planes, segments = _walls(data.get("walls", {}))
+    box = _box(data["box"]) if "box" in data else None
+    hopper = None
+    if "hopper" in data:
+        hopper, plates = _hopper(data["hopper"], box)
+        segments = segments + plates
+    groups = []
+    if "particles" in data:
+        groups.append(_particles(data["particles"]))
+    if "sample" in data:
+        groups.append(_sample(data["sample"]))
+    for k, wall in enumerate(_list_of_tables(data.get("rough_wall", []), "[[rough_wall]]")):
+        groups.append(_rough_wall(wall, f"[[rough_wall]] #{k + 1}"))
     scene = Scene(material=_material(data["material"]), contact=_contact(data["contact"]), time=_time(data["time"]),
                   gravity=_vector(gravity, "acceleration", "[gravity]", default=[0.0, 0.0, 0.0]),
-                  planes=planes, segments=segments,
-                  box=_box(data["box"]) if "box" in data else None,
+                  planes=planes, segments=segments, box=box,
                   drag=_drag(data["drag"]) if "drag" in data else None,
-                  particles=_particles(data["particles"]),
+                  particles=_concatenate(groups),
                   skin=_number(neighbours, "skin", "[neighbours]", default=0.3, lo=0.0, hi=2.0, lo_open=True),
-                  text=text, source=source)
+                  hopper=hopper, settle=_settle(data["settle"]) if "settle" in data else None,
+                  statistics=_statistics(data["statistics"]) if "statistics" in data else None,
+                  preset=preset, text=text, source=source)
     _check_consistency(scene)
     return scene
+
+
+def _concatenate(groups: list[Particles]) -> Particles:
+    if len(groups) == 1:
+        return groups[0]
+    return Particles(*(np.concatenate([getattr(g, name) for g in groups])
+                       for name in ("position", "velocity", "angular_velocity", "radius", "fixed")))
+
+
+def _sample(t: dict) -> Particles:
+    """[sample]: `count` free particles, truncated-Gaussian diameters, placed without overlap in a region."""
+    w = "[sample]"
+    _check_keys(t, {"count", "mean_diameter", "std_fraction", "cutoff_sigma", "region_lo", "region_hi",
+                    "placement", "seed", "velocity"}, w)
+    count = int(_number(t, "count", w, lo=1))
+    if count != t["count"]:
+        _fail(w, "count", t["count"], "a whole number >= 1")
+    mean = _number(t, "mean_diameter", w, lo=0.0, lo_open=True)
+    std = _number(t, "std_fraction", w, default=0.0, lo=0.0, hi=0.2) * mean
+    cutoff = _number(t, "cutoff_sigma", w, default=2.0, lo=0.0, lo_open=True)
+    lo, hi = _vector(t, "region_lo", w), _vector(t, "region_hi", w)
+    if not np.all(hi > lo):
+        _fail(w, "region_hi", t["region_hi"], f"every component larger than region_lo = {t['region_lo']}")
+    placement = _choice(t, "placement", w, ("lattice", "random"), "lattice")
+    seed = int(_number(t, "seed", w, default=12345, lo=0))
+    rng = np.random.default_rng(seed)
+    diameter = truncated_gaussian_diameters(count, mean, std, cutoff, rng) if std > 0 else np.full(count, mean)
+    radius = 0.5 * diameter
+    if placement == "lattice":
+        largest = mean + cutoff * std
+        spacing = 1.03 * largest
+        inset = 0.51 * largest
+        position = lattice_positions(count, lo + inset, hi - inset, spacing, 0.01 * largest, rng)
+    else:
+        position = random_positions(radius, lo, hi, rng)
+    velocity = np.tile(_vector(t, "velocity", w, default=[0.0, 0.0, 0.0]), (count, 1))
+    return Particles(position=position, velocity=velocity, angular_velocity=np.zeros((count, 3)), radius=radius,
+                     fixed=np.zeros(count, bool))
+
+
+def _rough_wall(t: dict, w: str) -> Particles:
+    """[[rough_wall]]: a hexagonal close-packed layer of fixed particles on a wall (Section 3.1, Fig. 1)."""
+    _check_keys(t, {"point", "normal", "u", "v", "u_range", "v_range", "diameter"}, w)
+    normal = _vector(t, "normal", w, nonzero=True)
+    u, v = _vector(t, "u", w, nonzero=True), _vector(t, "v", w, nonzero=True)
+    for name, axis in (("u", u), ("v", v)):
+        if abs(axis @ normal) > 1e-9 * np.linalg.norm(axis) * np.linalg.norm(normal):
+            _fail(w, name, t[name], "a direction in the wall plane (perpendicular to normal)")
+    if abs(u @ v) > 1e-9 * np.linalg.norm(u) * np.linalg.norm(v):
+        _fail(w, "v", t["v"], "a direction perpendicular to u")
+    ranges = []
+    for name in ("u_range", "v_range"):
+        r = t.get(name)
+        if not (isinstance(r, list) and len(r) == 2 and all(isinstance(c, (int, float)) for c in r) and r[1] > r[0]):
+            _fail(w, name, r, "[lo, hi] in m with hi > lo")
+        ranges.append(r)
+    diameter = _number(t, "diameter", w, lo=0.0, lo_open=True)
+    centres = hcp_layer(_vector(t, "point", w), normal, u, v, ranges[0], ranges[1], diameter)
+    n = len(centres)
+    return Particles(position=centres, velocity=np.zeros((n, 3)), angular_velocity=np.zeros((n, 3)),
+                     radius=np.full(n, 0.5 * diameter), fixed=np.ones(n, bool))
+
+
+def _hopper(t: dict, box: Box | None):
+    w = "[hopper]"
+    _check_keys(t, {"half_width", "slit", "angle", "y", "z_range"}, w)
+    half_width = _number(t, "half_width", w, lo=0.0, lo_open=True)
+    slit = _number(t, "slit", w, lo=0.0, lo_open=True, hi=2 * half_width, hi_open=True)
+    angle = _number(t, "angle", w, lo=0.0, hi=90.0, lo_open=True, hi_open=True)
+    y = _number(t, "y", w, default=0.0)
+    z = t.get("z_range")
+    if not (isinstance(z, list) and len(z) == 2 and all(isinstance(c, (int, float)) for c in z) and z[1] > z[0]):
+        _fail(w, "z_range", z, "[lo, hi] in m with hi > lo (the depth the plates span)")
+    z_lo, z_hi = float(z[0]), float(z[1])
+    if box is not None and box.periodic[2]:
+        # plates reach past a periodic depth so no particle ever meets a plate's side edge
+        margin = 0.1 * (z_hi - z_lo)
+        z_lo, z_hi = z_lo - margin, z_hi + margin
+    plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
+                   for c, e1, e2 in hopper_segments(half_width, slit, angle, y, z_lo, z_hi))
+    return Hopper(half_width=half_width, slit=slit, angle=angle, y=y), plates
+
+
+def _settle(t: dict) -> Settle:
+    w = "[settle]"
+    _check_keys(t, {"duration", "rest_speed", "floor_y", "restitution", "friction"}, w)
+    return Settle(duration=_number(t, "duration", w, lo=0.0, lo_open=True),
+                  rest_speed=_number(t, "rest_speed", w, default=0.01, lo=0.0, lo_open=True),
+                  floor_y=_number(t, "floor_y", w),
+                  restitution=_number(t, "restitution", w, lo=0.0, hi=1.0, lo_open=True) if "restitution" in t
+                  else None,
+                  friction=_number(t, "friction", w, lo=0.0) if "friction" in t else None)
+
+
+def _statistics(t: dict) -> Statistics:
+    w = "[statistics]"
+    _check_keys(t, {"y_window", "slit_y", "start"}, w)
+    window = t.get("y_window")
+    if window is not None and not (isinstance(window, list) and len(window) == 2 and window[1] > window[0]):
+        _fail(w, "y_window", window, "[lo, hi] in m with hi > lo")
+    return Statistics(y_window=tuple(float(c) for c in window) if window is not None else None,
+                      slit_y=_number(t, "slit_y", w) if "slit_y" in t else None,
+                      start=_number(t, "start", w, default=0.0, lo=0.0))
 
 
 def _check_consistency(scene: Scene):
@@ -335,7 +511,7 @@ def _check_consistency(scene: Scene):
                              f"[[walls.plane]] #{k + 1} (particles must be on the side the normal points to)")
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, preset: str | None = None) -> Scene:
     path = Path(path)
     try:
         text = path.read_text()
@@ -343,4 +519,4 @@ def load_scene(path: str | Path) -> Scene:
         raise SceneError(f"{path}: scene file not found") from None
     except (OSError, UnicodeDecodeError) as err:
         raise SceneError(f"{path}: cannot read the scene file ({err})") from None
-    return parse_scene(text, str(path))
+    return parse_scene(text, str(path), preset)

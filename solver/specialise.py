@@ -41,7 +41,7 @@ def _solver_digest() -> str:
 
 
 # Below this many particles a thread pool's start-up per step costs more than it saves.
-PARALLEL_FROM = 2000
+PARALLEL_FROM = 1000
 
 
 @lru_cache(maxsize=None)

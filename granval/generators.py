@@ -1,0 +1,109 @@
+"""Generated packings and geometry, declared in a scene file and expanded when it is loaded (Sections 2.4, 3.1, 4.1).
+
+- `[sample]`: free particles with Gaussian diameters truncated at +-cutoff sigma, placed without overlap on a
+  jittered lattice (filled from the bottom) or at random in a region.
+- `[[rough_wall]]`: a hexagonal close-packed layer of fixed particles touching a wall plane (the rough walls).
+- `[hopper]`: two plane segments at angle alpha that close a channel of half-width W to a slit.
+All randomness comes from the scene's seed, so a scene file always expands to the same particles.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class GeneratorError(ValueError):
+    """Raised with the key and the allowed range when a generator cannot do what the scene asks."""
+
+
+def truncated_gaussian_diameters(count: int, mean: float, std: float, cutoff: float, rng) -> np.ndarray:
+    """Diameters ~ N(mean, std) restricted to mean +- cutoff std by resampling (Section 3.1)."""
+    out = rng.normal(mean, std, count)
+    while True:
+        bad = np.abs(out - mean) > cutoff * std
+        if not bad.any():
+            return out
+        out[bad] = rng.normal(mean, std, int(bad.sum()))
+
+
+def lattice_positions(count: int, lo, hi, spacing: float, jitter: float, rng, where="[sample]") -> np.ndarray:
+    """The `count` lowest sites (in y) of a cubic lattice of `spacing` inside [lo, hi], each jittered a little."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    n = np.floor((hi - lo) / spacing + 1e-9).astype(int)
+    if np.any(n < 1) or int(np.prod(n)) < count:
+        raise GeneratorError(f"{where}: count = {count} does not fit the region {lo.tolist()} .. {hi.tolist()} "
+                             f"(at most {int(np.prod(np.maximum(n, 0)))} particles at spacing {spacing:g} m); "
+                             "enlarge the region or lower the count")
+    ix, iy, iz = np.meshgrid(np.arange(n[0]), np.arange(n[1]), np.arange(n[2]), indexing="ij")
+    sites = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1)
+    order = np.lexsort((sites[:, 2], sites[:, 0], sites[:, 1]))  # fill layer by layer from the bottom
+    sites = sites[order[:count]]
+    start = lo + 0.5 * (hi - lo - (n - 1) * spacing)
+    return start + sites * spacing + rng.uniform(-jitter, jitter, (count, 3))
+
+
+def random_positions(radius: np.ndarray, lo, hi, rng, max_tries: int = 200, where="[sample]") -> np.ndarray:
+    """Random sequential addition without overlap (largest first), with a cell hash to test candidates."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    order = np.argsort(-radius)
+    cell = 2.0 * radius.max()
+    grid: dict[tuple, list[int]] = {}
+    pos = np.zeros((len(radius), 3))
+    for k, i in enumerate(order):
+        r = radius[i]
+        for _ in range(max_tries):
+            p = rng.uniform(lo + r, hi - r)
+            key = tuple((p // cell).astype(int))
+            clash = False
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for j in grid.get((key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                            if np.sum((pos[j] - p) ** 2) < (r + radius[j]) ** 2:
+                                clash = True
+                                break
+                        if clash:
+                            break
+                    if clash:
+                        break
+                if clash:
+                    break
+            if not clash:
+                pos[i] = p
+                grid.setdefault(key, []).append(i)
+                break
+        else:
+            raise GeneratorError(f"{where}: could not place particle {k + 1} of {len(radius)} at random without "
+                                 f"overlap after {max_tries} tries; use placement = \"lattice\", enlarge the "
+                                 "region or lower the count")
+    return pos
+
+
+def hcp_layer(point, normal, u, v, u_range, v_range, diameter: float) -> np.ndarray:
+    """Centres of a hexagonal close-packed layer of spheres touching the plane (point, normal) (rough walls).
+
+    Rows run along u with spacing D, alternate rows are shifted by D/2, rows are sqrt(3) D / 2 apart along v.
+    """
+    point, normal = np.asarray(point, float), np.asarray(normal, float) / np.linalg.norm(normal)
+    u, v = np.asarray(u, float) / np.linalg.norm(u), np.asarray(v, float) / np.linalg.norm(v)
+    row_gap = math.sqrt(3.0) / 2.0 * diameter
+    centres = []
+    for row in range(int(math.floor((v_range[1] - v_range[0]) / row_gap + 1e-9)) + 1):
+        b = v_range[0] + row * row_gap
+        shift = 0.5 * diameter * (row % 2)
+        a = u_range[0] + shift
+        while a <= u_range[1] + 1e-12:
+            centres.append(point + a * u + b * v + 0.5 * diameter * normal)
+            a += diameter
+    return np.array(centres).reshape(-1, 3)
+
+
+def hopper_segments(half_width: float, slit: float, angle_deg: float, y: float, z_lo: float, z_hi: float):
+    """The two hopper plates as (corner, edge1, edge2): from the slit edges at height y up to the side walls x = +-W."""
+    run = half_width - 0.5 * slit
+    rise = run * math.tan(math.radians(angle_deg))
+    depth = np.array([0.0, 0.0, z_hi - z_lo])
+    left = (np.array([-0.5 * slit, y, z_lo]), np.array([-run, rise, 0.0]), depth)
+    right = (np.array([0.5 * slit, y, z_lo]), np.array([run, rise, 0.0]), depth)
+    return [left, right]

@@ -1,0 +1,116 @@
+"""The paper's protocol (Section 2.4): settle with the slit closed, detect rest, save the bed, open the slit.
+
+The settled bed is computed once, by the Numba engine, and saved as a state file keyed by the scene text, preset
+and solver code; every run that starts from it (Numba or LIGGGHTS) loads the same particles, so both engines start
+from identical states.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from granval.scene import Material, Particles, Plane, Scene
+
+
+def settling_scene(scene: Scene) -> Scene:
+    """The scene as it settles: a temporary floor closes the slit, e and mu as [settle] asks, no drag zone."""
+    s = scene.settle
+    floor = Plane(point=np.array([0.0, s.floor_y, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
+    material = Material(density=scene.material.density,
+                        restitution=s.restitution if s.restitution is not None else scene.material.restitution,
+                        friction=s.friction if s.friction is not None else scene.material.friction)
+    frames = max(1, round(s.duration / scene.time.output_interval))
+    time = dataclasses.replace(scene.time, duration=frames * scene.time.output_interval)
+    return dataclasses.replace(scene, material=material, time=time, planes=scene.planes + (floor,), drag=None,
+                               settle=None)
+
+
+def state_key(scene: Scene) -> str:
+    """Hash of what the settled bed depends on: the scene file, the preset and the solver's source."""
+    from granval.solver.specialise import _solver_digest
+    h = hashlib.sha256()
+    h.update(scene.text.encode())
+    h.update(scene.preset.encode())
+    h.update(_solver_digest().encode())
+    return h.hexdigest()[:16]
+
+
+def settle(scene: Scene, *, progress: bool = False) -> dict:
+    """Run the settling stage with the Numba engine until the fastest free particle is slower than rest_speed."""
+    from granval.solver.engine import advance, build_model, check_finite, initial_state
+    model = build_model(settling_scene(scene))
+    state = initial_state(model)
+    ts = model.timestep
+    free = ~model.fixed
+    max_speed = float("inf")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=ts.frames, unit="frame", desc="settling", leave=False, disable=None)
+    for frame in range(ts.frames):
+        advance(model, state, ts.steps_per_frame)
+        check_finite(model, state)
+        if bar is not None:
+            bar.update(1)
+        max_speed = float(np.sqrt((state.v[free] ** 2).sum(axis=1)).max())
+        # a bed at rest: nothing moves faster than rest_speed, after at least a tenth of the settling time
+        if max_speed < scene.settle.rest_speed and frame >= ts.frames // 10:
+            break
+    if bar is not None:
+        bar.close()
+    w = state.w if model.effects.rotation else np.zeros_like(state.v)
+    return dict(position=state.x.copy(), velocity=state.v.copy(), angular_velocity=w.copy(),
+                radius=model.radius.copy(), fixed=model.fixed.copy(), time=state.step * ts.dt,
+                max_speed=max_speed, rested=bool(max_speed < scene.settle.rest_speed))
+
+
+def save_state(path: Path, state: dict, attrs: dict):
+    partial = path.with_name(path.name + ".partial")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with h5py.File(partial, "w") as f:
+        for key in ("position", "velocity", "angular_velocity", "radius", "fixed"):
+            f.create_dataset(key, data=state[key])
+        for key in ("time", "max_speed", "rested"):
+            f.attrs[key] = state[key]
+        for key, value in attrs.items():
+            f.attrs[key] = value
+    os.replace(partial, path)
+
+
+def load_state(path: Path) -> dict:
+    with h5py.File(path, "r") as f:
+        state = {key: f[key][()] for key in ("position", "velocity", "angular_velocity", "radius", "fixed")}
+        state.update({key: f.attrs[key] for key in ("time", "max_speed", "rested")})
+    state["fixed"] = state["fixed"].astype(bool)
+    return state
+
+
+def settled_state_path(scene: Scene, folder: Path) -> Path:
+    name = Path(scene.source).stem if scene.source else "scene"
+    return Path(folder) / f"{name}-{scene.preset or 'base'}-{state_key(scene)}.settled.h5"
+
+
+def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=print) -> tuple[Scene, dict]:
+    """The scene a run starts from: opened after settling (reusing a saved bed) if it has a [settle] stage."""
+    if scene.settle is None:
+        return scene, {}
+    path = settled_state_path(scene, state_folder)
+    if path.exists():
+        log(f"settled bed: reusing {path}")
+    else:
+        log(f"settling the bed (up to {scene.settle.duration:g} s) ...")
+        state = settle(scene, progress=progress)
+        save_state(path, state, dict(scene=scene.text, preset=scene.preset))
+        log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
+            f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
+    state = load_state(path)
+    opened = dataclasses.replace(scene, particles=Particles(
+        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
+        radius=state["radius"], fixed=state["fixed"]), settle=None)
+    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
+                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
