@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from granval.scene import SceneError, load_scene
@@ -19,7 +20,13 @@ def _plan(args) -> int:
     print(f"  collision time tau (Eq. 17, smallest pair): {ts.collision_time:.6e} s")
     print(f"  dt = tau/N lowered to fit the output interval: {ts.dt:.6e} s "
           f"(N = {ts.collision_time / ts.dt:.2f} >= {scene.time.steps_per_collision:g})")
+    print(f"  stability limit of the stiffest contact: {ts.stability_limit:.6e} s "
+          f"(dt is {ts.dt / ts.stability_limit:.3f} of it)")
     print(f"  {ts.frames} frames of {ts.steps_per_frame} steps: {ts.total_steps} steps")
+    from granval.solver.guards import check_initial_overlaps, impact_warnings
+    check_initial_overlaps(scene)
+    for text in impact_warnings(scene):
+        print(f"  warning: {text}")
     return 0
 
 
@@ -30,9 +37,26 @@ def _run(args) -> int:
     _check_writable(out)
     # settle once with the slit closed (Section 2.4); both engines then start from the same saved bed
     scene, _ = prepare(scene, Path(args.states) if args.states else out.parent / "states", progress=not args.quiet)
+    from granval.solver.engine import SimulationError, run_scene
+    from granval.solver.guards import check_initial_overlaps, impact_warnings
+    from granval.solver.parameters import time_step
+    time_step(scene)               # a refused dt stops both engines before anything is written
+    check_initial_overlaps(scene)  # so does a bad packing
+    fast = impact_warnings(scene)  # and an impact that would pass through (the numba engine warns itself)
+    if args.engine == "liggghts":
+        for text in fast:
+            print(f"granval: warning: {text}", file=sys.stderr)
     if args.engine == "numba":
-        from granval.solver.engine import run_scene
-        meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene))
+        try:
+            meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene),
+                             checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
+                             resume=not args.fresh)
+        except SimulationError as err:
+            print(f"granval: the simulation failed: {err}", file=sys.stderr)
+            return 3
+        except OSError as err:
+            print(f"granval: error: writing {out} failed: {err}", file=sys.stderr)
+            return 2
     else:
         from granval.liggghts_inputs.runner import run_liggghts
         meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np)
@@ -89,6 +113,12 @@ def main(argv=None) -> int:
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
     run.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--checkpoint-seconds", type=float, default=60.0, metavar="T",
+                     help="numba: checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames)")
+    run.add_argument("--checkpoint-frames", type=int, default=0, metavar="K",
+                     help="numba: also checkpoint every K stored frames (default 0 = off)")
+    run.add_argument("--fresh", action="store_true",
+                     help="numba: start over even if a checkpoint of this scene exists (default: resume from it)")
     run.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.set_defaults(func=_run)
@@ -103,13 +133,15 @@ def main(argv=None) -> int:
     stats.add_argument("--blocks", type=int, default=10, help="blocks for the block-averaging uncertainty")
     stats.set_defaults(func=_stats)
     args = parser.parse_args(argv)
+    # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location
+    warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"
     try:
         return args.func(args)
     except SceneError as err:
         print(f"granval: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("granval: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"granval: interrupted{': ' + str(err) if str(err) else ''}", file=sys.stderr)
         return 130
 
 

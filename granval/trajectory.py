@@ -111,6 +111,13 @@ class TrajectoryWriter:
         self.file.close()
         os.replace(self.partial, self.out)
 
+    def close_incomplete(self, path: str | Path, reason: str):
+        """Keep the frames written so far under `path`, marked failed and without `complete` (readers refuse it)."""
+        self.flush()
+        self.file.attrs["failed"] = reason
+        self.file.close()
+        os.replace(self.partial, path)
+
     def abort(self):
         """Drop the partial file; an earlier complete run under the final name is left untouched."""
         try:

@@ -1,13 +1,18 @@
 """The Numba engine: a scene in, an H5MD trajectory out.
 
 `prepare(scene)` lowers the scene into a `State` of plain arrays plus the `Model` (compiled kernels and constant
-arrays); `run_scene(scene, out)` advances it frame by frame and streams frames to the trajectory writer.
+arrays); `run_scene(scene, out)` advances it frame by frame, guarded against instabilities (`guards.EnergyGuard`), logging
+frames crash-safely and checkpointing the State (`checkpoint`), and finally writes the H5MD trajectory atomically.
 """
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time as wallclock
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +20,9 @@ from granval import __version__
 from granval.scene import Scene
 from granval.trajectory import TrajectoryWriter
 
+from . import checkpoint as ckpt
 from .effects import Effects, effects_of
+from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
 from .parameters import INERTIA_FACTOR, TimeStep, contact_parameters, particle_masses, time_step
 from .specialise import PARALLEL_FROM, kernels_for
@@ -23,6 +30,10 @@ from .specialise import PARALLEL_FROM, kernels_for
 
 class SimulationError(RuntimeError):
     """The run became unphysical (NaN, runaway energy); the message says where and when."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: the run wrote a checkpoint and stopped; the message says how to resume."""
 
 
 @dataclass
@@ -163,49 +174,242 @@ def check_finite(model: Model, state: State):
         raise SimulationError(f"non-finite position or velocity at step {state.step} for particle ids {ids}")
 
 
-def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "") -> dict:
-    """Run a scene with the Numba engine and write an H5MD trajectory to `out`; returns run metadata."""
+def copy_state(state: State) -> State:
+    """A deep copy (the kernels work in place)."""
+    return replace(state, x=state.x.copy(), v=state.v.copy(), w=state.w.copy(), image=state.image.copy(),
+                   force=state.force.copy(), torque=state.torque.copy(), nbr=tuple(a.copy() for a in state.nbr),
+                   x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy())
+
+
+def _first_bad_step(model: Model, guard: EnergyGuard, good: State, n_steps: int) -> tuple[int, str]:
+    """Replay a frame from its last good State one step at a time: (first bad step, what went wrong).
+
+    The kernels are deterministic, so the replay meets the same trouble at the same step.
+    """
+    state = copy_state(good)
+    for _ in range(n_steps):
+        advance(model, state, 1)
+        problem = guard.problem(model, state, kinetic_energy(model, state))
+        if problem is not None:
+            return state.step, problem
+    return good.step + n_steps, "the frame went bad but its replay did not (non-deterministic kernels?)"
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag the frame loop reads, so a checkpoint is written between frames, never mid-step.
+
+    A second signal raises KeyboardInterrupt at once (the last checkpoint on disk stays valid: it is atomic).
+    Installed only in the main thread (Python allows signal handlers nowhere else).
+    """
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.raised = None
+        self.previous = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self.previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.raised is not None:
+            raise KeyboardInterrupt
+        self.raised = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def _try_resume(scene, model, out, digest, say):
+    """(state, frames logged, guard budget) from a valid checkpoint next to `out`, else None (said why)."""
+    path = ckpt.checkpoint_path(out)
+    if not path.exists():
+        return None
+    loaded = ckpt.load_checkpoint(path)
+    if loaded is None:
+        say(f"checkpoint {path} is unreadable; starting over")
+        return None
+    meta, arrays = loaded
+    ts = model.timestep
+    expected = dict(format=ckpt.FORMAT, scene_sha256=ckpt.scene_hash(scene), solver=digest,
+                    particles=scene.particles.count, dt=ts.dt, steps_per_frame=ts.steps_per_frame)
+    changed = [key for key, value in expected.items() if meta.get(key) != value]
+    if changed:
+        what = "the scene text changed" if "scene_sha256" in changed else f"{', '.join(changed)} differ"
+        say(f"checkpoint {path} does not match this run ({what}); starting over")
+        return None
+    state = initial_state(model)
+    ckpt.restore_state(state, arrays, meta)
+    return state, int(meta["frames"]), meta["guard"]
+
+
+def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "", checkpoint_frames: int | None = None,
+              checkpoint_seconds: float | None = None, resume: bool = False, check_overlaps: bool = False,
+              say=print) -> dict:
+    """Run a scene with the Numba engine and write an H5MD trajectory to `out`; returns run metadata.
+
+    Checkpoints (`out`.checkpoint) are written every `checkpoint_frames` frames and/or `checkpoint_seconds` of wall
+    time, and on SIGINT/SIGTERM (then RunInterrupted is raised); with neither given the run keeps none. With
+    `resume`, a checkpoint of the same scene text and solver is continued: the trajectory is bitwise the one an
+    uninterrupted run writes. A SimulationError (non-finite or runaway state) names the step and the particles;
+    the frames up to the last good one are kept in RUN.failed.h5 and an earlier RUN.h5 is left untouched.
+    `check_overlaps` refuses deep initial overlaps (`guards.check_initial_overlaps`; the CLI always does, for both
+    engines; library callers such as tests may start from deliberate overlaps).
+    """
+    out = Path(out)
+    checkpointing = bool(checkpoint_frames) or bool(checkpoint_seconds)
     t0 = wallclock.perf_counter()
     model = build_model(scene)
-    state = initial_state(model)
-    compile_s = wallclock.perf_counter() - t0
+    if check_overlaps:
+        check_initial_overlaps(scene)
+    for text in impact_warnings(scene):
+        warnings.warn(text, ContactWarning, stacklevel=2)
     ts = model.timestep
-    box_lo = scene.box.lo if scene.box is not None else np.zeros(3)
-    box_hi = scene.box.hi if scene.box is not None else np.zeros(3)
-    periodic = scene.box.periodic if scene.box is not None else (False, False, False)
-    attrs = dict(scene=scene.text, scene_path=scene_path, engine="numba", engine_version=__version__,
-                 variant=scene.contact.variant, tangential=scene.contact.tangential,
-                 integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
-                 steps_per_collision=scene.time.steps_per_collision, effects="; ".join(model.effects.describe()))
-    writer = TrajectoryWriter(out, radius=model.radius, mass=model.mass, fixed=model.fixed, box_lo=box_lo,
-                              box_hi=box_hi, periodic=periodic, attrs=attrs)
+    digest = ckpt.solver_digest()
+    log_path, ckpt_path = ckpt.frames_path(out), ckpt.checkpoint_path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    resumed = _try_resume(scene, model, out, digest, say) if resume else None
+    if resumed is not None:
+        state, logged, (budget0, floor) = resumed
+        guard = EnergyGuard(budget0, floor, scene.particles.position.copy())
+        try:
+            log = ckpt.FrameLog(log_path, scene.particles.count, keep_frames=logged)
+        except (OSError, ValueError) as err:
+            say(f"the frame log does not match the checkpoint ({err}); starting over")
+            resumed = None
+    if resumed is not None:
+        say(f"resuming {out} from checkpoint {ckpt_path}: step {state.step} of {ts.total_steps}, "
+            f"frame {logged - 1} of {ts.frames} (t = {state.step * ts.dt:.6g} s)")
+    else:
+        if not resume and ckpt_path.exists():
+            say(f"starting over: removing the checkpoint {ckpt_path}")
+        ckpt_path.unlink(missing_ok=True)
+        state = initial_state(model)
+        guard = EnergyGuard.for_scene(scene, kinetic_energy(model, state))
+        log = ckpt.FrameLog(log_path, scene.particles.count)
+    resumed_from = state.step
+    compile_s = wallclock.perf_counter() - t0
+
+    def store():
+        log.append(state.step, state.step * ts.dt, kinetic_energy(model, state), state.x, state.image, state.v,
+                   angular_velocity(model, state))
+
+    def save():
+        log.sync()
+        meta = dict(scene_sha256=ckpt.scene_hash(scene), solver=digest, particles=scene.particles.count,
+                    dt=ts.dt, steps_per_frame=ts.steps_per_frame, frames=log.frames,
+                    guard=[guard.budget0, guard.floor])
+        ckpt.save_checkpoint(ckpt_path, meta, state)
+
+    finished = failed = False
     try:
-        frames = range(ts.frames)
+        if log.frames == 0:
+            store()
         bar = None
         if progress and ts.total_steps * scene.particles.count > 2e7:
             from tqdm import tqdm
-            bar = tqdm(total=ts.total_steps, unit="step", desc="numba", leave=False)
-
-        def store():
-            writer.append(state.step, state.step * ts.dt, position=state.x, image=state.image, velocity=state.v,
-                          angular_velocity=angular_velocity(model, state),
-                          kinetic_energy=kinetic_energy(model, state))
-        store()
-        t1 = wallclock.perf_counter()
-        for _ in frames:
-            advance(model, state, ts.steps_per_frame)
-            check_finite(model, state)
-            store()
-            if bar is not None:
-                bar.update(ts.steps_per_frame)
+            bar = tqdm(total=ts.total_steps, initial=state.step, unit="step", desc="numba", leave=False)
+        t1 = last_save = wallclock.perf_counter()
+        since_save = 0
+        with _StopFlag() as stop:
+            while log.frames < ts.frames + 1:
+                good = copy_state(state)
+                advance(model, state, ts.steps_per_frame)
+                if guard.problem(model, state, kinetic_energy(model, state)) is not None:
+                    failed = True
+                    _fail(scene, model, guard, good, out, log, ts, attrs_of(scene, model, scene_path))
+                store()
+                since_save += 1
+                if bar is not None:
+                    bar.update(ts.steps_per_frame)
+                now = wallclock.perf_counter()
+                due = ((checkpoint_frames and since_save >= checkpoint_frames)
+                       or (checkpoint_seconds and now - last_save >= checkpoint_seconds))
+                if stop.raised and checkpointing:
+                    save()
+                    raise RunInterrupted(f"{stop.raised}: stopped at step {state.step} of {ts.total_steps} "
+                                         f"(frame {log.frames - 1} of {ts.frames}); checkpoint written to "
+                                         f"{ckpt_path}; run the same command again to resume (--fresh starts "
+                                         "over)")
+                if stop.raised:
+                    raise RunInterrupted(f"{stop.raised}: stopped at step {state.step}; no checkpoint kept")
+                if due and log.frames < ts.frames + 1:
+                    save()
+                    last_save, since_save = wallclock.perf_counter(), 0
         if bar is not None:
             bar.close()
         run_s = wallclock.perf_counter() - t1
+        steps = ts.total_steps - resumed_from
         meta = dict(wall_s=run_s, setup_s=compile_s, steps=ts.total_steps, rebuilds=state.rebuilds,
-                    particle_steps_per_s=ts.total_steps * scene.particles.count / max(run_s, 1e-12))
-        writer.set_attrs(**meta)
+                    particle_steps_per_s=steps * scene.particles.count / max(run_s, 1e-12))
+        # (the attributes stay those LIGGGHTS' runner writes too: the two layouts must match)
+        _write_trajectory(scene, model, log, out, dict(attrs_of(scene, model, scene_path), **meta))
+        meta["resumed_from_step"] = resumed_from
+        finished = True
+    finally:
+        log.close()
+        if finished or failed or not checkpointing:
+            # a finished run needs neither; a failed one would fail again; without checkpoints nothing resumes
+            log_path.unlink(missing_ok=True)
+            ckpt_path.unlink(missing_ok=True)
+    return meta
+
+
+def attrs_of(scene: Scene, model: Model, scene_path: str) -> dict:
+    ts = model.timestep
+    return dict(scene=scene.text, scene_path=scene_path, engine="numba", engine_version=__version__,
+                variant=scene.contact.variant, tangential=scene.contact.tangential,
+                integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
+                steps_per_collision=scene.time.steps_per_collision,
+                effects="; ".join(model.effects.describe()))
+
+
+def _writer(scene: Scene, model: Model, out: Path, attrs: dict) -> TrajectoryWriter:
+    box = scene.box
+    return TrajectoryWriter(out, radius=model.radius, mass=model.mass, fixed=model.fixed,
+                            box_lo=box.lo if box is not None else np.zeros(3),
+                            box_hi=box.hi if box is not None else np.zeros(3),
+                            periodic=box.periodic if box is not None else (False, False, False), attrs=attrs)
+
+
+def _copy_frames(log, writer: TrajectoryWriter):
+    for block in log.blocks():
+        for f in block:
+            writer.append(int(f["step"]), float(f["time"]), position=f["position"], image=f["image"],
+                          velocity=f["velocity"], angular_velocity=f["angular_velocity"],
+                          kinetic_energy=float(f["kinetic_energy"]))
+
+
+def _write_trajectory(scene, model, log, out: Path, attrs: dict):
+    """The log -> `out`.partial -> `out` (atomic rename): `out` is a complete trajectory or the earlier file."""
+    writer = _writer(scene, model, out, attrs)
+    try:
+        _copy_frames(log, writer)
         writer.close()
     except BaseException:
         writer.abort()
         raise
-    return meta
+
+
+def _fail(scene, model, guard, good: State, out: Path, log, ts, attrs: dict):
+    """Find the first bad step, keep the good frames in RUN.failed.h5 and raise SimulationError."""
+    step, problem = _first_bad_step(model, guard, good, ts.steps_per_frame)
+    failed = ckpt.failed_path(out)
+    last = log.frames - 1
+    message = (f"the run became unstable at step {step} (t = {step * ts.dt:.6g} s): {problem}. dt = {ts.dt:.4g} s "
+               f"(stability limit {ts.stability_limit:.4g} s). The last good frame is frame {last} "
+               f"(step {good.step}, t = {good.step * ts.dt:.6g} s), kept with the frames before it in {failed} "
+               f"(marked failed, not complete; open it with h5py)"
+               + (f"; {out} from an earlier run is untouched" if out.exists() else ""))
+    writer = _writer(scene, model, out, dict(attrs, failed_step=step))
+    try:
+        _copy_frames(log, writer)
+        writer.close_incomplete(failed, message)
+    except BaseException:
+        writer.abort()
+        raise
+    raise SimulationError(message)

@@ -1,0 +1,152 @@
+"""Checkpoints and the frame log: what lets a killed run resume to the very trajectory an uninterrupted one writes.
+
+Files next to the output RUN.h5 while a run is under way:
+  RUN.h5.frames       the frame log: fixed-size raw records, appended one per stored frame. Append-only flat bytes
+                      survive SIGKILL intact up to the last write (HDF5 does not: a writer killed mid-flush can
+                      leave an unreadable file), and truncating to k records gives exactly the first k frames.
+  RUN.h5.checkpoint   the full solver State (positions, velocities, spins, images, forces and torques of the last
+                      step, the neighbour list with its springs, the list's build positions, the wall springs) plus
+                      the number of frames in the log, the scene's SHA-256 and the solver's source digest. Written
+                      to a temporary name, fsync'ed and renamed, so it is always a whole checkpoint or the old one.
+The frame log is fsync'ed before the checkpoint that counts its frames is renamed into place, so a checkpoint
+never counts frames the disk does not hold. Only at the end is the log converted into RUN.h5 (via RUN.h5.partial
+and an atomic rename); a reader therefore sees a complete trajectory or none.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from granval import __version__
+
+FORMAT = 1
+STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear")
+
+
+def checkpoint_path(out: Path) -> Path:
+    return out.with_name(out.name + ".checkpoint")
+
+
+def frames_path(out: Path) -> Path:
+    return out.with_name(out.name + ".frames")
+
+
+def failed_path(out: Path) -> Path:
+    """RUN.h5 -> RUN.failed.h5: where a run stopped by a SimulationError keeps its frames."""
+    return out.with_name(out.stem + ".failed" + out.suffix)
+
+
+def scene_hash(scene) -> str:
+    """SHA-256 of what the run depends on: the scene text, its preset and the particles it starts from (a
+    settled bed loaded by granval.protocol changes the particles, not the text)."""
+    h = hashlib.sha256(scene.text.encode())
+    h.update(getattr(scene, "preset", "").encode())
+    p = scene.particles
+    for a in (p.position, p.velocity, p.angular_velocity, p.radius, p.fixed):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def solver_digest() -> str:
+    """granval's version and a digest of the solver sources: a checkpoint resumes only under the same code."""
+    from .specialise import _solver_digest
+    return f"{__version__}+{_solver_digest()}"
+
+
+def _fsync_folder(folder: Path):
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def save_checkpoint(path: Path, meta: dict, state):
+    """Write the State and `meta` atomically (temporary file, fsync, rename)."""
+    arrays = {name: getattr(state, name) for name in STATE_ARRAYS}
+    arrays["nbr_start"], arrays["nbr_index"], arrays["nbr_shear"] = state.nbr
+    meta = dict(meta, format=FORMAT, step=int(state.step), rebuilds=int(state.rebuilds))
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_folder(path.parent)
+
+
+def load_checkpoint(path: Path):
+    """(meta, arrays) of a checkpoint, or None when it is missing or unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: data[name] for name in data.files if name != "meta"}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    return meta, arrays
+
+
+def restore_state(state, arrays: dict, meta: dict):
+    """Overwrite a freshly built State with a checkpoint's arrays (same shapes, same dtypes)."""
+    for name in STATE_ARRAYS:
+        setattr(state, name, np.ascontiguousarray(arrays[name]))
+    state.nbr = (np.ascontiguousarray(arrays["nbr_start"]), np.ascontiguousarray(arrays["nbr_index"]),
+                 np.ascontiguousarray(arrays["nbr_shear"]))
+    state.step = int(meta["step"])
+    state.rebuilds = int(meta["rebuilds"])
+
+
+class FrameLog:
+    """Append-only raw frames: step, time, kinetic energy, position, image, velocity, angular velocity."""
+
+    def __init__(self, path: Path, n: int, keep_frames: int | None = None):
+        """Open for appending; `keep_frames` (resume) truncates to that many frames, None starts empty."""
+        self.path = path
+        self.dtype = np.dtype([("step", "<i8"), ("time", "<f8"), ("kinetic_energy", "<f8"),
+                               ("position", "<f8", (n, 3)), ("image", "<i4", (n, 3)),
+                               ("velocity", "<f8", (n, 3)), ("angular_velocity", "<f8", (n, 3))])
+        if keep_frames is None:
+            self.file = open(path, "wb")
+            self.frames = 0
+        else:
+            size = path.stat().st_size
+            if size < keep_frames * self.dtype.itemsize:
+                raise ValueError(f"{path} holds {size // self.dtype.itemsize} frames, the checkpoint counts "
+                                 f"{keep_frames}")
+            self.file = open(path, "r+b")
+            self.file.truncate(keep_frames * self.dtype.itemsize)
+            self.file.seek(0, os.SEEK_END)
+            self.frames = keep_frames
+
+    def append(self, step: int, time: float, kinetic_energy: float, position, image, velocity, angular_velocity):
+        record = np.zeros(1, self.dtype)
+        record["step"], record["time"], record["kinetic_energy"] = step, time, kinetic_energy
+        record["position"][0], record["image"][0] = position, image
+        record["velocity"][0], record["angular_velocity"][0] = velocity, angular_velocity
+        self.file.write(record.tobytes())
+        self.frames += 1
+
+    def sync(self):
+        self.file.flush()
+        os.fsync(self.file.fileno())
+
+    def close(self):
+        if not self.file.closed:
+            self.file.close()
+
+    def blocks(self, size: int = 256):
+        """Yield the logged frames in blocks (structured arrays) without loading the whole log."""
+        self.file.flush()
+        data = np.memmap(self.path, dtype=self.dtype, mode="r", shape=(self.frames,)) if self.frames else []
+        for k in range(0, self.frames, size):
+            yield np.array(data[k:k + size])
+        del data
