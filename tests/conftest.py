@@ -1,3 +1,5 @@
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -20,3 +22,17 @@ def run_numba(tmp_path):
         run_scene(parse_scene(text), out, progress=False)
         return read_trajectory(out)
     return run
+
+
+LIGGGHTS_INSTALL = "apt-get install -y --no-install-recommends liggghts"
+
+
+@pytest.fixture
+def liggghts():
+    """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
+    path = shutil.which("liggghts")
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{LIGGGHTS_INSTALL}`")
+        pytest.skip(f"`liggghts` is not installed ({LIGGGHTS_INSTALL})")
+    return path

@@ -2,8 +2,6 @@
 
 Every scene is tiny (one or two particles, a few hundred steps), so each test takes about a second.
 """
-import os
-import shutil
 
 import numpy as np
 import pytest
@@ -13,16 +11,12 @@ from granval.scene import parse_scene
 from granval.solver.engine import run_scene
 from granval.trajectory import read_trajectory
 
-INSTALL = "apt-get install -y --no-install-recommends liggghts"
 
 
 @pytest.fixture(autouse=True)
-def liggghts_binary():
-    """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
-    if shutil.which("liggghts") is None:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{INSTALL}`")
-        pytest.skip(f"`liggghts` is not installed ({INSTALL})")
+def liggghts_binary(liggghts):
+    """Every test here needs LIGGGHTS (conftest: fails in CI when it is missing, skips elsewhere)."""
+    return liggghts
 
 
 def run_both(text, tmp_path):

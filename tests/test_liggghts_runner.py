@@ -1,5 +1,4 @@
 """The LIGGGHTS engine: rendering, running by hand and through the runner/CLI, errors, periodic box, drag."""
-import os
 import shutil
 import subprocess
 
@@ -15,20 +14,6 @@ from granval.scene import SceneError, parse_scene
 from granval.solver.engine import run_scene
 from granval.solver.parameters import time_step
 from granval.trajectory import read_trajectory
-
-INSTALL = "apt-get install -y --no-install-recommends liggghts"
-
-
-@pytest.fixture
-def liggghts():
-    """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
-    path = shutil.which("liggghts")
-    if path is None:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{INSTALL}`")
-        pytest.skip(f"`liggghts` is not installed ({INSTALL})")
-    return path
-
 
 BASE = """
 [material]
@@ -66,14 +51,12 @@ radius = 0.002
 fixed = true
 """
 
-
 def like_for_like(a, b, tol=1e-8):
     for name in ("position", "velocity", "angular_velocity"):
         x, y = getattr(a, name), getattr(b, name)
         scale = np.abs(y).max()
         diff = np.abs(x - y).max() / scale if scale > 0 else np.abs(x).max()
         assert diff <= tol, f"{name}: {diff:.3e}"
-
 
 def test_rendered_folder_runs_by_hand(liggghts, tmp_path):
     scene = parse_scene(BASE + FLOOR)
@@ -92,7 +75,6 @@ def test_rendered_folder_runs_by_hand(liggghts, tmp_path):
     dump = (tmp_path / "frames.dump").read_text()
     assert dump.count("ITEM: TIMESTEP") == time_step(scene).frames + 1
     assert rendered.steps == time_step(scene).total_steps
-
 
 def test_runner_writes_the_numba_layout(liggghts, tmp_path):
     scene = parse_scene(BASE + FLOOR)
@@ -120,7 +102,6 @@ def test_runner_writes_the_numba_layout(liggghts, tmp_path):
     np.testing.assert_array_equal(b.velocity[:, 1], 0.0)  # the fixed particle stays put
     assert not list(tmp_path.glob("*.partial"))
 
-
 PERIODIC = """
 [box]
 lo = [0.0, -0.01, -0.01]
@@ -137,7 +118,6 @@ velocity = [-0.4, 0.0, 0.0]
 radius = 0.0015
 """
 
-
 def test_periodic_box_wraps_like_numba(liggghts, tmp_path):
     """Two particles meet across the periodic x boundary, one crosses z; wrapped, image counts as in Numba."""
     scene = parse_scene(BASE.replace("duration = 2.0e-4", "duration = 1.2e-3") + PERIODIC)
@@ -151,7 +131,6 @@ def test_periodic_box_wraps_like_numba(liggghts, tmp_path):
     np.testing.assert_array_equal(a.image, b.image)
     assert np.abs(b.velocity[-1, 1] - b.velocity[0, 1]).max() > 0.1  # they did collide
     like_for_like(a, b)
-
 
 DRAG = """
 [material]
@@ -175,7 +154,6 @@ velocity = [0.1, 0.0, 0.0]
 radius = 0.001
 """
 
-
 def test_drag_zone_like_numba(liggghts, tmp_path):
     scene = parse_scene(DRAG)
     run_scene(scene, tmp_path / "numba.h5", progress=False)
@@ -184,14 +162,12 @@ def test_drag_zone_like_numba(liggghts, tmp_path):
     like_for_like(a, b, tol=1e-10)
     assert np.linalg.norm(b.velocity[-1, 0]) == pytest.approx(0.2, rel=0.02)  # terminal velocity
 
-
 def test_cli_runs_liggghts(liggghts, tmp_path):
     path = tmp_path / "floor.toml"
     path.write_text(BASE + FLOOR)
     out = tmp_path / "run.h5"
     assert cli.main(["run", str(path), "--engine", "liggghts", "--out", str(out), "--quiet"]) == 0
     assert read_trajectory(out).attrs["scene_path"] == str(path)
-
 
 def test_two_ranks_match_one(liggghts, tmp_path):
     if shutil.which("mpirun") is None:
@@ -202,7 +178,6 @@ def test_two_ranks_match_one(liggghts, tmp_path):
     one, two = read_trajectory(tmp_path / "one.h5"), read_trajectory(tmp_path / "two.h5")
     assert two.attrs["ranks"] == 2
     like_for_like(two, one, tol=1e-12)
-
 
 def test_liggghts_error_is_surfaced_and_no_file_left(liggghts, tmp_path, monkeypatch):
     def broken_render(scene, folder, **kw):
@@ -216,7 +191,6 @@ def test_liggghts_error_is_surfaced_and_no_file_left(liggghts, tmp_path, monkeyp
         run_liggghts(parse_scene(BASE + FLOOR), out, progress=False)
     assert not out.exists() and not list(tmp_path.glob("*.partial"))
 
-
 def test_missing_binary_names_the_install_command(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(LiggghtsError, match="apt-get install -y --no-install-recommends liggghts"):
@@ -225,7 +199,6 @@ def test_missing_binary_names_the_install_command(tmp_path, monkeypatch, capsys)
     path.write_text(BASE + FLOOR)
     assert cli.main(["run", str(path), "--engine", "liggghts", "--out", str(tmp_path / "r.h5")]) == 2
     assert "apt-get install" in capsys.readouterr().err
-
 
 def test_oblique_infinite_plane_is_refused(tmp_path):
     text = BASE + """
@@ -239,7 +212,6 @@ radius = 0.002
     with pytest.raises(SceneError, match="not along x, y or z"):
         render_scene(parse_scene(text), tmp_path)
 
-
 def test_inexpressible_scene_is_declared(tmp_path):
     text = (BASE + FLOOR).replace('variant = "liggghts"', 'variant = "paper"').replace(
         "steps_per_collision = 50", 'steps_per_collision = 50\nintegrator = "rk2"')
@@ -249,14 +221,12 @@ def test_inexpressible_scene_is_declared(tmp_path):
     deck = (tmp_path / "explicit.in").read_text()
     assert deck.startswith("# MODEL DIFFERENCES") and "rk2" in deck and "rk2" in (tmp_path / "params.in").read_text()
 
-
 def test_none_and_frictionless_use_zero_friction_not_tangential_damping_off(tmp_path):
     for text in ((BASE + FLOOR).replace('"history"', '"none"'), (BASE + FLOOR).replace("0.3", "0.0")):
         render_scene(parse_scene(text), tmp_path)
         params = (tmp_path / "params.in").read_text()
         assert "variable tangential index no_history" in params and "variable mu index 0.0" in params
         assert "tangential_damping off" not in (tmp_path / "explicit.in").read_text()
-
 
 def test_many_particles_periodic_like_numba(liggghts, tmp_path):
     """60 unequal beads falling on a floor in an x-z periodic box: many simultaneous contacts, frozen ones too."""
