@@ -1,0 +1,168 @@
+"""Nothing lost: a run killed with SIGKILL resumes to the bitwise trajectory of an uninterrupted run; Ctrl-C
+(SIGINT) checkpoints and exits 130; a changed scene invalidates the checkpoint; readers only ever see complete files.
+
+All runs go through the CLI in a subprocess, as a user would run them.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from granval.trajectory import read_trajectory
+from scene_text import scene_toml
+
+R = 0.0015
+FIELDS = ("step", "time", "position", "image", "velocity", "angular_velocity", "kinetic_energy")
+
+
+def bed(duration):
+    """300 frictional beads (history springs) falling onto a floor in a box periodic in x and z: every part of
+    the State is in use (particle and wall springs, image counts, neighbour rebuilds)."""
+    rng = np.random.default_rng(1)
+    side = 10
+    length = side * 2.4 * R
+    particles = []
+    for k in range(300):
+        a, b, c = k % side, (k // side) % side, k // (side * side)
+        particles.append(dict(position=((a + 0.5) * 2.4 * R, 1.2 * R + c * 2.4 * R, (b + 0.5) * 2.4 * R),
+                              velocity=rng.normal(0, 0.2, 3), radius=R * rng.uniform(0.85, 1.0)))
+    return scene_toml(particles=particles, planes=[((0, 0, 0), (0, 1, 0))],
+                      box=((0, 0, 0), (length, 1.0, length), (True, False, True)), gravity=(0, -9.81, 0),
+                      restitution=0.7, friction=0.3, tangential="history", duration=duration, output_interval=1e-3)
+
+
+DURATION = 0.08  # about 2 s of stepping at 16 M particle-steps/s, 80 frames
+
+
+def command(scene, out, *extra):
+    return [sys.executable, "-m", "granval.cli", "run", str(scene), "--out", str(out), "--quiet",
+            "--checkpoint-frames", "4", *extra]
+
+
+def start(scene, out):
+    return subprocess.Popen(command(scene, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(path, proc, timeout=120.0):
+    """Until `path` exists (the first checkpoint); the run must still be going."""
+    t0 = time.monotonic()
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "no checkpoint appeared"
+        time.sleep(0.02)
+
+
+def arrays(path):
+    traj = read_trajectory(path)
+    return {name: getattr(traj, name) for name in FIELDS}
+
+
+def assert_bitwise_equal(a, b):
+    for name in FIELDS:
+        assert a[name].dtype == b[name].dtype and a[name].shape == b[name].shape, name
+        assert np.array_equal(a[name], b[name]), f"{name} differs"
+
+
+def assert_nothing_readable_but_complete(folder):
+    """Every HDF5 file a reader could open is complete (or refused as incomplete by read_trajectory)."""
+    for path in folder.iterdir():
+        if path.suffix == ".h5":
+            with h5py.File(path, "r") as f:
+                assert f.attrs.get("complete", False), path
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("reference")
+    scene = folder / "bed.toml"
+    scene.write_text(bed(DURATION))
+    done = subprocess.run(command(scene, folder / "bed.h5"), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "resuming" not in done.stdout
+    assert sorted(p.name for p in folder.iterdir()) == ["bed.h5", "bed.toml"]  # no checkpoint or log left
+    return arrays(folder / "bed.h5")
+
+
+def test_sigkill_then_rerun_resumes_to_the_same_trajectory(reference, tmp_path):
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(DURATION))
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    time.sleep(0.2)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()
+    assert not out.with_name("bed.h5.partial").exists()
+    assert_nothing_readable_but_complete(tmp_path)
+
+    again = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "resuming" in again.stdout and "from checkpoint" in again.stdout
+    assert_bitwise_equal(arrays(out), reference)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bed.h5", "bed.toml"]
+
+
+def test_sigint_checkpoints_and_exits_cleanly_then_resumes(reference, tmp_path):
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(DURATION))
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert "checkpoint written" in stderr and "run the same command again" in stderr
+    assert out.with_name("bed.h5.checkpoint").exists() and not out.exists()
+    assert_nothing_readable_but_complete(tmp_path)
+
+    again = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "resuming" in again.stdout
+    assert_bitwise_equal(arrays(out), reference)
+
+
+def test_a_changed_scene_invalidates_the_checkpoint_and_a_good_run_is_never_replaced(reference, tmp_path):
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    # a good earlier run under the final name, which an interrupted run must leave alone
+    scene.write_text(bed(0.004))
+    first = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    earlier = out.read_bytes()
+
+    scene.write_text(bed(DURATION))
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert out.read_bytes() == earlier
+
+    # the same scene with a shorter duration is another scene text: the checkpoint must not be used
+    scene.write_text(bed(0.006))
+    again = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "resuming" not in again.stdout
+    assert "scene text changed" in again.stdout and "starting over" in again.stdout
+    short = arrays(out)
+    assert len(short["step"]) == 7
+    # same dt and steps per frame: its frames are the reference's first ones, bit for bit
+    assert_bitwise_equal(short, {name: value[:7] for name, value in reference.items()})
+
+
+def test_fresh_ignores_a_checkpoint(reference, tmp_path):
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(DURATION))
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = subprocess.run(command(scene, out, "--fresh") + ["--checkpoint-seconds", "0"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "resuming" not in done.stdout and "starting over" in done.stdout
+    assert_bitwise_equal(arrays(out), reference)
