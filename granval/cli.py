@@ -31,12 +31,20 @@ def _plan(args) -> int:
 
 
 def _run(args) -> int:
-    from granval.protocol import prepare
-    scene = load_scene(args.scene, args.preset)
+    from granval.overrides import with_angle, with_model
+    from granval.protocol import open_settled, prepare
+    scene = with_angle(load_scene(args.scene, args.preset), args.angle)   # geometry: settles its own bed
     out = Path(args.out)
     _check_writable(out)
     # settle once with the slit closed (Section 2.4); both engines then start from the same saved bed
-    scene, _ = prepare(scene, Path(args.states) if args.states else out.parent / "states", progress=not args.quiet)
+    if args.settled:
+        scene, info = open_settled(scene, Path(args.settled))
+    else:
+        scene, info = prepare(scene, Path(args.states) if args.states else out.parent / "states",
+                              progress=not args.quiet)
+    # the model overrides come after opening: settling used the [settle] values, so they share the bed
+    scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
+                       settled=info.get("settled_state"))
     from granval.solver.engine import SimulationError, run_scene
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     from granval.solver.parameters import time_step
@@ -62,6 +70,43 @@ def _run(args) -> int:
         meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np)
     print(f"wrote {out}: {meta['steps']} steps in {meta['wall_s']:.2f} s "
           f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s)")
+    return 0
+
+
+def _settle(args) -> int:
+    """Settle a scene's bed (Section 2.4) into one state file, for `granval run --settled` (the make pipeline)."""
+    from granval.overrides import with_angle
+    from granval.protocol import settle_to
+    scene = with_angle(load_scene(args.scene, args.preset), args.angle)
+    if scene.settle is None:
+        raise SceneError(f"{args.scene}: the scene has no [settle] stage")
+    out = Path(args.out)
+    _check_writable(out)
+    state = settle_to(scene, out, progress=not args.quiet)
+    print(f"wrote {out}: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
+          f"(fastest particle {state['max_speed']:.2e} m/s)")
+    return 0
+
+
+def _stats(args) -> int:
+    """Channel-flow profiles of a run (Section 3.3) to CSV; with --slit-y also the mass flow rate there."""
+    from granval.comparison.flow import mass_flow_rate
+    from granval.comparison.profiles import channel_profile, profile_path, write_profile
+    from granval.trajectory import read_trajectory
+    try:
+        traj = read_trajectory(args.run)
+        table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
+                                depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
+        out = write_profile(table, args.out or profile_path(args.run))
+        print(f"wrote {out}: {len(table)} bins {args.bin_width_diameters:g} D wide "
+              f"(D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
+        if args.slit_y is not None:
+            flow = mass_flow_rate(traj, args.slit_y, t_start=args.t_start, n_blocks=args.blocks)
+            print(f"mass flow rate through y = {args.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
+                  f"({flow.crossings} passages in {flow.duration:.4g} s)")
+    except (OSError, ValueError) as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -121,7 +166,19 @@ def main(argv=None) -> int:
                      help="numba: start over even if a checkpoint of this scene exists (default: resume from it)")
     run.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
+    run.add_argument("--settled", metavar="STATE.h5", help="start from this bed (from granval settle) instead")
+    run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
+    run.add_argument("--friction", type=float, metavar="MU", help="override [material] friction")
+    run.add_argument("--restitution", type=float, metavar="E", help="override [material] restitution")
+    run.add_argument("--angle", type=float, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
     run.set_defaults(func=_run)
+    settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
+    settle.add_argument("scene")
+    settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
+    settle.add_argument("--out", required=True, help="state file to write (HDF5)")
+    settle.add_argument("--angle", type=float, metavar="ALPHA", help="override [hopper] angle, degrees")
+    settle.add_argument("--quiet", action="store_true", help="no progress bar")
+    settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")
     stats.add_argument("--out", help="profile CSV to write (default: RUN.profiles.csv next to the run)")

@@ -14,7 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from granval.scene import Material, Particles, Plane, Scene
+from granval.scene import Material, Particles, Plane, Scene, SceneError
 
 
 def settling_scene(scene: Scene) -> Scene:
@@ -108,6 +108,29 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
         save_state(path, state, dict(scene=scene.text, preset=scene.preset))
         log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
             f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
+    state = load_state(path)
+    opened = dataclasses.replace(scene, particles=Particles(
+        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
+        radius=state["radius"], fixed=state["fixed"]), settle=None)
+    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
+                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
+
+
+def settle_to(scene: Scene, path: Path, *, progress: bool = False) -> dict:
+    """Settle the bed and save it under an explicit name (the make pipeline's target), keyed like `prepare`'s."""
+    state = settle(scene, progress=progress)
+    save_state(Path(path), state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
+    return state
+
+
+def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
+    """The scene opened from a bed saved by `settle_to`; refused if the bed was settled from another scene."""
+    with h5py.File(path, "r") as f:
+        key = f.attrs.get("key", "")
+    key = key.decode() if isinstance(key, bytes) else str(key)
+    if key != state_key(scene):
+        raise SceneError(f"{path}: this settled bed belongs to another scene, preset or solver version "
+                         "(settle it again: granval settle)")
     state = load_state(path)
     opened = dataclasses.replace(scene, particles=Particles(
         position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],

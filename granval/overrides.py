@@ -1,0 +1,64 @@
+"""Command-line overrides of a loaded scene (Appendix A: the friction-model and parameter comparisons).
+
+Two kinds, applied at two moments of the settle-then-open protocol (`protocol.py`):
+- geometry (`with_angle`): the hopper angle alpha moves the plates, so the bed must settle again. It is applied
+  BEFORE settling and noted in the scene text, which keys the settled bed, so such a run gets its own bed.
+- model (`with_model`): tangential model, mu, e. Settling uses the [settle] values, so every model shares the bed;
+  they are applied AFTER opening.
+Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
+trajectory (attrs['scene']), so a run says what it was run with without a change to either engine's writer.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from granval.generators import hopper_segments
+from granval.scene import Scene, SceneError, Segment
+
+TANGENTIAL = ("none", "static", "history")
+
+
+def note(scene: Scene, **items) -> Scene:
+    """The scene with `# overrides: key=value ...` appended to its text (None values left out)."""
+    words = " ".join(f"{key}={value}" for key, value in items.items() if value is not None)
+    if not words:
+        return scene
+    text = scene.text if scene.text.endswith("\n") or not scene.text else scene.text + "\n"
+    return dataclasses.replace(scene, text=text + f"# overrides: {words}\n")
+
+
+def with_angle(scene: Scene, angle: float | None) -> Scene:
+    """The hopper plates rebuilt at alpha = `angle` degrees (they are the scene's last two segments)."""
+    if angle is None:
+        return scene
+    if scene.hopper is None:
+        raise SceneError("--angle: the scene has no [hopper] whose angle could change")
+    if not 0.0 < angle < 90.0:
+        raise SceneError(f"--angle {angle!r}: alpha must lie in (0, 90) degrees")
+    h = scene.hopper
+    old = scene.segments[-2:]
+    z_lo, z_hi = float(old[0].corner[2]), float(old[0].corner[2] + old[0].edge2[2])
+    plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
+                   for c, e1, e2 in hopper_segments(h.half_width, h.slit, angle, h.y, z_lo, z_hi))
+    opened = dataclasses.replace(scene, segments=scene.segments[:-2] + plates,
+                                 hopper=dataclasses.replace(h, angle=float(angle)))
+    return note(opened, angle=f"{angle:g}")
+
+
+def with_model(scene: Scene, *, tangential: str | None = None, friction: float | None = None,
+               restitution: float | None = None, settled: str | None = None) -> Scene:
+    """The scene with another tangential model, mu or e (and the settled bed it started from noted)."""
+    if tangential is not None and tangential not in TANGENTIAL:
+        raise SceneError(f"--tangential {tangential!r}: use one of {', '.join(TANGENTIAL)}")
+    if friction is not None and not friction >= 0.0:
+        raise SceneError(f"--friction {friction!r}: mu must be >= 0")
+    if restitution is not None and not 0.0 < restitution <= 1.0:
+        raise SceneError(f"--restitution {restitution!r}: e must lie in (0, 1]")
+    material = dataclasses.replace(
+        scene.material,
+        friction=scene.material.friction if friction is None else float(friction),
+        restitution=scene.material.restitution if restitution is None else float(restitution))
+    contact = dataclasses.replace(scene.contact, tangential=tangential or scene.contact.tangential)
+    changed = dataclasses.replace(scene, material=material, contact=contact)
+    return note(changed, tangential=tangential, friction=None if friction is None else f"{friction:g}",
+                restitution=None if restitution is None else f"{restitution:g}", settled=settled)
