@@ -17,8 +17,117 @@ demo: install install-liggghts
 	granval run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
 	granval run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
 
-test: install install-liggghts
+test: install install-liggghts install-report-tools
 	$(PYTHON) -m pytest -q
 
 clean:
 	rm -rf $(RUNS) reports/build
+
+# --- Appendix A: friction-model comparison runs, parameter sweeps, statistics, figures, report ----------------
+# Every run, statistic and figure is a file target: make redoes a target only when its scene, its engine's code
+# (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs) or comparison/ changed,
+# and an interrupted `make` resumes (trajectories are renamed into place when complete; numba runs also resume
+# from their checkpoints). The preset is part of every path: runs/<preset>/... `make -j2` runs two at a time.
+#   make appendix-a [PRESET=ci|quick]  runs, statistics, figures, agreement table      (ci: minutes on 2 cores)
+#   make report [PRESET=...]           reports/build/appendix-a-<preset>.html and .pdf
+#   make paper                         the same at the paper's size (hours to days: not for a laptop)
+# EXPERIMENT=digitized.csv adds Natarajan et al. (1995) points to the figures (columns: comparison/figures.py).
+PRESET ?= ci
+EXPERIMENT ?=
+BENCH ?= $(wildcard reports/build/bench.csv)
+GRANVAL ?= granval
+SCENES ?= scenes
+R := $(RUNS)/$(PRESET)
+BUILD := reports/build
+REPORT := $(BUILD)/appendix-a-$(PRESET)
+PIPELINE := $(PYTHON) -m granval.reports.pipeline
+# numba's default TBB threading layer can spin forever in its exit handler once a run is done (seen here with
+# Debian's libtbb 2021): the OpenMP layer exits cleanly, and make needs its commands to exit
+export NUMBA_THREADING_LAYER ?= omp
+# parallelism comes from make -j (independent runs), not threads: one thread per run keeps two runs on two cores
+# from spinning at each other's parallel barriers
+export NUMBA_NUM_THREADS ?= 1
+
+SOLVER_CODE := $(wildcard solver/*.py) granval/protocol.py granval/scene.py granval/generators.py granval/overrides.py
+LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) granval/scene.py granval/overrides.py
+STATS_CODE := $(wildcard comparison/*.py)
+REPORT_CODE := $(wildcard reports/*.py)
+
+# the four friction-model runs of Figs. 13-14, all from one settled bed per channel
+MATRIX := numba-static numba-history liggghts-history liggghts-static
+# Fig. 12's sweeps: rough channel at the smooth-wall alpha = 49.4 (Appendix A), Numba with the paper's model
+SWEEP := channel_rough-a49.4
+MU := 0 0.05 0.15
+E := 0.9 0.95 1
+SWEEP_TAGS := numba-static $(foreach m,$(MU),numba-static-mu$(m)) $(foreach e,$(E),numba-static-e$(e))
+
+# tag -> engine and overrides: <engine>-<tangential>[-mu<MU>|-e<E>]
+engine_of = $(word 1,$(subst -, ,$(1)))
+options_of = --engine $(word 1,$(subst -, ,$(1))) --tangential $(word 2,$(subst -, ,$(1))) \
+  $(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(word 3,$(subst -, ,$(1)))))
+code_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(LIGGGHTS_CODE),$(SOLVER_CODE))
+scene_of = $(SCENES)/$(word 1,$(subst -a, ,$(1))).toml
+angle_of = $(if $(word 2,$(subst -a, ,$(1))),--angle $(word 2,$(subst -a, ,$(1))))
+
+# settled beds: one per geometry (alpha changes the plates, so the sweep case settles its own)
+define BED
+$(R)/$(1).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
+	$(GRANVAL) settle $$< --preset $(PRESET) $(call angle_of,$(1)) --out $$@ --quiet
+endef
+
+# one run: case (scene[-a<alpha>]) and tag
+define RUN
+$(R)/$(1).$(2).h5: $(call scene_of,$(1)) $(R)/$(1).settled.h5 $(call code_of,$(2))
+	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) $(call options_of,$(2)) \
+	  --settled $(R)/$(1).settled.h5 --out $$@ --quiet
+endef
+
+CASES := channel_smooth channel_rough $(SWEEP)
+$(foreach c,$(CASES),$(eval $(call BED,$(c))))
+$(foreach c,channel_smooth channel_rough,$(foreach t,$(MATRIX),$(eval $(call RUN,$(c),$(t)))))
+$(foreach t,$(SWEEP_TAGS),$(eval $(call RUN,$(SWEEP),$(t))))
+
+SMOOTH_STATS := $(foreach t,$(MATRIX),$(R)/channel_smooth.$(t).stats.json)
+ROUGH_STATS := $(foreach t,$(MATRIX),$(R)/channel_rough.$(t).stats.json)
+FRICTION_STATS := $(foreach t,numba-static-mu0 numba-static-mu0.05 numba-static numba-static-mu0.15,$(R)/$(SWEEP).$(t).stats.json)
+RESTITUTION_STATS := $(foreach t,numba-static-e0.9 numba-static-e0.95 numba-static numba-static-e1,$(R)/$(SWEEP).$(t).stats.json)
+ALL_STATS := $(SMOOTH_STATS) $(ROUGH_STATS) $(sort $(FRICTION_STATS) $(RESTITUTION_STATS))
+FIGURES := $(R)/figures/fig13-channel_smooth.png $(R)/figures/fig14-channel_rough.png \
+  $(R)/figures/fig12-friction.png $(R)/figures/fig12-restitution.png \
+  $(R)/figures/z-channel_smooth.png $(R)/figures/z-channel_rough.png
+EXP := $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
+
+# the statistics a run gives (profile, flow rate, run facts): comparison/ and the run
+$(R)/%.stats.json: $(R)/%.h5 $(STATS_CODE)
+	$(PIPELINE) stats $< --preset $(PRESET) --out $@
+
+$(R)/figures/fig13-channel_smooth.png: $(SMOOTH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
+	$(PIPELINE) figure matrix $(SMOOTH_STATS) $(EXP) --title "Smooth-walled channel (Fig. 13)" --out $@
+$(R)/figures/fig14-channel_rough.png: $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
+	$(PIPELINE) figure matrix $(ROUGH_STATS) $(EXP) --title "Rough-walled channel (Fig. 14)" --out $@
+$(R)/figures/fig12-friction.png: $(FRICTION_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
+	$(PIPELINE) figure sweep $(FRICTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: friction mu (Fig. 12)" --out $@
+$(R)/figures/fig12-restitution.png: $(RESTITUTION_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
+	$(PIPELINE) figure sweep $(RESTITUTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: restitution e" --out $@
+$(R)/figures/z-%.png: $(foreach t,$(MATRIX),$(R)/%.$(t).stats.json) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) figure z $(filter %.json,$^) --title "$* : per-bin z between the runs of each pair" --out $@
+$(R)/agreement.csv: $(SMOOTH_STATS) $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) agreement $(SMOOTH_STATS) $(ROUGH_STATS) --out $@
+
+$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENCH)
+	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) \
+	  --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) $(EXP) --out $@
+$(REPORT).pdf: $(REPORT).html
+	$(PIPELINE) pdf $< --out $@
+
+.PHONY: appendix-a report paper install-report-tools
+appendix-a: $(FIGURES) $(R)/agreement.csv
+	@cat $(R)/agreement.csv
+report: $(REPORT).html $(REPORT).pdf
+paper:
+	$(MAKE) report PRESET=paper
+
+# the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
+install-report-tools:
+	@command -v chromium >/dev/null && command -v pdftoppm >/dev/null || (apt-get update -qq && \
+	  apt-get install -y -qq --no-install-recommends chromium poppler-utils)

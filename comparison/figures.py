@@ -55,10 +55,11 @@ def _mirrored(x: np.ndarray, *columns: np.ndarray):
 
 
 def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | None = None,
-                   out: str | Path | None = None, title: str | None = None) -> plt.Figure:
+                   out: str | Path | None = None, title: str | None = None, dodge: float = 0.0) -> plt.Figure:
     """Two panels, (a) <u>, <v> and (b) u', v' against x/W, one marker per run; saved as PNG if `out` is given.
 
-    profiles maps a run's legend label (e.g. "numba", "LIGGGHTS") to its channel-profile DataFrame.
+    profiles maps a run's legend label (e.g. "numba", "LIGGGHTS") to its channel-profile DataFrame. `dodge` shifts
+    the runs apart along x/W by that much each (centred), so several runs in one bin do not hide each other.
     """
     fig, (ax_mean, ax_fluct) = plt.subplots(1, 2, figsize=(11, 5.5), constrained_layout=True)
     panels = {"mean": ax_mean, "std": ax_fluct}
@@ -67,6 +68,7 @@ def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path 
         for quantity in QUANTITIES:
             x, value, err = _mirrored(table["x_over_W"].to_numpy(float), table[quantity].to_numpy(float),
                                       table[f"{quantity}_err"].to_numpy(float))
+            x = x + dodge * (k - 0.5 * (len(profiles) - 1))
             component, kind = quantity.split("_")
             panels[kind].errorbar(x, value, yerr=err, fmt=marker, mfc="none", ms=6, capsize=2,
                                   color=COLOURS[component], label=f"{LABELS[quantity]} {label}")
@@ -88,6 +90,53 @@ def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path 
         ax.set_title(f"({name})", loc="left")
         ax.grid(alpha=0.3)
         # below the panel: inside it the legend would hide points near the walls, where the profiles differ most
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    if title:
+        fig.suptitle(title)
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=150)
+    return fig
+
+
+def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | None = None,
+                 out: str | Path | None = None, title: str | None = None) -> plt.Figure:
+    """Fig. 12's layout for a parameter sweep: one shade per run, light to dark in the order given, lines joining
+    each run's bins so the trend with the parameter reads at a glance; u in blues, v in reds, as profile_figure.
+
+    profiles maps a legend label (e.g. "mu = 0.05") to its channel-profile DataFrame, in sweep order.
+    """
+    fig, (ax_mean, ax_fluct) = plt.subplots(1, 2, figsize=(11, 5.5), constrained_layout=True)
+    panels = {"mean": ax_mean, "std": ax_fluct}
+    maps = {"u": plt.get_cmap("Blues"), "v": plt.get_cmap("Reds")}
+    count = len(profiles)
+    for k, (label, table) in enumerate(profiles.items()):
+        shade = 0.35 + 0.6 * (k / max(1, count - 1))
+        marker = MARKERS[k % len(MARKERS)]
+        for quantity in QUANTITIES:
+            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), table[quantity].to_numpy(float),
+                                      table[f"{quantity}_err"].to_numpy(float))
+            component, kind = quantity.split("_")
+            colour = maps[component](shade)
+            panels[kind].errorbar(x, value, yerr=err, fmt=f"-{marker}", mfc="none", ms=5, capsize=2, lw=1.0,
+                                  color=colour, label=f"{LABELS[quantity]} {label}")
+    if experiment is not None:
+        data = read_experiment(experiment)
+        for quantity, rows in data.groupby("quantity"):
+            x, value, err = _mirrored(rows["x_over_W"].to_numpy(float), rows["value"].to_numpy(float),
+                                      rows["error"].to_numpy(float))
+            component, kind = quantity.split("_")
+            panels[kind].errorbar(x, value, yerr=err, fmt="o" if component == "u" else "s", ms=6, capsize=2,
+                                  color=COLOURS[component], mec="black",
+                                  label=f"{LABELS[quantity]} Natarajan et al. (1995)")
+    ax_mean.set_ylabel(r"mean velocity $\langle u \rangle$, $\langle v \rangle$ (m/s)")
+    ax_fluct.set_ylabel(r"fluctuation velocity $u'$, $v'$ (m/s)")
+    for name, ax in zip("ab", (ax_mean, ax_fluct)):
+        ax.set_xlabel("x / W")
+        ax.set_xlim(-1.05, 1.05)
+        ax.axhline(0.0, color="0.7", lw=0.8, zorder=0)
+        ax.set_title(f"({name})", loc="left")
+        ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     if title:
         fig.suptitle(title)

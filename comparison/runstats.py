@@ -1,0 +1,106 @@
+"""One run's statistics as the paper takes them, in one small JSON file (the pipeline's per-run statistic target).
+
+The channel profile (Section 3.3, bins 1.5 D wide in the scene's [statistics] y window, from its start time on), the
+mass flow rate through the slit plane, and what the report says about the run: engine, version, tangential model,
+mu, e, alpha, wall time, steps, particles. Where the [statistics] come from: the scene text stored in the run itself
+(attrs['scene'], with the preset), so a statistic depends on the run and on comparison/*.py only.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import pandas as pd
+
+from granval.comparison.agreement import Agreement, Thresholds, compare_profiles
+from granval.comparison.flow import FlowRate, mass_flow_rate
+from granval.comparison.profiles import channel_profile
+from granval.scene import parse_scene
+from granval.trajectory import read_trajectory
+
+RUN_KEYS = ("engine", "engine_version", "tangential", "liggghts_tangential", "variant", "integrator", "dt",
+            "steps", "wall_s", "particle_steps_per_s", "ranks", "model_differences")
+
+
+def overrides_of(text: str) -> dict:
+    """The `# overrides: key=value ...` lines a run's scene text carries (granval.overrides), merged."""
+    found = {}
+    for line in re.findall(r"^# overrides: (.*)$", text, flags=re.M):
+        found.update(word.split("=", 1) for word in line.split() if "=" in word)
+    return found
+
+
+def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int | None = None) -> dict:
+    """Profile, flow rate and run facts of one trajectory, as a JSON-ready dict."""
+    traj = read_trajectory(run)
+    text = traj.attrs["scene"]
+    scene = parse_scene(text, traj.attrs.get("scene_path") or "<run>", preset or None)
+    stats = scene.statistics
+    if stats is None:
+        raise ValueError(f"{run}: the scene has no [statistics] section (y window, slit, start time)")
+    pairs = int(round((traj.time[-1] - stats.start) * 30.0))
+    # ten blocks as a rule (blocks.py); short runs (the ci preset) get fewer so each block spans a few frame pairs
+    blocks = n_blocks or max(2, min(10, pairs // 3))
+    profile = channel_profile(traj, y_window=stats.y_window, t_start=stats.start, n_blocks=blocks)
+    flow = mass_flow_rate(traj, stats.slit_y, t_start=stats.start, n_blocks=blocks) if stats.slit_y is not None \
+        else None
+    attrs = traj.attrs
+    free = int((~traj.fixed).sum())
+    info = {key: _plain(attrs[key]) for key in RUN_KEYS if key in attrs}
+    info.update(particles=int(len(traj.radius)), free_particles=free, frames=int(len(traj.time)),
+                friction=scene.material.friction, restitution=scene.material.restitution,
+                normal_stiffness=scene.contact.normal_stiffness, duration=scene.time.duration,
+                angle=scene.hopper.angle if scene.hopper else None, preset=preset or "",
+                scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(text))
+    overrides = info["overrides"]
+    # the run's scene text holds the file as written; the overrides say what the engine really ran with
+    if "friction" in overrides:
+        info["friction"] = float(overrides["friction"])
+    if "restitution" in overrides:
+        info["restitution"] = float(overrides["restitution"])
+    if "angle" in overrides:
+        info["angle"] = float(overrides["angle"])
+    return dict(run=str(run), info=info, statistics=dict(y_window=list(stats.y_window or ()), slit_y=stats.slit_y,
+                                                         start=stats.start, n_blocks=blocks),
+                profile=profile.to_dict(orient="list"), profile_attrs={k: _plain(v) for k, v in profile.attrs.items()},
+                flow=None if flow is None else dict(rate=flow.rate, err=flow.err, mass=flow.mass,
+                                                    duration=flow.duration, crossings=flow.crossings))
+
+
+def write_statistics(stats: dict, out: str | Path) -> Path:
+    """JSON, written to a temporary name and renamed: a make target is complete or absent."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    partial.write_text(json.dumps(stats, indent=1, allow_nan=True))
+    os.replace(partial, out)
+    return out
+
+
+def read_statistics(path: str | Path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+def profile_of(stats: dict) -> pd.DataFrame:
+    table = pd.DataFrame(stats["profile"])
+    table.attrs.update(stats.get("profile_attrs", {}))
+    return table
+
+
+def flow_of(stats: dict) -> FlowRate | None:
+    return None if stats.get("flow") is None else FlowRate(**stats["flow"])
+
+
+def agreement_of(a: dict, b: dict, thresholds: Thresholds = Thresholds()) -> Agreement:
+    """compare_profiles on two runs' statistics: per-bin z, RMS z per quantity, flow-rate ratio, verdicts."""
+    return compare_profiles(profile_of(a), profile_of(b), flow_a=flow_of(a), flow_b=flow_of(b),
+                            thresholds=thresholds)
+
+
+def _plain(value):
+    """numpy scalars and bytes as JSON-ready Python values."""
+    if isinstance(value, bytes):
+        return value.decode()
+    return value.item() if hasattr(value, "item") else value
