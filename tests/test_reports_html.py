@@ -1,0 +1,67 @@
+"""The Appendix A report from the ci runs: one self-contained HTML file and its PDF, with the agreement table."""
+import os
+import re
+import shutil
+import subprocess
+
+import pandas as pd
+import pytest
+
+from appendix_ci import appendix_ci, stats_names  # noqa: F401  (the session fixture)
+from granval.reports.pipeline import CHROMIUM_INSTALL, main
+
+NUMBA = ("numba-static", "numba-history")
+
+
+def tool(name):
+    """chromium and pdftoppm must be there in CI (make install-report-tools); locally a missing one skips."""
+    if shutil.which(name) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but `{name}` is not on PATH; install it with `{CHROMIUM_INSTALL}`")
+        pytest.skip(f"`{name}` is not installed ({CHROMIUM_INSTALL})")
+
+
+@pytest.fixture(scope="module")
+def report(appendix_ci, tmp_path_factory):
+    """The report of the Numba friction-model runs of both channels (no LIGGGHTS needed), with a bench CSV."""
+    names = stats_names("channel_smooth", NUMBA) + stats_names("channel_rough", NUMBA)
+    folder = appendix_ci(*names, "figures/fig13-channel_smooth.png", "figures/z-channel_smooth.png")
+    out = tmp_path_factory.mktemp("report")
+    stats = [str(folder / n) for n in names]
+    assert main(["agreement", *stats, "--out", str(out / "agreement.csv")]) == 0
+    bench = out / "bench.csv"
+    bench.write_text("scene,engine,workers,particles,steps,wall_s,particle_steps_per_s\n"
+                     "channel_smooth,numba,2,1500,1000,10.0,150000\n")
+    html = out / "appendix-a-ci.html"
+    assert main(["report", "--preset", "ci", "--stats", *stats, "--figures",
+                 str(folder / "figures/fig13-channel_smooth.png"), str(folder / "figures/z-channel_smooth.png"),
+                 "--agreement", str(out / "agreement.csv"), "--bench", str(bench), "--out", str(html)]) == 0
+    return html, pd.read_csv(out / "agreement.csv")
+
+
+def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
+    html, table = report
+    text = html.read_text()
+    assert len(re.findall(r'src="data:image/png;base64,', text)) == 2
+    assert not re.search(r'(src|href)="(https?:|file:|/)', text), "the report must open offline, on its own"
+    assert set(table["case"]) == {"channel_smooth", "channel_rough"} and len(table) == 2   # one pair per case
+    for question in table["question"]:
+        assert question in text
+    assert "What the paper reports" in text and "roughly equivalent" in text
+    assert "Benchmark" in text and "150000" in text or "1.5e+05" in text
+    assert "wall (s)" in text                                                     # the runs' own times
+
+
+def test_pdf_has_the_same_content(report, tmp_path):
+    tool("chromium")
+    tool("pdftoppm")
+    html, _ = report
+    pdf = tmp_path / "appendix-a-ci.pdf"
+    assert main(["pdf", str(html), "--out", str(pdf)]) == 0
+    assert pdf.read_bytes().startswith(b"%PDF")
+    subprocess.run(["pdftoppm", "-png", "-r", "40", str(pdf), str(tmp_path / "page")], check=True, timeout=120)
+    pages = sorted(tmp_path.glob("page*.png"))
+    assert len(pages) >= 2, "the report (text, tables and figures) spans several A4 pages"
+    if shutil.which("pdftotext"):
+        text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+        assert "Agreement" in text and "What the paper reports" in text
