@@ -23,6 +23,18 @@ test: install install-liggghts install-report-tools
 clean:
 	rm -rf $(RUNS) reports/build
 
+# --- granval bench and the accuracy-vs-cost study (granval/bench.py, granval/accuracy.py) ---------------------
+# Two threads for the bench (it measures 1 and 2 itself); the sweep runs one thread per run.
+.PHONY: bench bench-quick accuracy accuracy-quick
+bench:
+	NUMBA_NUM_THREADS=2 granval bench --out reports/build/bench.csv
+bench-quick:
+	NUMBA_NUM_THREADS=2 granval bench --quick --out reports/build/bench-quick.csv
+accuracy:
+	NUMBA_NUM_THREADS=1 granval accuracy --out-dir reports/build
+accuracy-quick:
+	NUMBA_NUM_THREADS=1 granval accuracy --quick --out-dir reports/build/accuracy-quick
+
 # --- Appendix A: friction-model comparison runs, parameter sweeps, statistics, figures, report ----------------
 # Every run, statistic and figure is a file target: make redoes a target only when its scene, its engine's code
 # (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs) or comparison/ changed,

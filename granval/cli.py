@@ -132,6 +132,21 @@ def _stats(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    """Throughput of both engines on the bench scenes, effect costs, compile time, memory (granval.bench)."""
+    from granval.bench import run_bench
+    run_bench(quick=args.quick, out=Path(args.out) if args.out else None, cache=Path(args.states),
+              steps=args.steps, repeats=args.repeats, liggghts=not args.numba_only)
+    return 0
+
+
+def _accuracy(args) -> int:
+    """Error against wall time over N, k_n, integrator and friction model (granval.accuracy, Fig. 10 + cost)."""
+    from granval.accuracy import run_study
+    run_study(quick=args.quick, out_dir=Path(args.out_dir), cache=Path(args.states))
+    return 0
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -189,6 +204,19 @@ def main(argv=None) -> int:
     stats.add_argument("--t-start", type=float, default=0.0, help="skip the start-up transient before this time, s")
     stats.add_argument("--blocks", type=int, default=10, help="blocks for the block-averaging uncertainty")
     stats.set_defaults(func=_stats)
+    bench = sub.add_parser("bench", help="particle-steps/s of both engines on the bench scenes, effect costs")
+    bench.add_argument("--out", metavar="BENCH.csv", help="write one row per measurement")
+    bench.add_argument("--quick", action="store_true", help="a small, fast version (1,000 particles, few steps)")
+    bench.add_argument("--steps", type=int, help="steps per measurement (default 2000; quick 200)")
+    bench.add_argument("--repeats", type=int, help="measurements per number, the median is kept (default 3)")
+    bench.add_argument("--numba-only", action="store_true", help="skip LIGGGHTS")
+    bench.add_argument("--states", default="runs/bench/states", help="folder of the cached settled bench bed")
+    bench.set_defaults(func=_bench)
+    accuracy = sub.add_parser("accuracy", help="accuracy vs cost: N, k_n, integrator, friction model (Fig. 10)")
+    accuracy.add_argument("--quick", action="store_true", help="a few-minute version of the sweep")
+    accuracy.add_argument("--out-dir", default="reports/build", help="accuracy.csv and accuracy.png go here")
+    accuracy.add_argument("--states", default="runs/accuracy/states", help="folder of the cached settled bed")
+    accuracy.set_defaults(func=_accuracy)
     args = parser.parse_args(argv)
     # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"

@@ -43,75 +43,139 @@ def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, s
     """Force and torque on every free particle (Eqs. 3-18); springs written to shear_out (may be shear_in).
 
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same arrays.
+    Every particle is tested against every wall; `compute_forces_listed` takes the walls from a candidate list.
     """
+    no_count = np.zeros(0, np.int64)
+    no_index = np.zeros((0, 0), np.int64)
+    for i in prange(x.shape[0]):
+        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
+                       slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity,
+                       drag_box, drag_coefficient, params, dt_shear, force, torque, False, no_count, no_index)
+
+
+@njit(cache=True, parallel=PARALLEL)
+def compute_forces_listed(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
+                          slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len,
+                          gravity, drag_box, drag_coefficient, params, dt_shear, force, torque, wall_count,
+                          wall_index):
+    """`compute_forces` with the walls of particle i taken from wall_index[i, :wall_count[i]] (same order, same
+    sums: the walls left out are those no contact can reach before the next rebuild, `wall_candidates`)."""
+    for i in prange(x.shape[0]):
+        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
+                       slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity,
+                       drag_box, drag_coefficient, params, dt_shear, force, torque, True, wall_count, wall_index)
+
+
+@njit(cache=True)
+def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
+                   planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity, drag_box,
+                   drag_coefficient, params, dt_shear, force, torque, listed, wall_count, wall_index):
+    """Force and torque on particle i (one thread sums them all: no atomics, a fixed summation order)."""
     k_n, k_t, mu = params[0], params[1], params[2]
     n_planes = planes.shape[0]
     n_walls = n_planes + segments.shape[0]
-    for i in prange(x.shape[0]):
-        fx = fy = fz = 0.0
-        tx = ty = tz = 0.0
-        if fixed[i]:
-            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+    fx = fy = fz = 0.0
+    tx = ty = tz = 0.0
+    if fixed[i]:
+        force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+        return
+    mi = mass[i]
+    ri = radius[i]
+    if GRAVITY:
+        fx = mi * gravity[0]
+        fy = mi * gravity[1]
+        fz = mi * gravity[2]
+    if DRAG:
+        if (drag_box[0] <= x[i, 0] <= drag_box[3] and drag_box[1] <= x[i, 1] <= drag_box[4]
+                and drag_box[2] <= x[i, 2] <= drag_box[5]):
+            # Eq. 18: F = -c |v| v with c = m |g| / v_terminal^2
+            c = mi * drag_coefficient * math.sqrt(v_dash[i, 0] ** 2 + v_dash[i, 1] ** 2 + v_dash[i, 2] ** 2)
+            fx -= c * v_dash[i, 0]
+            fy -= c * v_dash[i, 1]
+            fz -= c * v_dash[i, 2]
+    for k in range(start[i], start[i + 1]):
+        j = index[k]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        if PERIODIC:
+            dx = minimum_image(dx, box_len[0])
+            dy = minimum_image(dy, box_len[1])
+            dz = minimum_image(dz, box_len[2])
+        r2 = dx * dx + dy * dy + dz * dz
+        rsum = ri + radius[j]
+        if r2 >= rsum * rsum:
+            if HISTORY:
+                shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
             continue
-        mi = mass[i]
-        ri = radius[i]
-        if GRAVITY:
-            fx = mi * gravity[0]
-            fy = mi * gravity[1]
-            fz = mi * gravity[2]
-        if DRAG:
-            if (drag_box[0] <= x[i, 0] <= drag_box[3] and drag_box[1] <= x[i, 1] <= drag_box[4]
-                    and drag_box[2] <= x[i, 2] <= drag_box[5]):
-                # Eq. 18: F = -c |v| v with c = m |g| / v_terminal^2
-                c = mi * drag_coefficient * math.sqrt(v_dash[i, 0] ** 2 + v_dash[i, 1] ** 2 + v_dash[i, 2] ** 2)
-                fx -= c * v_dash[i, 0]
-                fy -= c * v_dash[i, 1]
-                fz -= c * v_dash[i, 2]
-        for k in range(start[i], start[i + 1]):
-            j = index[k]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            dz = x[i, 2] - x[j, 2]
-            if PERIODIC:
-                dx = minimum_image(dx, box_len[0])
-                dy = minimum_image(dy, box_len[1])
-                dz = minimum_image(dz, box_len[2])
-            r2 = dx * dx + dy * dy + dz * dz
-            rsum = ri + radius[j]
-            if r2 >= rsum * rsum:
-                if HISTORY:
-                    shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
-                continue
-            r = math.sqrt(r2)
-            overlap = rsum - r
-            if fixed[j]:  # a fixed particle has infinite mass
-                m_eff = mi
-                species = 1
+        r = math.sqrt(r2)
+        overlap = rsum - r
+        if fixed[j]:  # a fixed particle has infinite mass
+            m_eff = mi
+            species = 1
+        else:
+            m_eff = mi * mass[j] / (mi + mass[j])
+            species = 0
+        wx = wy = wz = 0.0
+        dwx = dwy = dwz = 0.0
+        ci = 0.0
+        if ROTATION:
+            if VARIANT == PAPER:
+                ci, cj = ri, radius[j]
             else:
-                m_eff = mi * mass[j] / (mi + mass[j])
-                species = 0
+                ci, cj = ri - 0.5 * overlap, radius[j] - 0.5 * overlap
+            wx = ci * w[i, 0] + cj * w[j, 0]
+            wy = ci * w[i, 1] + cj * w[j, 1]
+            wz = ci * w[i, 2] + cj * w[j, 2]
+            dwx = ci * w_dash[i, 0] + cj * w_dash[j, 0]
+            dwy = ci * w_dash[i, 1] + cj * w_dash[j, 1]
+            dwz = ci * w_dash[i, 2] + cj * w_dash[j, 2]
+        sx = sy = sz = 0.0
+        if HISTORY:
+            sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
+        res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
+                      v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
+                      v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
+                      dwx, dwy, dwz, ci, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,
+                      sx, sy, sz, dt_shear)
+        fx += res[0]
+        fy += res[1]
+        fz += res[2]
+        if ROTATION:
+            tx += res[3]
+            ty += res[4]
+            tz += res[5]
+        if HISTORY:
+            shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
+        if TRACK_SLIP:
+            slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
+    if WALLS:
+        for q in range(wall_count[i] if listed else n_walls):
+            wall = wall_index[i, q] if listed else q
+            if wall < n_planes:
+                overlap, nx, ny, nz = plane_contact(x[i, 0], x[i, 1], x[i, 2], ri, planes[wall])
+            else:
+                overlap, nx, ny, nz = segment_contact(x[i, 0], x[i, 1], x[i, 2], ri,
+                                                      segments[wall - n_planes])
+            if overlap <= 0.0:
+                if HISTORY:
+                    wall_shear_out[i, wall, 0] = 0.0
+                    wall_shear_out[i, wall, 1] = 0.0
+                    wall_shear_out[i, wall, 2] = 0.0
+                continue
             wx = wy = wz = 0.0
             dwx = dwy = dwz = 0.0
             ci = 0.0
             if ROTATION:
-                if VARIANT == PAPER:
-                    ci, cj = ri, radius[j]
-                else:
-                    ci, cj = ri - 0.5 * overlap, radius[j] - 0.5 * overlap
-                wx = ci * w[i, 0] + cj * w[j, 0]
-                wy = ci * w[i, 1] + cj * w[j, 1]
-                wz = ci * w[i, 2] + cj * w[j, 2]
-                dwx = ci * w_dash[i, 0] + cj * w_dash[j, 0]
-                dwy = ci * w_dash[i, 1] + cj * w_dash[j, 1]
-                dwz = ci * w_dash[i, 2] + cj * w_dash[j, 2]
+                ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
+                wx, wy, wz = ci * w[i, 0], ci * w[i, 1], ci * w[i, 2]
+                dwx, dwy, dwz = ci * w_dash[i, 0], ci * w_dash[i, 1], ci * w_dash[i, 2]
             sx = sy = sz = 0.0
             if HISTORY:
-                sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
-            res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
-                          v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
-                          v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
-                          dwx, dwy, dwz, ci, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,
-                          sx, sy, sz, dt_shear)
+                sx, sy, sz = wall_shear_in[i, wall, 0], wall_shear_in[i, wall, 1], wall_shear_in[i, wall, 2]
+            res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
+                          v_dash[i, 0], v_dash[i, 1], v_dash[i, 2], dwx, dwy, dwz, ci, mi, k_n, params[4],
+                          k_t, params[6], mu, sx, sy, sz, dt_shear)
             fx += res[0]
             fy += res[1]
             fz += res[2]
@@ -120,53 +184,16 @@ def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, s
                 ty += res[4]
                 tz += res[5]
             if HISTORY:
-                shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
+                wall_shear_out[i, wall, 0] = res[6]
+                wall_shear_out[i, wall, 1] = res[7]
+                wall_shear_out[i, wall, 2] = res[8]
             if TRACK_SLIP:
-                slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
-        if WALLS:
-            for wall in range(n_walls):
-                if wall < n_planes:
-                    overlap, nx, ny, nz = plane_contact(x[i, 0], x[i, 1], x[i, 2], ri, planes[wall])
-                else:
-                    overlap, nx, ny, nz = segment_contact(x[i, 0], x[i, 1], x[i, 2], ri,
-                                                          segments[wall - n_planes])
-                if overlap <= 0.0:
-                    if HISTORY:
-                        wall_shear_out[i, wall, 0] = 0.0
-                        wall_shear_out[i, wall, 1] = 0.0
-                        wall_shear_out[i, wall, 2] = 0.0
-                    continue
-                wx = wy = wz = 0.0
-                dwx = dwy = dwz = 0.0
-                ci = 0.0
-                if ROTATION:
-                    ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
-                    wx, wy, wz = ci * w[i, 0], ci * w[i, 1], ci * w[i, 2]
-                    dwx, dwy, dwz = ci * w_dash[i, 0], ci * w_dash[i, 1], ci * w_dash[i, 2]
-                sx = sy = sz = 0.0
-                if HISTORY:
-                    sx, sy, sz = wall_shear_in[i, wall, 0], wall_shear_in[i, wall, 1], wall_shear_in[i, wall, 2]
-                res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
-                              v_dash[i, 0], v_dash[i, 1], v_dash[i, 2], dwx, dwy, dwz, ci, mi, k_n, params[4],
-                              k_t, params[6], mu, sx, sy, sz, dt_shear)
-                fx += res[0]
-                fy += res[1]
-                fz += res[2]
-                if ROTATION:
-                    tx += res[3]
-                    ty += res[4]
-                    tz += res[5]
-                if HISTORY:
-                    wall_shear_out[i, wall, 0] = res[6]
-                    wall_shear_out[i, wall, 1] = res[7]
-                    wall_shear_out[i, wall, 2] = res[8]
-                if TRACK_SLIP:
-                    wall_slip_out[i, wall, 0] = res[9]
-                    wall_slip_out[i, wall, 1] = res[10]
-                    wall_slip_out[i, wall, 2] = res[11]
-        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
-        if ROTATION:
-            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
+                wall_slip_out[i, wall, 0] = res[9]
+                wall_slip_out[i, wall, 1] = res[10]
+                wall_slip_out[i, wall, 2] = res[11]
+    force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+    if ROTATION:
+        torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
 
 
 @njit(cache=True)
@@ -191,9 +218,9 @@ def rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built):
     x_built[:] = x
     return (start, index, shear)
 
-@njit(cache=True)
+@njit(cache=True, parallel=PARALLEL)
 def half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, h):
-    for i in range(v.shape[0]):
+    for i in prange(v.shape[0]):
         if fixed[i]:
             continue
         for a in range(3):
@@ -201,69 +228,152 @@ def half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, h):
             if ROTATION:
                 w[i, a] += h * torque[i, a] * inv_inertia[i]
 
+
 @njit(cache=True)
 def predicted(out, base, rate, inv, fixed, h):
     for i in range(base.shape[0]):
         for a in range(3):
             out[i, a] = base[i, a] if fixed[i] else base[i, a] + h * rate[i, a] * inv[i]
 
+
+@njit(cache=True)
+def drift(x, v, fixed, dt):
+    for i in range(x.shape[0]):
+        if not fixed[i]:
+            x[i, 0] += dt * v[i, 0]
+            x[i, 1] += dt * v[i, 1]
+            x[i, 2] += dt * v[i, 2]
+
+
+CHUNKS = 64  # blocks of the fused pass; each keeps its own largest displacement (a max: order-free)
+
+
+@njit(cache=True, parallel=PARALLEL)
+def kick_drift(dt, x, v, w, image, force, torque, inv_mass, inv_inertia, fixed, x_built, box_lo, box_len,
+               v_eval, w_eval):
+    """The first half of a Verlet step in one pass over the particles (one thread per block of particles):
+    half kick, drift, periodic wrap, the predicted full-step velocity of the "paper" dashpots, and the largest
+    squared displacement since the last rebuild. Per particle the same operations as the separate passes, in the
+    same order, so the results are bitwise those of the serial loops."""
+    n = x.shape[0]
+    h = 0.5 * dt
+    worst = np.zeros(CHUNKS)
+    for c in prange(CHUNKS):
+        for i in range(c * n // CHUNKS, (c + 1) * n // CHUNKS):
+            if fixed[i]:
+                if PREDICT:
+                    for a in range(3):
+                        v_eval[i, a] = v[i, a]
+                        if ROTATION:
+                            w_eval[i, a] = w[i, a]
+                continue
+            for a in range(3):
+                v[i, a] += h * force[i, a] * inv_mass[i]
+                if ROTATION:
+                    w[i, a] += h * torque[i, a] * inv_inertia[i]
+            for a in range(3):
+                x[i, a] += dt * v[i, a]
+            if PERIODIC:
+                for a in range(3):
+                    if box_len[a] > 0.0:
+                        while x[i, a] >= box_lo[a] + box_len[a]:
+                            x[i, a] -= box_len[a]
+                            image[i, a] += 1
+                        while x[i, a] < box_lo[a]:
+                            x[i, a] += box_len[a]
+                            image[i, a] -= 1
+            if PREDICT:
+                for a in range(3):
+                    v_eval[i, a] = v[i, a] + h * force[i, a] * inv_mass[i]
+                    if ROTATION:
+                        w_eval[i, a] = w[i, a] + h * torque[i, a] * inv_inertia[i]
+            dx = minimum_image(x[i, 0] - x_built[i, 0], box_len[0])
+            dy = minimum_image(x[i, 1] - x_built[i, 1], box_len[1])
+            dz = minimum_image(x[i, 2] - x_built[i, 2], box_len[2])
+            worst[c] = max(worst[c], dx * dx + dy * dy + dz * dz)
+    return worst.max()
+
+
+@njit(cache=True, parallel=PARALLEL)
+def wall_candidates(x, radius, fixed, planes, segments, skin):
+    """Per particle, the walls closer than R + skin (in wall order): the only walls it can touch before the
+    next rebuild, which comes before any particle has moved 0.45 skin. A wall left out has a zero spring (the
+    contact ended while the particle was still within R + skin, and the kernel zeroed it then)."""
+    n = x.shape[0]
+    n_planes = planes.shape[0]
+    n_walls = n_planes + segments.shape[0]
+    count = np.zeros(n, np.int64)
+    index = np.zeros((n, max(1, n_walls)), np.int64)
+    for i in prange(n):
+        if fixed[i]:
+            continue
+        for wall in range(n_walls):
+            if wall < n_planes:
+                overlap, _, _, _ = plane_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], planes[wall])
+            else:
+                overlap, _, _, _ = segment_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], segments[wall - n_planes])
+            if overlap > -skin:
+                index[i, count[i]] = wall
+                count[i] += 1
+    return count, index
+
+
 @njit(cache=True)
 def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed,
             nbr, x_built, wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
             params, skin, scratch):
-    """Advance n_steps; returns the (possibly rebuilt) neighbour list and the number of rebuilds."""
+    """Advance n_steps; returns the (possibly rebuilt) neighbour list and the number of rebuilds.
+
+    The wall candidates are recomputed from x_built (the positions of the last rebuild, part of the State), so a
+    resumed run sees the very lists an uninterrupted one did.
+    """
     rebuilds = 0
     trigger = (0.45 * skin) ** 2
     v_eval, w_eval = scratch[0], scratch[1]
     no_slip = np.zeros((0, 3))
     no_wall_slip = np.zeros((0, 0, 3))
+    wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
     for _ in range(n_steps):
         if not RK2:
-            half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
-            for i in range(x.shape[0]):
-                if not fixed[i]:
-                    x[i, 0] += dt * v[i, 0]
-                    x[i, 1] += dt * v[i, 1]
-                    x[i, 2] += dt * v[i, 2]
-            if PERIODIC:
-                wrap_periodic(x, image, fixed, box_lo, box_len)
-            if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
+            worst = kick_drift(dt, x, v, w, image, force, torque, inv_mass, inv_inertia, fixed, x_built, box_lo,
+                               box_len, v_eval, w_eval)
+            if worst > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
+                wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
                 rebuilds += 1
             if PREDICT:
-                predicted(v_eval, v, force, inv_mass, fixed, 0.5 * dt)
-                if ROTATION:
-                    predicted(w_eval, w, torque, inv_inertia, fixed, 0.5 * dt)
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
                 vv, ww = v, w
-            compute_forces(x, v, w, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
-                           planes, segments, wall_shear, wall_shear, no_wall_slip, box_len, gravity, drag_box,
-                           drag_coefficient, params, dt, force, torque)
+            compute_forces_listed(x, v, w, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
+                                  planes, segments, wall_shear, wall_shear, no_wall_slip, box_len, gravity,
+                                  drag_box, drag_coefficient, params, dt, force, torque, wall_count, wall_index)
             half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
         else:
             if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
+                wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
                 rebuilds += 1
             heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
                       wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
-                      params, scratch)
+                      params, scratch, wall_count, wall_index)
     return nbr, rebuilds
 
 @njit(cache=True)
 def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
               wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient, params,
-              scratch):
+              scratch, wall_count, wall_index):
     """y_{n+1} = y_n + dt/2 (f(y_n) + f(y_n + dt f(y_n))); springs integrate v_t the same way."""
     x0, v0, w0 = x.copy(), v.copy(), w.copy()
     shear = nbr[2]
     stage_shear, slip1, slip2 = np.empty_like(shear), np.empty_like(shear), np.empty_like(shear)
-    wall_stage, wall_slip1, wall_slip2 = (np.empty_like(wall_shear), np.empty_like(wall_shear),
-                                          np.empty_like(wall_shear))
+    # zeros, not empty: the kernel writes only the candidate walls' entries (the others are zero springs)
+    wall_stage, wall_slip1, wall_slip2 = (np.zeros_like(wall_shear), np.zeros_like(wall_shear),
+                                          np.zeros_like(wall_shear))
     # stage 1 at y_n: the stored springs, projected and capped, without increment
-    compute_forces(x0, v0, w0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1, planes,
-                   segments, wall_shear, wall_stage, wall_slip1, box_len, gravity, drag_box,
-                   drag_coefficient, params, 0.0, force, torque)
+    compute_forces_listed(x0, v0, w0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1,
+                          planes, segments, wall_shear, wall_stage, wall_slip1, box_len, gravity, drag_box,
+                          drag_coefficient, params, 0.0, force, torque, wall_count, wall_index)
     f1, t1 = force.copy(), torque.copy()
     for i in range(x.shape[0]):
         if fixed[i]:
@@ -276,9 +386,9 @@ def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_ine
     if HISTORY:
         stage_shear += dt * slip1
         wall_stage += dt * wall_slip1
-    compute_forces(x, v, w, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2, planes,
-                   segments, wall_stage, wall_stage, wall_slip2, box_len, gravity, drag_box,
-                   drag_coefficient, params, 0.0, force, torque)
+    compute_forces_listed(x, v, w, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2,
+                          planes, segments, wall_stage, wall_stage, wall_slip2, box_len, gravity, drag_box,
+                          drag_coefficient, params, 0.0, force, torque, wall_count, wall_index)
     vs, ws = v.copy(), w.copy()
     for i in range(x.shape[0]):
         if fixed[i]:

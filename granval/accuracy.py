@@ -1,0 +1,242 @@
+"""`granval accuracy`: what accuracy costs in time (the paper's Fig. 10, with the cost axis it lacks).
+
+A sweep over steps per collision N (dt = tau/N, Eq. 17), normal stiffness k_n, integrator (velocity Verlet, RK2)
+and friction model (static Eq. 16, history Eqs. 12-15) on a small channel: the ci-sized geometry of
+scenes/channel_smooth.toml with stiffer beads. For every case it records the wall time of the Numba engine (one
+thread) and four errors:
+  e       restitution of a single sphere-sphere impact against the closed form (the scene's e, exact in continuous
+          time for Eqs. 5 and 10), |e_measured - e| / e, contact starting at a generic phase of the step;
+  flow    mass flow rate through the slit (comparison.flow.mass_flow_rate),
+  v_exit  mean streamwise velocity of the particles just below the slit (y in [-2D, 0], |x| < slit/2),
+  beta    their volume fraction there,
+the last three relative to the resolved reference case (k_n = 1e5, N = 50, Verlet, static). The reference's own
+block-averaged uncertainty of the flow rate is recorded too: a difference below it is noise, not error.
+All channel cases start from one settled bed (settled once with the ci preset's soft beads and cached by
+granval.protocol), so they differ only in the numerics.
+
+Output: accuracy.csv (one row per case) and accuracy.png (error against wall time, a Pareto view).
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import tempfile
+import time as wallclock
+from pathlib import Path
+
+import numpy as np
+
+from granval.scene import load_scene, parse_scene
+
+HERE = Path(__file__).resolve().parent
+CHANNEL = HERE.parent / "scenes" / "channel_smooth.toml"
+REFERENCE = dict(k_n=1.0e5, N=50, integrator="verlet", tangential="static")
+COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "particle_steps_per_s",
+           "e", "e_error", "flow_rate", "flow_error", "v_exit", "v_exit_error", "beta_exit", "beta_exit_error",
+           "reference_flow_uncertainty")
+
+
+def cases(quick: bool) -> list[dict]:
+    """The sweep: N at the reference k_n for every integrator and friction model, and k_n at N = 50."""
+    if quick:
+        ref = dict(REFERENCE, k_n=1.0e4)
+        out = [dict(ref, N=n) for n in (10, 15, 50)]
+        out += [dict(ref, N=15, integrator="rk2"), dict(ref, N=15, tangential="history")]
+        return out
+    out = [dict(REFERENCE, N=n) for n in (10, 15, 20, 30, 50, 100)]
+    for integrator, tangential in (("rk2", "static"), ("verlet", "history"), ("rk2", "history")):
+        out += [dict(REFERENCE, N=n, integrator=integrator, tangential=tangential) for n in (15, 50)]
+    out += [dict(REFERENCE, k_n=k) for k in (1.0e3, 1.0e4)]
+    return out
+
+
+def name_of(c: dict) -> str:
+    return f"kn{c['k_n']:.0e}-N{c['N']:g}-{c['integrator']}-{c['tangential']}".replace("+0", "")
+
+
+# --- the single impact --------------------------------------------------------------------------------------
+
+def impact_restitution(c: dict, e: float = 0.97, radius: float = 0.0015, speed: float = 1.0) -> float:
+    """Rebound over approach speed of two equal spheres meeting head on (the normal law alone, Eqs. 5, 10)."""
+    from granval.solver.engine import advance, build_model, initial_state
+    from granval.solver.parameters import collision_time
+    mass = 2600.0 * 4.0 / 3.0 * math.pi * radius ** 3
+    tau = collision_time(e, 0.5 * mass, c["k_n"])
+    dt = tau / c["N"]
+    gap = 0.37 * speed * dt  # the contact begins at a generic phase of the step, as in a flow
+    text = f"""
+[material]
+density = 2600.0
+restitution = {e!r}
+friction = 0.092
+[contact]
+normal_stiffness = {c['k_n']!r}
+tangential = "{c['tangential']}"
+[time]
+steps_per_collision = {c['N']!r}
+integrator = "{c['integrator']}"
+duration = {3.0 * tau!r}
+output_interval = {3.0 * tau!r}
+[gravity]
+acceleration = [0.0, 0.0, 0.0]
+[[particles]]
+position = [0.0, 0.0, 0.0]
+velocity = [{0.5 * speed!r}, 0.0, 0.0]
+radius = {radius!r}
+[[particles]]
+position = [{2.0 * radius + gap!r}, 0.0, 0.0]
+velocity = [{-0.5 * speed!r}, 0.0, 0.0]
+radius = {radius!r}
+"""
+    scene = parse_scene(text)
+    model = build_model(scene)
+    state = initial_state(model)
+    advance(model, state, model.timestep.total_steps)
+    return float(state.v[1, 0] - state.v[0, 0]) / speed
+
+
+# --- the channel --------------------------------------------------------------------------------------------
+
+def channel_bed(cache: Path, quick: bool):
+    """The ci channel opened from its settled bed (settled once with the ci preset's soft beads, then cached)."""
+    from granval.protocol import prepare
+    scene = load_scene(CHANNEL, "ci")
+    opened, _ = prepare(scene, cache, progress=False, log=print)
+    duration = 0.15 if quick else 0.25
+    return dataclasses.replace(opened, time=dataclasses.replace(opened.time, duration=duration,
+                                                                output_interval=1.0 / 120.0))
+
+
+def with_case(scene, c: dict):
+    contact = dataclasses.replace(scene.contact, normal_stiffness=c["k_n"], tangential=c["tangential"])
+    time = dataclasses.replace(scene.time, steps_per_collision=float(c["N"]), integrator=c["integrator"], dt=None)
+    return dataclasses.replace(scene, contact=contact, time=time)
+
+
+def exit_statistics(traj, slit: float, t_start: float) -> tuple[float, float]:
+    """(<v_y>, beta) of the particles just below the slit: y in [-2D, 0], |x| < slit/2, frames after t_start."""
+    d = 2.0 * float(np.mean(traj.radius))
+    depth = float(traj.box_hi[2] - traj.box_lo[2])
+    volume = slit * depth * 2.0 * d
+    speeds, fractions = [], []
+    for k in np.flatnonzero(traj.time >= t_start):
+        x = traj.position[k]
+        inside = (x[:, 1] > -2.0 * d) & (x[:, 1] <= 0.0) & (np.abs(x[:, 0]) < 0.5 * slit)
+        fractions.append(float(np.sum(4.0 / 3.0 * math.pi * traj.radius[inside] ** 3)) / volume)
+        if inside.any():
+            speeds.append(traj.velocity[k][inside, 1])
+    v = float(np.mean(np.concatenate(speeds))) if speeds else float("nan")
+    return v, float(np.mean(fractions))
+
+
+def run_channel(scene, c: dict, folder: Path) -> dict:
+    from granval.comparison.flow import mass_flow_rate
+    from granval.solver.engine import run_scene
+    from granval.trajectory import read_trajectory
+    s = with_case(scene, c)
+    out = folder / f"{name_of(c)}.h5"
+    meta = run_scene(s, out, progress=False)
+    traj = read_trajectory(out)
+    t_start = 0.06 if s.time.duration < 0.2 else 0.1
+    flow = mass_flow_rate(traj, 0.0, t_start=t_start, n_blocks=5)
+    v, beta = exit_statistics(traj, s.hopper.slit, t_start)
+    out.unlink(missing_ok=True)
+    return dict(particles=s.particles.count, steps=meta["steps"], wall_s=meta["wall_s"],
+                particle_steps_per_s=meta["particle_steps_per_s"], flow_rate=flow.rate, flow_err=flow.err,
+                v_exit=v, beta_exit=beta)
+
+
+# --- the study ----------------------------------------------------------------------------------------------
+
+def run_study(*, quick: bool = False, out_dir: Path = Path("reports/build"),
+              cache: Path = Path("runs/accuracy/states"), say=print) -> list[dict]:
+    import numba
+    numba.set_num_threads(1)  # the cost axis is one core's wall time
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bed = channel_bed(cache, quick)
+    todo = cases(quick)
+    ref_case = dict(REFERENCE, k_n=1.0e4) if quick else REFERENCE  # quick: a softer, cheaper reference
+    rows = []
+    t0 = wallclock.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="granval-accuracy-") as tmp:
+        for c in todo:
+            row = dict(case=name_of(c), **c)
+            row["e"] = impact_restitution(c)
+            row["e_error"] = abs(row["e"] - 0.97) / 0.97
+            row.update(run_channel(bed, c, Path(tmp)))
+            rows.append(row)
+            say(f"accuracy: {row['case']:32} {row['wall_s']:7.1f} s  e = {row['e']:.5f}  "
+                f"flow = {row['flow_rate']:.4g} kg/s  v_exit = {row['v_exit']:.4g} m/s  beta = {row['beta_exit']:.4g}"
+                f"  ({wallclock.perf_counter() - t0:.0f} s so far)")
+    ref = next(r for r in rows if r["case"] == name_of(ref_case))
+    for r in rows:
+        for key in ("flow_rate", "v_exit", "beta_exit"):
+            err = key.replace("_rate", "") + "_error"
+            r[err] = abs(r[key] - ref[key]) / abs(ref[key])
+        r["reference_flow_uncertainty"] = ref["flow_err"] / ref["flow_rate"]
+    with open(out_dir / "accuracy.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in COLUMNS})
+    plot(rows, out_dir / "accuracy.png", name_of(ref_case))
+    say(answer(rows, ref_case))
+    say(f"wrote {out_dir / 'accuracy.csv'} and {out_dir / 'accuracy.png'}")
+    return rows
+
+
+def answer(rows: list[dict], ref_case: dict) -> str:
+    """How much faster N = 15 is than N = 50, and what it costs in accuracy (same k_n, integrator, friction)."""
+    lines = ["", "N = 15 against N = 50 (same k_n, integrator and friction model):"]
+    by = {r["case"]: r for r in rows}
+    for integrator in ("verlet", "rk2"):
+        for tangential in ("static", "history"):
+            a = by.get(name_of(dict(ref_case, N=15, integrator=integrator, tangential=tangential)))
+            b = by.get(name_of(dict(ref_case, N=50, integrator=integrator, tangential=tangential)))
+            if a is None or b is None:
+                continue
+            lines.append(
+                f"  {integrator:6} {tangential:8} speed-up {b['wall_s'] / a['wall_s']:.2f}x; e error "
+                f"{a['e_error']:.2%} (N = 50: {b['e_error']:.2%}); flow {a['flow_error']:.1%} (N = 50: "
+                f"{b['flow_error']:.1%}), v_exit {a['v_exit_error']:.1%}, beta {a['beta_exit_error']:.1%} "
+                f"vs the reference; reference flow uncertainty {a['reference_flow_uncertainty']:.1%}")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict], path: Path, reference: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True)
+    panels = [("e_error", "restitution e (single impact)"), ("flow_error", "mass flow rate"),
+              ("v_exit_error", "<v> below the slit"), ("beta_exit_error", "beta below the slit")]
+    styles = {("verlet", "static"): ("o", "C0"), ("rk2", "static"): ("s", "C1"),
+              ("verlet", "history"): ("^", "C2"), ("rk2", "history"): ("D", "C3")}
+    floor = rows[0].get("reference_flow_uncertainty", 0.0)
+    for ax, (key, title) in zip(axes.ravel(), panels):
+        for (integrator, tangential), (marker, colour) in styles.items():
+            sel = [r for r in rows if r["integrator"] == integrator and r["tangential"] == tangential]
+            if not sel:
+                continue
+            ax.scatter([r["wall_s"] for r in sel], [max(r[key], 1e-6) for r in sel], marker=marker, color=colour,
+                       label=f"{integrator}, {tangential}")
+            for r in sel:
+                tag = f"N={r['N']:g}" + ("" if r["k_n"] == rows[0]["k_n"] else f", k={r['k_n']:.0e}")
+                ax.annotate(tag, (r["wall_s"], max(r[key], 1e-6)), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+        if key != "e_error" and floor > 0:
+            ax.axhline(floor, color="grey", ls="--", lw=1, label="reference flow-rate uncertainty")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(title)
+        ax.set_ylabel("relative error")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("wall time of the channel run, s (Numba, 1 thread)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Accuracy against cost (reference {reference})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

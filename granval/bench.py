@@ -1,0 +1,387 @@
+"""`granval bench`: the same scenes in both engines, particle-steps per second, what each effect costs.
+
+Scenes (all from one settled bed of scenes/bench_bed.toml, 10,000 beads of 3 mm, k_n = 1e5, dt = tau/50):
+  bed-*        the bed with the slit closed by the settling floor (Section 2.4), a dense packing at rest
+  channel-*    the slit open: the bed discharging, the periodic box recycling, the drag zone of Eq. 18 active
+The effect table varies one thing at a time on the bed (frictionless < static < history; drag zone over the whole
+bed; no walls; fixed particles), so a scene's cost can be read as "what it uses".
+
+Throughput is particle-steps per second of the time stepping alone: the Numba engine's `advance` (after a warm-up
+call, so compilation is excluded) and LIGGGHTS' own "Loop time" (start-up and reading the data file excluded).
+Every number is the median of `repeats` back-to-back measurements (the machine's 2 cores are shared).
+
+The bed is settled softly and coarsely (k_n = 1e4, N = 20: a fifth of the steps) and cached under a key of the
+scene text alone: the bench needs a dense packing, not a bed bitwise tied to the current solver.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time as wallclock
+from pathlib import Path
+
+import numpy as np
+
+from granval.scene import Particles, Plane, Scene, load_scene
+
+HERE = Path(__file__).resolve().parent
+BENCH_SCENE = HERE.parent / "scenes" / "bench_bed.toml"
+COLUMNS = ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s", "repeats",
+           "note")
+
+
+# --- the scenes ------------------------------------------------------------------------------------------------
+
+def _with_contact(scene: Scene, **changes) -> Scene:
+    return dataclasses.replace(scene, contact=dataclasses.replace(scene.contact, **changes))
+
+
+def _with_friction(scene: Scene, mu: float) -> Scene:
+    return dataclasses.replace(scene, material=dataclasses.replace(scene.material, friction=mu))
+
+
+def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:
+    """scenes/bench_bed.toml opened from its settled bed (settled once with k_n = 1e4, N = 20, then cached);
+    with `count`, a bed of the lowest `count` particles of the sample, settled for a fifth of the time (quick)."""
+    from granval.protocol import load_state, save_state, settle
+    scene = load_scene(BENCH_SCENE)
+    if count is not None:
+        scene = lowest(scene, count)
+    key = hashlib.sha256(f"{scene.text}{count}".encode()).hexdigest()[:16]
+    path = Path(cache) / f"bench_bed{'' if count is None else f'-{count}'}-{key}.settled.h5"
+    if not path.exists():
+        soft = _with_contact(scene, normal_stiffness=1.0e4)
+        soft = dataclasses.replace(soft, time=dataclasses.replace(soft.time, steps_per_collision=20.0))
+        if count is not None:
+            soft = dataclasses.replace(soft, settle=dataclasses.replace(soft.settle, duration=0.1))
+        log(f"bench: settling the bench bed ({scene.particles.count} particles, once; a few minutes) ...")
+        t0 = wallclock.perf_counter()
+        state = settle(soft)
+        save_state(path, state, dict(scene=scene.text))
+        log(f"bench: settled in {wallclock.perf_counter() - t0:.0f} s, saved to {path}")
+    state = load_state(path)
+    return dataclasses.replace(scene, settle=None, particles=Particles(
+        position=state["position"], velocity=np.zeros_like(state["velocity"]),
+        angular_velocity=np.zeros_like(state["angular_velocity"]), radius=state["radius"], fixed=state["fixed"]))
+
+
+def closed(scene: Scene) -> Scene:
+    """The bed at rest: the settling floor closes the slit, no drag zone."""
+    floor = Plane(point=np.array([0.0, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
+    return dataclasses.replace(scene, planes=scene.planes + (floor,), drag=None)
+
+
+def subset(scene: Scene, keep: np.ndarray) -> Scene:
+    p = scene.particles
+    return dataclasses.replace(scene, particles=Particles(
+        position=p.position[keep], velocity=p.velocity[keep], angular_velocity=p.angular_velocity[keep],
+        radius=p.radius[keep], fixed=p.fixed[keep]))
+
+
+def lowest(scene: Scene, count: int) -> Scene:
+    """The `count` lowest particles of the bed (a shallower bed of the same packing)."""
+    return subset(scene, np.sort(np.argsort(scene.particles.position[:, 1], kind="stable")[:count]))
+
+
+def deeper(scene: Scene, copies: int) -> Scene:
+    """`copies` beds side by side in z (the channel made `copies` times deeper): same packing, more particles."""
+    p = scene.particles
+    depth = max(pl.point[2] for pl in scene.planes if pl.normal[2] < 0)
+    shift = np.arange(copies)[:, None, None] * np.array([0.0, 0.0, depth])
+    planes = tuple(dataclasses.replace(pl, point=pl.point * np.array([1, 1, copies])) if pl.normal[2] < 0 else pl
+                   for pl in scene.planes)
+    segments = tuple(dataclasses.replace(s, edge2=s.edge2 * copies) if abs(s.edge2[2]) > 0 else
+                     dataclasses.replace(s, edge1=s.edge1 * copies) for s in scene.segments)
+    box = scene.box
+    if box is not None:
+        hi = box.hi.copy()
+        hi[2] = box.lo[2] + copies * (box.hi[2] - box.lo[2])
+        box = dataclasses.replace(box, hi=hi)
+    rep = lambda a: np.concatenate([a] * copies)
+    return dataclasses.replace(scene, planes=planes, segments=segments, box=box, particles=Particles(
+        position=(p.position[None] + shift).reshape(-1, 3), velocity=rep(p.velocity),
+        angular_velocity=rep(p.angular_velocity), radius=rep(p.radius), fixed=rep(p.fixed)))
+
+
+def with_fixed_bottom(scene: Scene, fraction: float = 0.05) -> Scene:
+    """The lowest `fraction` of the particles fixed (a rough floor made of particles)."""
+    p = scene.particles
+    fixed = p.fixed.copy()
+    fixed[np.argsort(p.position[:, 1], kind="stable")[:int(fraction * p.count)]] = True
+    return dataclasses.replace(scene, particles=dataclasses.replace(p, fixed=fixed))
+
+
+def with_drag_everywhere(scene: Scene) -> Scene:
+    """The drag zone of Eq. 18 over the whole bed: every particle pays for it (LIGGGHTS' worst case)."""
+    box = scene.box
+    drag = dataclasses.replace(load_scene(BENCH_SCENE).drag, lo=box.lo.copy(), hi=box.hi.copy())
+    return dataclasses.replace(scene, drag=drag)
+
+
+def without_walls(scene: Scene) -> Scene:
+    return dataclasses.replace(scene, planes=(), segments=())
+
+
+def scene_set(bed: Scene, quick: bool) -> dict[str, Scene]:
+    """name -> scene. The throughput scenes first, then the effect table (one change at a time on bed-static)."""
+    static = closed(bed)
+    scenes = {
+        "bed-static": static,
+        "bed-history": _with_contact(static, tangential="history"),
+        "bed-frictionless": _with_friction(static, 0.0),
+        "channel-static": bed,
+        "channel-history": _with_contact(bed, tangential="history"),
+        "channel-frictionless": _with_friction(bed, 0.0),
+        "bed-static-drag": with_drag_everywhere(static),
+        "bed-static-nowalls": without_walls(static),
+        "bed-static-fixed": with_fixed_bottom(static),
+    }
+    if quick:
+        scenes = {k: s for k, s in scenes.items() if k in ("bed-static", "channel-history", "bed-frictionless")}
+    return scenes
+
+
+def timed(scene: Scene, steps: int) -> Scene:
+    """The scene with one frame of exactly `steps` steps of its tau/N (both engines run the same steps)."""
+    from granval.solver.parameters import time_step
+    dt = time_step(scene).dt
+    t = dataclasses.replace(scene.time, dt=dt, output_interval=steps * dt, duration=steps * dt)
+    return dataclasses.replace(scene, time=t)
+
+
+# --- measurements ----------------------------------------------------------------------------------------------
+
+def numba_rate(scene: Scene, steps: int, threads: int, repeats: int) -> tuple[float, float, dict]:
+    """(median wall s, median particle-steps/s, profile) of `steps` Numba steps on `threads` threads."""
+    import numba
+    from granval.solver.engine import advance, build_model, initial_state
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    model = build_model(scene)
+    walls = []
+    for _ in range(repeats):
+        state = initial_state(model)
+        advance(model, state, 2)  # compiled and warm
+        t0 = wallclock.perf_counter()
+        advance(model, state, steps)
+        walls.append(wallclock.perf_counter() - t0)
+    wall = statistics.median(walls)
+    info = dict(rebuilds=state.rebuilds, neighbours_per_particle=len(state.nbr[1]) / scene.particles.count)
+    return wall, steps * scene.particles.count / wall, info
+
+
+def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[float, float, dict]:
+    from granval.liggghts_inputs.runner import run_liggghts
+    walls = []
+    with tempfile.TemporaryDirectory(prefix="granval-bench-") as tmp:
+        for k in range(repeats):
+            meta = run_liggghts(scene, Path(tmp) / f"run{k}.h5", progress=False, ranks=ranks)
+            walls.append(meta["wall_s"])
+    wall = statistics.median(walls)
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return wall, steps * scene.particles.count / wall, dict(peak_rss_children=peak)
+
+
+def profile(scene: Scene, steps: int, threads: int) -> dict:
+    """Seconds per step of the parts of a Verlet step, measured separately (the force kernel, the neighbour
+    rebuild, the serial/parallel per-particle passes) and the per-frame Python overhead of `engine.advance`."""
+    import numba
+    from granval.solver.engine import advance, build_model, initial_state
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    m = build_model(scene)
+    s = initial_state(m)
+    k = __import__(m.advance.__module__)  # the specialised kernels module
+    advance(m, s, 2)
+    n = max(1, steps // 4)
+    out = {}
+    t0 = wallclock.perf_counter()
+    for _ in range(n):
+        m.compute_forces(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[2],
+                         s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear, s.wall_shear,
+                         np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params,
+                         0.0, s.force, s.torque)
+    out["force_kernel_all_walls_s"] = (wallclock.perf_counter() - t0) / n
+    count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
+    t0 = wallclock.perf_counter()
+    for _ in range(n):
+        k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[2],
+                                s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear, s.wall_shear,
+                                np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient,
+                                m.params, 0.0, s.force, s.torque, count, index)
+    out["force_kernel_s"] = (wallclock.perf_counter() - t0) / n
+    reps = 5
+    t0 = wallclock.perf_counter()
+    for _ in range(reps):
+        nbr = k.rebuild(s.x, m.radius, m.fixed, m.box_lo, m.box_len, m.skin, s.nbr, s.x_built)
+    out["rebuild_s"] = (wallclock.perf_counter() - t0) / reps
+    s.nbr = nbr
+    v_eval, w_eval = np.empty_like(s.v), np.empty_like(s.w)
+    t0 = wallclock.perf_counter()
+    for _ in range(n):  # dt = 0: the passes' cost without moving anything
+        k.kick_drift(0.0, s.x, s.v, s.w, s.image, s.force, s.torque, m.inv_mass, m.inv_inertia, m.fixed, s.x_built,
+                     m.box_lo, m.box_len, v_eval, w_eval)
+        k.half_kick(s.v, s.w, s.force, s.torque, m.inv_mass, m.inv_inertia, m.fixed, 0.0)
+    out["verlet_passes_s"] = (wallclock.perf_counter() - t0) / n
+    t0 = wallclock.perf_counter()
+    for _ in range(n):
+        k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
+    out["wall_candidates_s"] = (wallclock.perf_counter() - t0) / n
+    t0 = wallclock.perf_counter()
+    advance(m, s, steps)
+    whole = (wallclock.perf_counter() - t0) / steps
+    out["step_s"] = whole
+    t0 = wallclock.perf_counter()
+    for _ in range(20):
+        advance(m, s, 0)
+    out["python_per_call_s"] = (wallclock.perf_counter() - t0) / 20
+    return out
+
+
+# --- compile time and memory (in fresh processes) ----------------------------------------------------------------
+
+_START_SCRIPT = """
+import json, resource, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from granval.bench import lowest, settled_bed, closed
+from granval.solver.engine import advance, build_model, initial_state
+bed = settled_bed(sys.argv[1], count=1000 if sys.argv[4] == "1" else None, log=lambda *a: None)
+scene = closed(lowest(bed, int(sys.argv[2])))
+t1 = time.perf_counter()
+model = build_model(scene)
+state = initial_state(model)
+advance(model, state, 1)
+t2 = time.perf_counter()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+advance(model, state, int(sys.argv[3]))
+arrays = [state.x, state.v, state.w, state.image, state.force, state.torque, state.x_built, state.wall_shear,
+          *state.nbr, model.radius, model.mass, model.inv_mass, model.inv_inertia, model.fixed]
+print(json.dumps(dict(start_s=t2 - t0, compile_s=t2 - t1, state_bytes=sum(a.nbytes for a in arrays),
+                      peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)))
+"""
+
+
+def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 2) -> dict:
+    """A fresh Python process building the bed-static kernels and taking one step: cold (empty kernel and Numba
+    caches, so everything compiles) or warm (caches filled). start_s counts the imports too."""
+    env = dict(os.environ)
+    if cold:
+        fresh = Path(tempfile.mkdtemp(prefix="granval-cold-"))
+        env["GRANVAL_KERNEL_CACHE"] = str(fresh / "kernels")
+        env["NUMBA_CACHE_DIR"] = str(fresh / "numba")
+    t0 = wallclock.perf_counter()
+    out = subprocess.run([sys.executable, "-c", _START_SCRIPT, str(cache), str(particles), str(steps), str(int(quick))], env=env,
+                         capture_output=True, text=True, check=True)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result["process_s"] = wallclock.perf_counter() - t0
+    return result
+
+
+# --- the whole bench -----------------------------------------------------------------------------------------
+
+def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Path("runs/bench/states"),
+              steps: int | None = None, repeats: int | None = None, liggghts: bool = True, say=print) -> list[dict]:
+    """Measure everything, print the tables, write `out` (CSV, one row per measurement); returns the rows."""
+    import numba
+    steps = steps or (200 if quick else 2000)
+    repeats = repeats or (1 if quick else 3)
+    bed = settled_bed(cache, count=1000 if quick else None, log=say)
+    scenes = scene_set(bed, quick)
+    rows: list[dict] = []
+
+    def add(scene_name, engine, workers, scene, wall, rate, note=""):
+        rows.append(dict(scene=scene_name, engine=engine, workers=workers, particles=scene.particles.count,
+                         steps=steps_of[scene_name], wall_s=wall, particle_steps_per_s=rate, repeats=repeats,
+                         note=note))
+
+    steps_of = {name: steps for name in scenes}
+    threads = [1, 2] if numba.config.NUMBA_NUM_THREADS >= 2 else [1]
+    for name, scene in scenes.items():
+        scene = timed(scene, steps)
+        for t in threads:
+            wall, rate, info = numba_rate(scene, steps, t, repeats)
+            add(name, "numba", t, scene, wall, rate,
+                f"{info['neighbours_per_particle']:.1f} listed partners/particle, {info['rebuilds']} rebuilds")
+        if liggghts:
+            # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
+            for ranks in ([1] if quick or name.startswith("bed-static-") else [1, 2]):
+                wall, rate, _ = liggghts_rate(scene, steps, ranks, repeats)
+                add(name, "liggghts", ranks, scene, wall, rate)
+    # cost growth with the particle count: 1k and 10k beds cut from the bed, 100k as ten beds side by side
+    sizes = {"1k": None} if quick else {"1k": 1000, "10k": None, "100k": 10}
+    static = closed(bed)
+    for label, size in sizes.items():
+        scene = deeper(static, size) if label == "100k" else lowest(static, size) if size else static
+        n_steps = steps if label != "100k" else max(50, steps // 10)
+        name = f"size-{label}"
+        steps_of[name] = n_steps
+        scene = timed(scene, n_steps)
+        for t in threads:
+            wall, rate, _ = numba_rate(scene, n_steps, t, repeats)
+            add(name, "numba", t, scene, wall, rate)
+        if liggghts:
+            wall, rate, info = liggghts_rate(scene, n_steps, 1, repeats)
+            add(name, "liggghts", 1, scene, wall, rate)
+    # compile time and memory
+    for cold in ((False,) if quick else (True, False)):  # quick: no cold compile (a minute or more)
+        info = start_up(cache, 1000 if quick else 10000, cold, quick)
+        name = "compile-cold" if cold else "compile-warm"
+        steps_of[name] = 1
+        rows.append(dict(scene=name, engine="numba", workers=numba.config.NUMBA_NUM_THREADS,
+                         particles=1000 if quick else 10000, steps=1, wall_s=info["start_s"],
+                         particle_steps_per_s=(1000 if quick else 10000) / info["start_s"], repeats=1,
+                         note=f"kernels compiled/loaded in {info['compile_s']:.2f} s; process "
+                              f"{info['process_s']:.2f} s; peak RSS {info['peak_rss'] / 2**20:.0f} MiB; "
+                              f"solver arrays {info['state_bytes'] / (1000 if quick else 10000):.0f} B/particle"))
+    if out is not None:
+        write_csv(rows, out)
+    say(format_tables(rows))
+    return rows
+
+
+def write_csv(rows: list[dict], out: Path):
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, "") for k in COLUMNS})
+
+
+def format_tables(rows: list[dict]) -> str:
+    """Throughput per scene (M particle-steps/s) with the Numba/LIGGGHTS ratios, then the effect costs."""
+    rate = {(r["scene"], r["engine"], r["workers"]): r["particle_steps_per_s"] for r in rows}
+    names = list(dict.fromkeys(r["scene"] for r in rows if not r["scene"].startswith("compile")))
+    lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS: its own loop time)",
+             f"{'scene':22} {'particles':>9} {'numba 1':>8} {'numba 2':>8} {'lig 1':>7} {'lig 2':>7} "
+             f"{'n1/l1':>6} {'n2/l2':>6} {'n2/n1':>6}"]
+    count = {r["scene"]: r["particles"] for r in rows}
+    fmt = lambda x: f"{x / 1e6:.2f}" if x else "-"
+    ratio = lambda a, b: f"{a / b:.2f}" if a and b else "-"
+    for name in names:
+        n1, n2 = rate.get((name, "numba", 1)), rate.get((name, "numba", 2))
+        l1, l2 = rate.get((name, "liggghts", 1)), rate.get((name, "liggghts", 2))
+        lines.append(f"{name:22} {count[name]:9d} {fmt(n1):>8} {fmt(n2):>8} {fmt(l1):>7} {fmt(l2):>7} "
+                     f"{ratio(n1, l1):>6} {ratio(n2, l2):>6} {ratio(n2, n1):>6}")
+    base = rate.get(("bed-static", "numba", 1))
+    effects = [n for n in names if n.startswith("bed-")]
+    if base and len(effects) > 1:
+        lines += ["", "what each effect costs (Numba, 1 thread; time per particle-step relative to bed-static)"]
+        for name in effects:
+            r = rate.get((name, "numba", 1))
+            lig = rate.get((name, "liggghts", 1))
+            lig_base = rate.get(("bed-static", "liggghts", 1))
+            extra = f"   LIGGGHTS: {lig_base / lig:.2f}" if lig and lig_base else ""
+            lines.append(f"  {name:22} {base / r:5.2f}{extra}")
+    for r in rows:
+        if r["scene"].startswith("compile"):
+            lines.append(f"{r['scene']}: start-up {r['wall_s']:.2f} s ({r['note']})")
+    return "\n".join(lines)
