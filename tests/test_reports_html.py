@@ -48,7 +48,7 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
     for question in table["question"]:
         assert question in text
     assert "What the paper reports" in text and "roughly equivalent" in text
-    assert "Benchmark" in text and "150000" in text or "1.5e+05" in text
+    assert "Benchmark" in text and ("150000" in text or "1.5e+05" in text)
     assert "wall (s)" in text                                                     # the runs' own times
 
 
