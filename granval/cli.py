@@ -110,28 +110,6 @@ def _stats(args) -> int:
     return 0
 
 
-def _stats(args) -> int:
-    """Channel-flow profiles of a run (Section 3.3) to CSV; with --slit-y also the mass flow rate there."""
-    from granval.comparison.flow import mass_flow_rate
-    from granval.comparison.profiles import channel_profile, profile_path, write_profile
-    from granval.trajectory import read_trajectory
-    try:
-        traj = read_trajectory(args.run)
-        table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
-                                depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
-        out = write_profile(table, args.out or profile_path(args.run))
-        print(f"wrote {out}: {len(table)} bins {args.bin_width_diameters:g} D wide "
-              f"(D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
-        if args.slit_y is not None:
-            flow = mass_flow_rate(traj, args.slit_y, t_start=args.t_start, n_blocks=args.blocks)
-            print(f"mass flow rate through y = {args.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
-                  f"({flow.crossings} passages in {flow.duration:.4g} s)")
-    except (OSError, ValueError) as err:
-        print(f"granval: error: {err}", file=sys.stderr)
-        return 2
-    return 0
-
-
 def _bench(args) -> int:
     """Throughput of both engines on the bench scenes, effect costs, compile time, memory (granval.bench)."""
     from granval.bench import run_bench
