@@ -453,11 +453,8 @@ def _hopper(t: dict, box: Box | None):
     z = t.get("z_range")
     if not (isinstance(z, list) and len(z) == 2 and all(isinstance(c, (int, float)) for c in z) and z[1] > z[0]):
         _fail(w, "z_range", z, "[lo, hi] in m with hi > lo (the depth the plates span)")
+    # Across a periodic depth the plates span exactly the box: wrapped centres always project onto the face.
     z_lo, z_hi = float(z[0]), float(z[1])
-    if box is not None and box.periodic[2]:
-        # plates reach past a periodic depth so no particle ever meets a plate's side edge
-        margin = 0.1 * (z_hi - z_lo)
-        z_lo, z_hi = z_lo - margin, z_hi + margin
     plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
                    for c, e1, e2 in hopper_segments(half_width, slit, angle, y, z_lo, z_hi))
     return Hopper(half_width=half_width, slit=slit, angle=angle, y=y), plates
