@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 RUNS ?= runs
 
-.PHONY: install install-liggghts demo test clean
+.PHONY: main install install-liggghts demo test clean
 
 install:
 	$(PIP) install -q -e '.[test]'
@@ -11,6 +11,10 @@ install:
 # LIGGGHTS (Debian's 3.8.0) is the second engine; the tests need it.
 install-liggghts:
 	@command -v liggghts >/dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends liggghts)
+
+# The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset.
+main: install install-liggghts install-report-tools
+	$(MAKE) -j2 report PRESET=$(PRESET)
 
 demo: install install-liggghts
 	granval plan scenes/bounce.toml
