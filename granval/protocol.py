@@ -95,6 +95,16 @@ def settled_state_path(scene: Scene, folder: Path) -> Path:
     return Path(folder) / f"{name}-{scene.preset or 'base'}-{state_key(scene)}.settled.h5"
 
 
+def _opened(scene: Scene, path: Path) -> tuple[Scene, dict]:
+    """The scene with its particles replaced by the bed saved at `path`, slit open (no [settle] stage left)."""
+    state = load_state(path)
+    opened = dataclasses.replace(scene, particles=Particles(
+        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
+        radius=state["radius"], fixed=state["fixed"]), settle=None)
+    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
+                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
+
+
 def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=print) -> tuple[Scene, dict]:
     """The scene a run starts from: opened after settling (reusing a saved bed) if it has a [settle] stage."""
     if scene.settle is None:
@@ -108,12 +118,7 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
         save_state(path, state, dict(scene=scene.text, preset=scene.preset))
         log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
             f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
-    state = load_state(path)
-    opened = dataclasses.replace(scene, particles=Particles(
-        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
-        radius=state["radius"], fixed=state["fixed"]), settle=None)
-    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
-                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
+    return _opened(scene, path)
 
 
 def settle_to(scene: Scene, path: Path, *, progress: bool = False) -> dict:
@@ -131,9 +136,4 @@ def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
     if key != state_key(scene):
         raise SceneError(f"{path}: this settled bed belongs to another scene, preset or solver version "
                          "(settle it again: granval settle)")
-    state = load_state(path)
-    opened = dataclasses.replace(scene, particles=Particles(
-        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
-        radius=state["radius"], fixed=state["fixed"]), settle=None)
-    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
-                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
+    return _opened(scene, path)
