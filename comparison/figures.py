@@ -72,31 +72,7 @@ def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path 
             component, kind = quantity.split("_")
             panels[kind].errorbar(x, value, yerr=err, fmt=marker, mfc="none", ms=6, capsize=2,
                                   color=COLOURS[component], label=f"{LABELS[quantity]} {label}")
-    if experiment is not None:
-        data = read_experiment(experiment)
-        for quantity, rows in data.groupby("quantity"):
-            x, value, err = _mirrored(rows["x_over_W"].to_numpy(float), rows["value"].to_numpy(float),
-                                      rows["error"].to_numpy(float))
-            component, kind = quantity.split("_")
-            panels[kind].errorbar(x, value, yerr=err, fmt="o" if component == "u" else "s", ms=6, capsize=2,
-                                  color=COLOURS[component], mec="black",
-                                  label=f"{LABELS[quantity]} Natarajan et al. (1995)")
-    ax_mean.set_ylabel(r"mean velocity $\langle u \rangle$, $\langle v \rangle$ (m/s)")
-    ax_fluct.set_ylabel(r"fluctuation velocity $u'$, $v'$ (m/s)")
-    for name, ax in zip("ab", (ax_mean, ax_fluct)):
-        ax.set_xlabel("x / W")
-        ax.set_xlim(-1.05, 1.05)
-        ax.axhline(0.0, color="0.7", lw=0.8, zorder=0)
-        ax.set_title(f"({name})", loc="left")
-        ax.grid(alpha=0.3)
-        # below the panel: inside it the legend would hide points near the walls, where the profiles differ most
-        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
-    if title:
-        fig.suptitle(title)
-    if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=150)
-    return fig
+    return _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out)
 
 
 def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | None = None,
@@ -120,6 +96,11 @@ def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | 
             colour = maps[component](shade)
             panels[kind].errorbar(x, value, yerr=err, fmt=f"-{marker}", mfc="none", ms=5, capsize=2, lw=1.0,
                                   color=colour, label=f"{LABELS[quantity]} {label}")
+    return _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out)
+
+
+def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
+    """Experimental overlay, labels, legends and saving, shared by the profile and sweep figures."""
     if experiment is not None:
         data = read_experiment(experiment)
         for quantity, rows in data.groupby("quantity"):
@@ -137,6 +118,7 @@ def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | 
         ax.axhline(0.0, color="0.7", lw=0.8, zorder=0)
         ax.set_title(f"({name})", loc="left")
         ax.grid(alpha=0.3)
+        # below the panel: inside it the legend would hide points near the walls, where the profiles differ most
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     if title:
         fig.suptitle(title)
