@@ -6,6 +6,7 @@ Numbers are written with repr(), i.e. the shortest text that reads back to the s
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -105,7 +106,7 @@ def _walls_text(scene: Scene) -> tuple[str, list[tuple[str, str]]]:
                      f"{'xyz'[a]}plane {_num(plane.point[a])}")
     for k, seg in enumerate(scene.segments):
         name = f"segment_{k + 1}"
-        stls.append((f"{name}.stl", _stl(name, seg)))
+        stls.append((f"{name}.stl", _stl(name, seg, *_tiling(scene, seg, f"[[walls.segment]] #{k + 1}"))))
         lines.append(f"fix {name} all mesh/surface file {name}.stl type {WALL_TYPE}")
     if scene.segments:
         names = " ".join(f"segment_{k + 1}" for k in range(len(scene.segments)))
@@ -115,13 +116,85 @@ def _walls_text(scene: Scene) -> tuple[str, list[tuple[str, str]]]:
     return "\n".join(lines) + "\n", stls
 
 
-def _stl(name: str, seg) -> str:
-    """A parallelogram as two triangles split along the diagonal corner -> corner + edge1 + edge2."""
+def _tile_nodes(seg, n1: int, n2: int):
+    """Node (i, j) of the n1 x n2 tiling of a segment: corner + edge1 i/n1 + edge2 j/n2 (edges end exactly)."""
     c, e1, e2 = seg.corner, seg.edge1, seg.edge2
-    normal = np.cross(e1, e2)
+    return lambda i, j: c + e1 * (i / n1) + e2 * (j / n2)
+
+
+def _triangles(seg, n1: int, n2: int):
+    """The tiling's triangles: each cell split along its diagonal node (i, j) -> node (i + 1, j + 1)."""
+    node = _tile_nodes(seg, n1, n2)
+    for i in range(n1):
+        for j in range(n2):
+            yield node(i, j), node(i + 1, j), node(i + 1, j + 1)
+            yield node(i, j), node(i + 1, j + 1), node(i, j + 1)
+
+
+def _fits_periodic_box(scene: Scene, tris: np.ndarray) -> bool:
+    """Whether LIGGGHTS 3.8 can build the topology of a mesh of these triangles (n, 3, 3) in the scene's box.
+
+    Where a periodic axis is short next to the triangles, LIGGGHTS aborts at the setup of the run with
+    `ERROR on proc 0: assertion failed (./src/region_neighbor_list_I.h:165)` (the curtain: plates 2 mm long in a
+    0.69 mm periodic depth). Its mesh topology (SurfaceMesh::buildNeighbours) bins the element centres, ghost
+    images included, on a grid over the box with bins of about 4 rBound (rBound: the largest centre-to-node
+    distance; one bin if the axis is shorter), widened by one bin on each side, and looks at the 27 bins around
+    each element. A mesh element gets a periodic image when its centre lies within rBound + cutneighmax/2 of a face;
+    when that reach exceeds the box length, images can be imaged again (2L away). An image centre
+    more than one bin past the box indexes past the grid. So every periodic axis the mesh reaches needs
+    rBound + cutneighmax/2 < bin size (<= the box length). Checked here with the whole cutneighmax (2 R_max + skin)
+    as a margin. Each segment is its own mesh, with its own rBound.
+    """
+    if scene.box is None or not any(scene.box.periodic):
+        return True
+    centre = tris.mean(axis=1)
+    r_bound = np.linalg.norm(tris - centre[:, None, :], axis=2).max(axis=1)
+    r_max = float(r_bound.max())
+    cut = 2.0 * float(scene.particles.radius.max()) * (1.0 + scene.skin)  # 2 R_max + skin
+    for a in np.flatnonzero(scene.box.periodic):
+        lo, hi = float(scene.box.lo[a]), float(scene.box.hi[a])
+        reach = r_bound + cut
+        if not ((centre[:, a] - lo < reach) | (hi - centre[:, a] < reach)).any():
+            continue  # no element gets an image across this axis
+        length = hi - lo
+        bins = max(1, int((length + 4.0 * r_max * 1e-10) / (4.0 * r_max)))
+        if r_max + cut >= length / bins:
+            return False
+    return True
+
+
+def _tiling(scene: Scene, seg, where: str) -> tuple[int, int]:
+    """(n1, n2): the coarsest tiling of a segment into n1 x n2 cells (2 triangles each) that LIGGGHTS can load.
+
+    One cell (two triangles) wherever that works, as it always did; a segment that reaches across a short periodic
+    axis is cut into smaller triangles (see _fits_periodic_box). The tiles cover exactly the same parallelogram, so
+    both engines still see the same plate: the Numba engine keeps the scene's one segment, LIGGGHTS gets coplanar
+    triangles whose shared edges it marks inactive (no edge contacts inside a flat plate).
+    """
+    l1, l2 = float(np.linalg.norm(seg.edge1)), float(np.linalg.norm(seg.edge2))
+    longest = max(l1, l2)
+    tried = set()
+    for m in range(1, 2001):
+        n1 = max(1, math.ceil(l1 * m / longest - 1e-9))
+        n2 = max(1, math.ceil(l2 * m / longest - 1e-9))
+        if (n1, n2) in tried:
+            continue
+        tried.add((n1, n2))
+        if n1 * n2 > 100_000:
+            break
+        if _fits_periodic_box(scene, np.array(list(_triangles(seg, n1, n2)))):
+            return n1, n2
+    raise LiggghtsError(f"{where}: no triangulation of this segment fits LIGGGHTS 3.8's mesh bins in the periodic "
+                        "box (its triangles must be smaller than the periodic length minus the neighbour cut-off, "
+                        "but not much smaller than the cut-off); make the periodic box longer")
+
+
+def _stl(name: str, seg, n1: int = 1, n2: int = 1) -> str:
+    """A parallelogram as n1 x n2 cells of two triangles each (see _triangles), all with the segment's normal."""
+    normal = np.cross(seg.edge1, seg.edge2)
     normal = normal / np.linalg.norm(normal)
     out = [f"solid {name}"]
-    for tri in ((c, c + e1, c + e1 + e2), (c, c + e1 + e2, c + e2)):
+    for tri in _triangles(seg, n1, n2):
         out.append("  facet normal " + " ".join(_num(v) for v in normal))
         out.append("    outer loop")
         for vertex in tri:

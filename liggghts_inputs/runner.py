@@ -38,6 +38,12 @@ def find_liggghts() -> str:
 
 def _command(binary: str, deck: str, ranks: int) -> list[str]:
     cmd = [binary, "-in", deck, "-log", "log.liggghts"]
+    # LIGGGHTS' stdout is block-buffered into our pipe, and error->one() (e.g. "ERROR on proc 0: assertion
+    # failed ...") calls MPI_Abort without flushing it: the ERROR line was lost and only Open MPI's MPI_ABORT
+    # banner came back. Line buffering (coreutils stdbuf) keeps it.
+    stdbuf = shutil.which("stdbuf")
+    if stdbuf is not None:
+        cmd = [stdbuf, "-oL", "-eL"] + cmd
     if ranks > 1:
         mpirun = shutil.which("mpirun")
         if mpirun is None:

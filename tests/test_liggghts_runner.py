@@ -132,6 +132,41 @@ def test_periodic_box_wraps_like_numba(liggghts, tmp_path):
     assert np.abs(b.velocity[-1, 1] - b.velocity[0, 1]).max() > 0.1  # they did collide
     like_for_like(a, b)
 
+# A hopper plate (20 mm at 30 deg) across a periodic depth of 3 mm, as the curtain's plates: as two triangles
+# LIGGGHTS aborted at the setup of the run ("assertion failed (./src/region_neighbor_list_I.h:165)": the
+# triangles' periodic images fell outside its mesh-topology bins), so render.py cuts such plates into tiles.
+PLATE_ACROSS_PERIODIC_DEPTH = """
+[gravity]
+acceleration = [0.0, -9.81, 0.0]
+[box]
+lo = [-0.03, -0.01, 0.0]
+hi = [0.01, 0.02, 0.003]
+periodic = [false, false, true]
+[[walls.segment]]
+corner = [0.0, 0.0, 0.0]
+edge1 = [-0.017320508075688773, 0.01, 0.0]
+edge2 = [0.0, 0.0, 0.003]
+[[particles]]
+position = [-0.0082, 0.00556, 0.0027]
+velocity = [0.0, 0.0, 0.3]
+radius = 0.0005
+"""
+
+def test_plate_across_a_short_periodic_depth_like_numba(liggghts, tmp_path):
+    """The bead slides down the tiled plate and across the periodic z boundary: LIGGGHTS loads it, as Numba runs."""
+    scene = parse_scene(BASE.replace("duration = 2.0e-4", "duration = 2.0e-2").replace("2.0e-5", "1.0e-3")
+                        + PLATE_ACROSS_PERIODIC_DEPTH)
+    render_scene(scene, tmp_path / "deck")
+    assert (tmp_path / "deck" / "segment_1.stl").read_text().count("facet normal") > 2  # tiled
+    run_scene(scene, tmp_path / "numba.h5", progress=False)
+    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
+    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    assert b.image[-1, 0, 2] >= 1 and (b.position[:, 0, 2] < 0.003).all()  # crossed z, wrapped
+    height = b.position[:, 0, :2] @ np.array([0.5, np.sqrt(0.75)])  # over the plate's plane, along its normal
+    assert height.min() > 0.45e-3 and height[-1] < 0.501e-3  # landed on the plate, rests on it, never through
+    assert b.position[-1, 0, 0] > b.position[0, 0, 0] + 0.3e-3  # and slid down it (towards +x)
+    like_for_like(a, b)
+
 DRAG = """
 [material]
 density = 2500.0

@@ -81,10 +81,6 @@ def test_settled_bed_is_at_rest_before_opening(ci_runs, name):
 def test_ci_preset_runs_without_leaks_and_conserves_particles(request, ci_runs, name, engine):
     if engine == "liggghts":
         request.getfixturevalue("liggghts")
-        if name == "curtain":
-            # Known problem, not a pass: LIGGGHTS 3.8 aborts (MPI_ABORT, no ERROR line) when it loads the curtain's
-            # hopper meshes in the periodic-z box; open in the issue notes. The Numba curtain run is checked below.
-            pytest.xfail("LIGGGHTS aborts loading the curtain's plates in a periodic-z box (open issue)")
     scene, _, traj = ci_runs(name, engine)
     n = scene.particles.count
     assert traj.position.shape[1] == n and np.isfinite(traj.position).all()
