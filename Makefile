@@ -147,3 +147,12 @@ paper:
 install-report-tools:
 	@command -v chromium >/dev/null && command -v pdftoppm >/dev/null || (apt-get update -qq && \
 	  apt-get install -y -qq --no-install-recommends chromium poppler-utils)
+
+# --- Section 3.2: the draining hopper (no recycling): mass flow rate against bed height, critical height ---------
+#   make hopper-drain [PRESET=quick]   runs/<preset>/hopper_drain.numba.h5, its .drain.csv and .drain.png
+.PHONY: hopper-drain
+hopper-drain: $(R)/hopper_drain.numba.drain.png
+$(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
+	$(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
+$(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
+	$(GRANVAL) drain $< --out-dir $(R)

@@ -2,7 +2,8 @@
 
 Scenes (all from one settled bed of scenes/bench_bed.toml, 10,000 beads of 3 mm, k_n = 1e5, dt = tau/50):
   bed-*        the bed with the slit closed by the settling floor (Section 2.4), a dense packing at rest
-  channel-*    the slit open: the bed discharging, the periodic box recycling, the drag zone of Eq. 18 active
+  channel-*    the slit open: the bed discharging (opened and run for 0.25 s first, so it flows), the periodic box
+               recycling, the drag zone of Eq. 18 active
 The effect table varies one thing at a time on the bed (frictionless < static < history; drag zone over the whole
 bed; no walls; fixed particles), so a scene's cost can be read as "what it uses".
 
@@ -73,6 +74,34 @@ def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:
         angular_velocity=np.zeros_like(state["angular_velocity"]), radius=state["radius"], fixed=state["fixed"]))
 
 
+def flowing(bed: Scene, cache: Path, *, duration: float = 0.25, log=print) -> Scene:
+    """The bed discharging: the slit opened and run (softly and coarsely, as it was settled) for `duration` s with
+    recycling and the drag zone, then cached; the channel-* scenes start from this flowing state, so their
+    measurement has moving particles, neighbour rebuilds and a busy drag zone, not a bed at rest."""
+    from granval.protocol import load_state, save_state
+    from granval.solver.engine import advance, angular_velocity, build_model, initial_state
+    key = hashlib.sha256(f"{bed.text}{bed.particles.count}{duration}".encode()).hexdigest()[:16]
+    path = Path(cache) / f"bench_flowing-{bed.particles.count}-{key}.h5"
+    if not path.exists():
+        soft = _with_contact(bed, normal_stiffness=1.0e4)
+        soft = dataclasses.replace(soft, time=dataclasses.replace(soft.time, steps_per_collision=20.0))
+        log(f"bench: opening the bench bed and letting it flow for {duration:g} s (once; a minute or two) ...")
+        t0 = wallclock.perf_counter()
+        model = build_model(soft)
+        state = initial_state(model)
+        advance(model, state, int(round(duration / model.timestep.dt)))
+        free = ~model.fixed
+        save_state(path, dict(position=state.x, velocity=state.v, angular_velocity=angular_velocity(model, state),
+                              radius=model.radius, fixed=model.fixed, time=duration,
+                              max_speed=float(np.sqrt((state.v[free] ** 2).sum(axis=1)).max()), rested=False),
+                   dict(scene=bed.text))
+        log(f"bench: flowing state after {wallclock.perf_counter() - t0:.0f} s, saved to {path}")
+    state = load_state(path)
+    return dataclasses.replace(bed, particles=Particles(
+        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
+        radius=state["radius"], fixed=state["fixed"]))
+
+
 def closed(scene: Scene) -> Scene:
     """The bed at rest: the settling floor closes the slit, no drag zone."""
     floor = Plane(point=np.array([0.0, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
@@ -130,16 +159,18 @@ def without_walls(scene: Scene) -> Scene:
     return dataclasses.replace(scene, planes=(), segments=())
 
 
-def scene_set(bed: Scene, quick: bool) -> dict[str, Scene]:
-    """name -> scene. The throughput scenes first, then the effect table (one change at a time on bed-static)."""
+def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, Scene]:
+    """name -> scene. The throughput scenes first, then the effect table (one change at a time on bed-static).
+    `flow`: the bed discharging (`flowing`) for the channel-* scenes; without it they start from the bed at rest."""
     static = closed(bed)
+    flow = bed if flow is None else flow
     scenes = {
         "bed-static": static,
         "bed-history": _with_contact(static, tangential="history"),
         "bed-frictionless": _with_friction(static, 0.0),
-        "channel-static": bed,
-        "channel-history": _with_contact(bed, tangential="history"),
-        "channel-frictionless": _with_friction(bed, 0.0),
+        "channel-static": flow,
+        "channel-history": _with_contact(flow, tangential="history"),
+        "channel-frictionless": _with_friction(flow, 0.0),
         "bed-static-drag": with_drag_everywhere(static),
         "bed-static-nowalls": without_walls(static),
         "bed-static-fixed": with_fixed_bottom(static),
@@ -199,20 +230,23 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     s = initial_state(m)
     k = __import__(m.advance.__module__)  # the specialised kernels module
     advance(m, s, 2)
+    pair = m.pair_buffer(len(s.nbr[1]))
     n = max(1, steps // 4)
     out = {}
     t0 = wallclock.perf_counter()
     for _ in range(n):
-        m.compute_forces(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[2],
-                         s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear, s.wall_shear,
+        m.compute_forces(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[3],
+                         s.nbr[4], pair, s.nbr[2], s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear,
+                         s.wall_shear,
                          np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params,
                          0.0, s.force, s.torque)
     out["force_kernel_all_walls_s"] = (wallclock.perf_counter() - t0) / n
     count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
     t0 = wallclock.perf_counter()
     for _ in range(n):
-        k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[2],
-                                s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear, s.wall_shear,
+        k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[3],
+                                s.nbr[4], pair, s.nbr[2], s.nbr[2], np.zeros((0, 3)), m.planes, m.segments,
+                                s.wall_shear, s.wall_shear,
                                 np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient,
                                 m.params, 0.0, s.force, s.torque, count, index)
     out["force_kernel_s"] = (wallclock.perf_counter() - t0) / n
@@ -293,7 +327,7 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
     steps = steps or (200 if quick else 2000)
     repeats = repeats or (1 if quick else 3)
     bed = settled_bed(cache, count=1000 if quick else None, log=say)
-    scenes = scene_set(bed, quick)
+    scenes = scene_set(bed, quick, flowing(bed, cache, duration=0.05 if quick else 0.25, log=say))
     rows: list[dict] = []
 
     def add(scene_name, engine, workers, scene, wall, rate, note=""):

@@ -89,21 +89,64 @@ def _settle(args) -> int:
 
 
 def _stats(args) -> int:
-    """Channel-flow profiles of a run (Section 3.3) to CSV; with --slit-y also the mass flow rate there."""
+    """Channel-flow profiles of a run (Section 3.3) to CSV, or with --curtain the 2 D x 10 D grid of Section 4.1;
+    with --slit-y also the mass flow rate there."""
     from granval.comparison.flow import mass_flow_rate
-    from granval.comparison.profiles import channel_profile, profile_path, write_profile
+    from granval.comparison.profiles import channel_profile, curtain_profile, profile_path, write_profile
     from granval.trajectory import read_trajectory
     try:
         traj = read_trajectory(args.run)
-        table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
-                                depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
+        if args.curtain:
+            table = curtain_profile(traj, y_range=args.y_window, depth=args.depth, t_start=args.t_start,
+                                    n_blocks=args.blocks)
+            bins = f"{len(table)} bins 2 D x 10 D (rows from the top of the y window)"
+        else:
+            table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
+                                    depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
+            bins = f"{len(table)} bins {args.bin_width_diameters:g} D wide"
         out = write_profile(table, args.out or profile_path(args.run))
-        print(f"wrote {out}: {len(table)} bins {args.bin_width_diameters:g} D wide "
-              f"(D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
+        print(f"wrote {out}: {bins} (D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
         if args.slit_y is not None:
             flow = mass_flow_rate(traj, args.slit_y, t_start=args.t_start, n_blocks=args.blocks)
             print(f"mass flow rate through y = {args.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
                   f"({flow.crossings} passages in {flow.duration:.4g} s)")
+    except (OSError, ValueError) as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _drain(args) -> int:
+    """Mass flow rate against bed height of a draining-hopper run (Section 3.2): plateau, critical height,
+    Beverloo band; writes RUN.drain.csv and RUN.drain.png next to the run (or into --out-dir)."""
+    import numpy as np
+
+    from granval.comparison.drain import beverloo_band, drain_analysis, drain_figure
+    from granval.scene import parse_scene
+    from granval.trajectory import read_trajectory
+    try:
+        traj = read_trajectory(args.run)
+        scene = parse_scene(traj.attrs["scene"], "<run>", traj.attrs.get("preset") or args.preset or None)
+        if scene.hopper is None:
+            raise ValueError(f"{args.run}: the scene has no [hopper]: nothing drains through a slit")
+        slit_y = scene.hopper.y
+        result = drain_analysis(traj, slit_y, window=args.window, t_start=args.t_start, tolerance=args.tolerance)
+        lo, hi = scene.hopper.z_range
+        band = beverloo_band(density=scene.material.density, gravity=float(np.linalg.norm(scene.gravity)),
+                             slit_width=scene.hopper.slit, slit_length=hi - lo,
+                             diameter=float(2 * np.mean(traj.radius[~traj.fixed])))
+        run = Path(args.run)
+        folder = Path(args.out_dir) if args.out_dir else run.parent
+        folder.mkdir(parents=True, exist_ok=True)
+        result.history.to_csv(folder / f"{run.stem}.drain.csv", index=False, float_format="%.9g")
+        drain_figure(result, band=band, title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
+                     out=folder / f"{run.stem}.drain.png")
+        inside = band[0] <= result.plateau_rate <= band[1]
+        print(f"plateau mass flow rate {result.plateau_rate:.4g} +- {result.plateau_err:.2g} kg/s above the "
+              f"critical height {result.critical_height:.3f} m (slope {result.slope:.3g} kg/s per m there)")
+        print(f"Beverloo slot rate {band[0]:.4g}-{band[1]:.4g} kg/s: the plateau is "
+              f"{'inside' if inside else 'OUTSIDE'} the band")
+        print(f"wrote {folder / (run.stem + '.drain.csv')} and {folder / (run.stem + '.drain.png')}")
     except (OSError, ValueError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
         return 2
@@ -178,10 +221,20 @@ def main(argv=None) -> int:
     stats.add_argument("--y-window", nargs=2, type=float, metavar=("LO", "HI"), help="y range of the bins, m")
     stats.add_argument("--slit-y", type=float, metavar="Y", help="also print the mass flow rate through y = Y, m")
     stats.add_argument("--bin-width-diameters", type=float, default=1.5, help="bin width in mean diameters D")
+    stats.add_argument("--curtain", action="store_true",
+                       help="the curtain's grid of 2 D x 10 D bins over x and the y window (Section 4.1)")
     stats.add_argument("--depth", type=float, help="domain depth along z for the volume fraction, m (default: box)")
     stats.add_argument("--t-start", type=float, default=0.0, help="skip the start-up transient before this time, s")
     stats.add_argument("--blocks", type=int, default=10, help="blocks for the block-averaging uncertainty")
     stats.set_defaults(func=_stats)
+    drain = sub.add_parser("drain", help="draining hopper: mass flow rate against bed height, critical height")
+    drain.add_argument("run", help="trajectory of a hopper_drain run (H5MD)")
+    drain.add_argument("--preset", help="the preset the run used (default: the one stored in the run)")
+    drain.add_argument("--window", type=float, default=0.2, help="time window per rate sample, s (default 0.2)")
+    drain.add_argument("--t-start", type=float, default=0.2, help="skip the opening transient, s (default 0.2)")
+    drain.add_argument("--tolerance", type=float, default=0.1, help="plateau band, relative (default 0.1)")
+    drain.add_argument("--out-dir", help="folder for RUN.drain.csv and RUN.drain.png (default: next to the run)")
+    drain.set_defaults(func=_drain)
     bench = sub.add_parser("bench", help="particle-steps/s of both engines on the bench scenes, effect costs")
     bench.add_argument("--out", metavar="BENCH.csv", help="write one row per measurement")
     bench.add_argument("--quick", action="store_true", help="a small, fast version (1,000 particles, few steps)")

@@ -180,7 +180,8 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     box_lo = scene.box.lo if scene.box is not None else np.zeros(3)
     box_hi = scene.box.hi if scene.box is not None else np.zeros(3)
     periodic = scene.box.periodic if scene.box is not None else (False, False, False)
-    attrs = dict(scene=scene.text, scene_path=scene_path, engine="liggghts", engine_version=version,
+    attrs = dict(scene=scene.text, scene_path=scene_path, preset=scene.preset or "", engine="liggghts",
+                 engine_version=version,
                  variant=scene.contact.variant, tangential=scene.contact.tangential,
                  integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
                  steps_per_collision=scene.time.steps_per_collision, effects="; ".join(effects_of(scene).describe()),

@@ -23,8 +23,9 @@ import numpy as np
 
 from granval import __version__
 
-FORMAT = 1
+FORMAT = 2  # 2: the half neighbour list (start, index, shear, tstart, tentry)
 STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear")
+NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear", "nbr_tstart", "nbr_tentry")
 
 
 def checkpoint_path(out: Path) -> Path:
@@ -73,7 +74,8 @@ def _fsync_folder(folder: Path):
 def save_checkpoint(path: Path, meta: dict, state):
     """Write the State and `meta` atomically (temporary file, fsync, rename)."""
     arrays = {name: getattr(state, name) for name in STATE_ARRAYS}
-    arrays["nbr_start"], arrays["nbr_index"], arrays["nbr_shear"] = state.nbr
+    for name, array in zip(NBR_ARRAYS, state.nbr):
+        arrays[name] = array
     meta = dict(meta, format=FORMAT, step=int(state.step), rebuilds=int(state.rebuilds))
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     with open(tmp, "wb") as f:
@@ -99,8 +101,7 @@ def restore_state(state, arrays: dict, meta: dict):
     """Overwrite a freshly built State with a checkpoint's arrays (same shapes, same dtypes)."""
     for name in STATE_ARRAYS:
         setattr(state, name, np.ascontiguousarray(arrays[name]))
-    state.nbr = (np.ascontiguousarray(arrays["nbr_start"]), np.ascontiguousarray(arrays["nbr_index"]),
-                 np.ascontiguousarray(arrays["nbr_shear"]))
+    state.nbr = tuple(np.ascontiguousarray(arrays[name]) for name in NBR_ARRAYS)
     state.step = int(meta["step"])
     state.rebuilds = int(meta["rebuilds"])
 

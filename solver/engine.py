@@ -46,7 +46,7 @@ class State:
     image: np.ndarray
     force: np.ndarray
     torque: np.ndarray
-    nbr: tuple             # (start, index, shear) of the full neighbour list
+    nbr: tuple             # (start, index, shear, tstart, tentry) of the half neighbour list
     x_built: np.ndarray
     wall_shear: np.ndarray
     rebuilds: int = 0
@@ -73,6 +73,7 @@ class Model:
     skin: float             # absolute, m
     advance: object
     compute_forces: object
+    pair_buffer: object
 
 
 def build_model(scene: Scene) -> Model:
@@ -97,7 +98,7 @@ def build_model(scene: Scene) -> Model:
                  box_lo=box_lo, box_len=box_len, gravity=scene.gravity.copy(), drag_box=drag_box,
                  drag_coefficient=drag_coefficient, params=contact_parameters(scene).as_array(),
                  skin=scene.skin * 2.0 * float(p.radius.max()), advance=kernels.advance,
-                 compute_forces=kernels.compute_forces)
+                 compute_forces=kernels.compute_forces, pair_buffer=kernels.pair_buffer)
 
 
 def initial_state(model: Model) -> State:
@@ -127,10 +128,11 @@ def initial_state(model: Model) -> State:
 def evaluate_forces(model: Model, state: State):
     """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts)."""
     m = model
-    m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, state.nbr[0],
-                     state.nbr[1], state.nbr[2], state.nbr[2].copy(), np.zeros((0, 3)), m.planes, m.segments, state.wall_shear,
-                     state.wall_shear.copy(), np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box,
-                     m.drag_coefficient, m.params, 0.0, state.force, state.torque)
+    start, index, shear, tstart, tentry = state.nbr
+    m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, start, index, tstart,
+                     tentry, m.pair_buffer(len(index)), shear, shear.copy(), np.zeros((0, 3)), m.planes,
+                     m.segments, state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), m.box_len,
+                     m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0, state.force, state.torque)
 
 
 def advance(model: Model, state: State, n_steps: int):
@@ -361,7 +363,8 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
 
 def attrs_of(scene: Scene, model: Model, scene_path: str) -> dict:
     ts = model.timestep
-    return dict(scene=scene.text, scene_path=scene_path, engine="numba", engine_version=__version__,
+    return dict(scene=scene.text, scene_path=scene_path, preset=scene.preset or "", engine="numba",
+                engine_version=__version__,
                 variant=scene.contact.variant, tangential=scene.contact.tangential,
                 integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
                 steps_per_collision=scene.time.steps_per_collision,

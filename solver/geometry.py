@@ -90,6 +90,15 @@ def plane_contact(px, py, pz, radius, row):
 @njit(cache=True)
 def minimum_image(d, length):
     """Shortest periodic separation along one axis (length 0 means not periodic)."""
+    # Wrapped coordinates differ by less than one length: a compare and a subtraction, no division (hot loop).
     if length > 0.0:
-        return d - length * np.rint(d / length)
+        half = 0.5 * length
+        if d > half:
+            d -= length
+            if d > half:
+                d -= length * np.rint(d / length)
+        elif d < -half:
+            d += length
+            if d < -half:
+                d -= length * np.rint(d / length)
     return d

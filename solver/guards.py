@@ -19,7 +19,7 @@ from numba import njit
 
 from granval.scene import Scene, SceneError
 
-from .geometry import minimum_image, plane_contact, segment_contact
+from .geometry import plane_contact, segment_contact
 from .parameters import particle_masses
 
 DEEP_OVERLAP = 0.1      # refuse initial overlaps deeper than this fraction of the smaller radius
@@ -62,13 +62,13 @@ def initial_overlaps(scene: Scene) -> list[tuple[int, str, float, float]]:
     p = scene.particles
     x, r, fixed = p.position, p.radius, p.fixed
     box_lo, box_len = _box_len(scene)
-    start, index, _ = build_neighbours(x, r, fixed, box_lo, box_len, 0.0, False, np.zeros(1, np.int64),
-                                       np.zeros(0, np.int64), np.zeros((0, 3)))
+    start, index = build_neighbours(x, r, fixed, box_lo, box_len, 0.0, False, np.zeros(1, np.int64),
+                                    np.zeros(0, np.int64), np.zeros((0, 3)))[:2]
     i = np.repeat(np.arange(p.count), np.diff(start))
     j = index
-    keep = (i < j) | fixed[j]
-    i, j = i[keep], j[keep]
-    d = np.stack([minimum_image(x[i, a] - x[j, a], box_len[a]) for a in range(3)], axis=1)
+    d = x[i] - x[j]
+    periodic = box_len > 0.0
+    d[:, periodic] -= box_len[periodic] * np.rint(d[:, periodic] / box_len[periodic])
     overlap = r[i] + r[j] - np.linalg.norm(d, axis=1)
     found = [(int(a), f"particle id {int(b)}", float(o), float(o / min(r[a], r[b])))
              for a, b, o in zip(i, j, overlap) if o > 0.0]

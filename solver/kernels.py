@@ -36,41 +36,125 @@ PREDICT = VARIANT == PAPER  # the paper's laws see a full-step velocity, not Ver
 RK2 = INTEGRATOR == 1
 
 
+# per entry: force on i, then n x F_t (torques -c n x F_t on both sides), then the overlap where c depends on it
+PAIR_COLUMNS = (3 if not ROTATION else 6 if VARIANT == PAPER else 7)
+
+
+@njit(cache=True)
+def pair_buffer(entries):
+    """Scratch for the per-entry contact results (one row per neighbour-list entry)."""
+    return np.empty((entries, PAIR_COLUMNS))
+
+
 @njit(cache=True, parallel=PARALLEL)
-def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
-                   planes, segments, wall_shear_in, wall_shear_out, wall_slip_out,
+def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, tstart, tentry, pair, shear_in,
+                   shear_out, slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out,
                    box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force, torque):
     """Force and torque on every free particle (Eqs. 3-18); springs written to shear_out (may be shear_in).
 
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same arrays.
     Every particle is tested against every wall; `compute_forces_listed` takes the walls from a candidate list.
+    `pair` is scratch with one row per list entry (`pair_buffer`).
     """
     no_count = np.zeros(0, np.int64)
     no_index = np.zeros((0, 0), np.int64)
     for i in prange(x.shape[0]):
-        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
-                       slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity,
-                       drag_box, drag_coefficient, params, dt_shear, force, torque, False, no_count, no_index)
+        pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
+                    slip_out, box_len, params, dt_shear)
+    for i in prange(x.shape[0]):
+        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes,
+                       segments, wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box,
+                       drag_coefficient, params, dt_shear, force, torque, False, no_count, no_index)
 
 
 @njit(cache=True, parallel=PARALLEL)
-def compute_forces_listed(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
-                          slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len,
-                          gravity, drag_box, drag_coefficient, params, dt_shear, force, torque, wall_count,
-                          wall_index):
+def compute_forces_listed(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, tstart, tentry, pair,
+                          shear_in, shear_out, slip_out, planes, segments, wall_shear_in, wall_shear_out,
+                          wall_slip_out, box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force,
+                          torque, wall_count, wall_index):
     """`compute_forces` with the walls of particle i taken from wall_index[i, :wall_count[i]] (same order, same
     sums: the walls left out are those no contact can reach before the next rebuild, `wall_candidates`)."""
     for i in prange(x.shape[0]):
-        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out,
-                       slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity,
-                       drag_box, drag_coefficient, params, dt_shear, force, torque, True, wall_count, wall_index)
+        pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
+                    slip_out, box_len, params, dt_shear)
+    for i in prange(x.shape[0]):
+        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes,
+                       segments, wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box,
+                       drag_coefficient, params, dt_shear, force, torque, True, wall_count, wall_index)
 
 
-@njit(cache=True)
-def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, shear_in, shear_out, slip_out,
-                   planes, segments, wall_shear_in, wall_shear_out, wall_slip_out, box_len, gravity, drag_box,
-                   drag_coefficient, params, dt_shear, force, torque, listed, wall_count, wall_index):
-    """Force and torque on particle i (one thread sums them all: no atomics, a fixed summation order)."""
+@njit(cache=True, inline="always")
+def pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
+                slip_out, box_len, params, dt_shear):
+    """The contacts of particle i's list entries (each pair once): force on i and both torques into `pair`."""
+    k_n, k_t, mu = params[0], params[1], params[2]
+    mi = mass[i]
+    ri = radius[i]
+    for k in range(start[i], start[i + 1]):
+        j = index[k]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        if PERIODIC:
+            dx = minimum_image(dx, box_len[0])
+            dy = minimum_image(dy, box_len[1])
+            dz = minimum_image(dz, box_len[2])
+        r2 = dx * dx + dy * dy + dz * dz
+        rsum = ri + radius[j]
+        if r2 >= rsum * rsum:
+            for c in range(PAIR_COLUMNS):
+                pair[k, c] = 0.0
+            if HISTORY:
+                shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
+            continue
+        r = math.sqrt(r2)
+        overlap = rsum - r
+        if fixed[j]:  # a fixed particle has infinite mass
+            m_eff = mi
+            species = 1
+        else:
+            m_eff = mi * mass[j] / (mi + mass[j])
+            species = 0
+        wx = wy = wz = 0.0
+        dwx = dwy = dwz = 0.0
+        ci = cj = 0.0
+        if ROTATION:
+            if VARIANT == PAPER:
+                ci, cj = ri, radius[j]
+            else:
+                ci, cj = ri - 0.5 * overlap, radius[j] - 0.5 * overlap
+            wx = ci * w[i, 0] + cj * w[j, 0]
+            wy = ci * w[i, 1] + cj * w[j, 1]
+            wz = ci * w[i, 2] + cj * w[j, 2]
+            dwx = ci * w_dash[i, 0] + cj * w_dash[j, 0]
+            dwy = ci * w_dash[i, 1] + cj * w_dash[j, 1]
+            dwz = ci * w_dash[i, 2] + cj * w_dash[j, 2]
+        sx = sy = sz = 0.0
+        if HISTORY:
+            sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
+        inv_r = 1.0 / r
+        res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap,
+                      v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
+                      v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
+                      dwx, dwy, dwz, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,
+                      sx, sy, sz, dt_shear)
+        pair[k, 0], pair[k, 1], pair[k, 2] = res[0], res[1], res[2]
+        if ROTATION:
+            pair[k, 3], pair[k, 4], pair[k, 5] = res[3], res[4], res[5]
+            if VARIANT != PAPER:
+                pair[k, 6] = overlap
+        if HISTORY:
+            shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
+        if TRACK_SLIP:
+            slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
+
+
+@njit(cache=True, inline="always")
+def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes,
+                   segments, wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box, drag_coefficient,
+                   params, dt_shear, force, torque, listed, wall_count, wall_index):
+    """Force and torque on particle i: body forces, its pairs (own entries, then the partners' entries with the
+    opposite force) and its walls. One thread sums them all in a fixed order: no atomics, any thread count."""
     k_n, k_t, mu = params[0], params[1], params[2]
     n_planes = planes.shape[0]
     n_walls = n_planes + segments.shape[0]
@@ -94,61 +178,24 @@ def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index
             fy -= c * v_dash[i, 1]
             fz -= c * v_dash[i, 2]
     for k in range(start[i], start[i + 1]):
-        j = index[k]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        if PERIODIC:
-            dx = minimum_image(dx, box_len[0])
-            dy = minimum_image(dy, box_len[1])
-            dz = minimum_image(dz, box_len[2])
-        r2 = dx * dx + dy * dy + dz * dz
-        rsum = ri + radius[j]
-        if r2 >= rsum * rsum:
-            if HISTORY:
-                shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
-            continue
-        r = math.sqrt(r2)
-        overlap = rsum - r
-        if fixed[j]:  # a fixed particle has infinite mass
-            m_eff = mi
-            species = 1
-        else:
-            m_eff = mi * mass[j] / (mi + mass[j])
-            species = 0
-        wx = wy = wz = 0.0
-        dwx = dwy = dwz = 0.0
-        ci = 0.0
+        fx += pair[k, 0]
+        fy += pair[k, 1]
+        fz += pair[k, 2]
         if ROTATION:
-            if VARIANT == PAPER:
-                ci, cj = ri, radius[j]
-            else:
-                ci, cj = ri - 0.5 * overlap, radius[j] - 0.5 * overlap
-            wx = ci * w[i, 0] + cj * w[j, 0]
-            wy = ci * w[i, 1] + cj * w[j, 1]
-            wz = ci * w[i, 2] + cj * w[j, 2]
-            dwx = ci * w_dash[i, 0] + cj * w_dash[j, 0]
-            dwy = ci * w_dash[i, 1] + cj * w_dash[j, 1]
-            dwz = ci * w_dash[i, 2] + cj * w_dash[j, 2]
-        sx = sy = sz = 0.0
-        if HISTORY:
-            sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
-        res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
-                      v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
-                      v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
-                      dwx, dwy, dwz, ci, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,
-                      sx, sy, sz, dt_shear)
-        fx += res[0]
-        fy += res[1]
-        fz += res[2]
+            c = -ri if VARIANT == PAPER else -(ri - 0.5 * pair[k, 6])
+            tx += c * pair[k, 3]
+            ty += c * pair[k, 4]
+            tz += c * pair[k, 5]
+    for q in range(tstart[i], tstart[i + 1]):
+        k = tentry[q]
+        fx -= pair[k, 0]
+        fy -= pair[k, 1]
+        fz -= pair[k, 2]
         if ROTATION:
-            tx += res[3]
-            ty += res[4]
-            tz += res[5]
-        if HISTORY:
-            shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
-        if TRACK_SLIP:
-            slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
+            c = -ri if VARIANT == PAPER else -(ri - 0.5 * pair[k, 6])
+            tx += c * pair[k, 3]
+            ty += c * pair[k, 4]
+            tz += c * pair[k, 5]
     if WALLS:
         for q in range(wall_count[i] if listed else n_walls):
             wall = wall_index[i, q] if listed else q
@@ -174,15 +221,15 @@ def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index
             if HISTORY:
                 sx, sy, sz = wall_shear_in[i, wall, 0], wall_shear_in[i, wall, 1], wall_shear_in[i, wall, 2]
             res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
-                          v_dash[i, 0], v_dash[i, 1], v_dash[i, 2], dwx, dwy, dwz, ci, mi, k_n, params[4],
+                          v_dash[i, 0], v_dash[i, 1], v_dash[i, 2], dwx, dwy, dwz, mi, k_n, params[4],
                           k_t, params[6], mu, sx, sy, sz, dt_shear)
             fx += res[0]
             fy += res[1]
             fz += res[2]
             if ROTATION:
-                tx += res[3]
-                ty += res[4]
-                tz += res[5]
+                tx += -ci * res[3]
+                ty += -ci * res[4]
+                tz += -ci * res[5]
             if HISTORY:
                 wall_shear_out[i, wall, 0] = res[6]
                 wall_shear_out[i, wall, 1] = res[7]
@@ -213,10 +260,9 @@ def wrap_periodic(x, image, fixed, box_lo, box_len):
 
 @njit(cache=True)
 def rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built):
-    start, index, shear = build_neighbours(x, radius, fixed, box_lo, box_len, skin, HISTORY,
-                                           nbr[0], nbr[1], nbr[2])
+    nbr = build_neighbours(x, radius, fixed, box_lo, box_len, skin, HISTORY, nbr[0], nbr[1], nbr[2])
     x_built[:] = x
-    return (start, index, shear)
+    return nbr
 
 @njit(cache=True, parallel=PARALLEL)
 def half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, h):
@@ -333,6 +379,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
     no_slip = np.zeros((0, 3))
     no_wall_slip = np.zeros((0, 0, 3))
     wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
+    pair = pair_buffer(nbr[1].shape[0])
     for _ in range(n_steps):
         if not RK2:
             worst = kick_drift(dt, x, v, w, image, force, torque, inv_mass, inv_inertia, fixed, x_built, box_lo,
@@ -340,12 +387,14 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
             if worst > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
                 wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
+                pair = pair_buffer(nbr[1].shape[0])
                 rebuilds += 1
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
                 vv, ww = v, w
-            compute_forces_listed(x, v, w, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[2], nbr[2], no_slip,
+            compute_forces_listed(x, v, w, vv, ww, radius, mass, fixed, nbr[0], nbr[1], nbr[3], nbr[4], pair,
+                                  nbr[2], nbr[2], no_slip,
                                   planes, segments, wall_shear, wall_shear, no_wall_slip, box_len, gravity,
                                   drag_box, drag_coefficient, params, dt, force, torque, wall_count, wall_index)
             half_kick(v, w, force, torque, inv_mass, inv_inertia, fixed, 0.5 * dt)
@@ -353,14 +402,15 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
             if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
                 wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
+                pair = pair_buffer(nbr[1].shape[0])
                 rebuilds += 1
-            heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
+            heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr, pair,
                       wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
                       params, scratch, wall_count, wall_index)
     return nbr, rebuilds
 
 @njit(cache=True)
-def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr,
+def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr, pair,
               wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient, params,
               scratch, wall_count, wall_index):
     """y_{n+1} = y_n + dt/2 (f(y_n) + f(y_n + dt f(y_n))); springs integrate v_t the same way."""
@@ -371,7 +421,8 @@ def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_ine
     wall_stage, wall_slip1, wall_slip2 = (np.zeros_like(wall_shear), np.zeros_like(wall_shear),
                                           np.zeros_like(wall_shear))
     # stage 1 at y_n: the stored springs, projected and capped, without increment
-    compute_forces_listed(x0, v0, w0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], shear, stage_shear, slip1,
+    compute_forces_listed(x0, v0, w0, v0, w0, radius, mass, fixed, nbr[0], nbr[1], nbr[3], nbr[4], pair, shear,
+                          stage_shear, slip1,
                           planes, segments, wall_shear, wall_stage, wall_slip1, box_len, gravity, drag_box,
                           drag_coefficient, params, 0.0, force, torque, wall_count, wall_index)
     f1, t1 = force.copy(), torque.copy()
@@ -386,7 +437,8 @@ def heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_ine
     if HISTORY:
         stage_shear += dt * slip1
         wall_stage += dt * wall_slip1
-    compute_forces_listed(x, v, w, v, w, radius, mass, fixed, nbr[0], nbr[1], stage_shear, stage_shear, slip2,
+    compute_forces_listed(x, v, w, v, w, radius, mass, fixed, nbr[0], nbr[1], nbr[3], nbr[4], pair, stage_shear,
+                          stage_shear, slip2,
                           planes, segments, wall_stage, wall_stage, wall_slip2, box_len, gravity, drag_box,
                           drag_coefficient, params, 0.0, force, torque, wall_count, wall_index)
     vs, ws = v.copy(), w.copy()

@@ -5,7 +5,8 @@ Conventions (physically consistent; the paper's Eqs. 5, 8 and 16 mix the signs o
   vr     v_i - v_j, translational relative velocity
   w      c_i omega_i + c_j omega_j, lever-weighted spin sum (c = R for "paper", R - overlap/2 for "liggghts")
   v_t    vr - (vr.n) n - w x n: the sliding velocity of i's surface over j's at the contact (Eqs. 8, 13)
-The result is the force on i and the torque on i, -c_i n x F_t (Eq. 4); the partner gets the opposite force.
+The result is the force on i and n x F_t; the torques are -c_i n x F_t on i and -c_j n x F_t on j (Eq. 4), and
+the partner gets the opposite force.
 
 `tangential` and `variant` are compile-time constants in the kernels that call these, so Numba folds the branches
 away and a scene pays only for its own model.
@@ -133,8 +134,9 @@ def sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz):
 
 @njit(cache=True)
 def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, drx, dry, drz, dwx, dwy, dwz,
-            lever_i, m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
-    """One contact: returns force on i (3), torque on i (3), spring s (3) and the dashpots' sliding velocity (3).
+            m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
+    """One contact: returns force on i (3), n x F_t (3; times -c the torque on either side), spring s (3) and the
+    springs' sliding velocity (3).
 
     (vr, w) are the velocities the springs integrate; (dr, dw) those the dashpots and the static friction see.
     Both are the same state for RK2 and for the "liggghts" laws (which damp with Verlet's half step).
@@ -148,8 +150,8 @@ def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz,
     elif tangential == HISTORY:
         ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz,
                                                       sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t)
-    # torque on i: -c_i n x F_t  (Eq. 4 with n pointing from j to i)
-    tx = -lever_i * (ny * ftz - nz * fty)
-    ty = -lever_i * (nz * ftx - nx * ftz)
-    tz = -lever_i * (nx * fty - ny * ftx)
-    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz, sx, sy, sz, vtx, vty, vtz)
+    # n x F_t: the torque on i is -c_i n x F_t (Eq. 4 with n pointing from j to i), on j -c_j n x F_t
+    cx = ny * ftz - nz * fty
+    cy = nz * ftx - nx * ftz
+    cz = nx * fty - ny * ftx
+    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, cx, cy, cz, sx, sy, sz, vtx, vty, vtz)

@@ -1,9 +1,11 @@
 """Linked cells (Section 2.3) feeding a Verlet neighbour list with a skin.
 
-The list is "full": each free particle lists every partner within R_i + R_j + skin (fixed partners included), so
-each particle's force is summed by one thread with no atomics and Newton's third law holds to the bit (both sides
-evaluate the same expressions with negated inputs). Contact history lives beside the list, one spring per entry,
-and is carried over when the list is rebuilt.
+The list is a "half" list: each pair within R_i + R_j + skin is listed once, on the side of its free particle
+with the lower index (a free particle lists every fixed partner; fixed-fixed pairs are never listed). The force
+kernel evaluates each contact once per entry and then sums, per particle, its own entries and, through the
+transposed list (`tstart`, `tentry`: the entries naming it as partner), the opposite of its partners' ones. Each
+particle's sum is made by one thread in list order: no atomics, and the same bits for any thread count.
+Contact history lives beside the list, one spring per entry, and is carried over when the list is rebuilt.
 """
 from __future__ import annotations
 
@@ -79,7 +81,8 @@ def _offsets(count, periodic):
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
           index, first, write):
-    """Count (and with `write`, store from `first`) the partners of particle i within R_i + R_j + skin."""
+    """Count (and with `write`, store from `first`) the listed partners of particle i within R_i + R_j + skin:
+    fixed ones and free ones of higher index (each pair once)."""
     if fixed[i]:
         return 0
     ci = _cell_of(x, i, lo, count, size, box_len)
@@ -105,7 +108,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                 cid = (a * count[1] + b) * count[2] + c
                 for p in range(cell_start[cid], cell_start[cid + 1]):
                     j = order[p]
-                    if j == i:
+                    if j <= i and not fixed[j]:
                         continue
                     dx = minimum_image(x[i, 0] - x[j, 0], box_len[0])
                     dy = minimum_image(x[i, 1] - x[j, 1], box_len[1])
@@ -120,7 +123,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
 
 @njit(cache=True, parallel=True)
 def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start, old_index, old_shear):
-    """Rebuild the full neighbour list; returns (start, index, shear) with shear carried from the old list."""
+    """Rebuild the half neighbour list; returns (start, index, shear, tstart, tentry), shear carried over."""
     n = x.shape[0]
     cell = 2.0 * radius.max() + skin
     lo, count, size = _grid(x, box_lo, box_len, cell)
@@ -164,7 +167,28 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
                         shear[k, 1] = old_shear[m, 1]
                         shear[k, 2] = old_shear[m, 2]
                         break
-    return counts, index, shear
+    tstart, tentry = transpose(counts, index, fixed)
+    return counts, index, shear, tstart, tentry
+
+
+@njit(cache=True)
+def transpose(start, index, fixed):
+    """Per free particle j, the entries k that name j as partner, in increasing k (a stable counting sort)."""
+    n = start.shape[0] - 1
+    tstart = np.zeros(n + 1, np.int64)
+    for k in range(index.shape[0]):
+        if not fixed[index[k]]:
+            tstart[index[k] + 1] += 1
+    for j in range(n):
+        tstart[j + 1] += tstart[j]
+    fill = tstart[:-1].copy()
+    tentry = np.empty(tstart[n], np.int64)
+    for k in range(index.shape[0]):
+        j = index[k]
+        if not fixed[j]:
+            tentry[fill[j]] = k
+            fill[j] += 1
+    return tstart, tentry
 
 
 @njit(cache=True)

@@ -47,3 +47,15 @@ def test_stats_refuses_an_output_interval_that_misses_thirty_frames_per_second(t
     assert main(["stats", str(run), "--out", str(tmp_path / "p.csv")]) == 2
     assert "does not divide 1/30 s" in capsys.readouterr().err
     assert not (tmp_path / "p.csv").exists()
+
+
+def test_stats_curtain_grid_bins_two_by_ten_diameters(tmp_path, capsys):
+    run = falling_lanes(tmp_path / "RUN.h5")
+    out = tmp_path / "curtain.csv"
+    assert main(["stats", str(run), "--curtain", "--out", str(out), "--y-window", "0.0", "0.09"]) == 0
+    table = pd.read_csv(out)
+    # 24 mm / (2 D = 6 mm) = 4 columns; 90 mm / (10 D = 30 mm) = 3 rows
+    assert sorted(set(table["ix"])) == [0, 1, 2, 3] and sorted(set(table["iy"])) == [0, 1, 2]
+    np.testing.assert_allclose(table["v_mean"], -0.2, atol=1e-9)
+    np.testing.assert_allclose(table["u_mean"], 0.0, atol=1e-12)
+    assert "2 D x 10 D" in capsys.readouterr().out

@@ -424,10 +424,12 @@ def test_particles_exactly_on_cell_and_periodic_boundaries_find_all_neighbours()
     scene = parse_scene(text)
     x = scene.particles.position
     n = len(x)
-    start, index, _ = build_neighbours(x, scene.particles.radius, scene.particles.fixed, np.zeros(3),
-                                       np.full(3, side), r, False, np.zeros(1, np.int64), np.zeros(0, np.int64),
-                                       np.zeros((0, 3)))
+    start, index = build_neighbours(x, scene.particles.radius, scene.particles.fixed, np.zeros(3),
+                                    np.full(3, side), r, False, np.zeros(1, np.int64), np.zeros(0, np.int64),
+                                    np.zeros((0, 3)))[:2]
     listed = {(i, int(j)) for i in range(n) for j in index[start[i]:start[i + 1]]}
+    assert all(i < j for i, j in listed)  # the half list names each pair once
+    listed |= {(j, i) for i, j in listed}
     d = x[:, None] - x[None]
     d -= side * np.rint(d / side)
     dist = np.linalg.norm(d, axis=2)

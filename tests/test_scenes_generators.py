@@ -63,7 +63,7 @@ def test_hopper_plates_close_the_channel_to_the_slit_at_alpha():
 
 
 @pytest.mark.parametrize("name", ["channel_smooth", "channel_rough", "hopper_drain", "curtain"])
-@pytest.mark.parametrize("preset", ["ci", "quick"])
+@pytest.mark.parametrize("preset", ["ci", "quick", "paper"])
 def test_paper_scenes_load_in_their_presets(name, preset):
     scene = load_scene(SCENES / f"{name}.toml", preset)
     p = scene.particles
@@ -78,6 +78,8 @@ def test_paper_scenes_load_in_their_presets(name, preset):
         d = 2 * p.radius[free]
         assert d.min() >= 106e-6 - 1e-12 and d.max() <= 125e-6 + 1e-12
         assert scene.box.periodic == (False, True, True)
+        if preset == "paper":
+            assert p.count == 1_500_000  # Section 4.2: "approximately 1.5 million particles"
 
 
 def test_presets_merge_into_the_scene_and_unknown_ones_are_named():

@@ -1,0 +1,120 @@
+"""The draining hopper (Section 3.2): mass flow rate against the falling bed height, the critical height above which
+it stops depending on the height, and the slot-discharge rate it should match.
+
+Without recycling the bed height H falls steadily while particles leave through the slit; `mass_flow_history`
+gives the rate and H in consecutive time windows. Above a critical height the walls carry the bed's weight
+(Janssen) and the rate is constant (the paper: H about 0.2 m); below it, once the bed is down to the hopper, the
+rate falls. The plateau is compared with Beverloo's slot form (Nedderman, "Statics and kinematics of granular
+materials", 1992, Eq. 10.33 for a rectangular orifice):
+
+    W = C rho_b sqrt(g) (L - k D) (b - k D)^1.5,   C about 1.03, k = 1.4-1.5 (1.5 for glass beads),
+
+with b the slit width, L its length (the channel depth), rho_b = phi rho the bulk density of the flowing bed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from granval.comparison.flow import mass_flow_history
+from granval.trajectory import Trajectory
+
+# Beverloo's constants as found for rectangular slots (Nedderman 1992, Ch. 10): C for the discharge, k for the
+# empty annulus; the bulk packing of a flowing bed of monodisperse beads.
+BEVERLOO_C = (0.95, 1.1)
+BEVERLOO_K = (1.4, 1.5)
+FLOWING_PACKING = (0.58, 0.62)
+
+
+def beverloo_slot_rate(*, density: float, packing: float, gravity: float, slit_width: float, slit_length: float,
+                       diameter: float, c: float = 1.03, k: float = 1.5) -> float:
+    """W = C rho_b sqrt(g) (L - k D)(b - k D)^1.5 in kg/s (Beverloo's law for a slot of width b and length L)."""
+    if slit_width <= k * diameter or slit_length <= k * diameter:
+        raise ValueError(f"a slit {slit_width:g} x {slit_length:g} m is narrower than k D = {k * diameter:g} m: "
+                         "Beverloo's law does not apply")
+    return (c * packing * density * math.sqrt(gravity) * (slit_length - k * diameter)
+            * (slit_width - k * diameter) ** 1.5)
+
+
+def beverloo_band(*, density: float, gravity: float, slit_width: float, slit_length: float,
+                  diameter: float) -> tuple[float, float]:
+    """(lowest, highest) Beverloo rate over the constants' published ranges (C, k, packing), kg/s."""
+    rates = [beverloo_slot_rate(density=density, packing=phi, gravity=gravity, slit_width=slit_width,
+                                slit_length=slit_length, diameter=diameter, c=c, k=k)
+             for c in BEVERLOO_C for k in BEVERLOO_K for phi in FLOWING_PACKING]
+    return min(rates), max(rates)
+
+
+@dataclass(frozen=True)
+class Drain:
+    """The draining hopper's result: the windows, the plateau rate above the critical height, and that height."""
+    history: pd.DataFrame      # time, mass_flow_rate, bed_height, smoothed_rate
+    plateau_rate: float        # kg/s, mean over the windows above the critical height
+    plateau_err: float         # standard error of that mean (windows as independent samples)
+    critical_height: float     # m: the lowest bed height above which every window is on the plateau
+    slope: float               # d(rate)/d(H) over the plateau windows, kg/s per m (about 0 when H does not matter)
+    tolerance: float           # relative band around the plateau
+
+
+def drain_analysis(traj: Trajectory, slit_y: float, *, window: float = 0.2, t_start: float = 0.2,
+                   tolerance: float = 0.1, bed_quantile: float = 0.99) -> Drain:
+    """Rate against bed height; plateau = median of the upper half of the heights; critical height = the lowest
+    height above which the smoothed rate (three-window running median) stays within `tolerance` of it.
+
+    `t_start` skips the opening transient (the slit opens at t = 0 and the flow takes a moment to set in).
+    """
+    history = mass_flow_history(traj, slit_y, window=window, bed_quantile=bed_quantile)
+    history = history[(history["time"] >= t_start) & np.isfinite(history["bed_height"])].reset_index(drop=True)
+    if len(history) < 6:
+        raise ValueError(f"only {len(history)} windows of {window:g} s after t = {t_start:g} s with a bed above "
+                         "the slit: run longer or use a shorter window")
+    history["smoothed_rate"] = history["mass_flow_rate"].rolling(3, center=True, min_periods=1).median()
+    by_height = history.sort_values("bed_height", ascending=False)
+    upper = by_height["bed_height"] >= by_height["bed_height"].median()
+    plateau = float(by_height.loc[upper, "smoothed_rate"].median())
+    on = np.abs(by_height["smoothed_rate"].to_numpy() / plateau - 1.0) <= tolerance
+    # walk down from the tallest bed: the critical height is the last window before the first one off the plateau
+    first_off = int(np.argmin(on)) if not on.all() else len(on)
+    kept = by_height.iloc[:max(first_off, 2)]
+    critical = float(kept["bed_height"].iloc[-1])
+    rates = kept["mass_flow_rate"].to_numpy()
+    heights = kept["bed_height"].to_numpy()
+    slope = float(np.polyfit(heights, rates, 1)[0]) if np.ptp(heights) > 0 else 0.0
+    return Drain(history=history, plateau_rate=float(rates.mean()),
+                 plateau_err=float(rates.std(ddof=1) / math.sqrt(len(rates))) if len(rates) > 1 else math.nan,
+                 critical_height=critical, slope=slope, tolerance=tolerance)
+
+
+def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, title: str = "", out=None):
+    """Mass flow rate against bed height (the paper's Section 3.2 test): windows, plateau, critical height and
+    the Beverloo band."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    h = drain.history
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    ax.plot(h["bed_height"], h["mass_flow_rate"], "o", color="tab:blue", alpha=0.45, ms=4, label="window")
+    ax.plot(h["bed_height"], h["smoothed_rate"], "-", color="tab:blue", lw=1.5, label="running median")
+    ax.axhline(drain.plateau_rate, color="k", lw=1.2,
+               label=f"plateau {drain.plateau_rate * 1e3:.1f} $\\pm$ {drain.plateau_err * 1e3:.1f} g/s")
+    ax.axhspan(drain.plateau_rate * (1 - drain.tolerance), drain.plateau_rate * (1 + drain.tolerance),
+               color="k", alpha=0.06)
+    ax.axvline(drain.critical_height, color="tab:red", ls="--", lw=1.2,
+               label=f"critical height {drain.critical_height * 100:.1f} cm")
+    if band is not None:
+        ax.axhspan(*band, color="tab:green", alpha=0.18,
+                   label=f"Beverloo {band[0] * 1e3:.0f}-{band[1] * 1e3:.0f} g/s")
+    ax.set_xlabel("bed height above the slit $H$ (m)")
+    ax.set_ylabel(r"mass flow rate $\dot m$ (kg/s)")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    if title:
+        ax.set_title(title, fontsize=10)
+    if out is not None:
+        fig.savefig(out, dpi=130)
+        plt.close(fig)
+    return fig
