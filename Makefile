@@ -51,6 +51,7 @@ accuracy-quick:
 PRESET ?= ci
 EXPERIMENT ?=
 BENCH ?= $(wildcard reports/build/bench.csv)
+ACCURACY ?= $(wildcard reports/build/accuracy.csv)
 GRANVAL ?= granval
 SCENES ?= scenes
 R := $(RUNS)/$(PRESET)
@@ -130,9 +131,12 @@ $(R)/figures/z-%.png: $(foreach t,$(MATRIX),$(R)/%.$(t).stats.json) $(STATS_CODE
 $(R)/agreement.csv: $(SMOOTH_STATS) $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) agreement $(SMOOTH_STATS) $(ROUGH_STATS) --out $@
 
-$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENCH)
-	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) \
-	  --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) $(EXP) --out $@
+# optional parts, shown when made: make bench, make accuracy, make rose-tanaka
+FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
+$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2)
+	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) $(FIG2) \
+	  --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
+	  $(EXP) --out $@
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 
@@ -156,3 +160,17 @@ $(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
 	$(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
 $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 	$(GRANVAL) drain $< --out-dir $(R)
+
+# --- Section 3.2, Fig. 2: mass flow rate against the hopper angle, Eq. 19 (Rose & Tanaka 1959) ----------------
+#   make rose-tanaka [PRESET=ci]   the smooth channel at four angles (each its own bed), Eq. 19 fitted to the two
+#                                  largest (the paper's A = 0.149 kg/s at its size and stiffness)
+ANGLES ?= 45 55 65 75
+ANGLE_CASES := $(foreach a,$(ANGLES),channel_smooth-a$(a))
+$(foreach c,$(ANGLE_CASES),$(eval $(call BED,$(c))))
+$(foreach c,$(ANGLE_CASES),$(eval $(call RUN,$(c),numba-static)))
+ANGLE_STATS := $(foreach c,$(ANGLE_CASES),$(R)/$(c).numba-static.stats.json)
+.PHONY: rose-tanaka
+rose-tanaka: $(R)/figures/fig2-rose-tanaka.png
+$(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
+	@mkdir -p $(@D)
+	$(PIPELINE) figure rose-tanaka $(ANGLE_STATS) --title "Smooth channel: m-dot against alpha (Fig. 2, Eq. 19)" --out $@

@@ -118,3 +118,46 @@ def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, title
         fig.savefig(out, dpi=130)
         plt.close(fig)
     return fig
+
+
+# --- Eq. 19: the hopper angle (Rose & Tanaka 1959) -------------------------------------------------------------
+
+ROSE_TANAKA_EXPONENT = -0.35
+
+
+def rose_tanaka_factor(alpha_deg) -> np.ndarray:
+    """[tan(90 deg - alpha)]^-0.35, the angle dependence of Eq. 19."""
+    return np.tan(np.radians(90.0 - np.asarray(alpha_deg, float))) ** ROSE_TANAKA_EXPONENT
+
+
+def rose_tanaka_fit(alpha_deg, rate, *, fit_largest: int = 2) -> float:
+    """A of Eq. 19, m-dot = A [tan(90 deg - alpha)]^-0.35, least squares on the `fit_largest` largest angles (the
+    paper fits its two largest: the relation holds in the mass-flow regime, alpha >~ 45 deg)."""
+    alpha, rate = np.asarray(alpha_deg, float), np.asarray(rate, float)
+    if len(alpha) < fit_largest:
+        raise ValueError(f"{len(alpha)} angles given; the fit takes the {fit_largest} largest")
+    keep = np.argsort(alpha)[-fit_largest:]
+    f = rose_tanaka_factor(alpha[keep])
+    return float((f * rate[keep]).sum() / (f * f).sum())
+
+
+def rose_tanaka_figure(alpha_deg, rate, err, a: float, *, title: str = "", out=None):
+    """Fig. 2 of the paper: m-dot against alpha, with Eq. 19 fitted to the largest angles."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.0, 4.0), constrained_layout=True)
+    ax.errorbar(alpha_deg, rate, yerr=err, fmt="o", color="tab:blue", capsize=3, label="DEM (this tool)")
+    grid = np.linspace(min(alpha_deg) - 3.0, max(alpha_deg) + 3.0, 100)
+    ax.plot(grid, a * rose_tanaka_factor(grid), "--", color="tab:red",
+            label=f"Eq. 19, A = {a * 1e3:.1f} g/s (fit to the two largest alpha)")
+    ax.set_xlabel(r"hopper angle $\alpha$ (deg)")
+    ax.set_ylabel(r"mass flow rate $\dot m$ (kg/s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if out is not None:
+        fig.savefig(out, dpi=130)
+        plt.close(fig)
+    return fig

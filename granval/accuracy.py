@@ -2,8 +2,9 @@
 
 A sweep over steps per collision N (dt = tau/N, Eq. 17), normal stiffness k_n, integrator (velocity Verlet, RK2)
 and friction model (static Eq. 16, history Eqs. 12-15) on a small channel: the ci-sized geometry of
-scenes/channel_smooth.toml with stiffer beads. For every case it records the wall time of the Numba engine (one
-thread) and four errors:
+scenes/channel_smooth.toml with stiffer beads. For every case it records the cost of the Numba engine (one thread:
+its CPU time, which equals its wall time on an idle core and, unlike wall time, does not grow when other jobs
+share the machine) and four errors:
   e       restitution of a single sphere-sphere impact against the closed form (the scene's e, exact in continuous
           time for Eqs. 5 and 10), |e_measured - e| / e, contact starting at a generic phase of the step;
   flow    mass flow rate through the slit (comparison.flow.mass_flow_rate),
@@ -32,7 +33,8 @@ from granval.scene import load_scene, parse_scene
 HERE = Path(__file__).resolve().parent
 CHANNEL = HERE.parent / "scenes" / "channel_smooth.toml"
 REFERENCE = dict(k_n=1.0e5, N=50, integrator="verlet", tangential="static")
-COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "particle_steps_per_s",
+COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "cpu_s",
+           "particle_steps_per_s",
            "e", "e_error", "flow_rate", "flow_error", "v_exit", "v_exit_error", "beta_exit", "beta_exit_error",
            "reference_flow_uncertainty")
 
@@ -59,17 +61,25 @@ def name_of(c: dict) -> str:
 
 def impact_restitution(c: dict, e: float = 0.97, radius: float = 0.0015, speed: float = 1.0) -> float:
     """Rebound over approach speed of two equal spheres meeting head on (the normal law alone, Eqs. 5, 10)."""
+    return head_on_impact(c, e=e, radius=radius, speed=speed)[0]
+
+
+def head_on_impact(c: dict, *, e: float = 0.97, radius: float = 0.0015, speed: float = 1.0, friction: float = 0.092,
+                   direction=(1.0, 0.0, 0.0)) -> tuple[float, float]:
+    """(rebound / approach speed, largest spin after) of two equal spheres meeting head on along `direction`,
+    the contact beginning at a generic phase of the step (a gap of 0.37 step before touching), as in a flow."""
     from granval.solver.engine import advance, build_model, initial_state
     from granval.solver.parameters import collision_time
+    n = np.asarray(direction, float) / np.linalg.norm(direction)
     mass = 2600.0 * 4.0 / 3.0 * math.pi * radius ** 3
     tau = collision_time(e, 0.5 * mass, c["k_n"])
-    dt = tau / c["N"]
-    gap = 0.37 * speed * dt  # the contact begins at a generic phase of the step, as in a flow
+    gap = 0.37 * speed * tau / c["N"]
+    vec = lambda a: "[" + ", ".join(repr(float(x)) for x in a) + "]"
     text = f"""
 [material]
 density = 2600.0
 restitution = {e!r}
-friction = 0.092
+friction = {friction!r}
 [contact]
 normal_stiffness = {c['k_n']!r}
 tangential = "{c['tangential']}"
@@ -82,18 +92,18 @@ output_interval = {3.0 * tau!r}
 acceleration = [0.0, 0.0, 0.0]
 [[particles]]
 position = [0.0, 0.0, 0.0]
-velocity = [{0.5 * speed!r}, 0.0, 0.0]
+velocity = {vec(0.5 * speed * n)}
 radius = {radius!r}
 [[particles]]
-position = [{2.0 * radius + gap!r}, 0.0, 0.0]
-velocity = [{-0.5 * speed!r}, 0.0, 0.0]
+position = {vec((2.0 * radius + gap) * n)}
+velocity = {vec(-0.5 * speed * n)}
 radius = {radius!r}
 """
-    scene = parse_scene(text)
-    model = build_model(scene)
+    model = build_model(parse_scene(text))
     state = initial_state(model)
     advance(model, state, model.timestep.total_steps)
-    return float(state.v[1, 0] - state.v[0, 0]) / speed
+    spin = float(np.abs(state.w).max()) if state.w.size else 0.0
+    return float((state.v[1] - state.v[0]) @ n) / speed, spin
 
 
 # --- the channel --------------------------------------------------------------------------------------------
@@ -134,15 +144,20 @@ def run_channel(scene, c: dict, folder: Path) -> dict:
     from granval.comparison.flow import mass_flow_rate
     from granval.solver.engine import run_scene
     from granval.trajectory import read_trajectory
+    from granval.solver.engine import advance, build_model, initial_state
     s = with_case(scene, c)
     out = folder / f"{name_of(c)}.h5"
+    warm = build_model(s)           # compile (or load) the case's kernels outside the measurement
+    advance(warm, initial_state(warm), 1)
+    cpu = wallclock.process_time()
     meta = run_scene(s, out, progress=False)
+    cpu = wallclock.process_time() - cpu
     traj = read_trajectory(out)
     t_start = 0.06 if s.time.duration < 0.2 else 0.1
     flow = mass_flow_rate(traj, 0.0, t_start=t_start, n_blocks=5)
     v, beta = exit_statistics(traj, s.hopper.slit, t_start)
     out.unlink(missing_ok=True)
-    return dict(particles=s.particles.count, steps=meta["steps"], wall_s=meta["wall_s"],
+    return dict(particles=s.particles.count, steps=meta["steps"], wall_s=meta["wall_s"], cpu_s=cpu,
                 particle_steps_per_s=meta["particle_steps_per_s"], flow_rate=flow.rate, flow_err=flow.err,
                 v_exit=v, beta_exit=beta)
 
@@ -152,7 +167,7 @@ def run_channel(scene, c: dict, folder: Path) -> dict:
 def run_study(*, quick: bool = False, out_dir: Path = Path("reports/build"),
               cache: Path = Path("runs/accuracy/states"), say=print) -> list[dict]:
     import numba
-    numba.set_num_threads(1)  # the cost axis is one core's wall time
+    numba.set_num_threads(1)  # the cost axis is one core's time: CPU time, robust on a shared machine
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     bed = channel_bed(cache, quick)
@@ -167,7 +182,7 @@ def run_study(*, quick: bool = False, out_dir: Path = Path("reports/build"),
             row["e_error"] = abs(row["e"] - 0.97) / 0.97
             row.update(run_channel(bed, c, Path(tmp)))
             rows.append(row)
-            say(f"accuracy: {row['case']:32} {row['wall_s']:7.1f} s  e = {row['e']:.5f}  "
+            say(f"accuracy: {row['case']:32} {row['cpu_s']:7.1f} s CPU  e = {row['e']:.5f}  "
                 f"flow = {row['flow_rate']:.4g} kg/s  v_exit = {row['v_exit']:.4g} m/s  beta = {row['beta_exit']:.4g}"
                 f"  ({wallclock.perf_counter() - t0:.0f} s so far)")
     ref = next(r for r in rows if r["case"] == name_of(ref_case))
@@ -198,7 +213,7 @@ def answer(rows: list[dict], ref_case: dict) -> str:
             if a is None or b is None:
                 continue
             lines.append(
-                f"  {integrator:6} {tangential:8} speed-up {b['wall_s'] / a['wall_s']:.2f}x; e error "
+                f"  {integrator:6} {tangential:8} speed-up {b['cpu_s'] / a['cpu_s']:.2f}x; e error "
                 f"{a['e_error']:.2%} (N = 50: {b['e_error']:.2%}); flow {a['flow_error']:.1%} (N = 50: "
                 f"{b['flow_error']:.1%}), v_exit {a['v_exit_error']:.1%}, beta {a['beta_exit_error']:.1%} "
                 f"vs the reference; reference flow uncertainty {a['reference_flow_uncertainty']:.1%}")
@@ -220,11 +235,11 @@ def plot(rows: list[dict], path: Path, reference: str):
             sel = [r for r in rows if r["integrator"] == integrator and r["tangential"] == tangential]
             if not sel:
                 continue
-            ax.scatter([r["wall_s"] for r in sel], [max(r[key], 1e-6) for r in sel], marker=marker, color=colour,
+            ax.scatter([r["cpu_s"] for r in sel], [max(r[key], 1e-6) for r in sel], marker=marker, color=colour,
                        label=f"{integrator}, {tangential}")
             for r in sel:
                 tag = f"N={r['N']:g}" + ("" if r["k_n"] == rows[0]["k_n"] else f", k={r['k_n']:.0e}")
-                ax.annotate(tag, (r["wall_s"], max(r[key], 1e-6)), fontsize=7, xytext=(3, 3),
+                ax.annotate(tag, (r["cpu_s"], max(r[key], 1e-6)), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
         if key != "e_error" and floor > 0:
             ax.axhline(floor, color="grey", ls="--", lw=1, label="reference flow-rate uncertainty")
@@ -234,7 +249,7 @@ def plot(rows: list[dict], path: Path, reference: str):
         ax.set_ylabel("relative error")
         ax.grid(True, which="both", alpha=0.3)
     for ax in axes[1]:
-        ax.set_xlabel("wall time of the channel run, s (Numba, 1 thread)")
+        ax.set_xlabel("CPU time of the channel run, s (Numba, 1 thread: its wall time on an idle core)")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Accuracy against cost (reference {reference})")
     fig.tight_layout()

@@ -221,8 +221,9 @@ def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[f
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
-    """Seconds per step of the parts of a Verlet step, measured separately (the force kernel, the neighbour
-    rebuild, the serial/parallel per-particle passes) and the per-frame Python overhead of `engine.advance`."""
+    """Seconds per step of the parts of a Verlet step, measured separately (the force kernel and its two passes,
+    the neighbour rebuild, the per-particle Verlet passes, the wall candidates) and the per-call Python overhead
+    of `engine.advance`."""
     import numba
     from granval.solver.engine import advance, build_model, initial_state
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -233,15 +234,20 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     pair = m.pair_buffer(len(s.nbr[1]))
     n = max(1, steps // 4)
     out = {}
+    count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
+    start, entries, shear, tstart, tentry = s.nbr
+    no_slip, no_wall_slip = np.zeros((0, 3)), np.zeros((0, 0, 3))
     t0 = wallclock.perf_counter()
     for _ in range(n):
-        m.compute_forces(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[3],
-                         s.nbr[4], pair, s.nbr[2], s.nbr[2], np.zeros((0, 3)), m.planes, m.segments, s.wall_shear,
-                         s.wall_shear,
-                         np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params,
-                         0.0, s.force, s.torque)
-    out["force_kernel_all_walls_s"] = (wallclock.perf_counter() - t0) / n
-    count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
+        k.pair_pass(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, pair, shear, shear,
+                    no_slip, m.box_len, m.params, 0.0)
+    out["pair_pass_s"] = (wallclock.perf_counter() - t0) / n
+    t0 = wallclock.perf_counter()
+    for _ in range(n):
+        k.particle_pass(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, tstart, tentry, pair,
+                        m.planes, m.segments, s.wall_shear, s.wall_shear, no_wall_slip, m.gravity, m.drag_box,
+                        m.drag_coefficient, m.params, 0.0, s.force, s.torque, True, count, index)
+    out["particle_pass_s"] = (wallclock.perf_counter() - t0) / n
     t0 = wallclock.perf_counter()
     for _ in range(n):
         k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[3],
@@ -363,6 +369,17 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
         if liggghts:
             wall, rate, info = liggghts_rate(scene, n_steps, 1, repeats)
             add(name, "liggghts", 1, scene, wall, rate)
+    # where a step's time goes (1 thread): the profile behind the throughput numbers
+    for name in ("bed-static", "bed-history", "channel-history"):
+        if name not in scenes:
+            continue
+        parts = profile(timed(scenes[name], steps), steps, 1)
+        for part, seconds in parts.items():
+            key = f"profile:{name}:{part.removesuffix('_s')}"
+            steps_of[key] = 1
+            rows.append(dict(scene=key, engine="numba", workers=1, particles=scenes[name].particles.count, steps=1,
+                             wall_s=seconds, particle_steps_per_s=scenes[name].particles.count / seconds,
+                             repeats=1, note="seconds per step of this part"))
     # compile time and memory
     for cold in ((False,) if quick else (True, False)):  # quick: no cold compile (a minute or more)
         info = start_up(cache, 1000 if quick else 10000, cold, quick)
@@ -393,7 +410,7 @@ def write_csv(rows: list[dict], out: Path):
 def format_tables(rows: list[dict]) -> str:
     """Throughput per scene (M particle-steps/s) with the Numba/LIGGGHTS ratios, then the effect costs."""
     rate = {(r["scene"], r["engine"], r["workers"]): r["particle_steps_per_s"] for r in rows}
-    names = list(dict.fromkeys(r["scene"] for r in rows if not r["scene"].startswith("compile")))
+    names = list(dict.fromkeys(r["scene"] for r in rows if not r["scene"].startswith(("compile", "profile"))))
     lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS: its own loop time)",
              f"{'scene':22} {'particles':>9} {'numba 1':>8} {'numba 2':>8} {'lig 1':>7} {'lig 2':>7} "
              f"{'n1/l1':>6} {'n2/l2':>6} {'n2/n1':>6}"]
@@ -415,6 +432,12 @@ def format_tables(rows: list[dict]) -> str:
             lig_base = rate.get(("bed-static", "liggghts", 1))
             extra = f"   LIGGGHTS: {lig_base / lig:.2f}" if lig and lig_base else ""
             lines.append(f"  {name:22} {base / r:5.2f}{extra}")
+    profiled = [r for r in rows if r["scene"].startswith("profile:")]
+    if profiled:
+        lines += ["", "where a step goes (Numba, 1 thread; ms per step; force = pair pass + particle pass)"]
+        for scene in dict.fromkeys(r["scene"].split(":")[1] for r in profiled):
+            parts = {r["scene"].split(":")[2]: r["wall_s"] for r in profiled if r["scene"].split(":")[1] == scene}
+            lines.append(f"  {scene:18} " + "  ".join(f"{k} {v * 1e3:.3f}" for k, v in parts.items()))
     for r in rows:
         if r["scene"].startswith("compile"):
             lines.append(f"{r['scene']}: start-up {r['wall_s']:.2f} s ({r['note']})")

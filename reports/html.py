@@ -46,6 +46,10 @@ CAPTIONS = {
                       "static model; darker shades are larger mu.",
     "fig12-restitution": "Restitution sweep, same set-up; darker shades are larger e.",
     "z": "Per-bin z of each compared pair; the grey band is the pair's RMS-z limit.",
+    "fig2": "Mass flow rate against the hopper angle (the paper's Fig. 2), Eq. 19 fitted to the two largest angles.",
+    "accuracy": "Accuracy against cost (the paper's Fig. 10 with the cost axis it lacks): relative error of e, the "
+                "mass flow rate, <v> and beta below the slit against one core's time for the run; the dashed line "
+                "is the reference's own flow-rate uncertainty (differences below it are noise).",
 }
 
 
@@ -188,13 +192,45 @@ def _cost(stats, bench: str | None) -> str:
     return out
 
 
+def _accuracy(accuracy: str | None) -> str:
+    """The accuracy-vs-cost study (granval accuracy): its figure and the N = 15 against N = 50 answer."""
+    if not accuracy or not Path(accuracy).exists():
+        return ('<p class=note>No accuracy study given (make accuracy writes reports/build/accuracy.csv and '
+                ".png).</p>")
+    table = pd.read_csv(accuracy)
+    out = ""
+    png = Path(accuracy).with_suffix(".png")
+    if png.exists():
+        out += _figure(png)
+    rows = []
+    for (integrator, tangential), group in table.groupby(["integrator", "tangential"], sort=False):
+        ref_k = table["k_n"].max()
+        fast = group[(group["N"] == 15) & (group["k_n"] == ref_k)]
+        slow = group[(group["N"] == 50) & (group["k_n"] == ref_k)]
+        if len(fast) and len(slow):
+            a, b = fast.iloc[0], slow.iloc[0]
+            cost = "cpu_s" if "cpu_s" in table else "wall_s"
+            rows.append([_esc(integrator), _esc(tangential), _num(b[cost] / a[cost], "{:.2f}"),
+                         _num(100 * a["e_error"], "{:.2f}"), _num(100 * b["e_error"], "{:.2f}"),
+                         _num(100 * a["flow_error"], "{:.1f}"), _num(100 * b["flow_error"], "{:.1f}"),
+                         _num(100 * a["v_exit_error"], "{:.1f}"), _num(100 * a["beta_exit_error"], "{:.1f}")])
+    if rows:
+        noise = 100 * float(table["reference_flow_uncertainty"].iloc[0])
+        out += (f"<p>How much faster is N = 15 than N = 50, and what does it cost? (errors in %, against the "
+                f"reference run; its own flow-rate uncertainty is {noise:.1f} %)</p>"
+                + _table(["integrator", "friction", "N=50 / N=15 time", "e error N=15", "e error N=50",
+                          "flow error N=15", "flow error N=50", "&lt;v&gt; exit N=15", "&beta; exit N=15"],
+                         rows, left=2))
+    return out
+
+
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
-                 bench: str | None = None, experiment: str | None = None) -> Path:
+                 bench: str | None = None, experiment: str | None = None, accuracy: str | None = None) -> Path:
     figures = [Path(f) for f in figures]
     agreed = sum(str(v).startswith("agree") for v in agreement["verdict"])
     verdict = (f"{agreed} of {len(agreement)} compared pairs agree within their thresholds."
                if len(agreement) else "No pairs to compare.")
-    pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "z-")}
+    pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "z-")}
     thresholds = "".join(
         f"<li>{_esc(p.question)}: RMS z &lt; {p.thresholds.mean_z_rms:g} (means), "
         f"{p.thresholds.fluctuation_z_rms:g} (fluctuations), {p.thresholds.beta_z_rms:g} (&beta;); "
@@ -220,8 +256,9 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "<h2>Friction model (Figs. 13 and 14)</h2>", *[_figure(f) for f in pick["fig13"] + pick["fig14"]],
         *[_figure(f) for f in pick["z-"]],
         "<h2>Parameter sweeps (Fig. 12)</h2>", *[_figure(f) for f in pick["fig12"]],
+        *(["<h2>Hopper angle (Fig. 2, Eq. 19)</h2>"] + [_figure(f) for f in pick["fig2-"]] if pick["fig2-"] else []),
         f"<p class=note>{experiment_note}</p>",
-        "<h2>Accuracy and cost</h2>", _cost(stats, bench),
+        "<h2>Accuracy and cost</h2>", _accuracy(accuracy), _cost(stats, bench),
         "<h2>Runs</h2>", _runs(stats),
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "<p class=note>Every case starts from one bed settled by the Numba engine with the slit closed "

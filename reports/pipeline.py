@@ -43,11 +43,28 @@ def figure(args):
     elif args.kind == "sweep":
         profiles = {sweep_label(tag, s["info"]): profile_of(s) for (_, tag), s in runs}
         fig = sweep_figure(profiles, experiment=args.experiment, out=partial, title=args.title)
+    elif args.kind == "rose-tanaka":
+        fig = rose_tanaka(runs, out=partial, title=args.title)
     else:
         fig = z_figure({tag: s for (_, tag), s in runs}, out=partial, title=args.title)
     plt.close(fig)
     os.replace(partial, args.out)
     print(f"wrote {args.out}")
+
+
+def rose_tanaka(runs, *, out, title=None):
+    """Fig. 2: m-dot of runs at several hopper angles with Eq. 19 fitted to the two largest; prints A and how far
+    each run lies from the fit (the relation holds for alpha >~ 45 deg, the mass-flow regime)."""
+    from granval.comparison.drain import rose_tanaka_factor, rose_tanaka_figure, rose_tanaka_fit
+    alpha = np.array([s["info"]["angle"] for _, s in runs], float)
+    rate = np.array([s["flow"]["rate"] for _, s in runs])
+    err = np.array([s["flow"]["err"] for _, s in runs])
+    a = rose_tanaka_fit(alpha, rate)
+    print(f"Eq. 19 fit to the two largest alpha: A = {a:.4g} kg/s (the paper: 0.149 kg/s)")
+    for al, r, e in sorted(zip(alpha, rate, err)):
+        print(f"  alpha = {al:5.1f} deg: m-dot = {r:.4g} +- {e:.2g} kg/s, Eq. 19 gives {a * rose_tanaka_factor(al):.4g} "
+              f"({100 * (r / (a * rose_tanaka_factor(al)) - 1):+.1f} %)")
+    return rose_tanaka_figure(alpha, rate, err, a, title=title or "", out=out)
 
 
 def z_figure(by_tag: dict, *, out, title=None):
@@ -114,7 +131,8 @@ def agreement(args):
 def report(args):
     from granval.reports.html import write_report
     out = write_report(Path(args.out), preset=args.preset, stats=_load(args.stats), figures=args.figures,
-                       agreement=pd.read_csv(args.agreement), bench=args.bench, experiment=args.experiment)
+                       agreement=pd.read_csv(args.agreement), bench=args.bench, experiment=args.experiment,
+                       accuracy=args.accuracy)
     print(f"wrote {out}")
 
 
@@ -148,8 +166,8 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="")
     p.add_argument("--out", required=True)
     p.set_defaults(func=stats)
-    p = sub.add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep) or per-bin z (z) from statistics")
-    p.add_argument("kind", choices=["matrix", "sweep", "z"])
+    p = sub.add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), per-bin z (z) or Fig. 2 (rose-tanaka)")
+    p.add_argument("kind", choices=["matrix", "sweep", "z", "rose-tanaka"])
     p.add_argument("stats", nargs="+")
     p.add_argument("--experiment", help="digitized Natarajan et al. (1995) points (comparison/figures.py)")
     p.add_argument("--title")
@@ -167,6 +185,7 @@ def main(argv=None) -> int:
     p.add_argument("--bench", help="optional CSV: scene, engine, workers, particles, steps, wall_s, "
                                    "particle_steps_per_s")
     p.add_argument("--experiment")
+    p.add_argument("--accuracy", help="optional accuracy.csv of granval accuracy (its .png beside it)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=report)
     p = sub.add_parser("pdf", help="print the HTML report to PDF with headless Chromium")

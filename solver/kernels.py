@@ -46,7 +46,7 @@ def pair_buffer(entries):
     return np.empty((entries, PAIR_COLUMNS))
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True)
 def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, tstart, tentry, pair, shear_in,
                    shear_out, slip_out, planes, segments, wall_shear_in, wall_shear_out, wall_slip_out,
                    box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force, torque):
@@ -56,31 +56,45 @@ def compute_forces(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, t
     Every particle is tested against every wall; `compute_forces_listed` takes the walls from a candidate list.
     `pair` is scratch with one row per list entry (`pair_buffer`).
     """
-    no_count = np.zeros(0, np.int64)
-    no_index = np.zeros((0, 0), np.int64)
-    for i in prange(x.shape[0]):
-        pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
-                    slip_out, box_len, params, dt_shear)
-    for i in prange(x.shape[0]):
-        particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes,
-                       segments, wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box,
-                       drag_coefficient, params, dt_shear, force, torque, False, no_count, no_index)
+    pair_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out, slip_out,
+              box_len, params, dt_shear)
+    particle_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes, segments,
+                  wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box, drag_coefficient, params,
+                  dt_shear, force, torque, False, np.zeros(0, np.int64), np.zeros((0, 0), np.int64))
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True)
 def compute_forces_listed(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, tstart, tentry, pair,
                           shear_in, shear_out, slip_out, planes, segments, wall_shear_in, wall_shear_out,
                           wall_slip_out, box_len, gravity, drag_box, drag_coefficient, params, dt_shear, force,
                           torque, wall_count, wall_index):
     """`compute_forces` with the walls of particle i taken from wall_index[i, :wall_count[i]] (same order, same
     sums: the walls left out are those no contact can reach before the next rebuild, `wall_candidates`)."""
+    pair_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out, slip_out,
+              box_len, params, dt_shear)
+    particle_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes, segments,
+                  wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box, drag_coefficient, params,
+                  dt_shear, force, torque, True, wall_count, wall_index)
+
+
+@njit(cache=True, parallel=PARALLEL)
+def pair_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out, slip_out,
+              box_len, params, dt_shear):
+    """Every list entry's contact, once (threads over the particles owning the entries)."""
     for i in prange(x.shape[0]):
         pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
                     slip_out, box_len, params, dt_shear)
+
+
+@njit(cache=True, parallel=PARALLEL)
+def particle_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes, segments,
+                  wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box, drag_coefficient, params,
+                  dt_shear, force, torque, listed, wall_count, wall_index):
+    """Per particle: body forces, the sum of its pairs' entries and its walls (threads over the particles)."""
     for i in prange(x.shape[0]):
         particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, tentry, pair, planes,
                        segments, wall_shear_in, wall_shear_out, wall_slip_out, gravity, drag_box,
-                       drag_coefficient, params, dt_shear, force, torque, True, wall_count, wall_index)
+                       drag_coefficient, params, dt_shear, force, torque, listed, wall_count, wall_index)
 
 
 @njit(cache=True, inline="always")
@@ -132,8 +146,7 @@ def pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, p
         sx = sy = sz = 0.0
         if HISTORY:
             sx, sy, sz = shear_in[k, 0], shear_in[k, 1], shear_in[k, 2]
-        inv_r = 1.0 / r
-        res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap,
+        res = contact(TANGENTIAL, VARIANT, dx / r, dy / r, dz / r, overlap,
                       v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
                       v_dash[i, 0] - v_dash[j, 0], v_dash[i, 1] - v_dash[j, 1], v_dash[i, 2] - v_dash[j, 2],
                       dwx, dwy, dwz, m_eff, k_n, params[3 + species], k_t, params[5 + species], mu,

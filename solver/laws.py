@@ -19,6 +19,7 @@ from numba import njit
 
 NONE, STATIC, HISTORY = 0, 1, 2
 PAPER, LIGGGHTS = 0, 1
+ROUNDOFF = 1e-12  # relative: sliding speeds below this fraction of the relative velocity are round-off
 
 
 @njit(cache=True)
@@ -36,10 +37,15 @@ def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
 
 
 @njit(cache=True)
-def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat):
-    """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history: -min(m* gammat |v_t|, mu |F_n|) t."""
+def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff):
+    """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history: -min(m* gammat |v_t|, mu |F_n|) t.
+
+    Eq. 16 is discontinuous at v_t = 0: a sliding speed at the round-off level of the relative velocity
+    (`roundoff`) has no direction, and is taken as no sliding (else a head-on impact whose normal is off by one ulp
+    would get the full mu |F_n| along an arbitrary direction, about the normal).
+    """
     speed = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
-    if speed == 0.0:
+    if speed <= roundoff:
         return 0.0, 0.0, 0.0
     if variant == PAPER:
         g = mu * fn_abs / speed
@@ -146,7 +152,10 @@ def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz,
     fn = normal_force(variant, overlap, dvn, m_eff, k_n, damping_n)
     ftx = fty = ftz = 0.0
     if tangential == STATIC:
-        ftx, fty, ftz = static_friction(variant, abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t)
+        roundoff = 0.0
+        if variant == PAPER:  # the LIGGGHTS law is continuous at v_t = 0: nothing to guard
+            roundoff = ROUNDOFF * (abs(drx) + abs(dry) + abs(drz) + abs(dwx) + abs(dwy) + abs(dwz))
+        ftx, fty, ftz = static_friction(variant, abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t, roundoff)
     elif tangential == HISTORY:
         ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz,
                                                       sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t)

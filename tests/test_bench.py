@@ -12,7 +12,22 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
     for column in ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s"):
         assert column in rows[0]
     assert {r["engine"] for r in rows} == {"numba", "liggghts"}
-    assert {"bed-static", "bed-frictionless", "channel-history", "size-1k", "compile-warm"} <= {r["scene"] for r in rows}
+    assert {"bed-static", "bed-frictionless", "channel-history", "size-1k", "compile-warm",
+            "profile:bed-static:pair_pass", "profile:bed-static:particle_pass"} <= {r["scene"] for r in rows}
     for r in rows:
         assert int(r["particles"]) > 0 and int(r["steps"]) > 0 and int(r["workers"]) >= 1
         assert float(r["wall_s"]) > 0 and float(r["particle_steps_per_s"]) > 0
+
+
+
+def test_the_channel_scenes_start_from_a_discharging_bed(tmp_path):
+    """channel-* measure a flowing channel (particles moving, rebuilds, drag zone busy), not the bed at rest."""
+    import numpy as np
+
+    from granval.bench import flowing, settled_bed
+    bed = settled_bed(tmp_path, count=1000, log=lambda *a: None)
+    flow = flowing(bed, tmp_path, duration=0.05, log=lambda *a: None)
+    speed = np.linalg.norm(flow.particles.velocity, axis=1)
+    assert np.abs(bed.particles.velocity).max() == 0.0
+    assert np.median(speed[~flow.particles.fixed]) > 0.02 and speed.max() > 0.2
+    assert flowing(bed, tmp_path, duration=0.05, log=lambda *a: 1 / 0) is not None  # cached: not run again

@@ -61,3 +61,28 @@ def test_beverloo_slot_rate_for_the_papers_slit():
     with pytest.raises(ValueError, match="narrower"):
         beverloo_slot_rate(density=2600.0, packing=0.6, gravity=9.81, slit_width=0.004, slit_length=0.0218,
                            diameter=0.003)
+
+
+def test_rose_tanaka_fit_recovers_a_and_uses_the_largest_angles():
+    from granval.comparison.drain import rose_tanaka_factor, rose_tanaka_fit
+    alpha = np.array([30.0, 45.0, 55.0, 65.0])
+    rate = 0.149 * rose_tanaka_factor(alpha)
+    rate[0] *= 0.5                                   # funnel flow at a shallow angle: off the relation, not fitted
+    assert rose_tanaka_fit(alpha, rate) == pytest.approx(0.149, rel=1e-12)
+    assert rose_tanaka_factor(45.0) == pytest.approx(1.0)
+    assert rose_tanaka_factor(60.0) > rose_tanaka_factor(50.0)   # steeper plates drain faster
+    with pytest.raises(ValueError, match="largest"):
+        rose_tanaka_fit([50.0], [0.07])
+
+
+def test_rose_tanaka_figure_from_run_statistics(tmp_path, capsys):
+    """The pipeline's Fig. 2 from per-run statistics (angle from the run facts, rate from the slit flow)."""
+    from granval.comparison.drain import rose_tanaka_factor
+    from granval.reports.pipeline import rose_tanaka
+    runs = [((f"channel_smooth-a{a:g}", "numba-static"),
+             dict(info=dict(angle=a), flow=dict(rate=0.1 * float(rose_tanaka_factor(a)), err=0.001)))
+            for a in (45.0, 55.0, 65.0)]
+    rose_tanaka(runs, out=tmp_path / "fig2.png", title="t")
+    assert (tmp_path / "fig2.png").stat().st_size > 10_000
+    printed = capsys.readouterr().out
+    assert "A = 0.1 kg/s" in printed and printed.count("+0.0 %") == 3

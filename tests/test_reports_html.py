@@ -32,10 +32,16 @@ def report(appendix_ci, tmp_path_factory):
     bench = out / "bench.csv"
     bench.write_text("scene,engine,workers,particles,steps,wall_s,particle_steps_per_s\n"
                      "channel_smooth,numba,2,1500,1000,10.0,150000\n")
+    accuracy = out / "accuracy.csv"   # as granval accuracy writes it (two cases of the sweep)
+    accuracy.write_text("case,k_n,N,integrator,tangential,wall_s,cpu_s,e_error,flow_error,v_exit_error,"
+                        "beta_exit_error,reference_flow_uncertainty\n"
+                        "a,100000.0,15,verlet,static,9.0,8.0,0.001,0.03,0.01,0.02,0.04\n"
+                        "b,100000.0,50,verlet,static,26.0,24.0,0.0001,0.0,0.0,0.0,0.04\n")
     html = out / "appendix-a-ci.html"
     assert main(["report", "--preset", "ci", "--stats", *stats, "--figures",
                  str(folder / "figures/fig13-channel_smooth.png"), str(folder / "figures/z-channel_smooth.png"),
-                 "--agreement", str(out / "agreement.csv"), "--bench", str(bench), "--out", str(html)]) == 0
+                 "--agreement", str(out / "agreement.csv"), "--bench", str(bench), "--accuracy", str(accuracy),
+                 "--out", str(html)]) == 0
     return html, pd.read_csv(out / "agreement.csv")
 
 
@@ -50,6 +56,7 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
     assert "What the paper reports" in text and "roughly equivalent" in text
     assert "Benchmark" in text and ("150000" in text or "1.5e+05" in text)
     assert "wall (s)" in text                                                     # the runs' own times
+    assert "How much faster is N = 15 than N = 50" in text and "<td>3.00</td>" in text   # 24 s / 8 s of CPU
 
 
 def test_pdf_has_the_same_content(report, tmp_path):

@@ -89,3 +89,14 @@ def test_time_step_comes_from_the_smallest_pair():
     assert ts.dt <= dt_max
     assert ts.steps_per_frame == math.ceil(1e-6 / dt_max)  # the largest dt that fits whole steps in a frame
     assert ts.steps_per_frame * ts.dt == pytest.approx(1e-6, rel=1e-12)
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.3, -0.8, 0.5)])
+def test_head_on_impact_with_static_friction_along_any_axis_keeps_e(direction):
+    """Eq. 16 is discontinuous at v_t = 0: a head-on impact whose normal carries round-off must see no friction
+    (a sliding speed of 1e-16 m/s once gave the full mu |F_n| along the normal: e = 0.94 instead of 0.97)."""
+    from granval.accuracy import head_on_impact
+    case = dict(k_n=1e4, N=50, integrator="verlet", tangential="static")
+    rebound, spin = head_on_impact(case, e=0.97, friction=0.3, direction=direction)
+    assert rebound == pytest.approx(0.97, rel=3e-3)
+    assert spin < 1e-9  # no friction torque either
