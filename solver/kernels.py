@@ -120,6 +120,8 @@ def pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, p
                 pair[k, c] = 0.0
             if HISTORY:
                 shear_out[k, 0] = shear_out[k, 1] = shear_out[k, 2] = 0.0
+            if TRACK_SLIP and slip_out.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero, not stale memory
+                slip_out[k, 0] = slip_out[k, 1] = slip_out[k, 2] = 0.0
             continue
         r = math.sqrt(r2)
         overlap = rsum - r
@@ -158,7 +160,7 @@ def pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, p
                 pair[k, 6] = overlap
         if HISTORY:
             shear_out[k, 0], shear_out[k, 1], shear_out[k, 2] = res[6], res[7], res[8]
-        if TRACK_SLIP:
+        if TRACK_SLIP and slip_out.shape[0] > 0:  # empty: the caller does not want the rates (evaluate_forces)
             slip_out[k, 0], slip_out[k, 1], slip_out[k, 2] = res[9], res[10], res[11]
 
 
@@ -222,6 +224,10 @@ def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstar
                     wall_shear_out[i, wall, 0] = 0.0
                     wall_shear_out[i, wall, 1] = 0.0
                     wall_shear_out[i, wall, 2] = 0.0
+                if TRACK_SLIP and wall_slip_out.shape[0] > 0:
+                    wall_slip_out[i, wall, 0] = 0.0
+                    wall_slip_out[i, wall, 1] = 0.0
+                    wall_slip_out[i, wall, 2] = 0.0
                 continue
             wx = wy = wz = 0.0
             dwx = dwy = dwz = 0.0
@@ -247,7 +253,7 @@ def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstar
                 wall_shear_out[i, wall, 0] = res[6]
                 wall_shear_out[i, wall, 1] = res[7]
                 wall_shear_out[i, wall, 2] = res[8]
-            if TRACK_SLIP:
+            if TRACK_SLIP and wall_slip_out.shape[0] > 0:
                 wall_slip_out[i, wall, 0] = res[9]
                 wall_slip_out[i, wall, 1] = res[10]
                 wall_slip_out[i, wall, 2] = res[11]

@@ -100,3 +100,17 @@ def test_head_on_impact_with_static_friction_along_any_axis_keeps_e(direction):
     rebound, spin = head_on_impact(case, e=0.97, friction=0.3, direction=direction)
     assert rebound == pytest.approx(0.97, rel=3e-3)
     assert spin < 1e-9  # no friction torque either
+
+
+def test_rk2_history_does_not_read_stale_memory():
+    """RK2 adds dt x rate to every spring, so every rate must be written (zero where there is no contact): the
+    same impact, run after the heap was filled with junk of the arrays' sizes, gives the same bits."""
+    from granval.accuracy import head_on_impact
+    case = dict(k_n=1e4, N=15, integrator="rk2", tangential="history")
+    first = head_on_impact(case, direction=(1.0, 0.4, 0.0))
+    for _ in range(50):
+        junk = [np.full((k, 3), 1e3) for k in range(1, 9)]
+        del junk
+    again = head_on_impact(case, direction=(1.0, 0.4, 0.0))
+    assert again == first
+    assert first[0] == pytest.approx(0.97, rel=5e-3)
