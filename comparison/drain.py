@@ -60,7 +60,7 @@ class Drain:
 
 
 def drain_analysis(traj: Trajectory, slit_y: float, *, window: float = 0.2, t_start: float = 0.2,
-                   tolerance: float = 0.1, bed_quantile: float = 0.99) -> Drain:
+                   tolerance: float = 0.05, bed_quantile: float = 0.99) -> Drain:
     """Rate against bed height; plateau = median of the upper half of the heights; critical height = the lowest
     height above which the smoothed rate (three-window running median) stays within `tolerance` of it.
 
@@ -88,9 +88,10 @@ def drain_analysis(traj: Trajectory, slit_y: float, *, window: float = 0.2, t_st
                  critical_height=critical, slope=slope, tolerance=tolerance)
 
 
-def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, title: str = "", out=None):
-    """Mass flow rate against bed height (the paper's Section 3.2 test): windows, plateau, critical height and
-    the Beverloo band."""
+def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, paper_rate: float | None = None,
+                 title: str = "", out=None):
+    """Mass flow rate against bed height (the paper's Section 3.2 test): windows, plateau, critical height, the
+    Beverloo band and, where the geometry is the paper's, its Eq. 19 rate."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -107,6 +108,9 @@ def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, title
     if band is not None:
         ax.axhspan(*band, color="tab:green", alpha=0.18,
                    label=f"Beverloo {band[0] * 1e3:.0f}-{band[1] * 1e3:.0f} g/s")
+    if paper_rate is not None:
+        ax.axhline(paper_rate, color="tab:purple", ls=":", lw=1.5,
+                   label=f"paper's DEM, Eq. 19 with A = 0.149 kg/s: {paper_rate * 1e3:.0f} g/s")
     ax.set_xlabel("bed height above the slit $H$ (m)")
     ax.set_ylabel(r"mass flow rate $\dot m$ (kg/s)")
     ax.set_ylim(bottom=0.0)
@@ -123,6 +127,8 @@ def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, title
 # --- Eq. 19: the hopper angle (Rose & Tanaka 1959) -------------------------------------------------------------
 
 ROSE_TANAKA_EXPONENT = -0.35
+PAPER_A = 0.149            # kg/s: the paper's fit of Eq. 19 (slit 1.3 cm x 2.18 cm, 3 mm glass beads, mu = 0.092)
+PAPER_SLIT = (0.013, 0.0218, 0.003)   # slit width, slit length (channel depth), bead diameter, m
 
 
 def rose_tanaka_factor(alpha_deg) -> np.ndarray:

@@ -121,7 +121,8 @@ def _drain(args) -> int:
     Beverloo band; writes RUN.drain.csv and RUN.drain.png next to the run (or into --out-dir)."""
     import numpy as np
 
-    from granval.comparison.drain import beverloo_band, drain_analysis, drain_figure
+    from granval.comparison.drain import (BEVERLOO_C, BEVERLOO_K, PAPER_A, PAPER_SLIT, beverloo_band,
+                                          drain_analysis, drain_figure, rose_tanaka_factor)
     from granval.scene import parse_scene
     from granval.trajectory import read_trajectory
     try:
@@ -131,21 +132,31 @@ def _drain(args) -> int:
             raise ValueError(f"{args.run}: the scene has no [hopper]: nothing drains through a slit")
         slit_y = scene.hopper.y
         result = drain_analysis(traj, slit_y, window=args.window, t_start=args.t_start, tolerance=args.tolerance)
-        lo, hi = scene.hopper.z_range
+        plate = scene.segments[-1]   # the hopper's plates are the scene's last two segments: the slit's length
+        z = [plate.corner[2] + a * plate.edge1[2] + b * plate.edge2[2] for a in (0, 1) for b in (0, 1)]
         band = beverloo_band(density=scene.material.density, gravity=float(np.linalg.norm(scene.gravity)),
-                             slit_width=scene.hopper.slit, slit_length=hi - lo,
+                             slit_width=scene.hopper.slit, slit_length=max(z) - min(z),
                              diameter=float(2 * np.mean(traj.radius[~traj.fixed])))
         run = Path(args.run)
         folder = Path(args.out_dir) if args.out_dir else run.parent
         folder.mkdir(parents=True, exist_ok=True)
         result.history.to_csv(folder / f"{run.stem}.drain.csv", index=False, float_format="%.9g")
-        drain_figure(result, band=band, title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
+        diameter = float(2 * np.mean(traj.radius[~traj.fixed]))
+        paper = None
+        if np.allclose((scene.hopper.slit, max(z) - min(z), diameter), PAPER_SLIT, rtol=0.02):
+            paper = PAPER_A * float(rose_tanaka_factor(scene.hopper.angle))   # the same channel as the paper's
+        drain_figure(result, band=band, paper_rate=paper,
+                     title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
                      out=folder / f"{run.stem}.drain.png")
         inside = band[0] <= result.plateau_rate <= band[1]
         print(f"plateau mass flow rate {result.plateau_rate:.4g} +- {result.plateau_err:.2g} kg/s above the "
               f"critical height {result.critical_height:.3f} m (slope {result.slope:.3g} kg/s per m there)")
-        print(f"Beverloo slot rate {band[0]:.4g}-{band[1]:.4g} kg/s: the plateau is "
-              f"{'inside' if inside else 'OUTSIDE'} the band")
+        print(f"Beverloo slot rate {band[0]:.4g}-{band[1]:.4g} kg/s (C {BEVERLOO_C[0]}-{BEVERLOO_C[1]}, "
+              f"k {BEVERLOO_K[0]}-{BEVERLOO_K[1]}): the plateau is {'inside' if inside else 'outside'} the band "
+              f"({result.plateau_rate / band[1]:.2f} x its top)")
+        if paper is not None:
+            print(f"the paper's DEM (Eq. 19, A = {PAPER_A} kg/s) at alpha = {scene.hopper.angle:g} deg: {paper:.4g} "
+                  f"kg/s; the plateau is {100 * (result.plateau_rate / paper - 1):+.1f} % from it")
         print(f"wrote {folder / (run.stem + '.drain.csv')} and {folder / (run.stem + '.drain.png')}")
     except (OSError, ValueError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
@@ -232,7 +243,7 @@ def main(argv=None) -> int:
     drain.add_argument("--preset", help="the preset the run used (default: the one stored in the run)")
     drain.add_argument("--window", type=float, default=0.2, help="time window per rate sample, s (default 0.2)")
     drain.add_argument("--t-start", type=float, default=0.2, help="skip the opening transient, s (default 0.2)")
-    drain.add_argument("--tolerance", type=float, default=0.1, help="plateau band, relative (default 0.1)")
+    drain.add_argument("--tolerance", type=float, default=0.05, help="plateau band, relative (default 0.05)")
     drain.add_argument("--out-dir", help="folder for RUN.drain.csv and RUN.drain.png (default: next to the run)")
     drain.set_defaults(func=_drain)
     bench = sub.add_parser("bench", help="particle-steps/s of both engines on the bench scenes, effect costs")

@@ -9,7 +9,7 @@ from granval.trajectory import read_trajectory
 R = 1.5e-3
 
 
-def column_drain(path, *, h0=0.4, hc=0.15, speed=0.05, spacing=2e-3, duration=8.0, interval=1 / 30):
+def column_drain(path, *, h0=0.4, hc=0.15, speed=0.05, spacing=2e-3, duration=8.0, interval=1 / 30, attrs=None):
     """A column of beads sinking as one through y = 0: at speed `speed` while its top H is above hc, then at
     speed * H / hc (the rate falls in proportion to H below the critical height)."""
     t = np.arange(int(round(duration / interval)) + 1) * interval
@@ -25,7 +25,7 @@ def column_drain(path, *, h0=0.4, hc=0.15, speed=0.05, spacing=2e-3, duration=8.
     n = len(y0)
     pos = np.zeros((len(t), n, 3))
     pos[..., 1] = y0[None, :] - (h0 - h)[:, None]
-    return write_motion(path, t, pos, radius=np.full(n, R))
+    return write_motion(path, t, pos, radius=np.full(n, R), attrs=attrs)
 
 
 def test_plateau_rate_and_critical_height_are_recovered(tmp_path):
@@ -86,3 +86,17 @@ def test_rose_tanaka_figure_from_run_statistics(tmp_path, capsys):
     assert (tmp_path / "fig2.png").stat().st_size > 10_000
     printed = capsys.readouterr().out
     assert "A = 0.1 kg/s" in printed and printed.count("+0.0 %") == 3
+
+
+def test_granval_drain_reports_plateau_critical_height_and_the_papers_rate(tmp_path, capsys):
+    """`granval drain` on a run of the paper's channel (the scene text stored in the run, as both engines do)."""
+    from pathlib import Path
+
+    from granval.cli import main
+    text = (Path(__file__).resolve().parents[1] / "scenes" / "hopper_drain.toml").read_text()
+    run = column_drain(tmp_path / "drain.h5", attrs=dict(scene=text, preset=""))
+    assert main(["drain", str(run)]) == 0
+    printed = capsys.readouterr().out
+    assert "critical height" in printed and "Beverloo slot rate" in printed
+    assert "the paper's DEM (Eq. 19, A = 0.149 kg/s) at alpha = 49.4 deg: 0.1573" in printed
+    assert (tmp_path / "drain.drain.png").stat().st_size > 10_000 and (tmp_path / "drain.drain.csv").exists()
