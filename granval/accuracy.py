@@ -33,10 +33,10 @@ from granval.scene import load_scene, parse_scene
 HERE = Path(__file__).resolve().parent
 CHANNEL = HERE.parent / "scenes" / "channel_smooth.toml"
 REFERENCE = dict(k_n=1.0e5, N=50, integrator="verlet", tangential="static")
-COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "cpu_s",
+COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "cpu_s", "reference",
            "particle_steps_per_s",
            "e", "e_error", "flow_rate", "flow_error", "v_exit", "v_exit_error", "beta_exit", "beta_exit_error",
-           "reference_flow_uncertainty")
+           "flow_err", "reference_flow_uncertainty")
 
 
 def cases(quick: bool) -> list[dict]:
@@ -185,20 +185,43 @@ def run_study(*, quick: bool = False, out_dir: Path = Path("reports/build"),
             say(f"accuracy: {row['case']:32} {row['cpu_s']:7.1f} s CPU  e = {row['e']:.5f}  "
                 f"flow = {row['flow_rate']:.4g} kg/s  v_exit = {row['v_exit']:.4g} m/s  beta = {row['beta_exit']:.4g}"
                 f"  ({wallclock.perf_counter() - t0:.0f} s so far)")
-    ref = next(r for r in rows if r["case"] == name_of(ref_case))
+    finish(rows, ref_case, out_dir)
+    say(answer(rows, ref_case))
+    say(f"wrote {out_dir / 'accuracy.csv'} and {out_dir / 'accuracy.png'}")
+    return rows
+
+
+def finish(rows: list[dict], ref_case: dict, out_dir: Path):
+    """Errors, CSV and figure. Each friction model is measured against its own resolved run (the reference's k_n,
+    N and integrator with that model): the static and history models differ in their physics (Appendix A), and
+    that difference is not a numerical error."""
+    refs = {t: next((r for r in rows if r["case"] == name_of(dict(ref_case, tangential=t))), None)
+            for t in {r["tangential"] for r in rows}}
     for r in rows:
+        ref = refs[r["tangential"]]
+        if ref is None:
+            raise ValueError(f"no reference run {name_of(dict(ref_case, tangential=r['tangential']))} in the sweep")
+        r["reference"] = ref["case"]
         for key in ("flow_rate", "v_exit", "beta_exit"):
             err = key.replace("_rate", "") + "_error"
-            r[err] = abs(r[key] - ref[key]) / abs(ref[key])
-        r["reference_flow_uncertainty"] = ref["flow_err"] / ref["flow_rate"]
+            r[err] = abs(float(r[key]) - float(ref[key])) / abs(float(ref[key]))
+        r["reference_flow_uncertainty"] = float(ref["flow_err"]) / float(ref["flow_rate"])
     with open(out_dir / "accuracy.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in COLUMNS})
     plot(rows, out_dir / "accuracy.png", name_of(ref_case))
+
+
+def from_csv(path: Path, *, quick: bool = False, out_dir: Path | None = None, say=print) -> list[dict]:
+    """Errors, CSV and figure again from a study's saved raw values (no run): `granval accuracy --from-csv`."""
+    with open(path) as f:
+        rows = [{k: (v if k in ("case", "integrator", "tangential", "reference") else float(v))
+                 for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
+    ref_case = dict(REFERENCE, k_n=1.0e4) if quick else REFERENCE
+    finish(rows, ref_case, Path(out_dir or Path(path).parent))
     say(answer(rows, ref_case))
-    say(f"wrote {out_dir / 'accuracy.csv'} and {out_dir / 'accuracy.png'}")
     return rows
 
 
@@ -216,7 +239,7 @@ def answer(rows: list[dict], ref_case: dict) -> str:
                 f"  {integrator:6} {tangential:8} speed-up {b['cpu_s'] / a['cpu_s']:.2f}x; e error "
                 f"{a['e_error']:.2%} (N = 50: {b['e_error']:.2%}); flow {a['flow_error']:.1%} (N = 50: "
                 f"{b['flow_error']:.1%}), v_exit {a['v_exit_error']:.1%}, beta {a['beta_exit_error']:.1%} "
-                f"vs the reference; reference flow uncertainty {a['reference_flow_uncertainty']:.1%}")
+                f"vs {a['reference']}; its flow uncertainty {a['reference_flow_uncertainty']:.1%}")
     return "\n".join(lines)
 
 
@@ -235,6 +258,11 @@ def plot(rows: list[dict], path: Path, reference: str):
             sel = [r for r in rows if r["integrator"] == integrator and r["tangential"] == tangential]
             if not sel:
                 continue
+            if key != "e_error":  # a reference has no error against itself: it is marked on the axis instead
+                for r in sel:
+                    if r["case"] == r.get("reference"):
+                        ax.axvline(r["cpu_s"], color=colour, lw=0.8, ls=":")
+                sel = [r for r in sel if r["case"] != r.get("reference")]
             ax.scatter([r["cpu_s"] for r in sel], [max(r[key], 1e-6) for r in sel], marker=marker, color=colour,
                        label=f"{integrator}, {tangential}")
             for r in sel:
@@ -249,9 +277,10 @@ def plot(rows: list[dict], path: Path, reference: str):
         ax.set_ylabel("relative error")
         ax.grid(True, which="both", alpha=0.3)
     for ax in axes[1]:
-        ax.set_xlabel("CPU time of the channel run, s (Numba, 1 thread: its wall time on an idle core)")
+        ax.set_xlabel("one core's time for the run, s (Numba CPU time)")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"Accuracy against cost (reference {reference})")
+    fig.suptitle(f"Accuracy against cost: error against each friction model's {reference.replace('-static', '')} run"
+                 " (dotted lines)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -236,18 +236,15 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     out = {}
     count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
     start, entries, shear, tstart, tentry = s.nbr
-    no_slip, no_wall_slip = np.zeros((0, 3)), np.zeros((0, 0, 3))
-    t0 = wallclock.perf_counter()
-    for _ in range(n):
-        k.pair_pass(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, pair, shear, shear,
-                    no_slip, m.box_len, m.params, 0.0)
-    out["pair_pass_s"] = (wallclock.perf_counter() - t0) / n
-    t0 = wallclock.perf_counter()
-    for _ in range(n):
-        k.particle_pass(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, tstart, tentry, pair,
-                        m.planes, m.segments, s.wall_shear, s.wall_shear, no_wall_slip, m.gravity, m.drag_box,
-                        m.drag_coefficient, m.params, 0.0, s.force, s.torque, True, count, index)
-    out["particle_pass_s"] = (wallclock.perf_counter() - t0) / n
+    def passes(which, times):
+        k.repeat_pass(times, which, s.x, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, tstart, tentry, pair,
+                      shear, m.planes, m.segments, s.wall_shear, m.box_len, m.gravity, m.drag_box,
+                      m.drag_coefficient, m.params, s.force, s.torque, count, index)
+    for which, name in ((0, "pair_pass_s"), (1, "particle_pass_s")):
+        passes(which, 1)  # compiled (or loaded) outside the measurement
+        t0 = wallclock.perf_counter()
+        passes(which, n)
+        out[name] = (wallclock.perf_counter() - t0) / n
     t0 = wallclock.perf_counter()
     for _ in range(n):
         k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, s.nbr[0], s.nbr[1], s.nbr[3],

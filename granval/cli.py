@@ -174,7 +174,10 @@ def _bench(args) -> int:
 
 def _accuracy(args) -> int:
     """Error against wall time over N, k_n, integrator and friction model (granval.accuracy, Fig. 10 + cost)."""
-    from granval.accuracy import run_study
+    from granval.accuracy import from_csv, run_study
+    if args.from_csv:
+        from_csv(Path(args.from_csv), quick=args.quick, out_dir=Path(args.out_dir))
+        return 0
     run_study(quick=args.quick, out_dir=Path(args.out_dir), cache=Path(args.states))
     return 0
 
@@ -258,6 +261,7 @@ def main(argv=None) -> int:
     accuracy.add_argument("--quick", action="store_true", help="a few-minute version of the sweep")
     accuracy.add_argument("--out-dir", default="reports/build", help="accuracy.csv and accuracy.png go here")
     accuracy.add_argument("--states", default="runs/accuracy/states", help="folder of the cached settled bed")
+    accuracy.add_argument("--from-csv", metavar="ACCURACY.csv", help="errors and figure again from a saved study")
     accuracy.set_defaults(func=_accuracy)
     args = parser.parse_args(argv)
     # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location

@@ -97,6 +97,22 @@ def particle_pass(x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstart, t
                        drag_coefficient, params, dt_shear, force, torque, listed, wall_count, wall_index)
 
 
+@njit(cache=True)
+def repeat_pass(n, which, x, v, w, radius, mass, fixed, start, index, tstart, tentry, pair, shear, planes, segments,
+                wall_shear, box_len, gravity, drag_box, drag_coefficient, params, force, torque, wall_count,
+                wall_index):
+    """`pair_pass` (which = 0) or `particle_pass` (1) n times over, for `granval bench`'s profile: one call from
+    Python, so the time is the pass's own. Compiled only when the bench first calls it."""
+    for _ in range(n):
+        if which == 0:
+            pair_pass(x, v, w, v, w, radius, mass, fixed, start, index, pair, shear, shear, np.zeros((0, 3)),
+                      box_len, params, 0.0)
+        else:
+            particle_pass(x, v, w, v, w, radius, mass, fixed, start, tstart, tentry, pair, planes, segments,
+                          wall_shear, wall_shear, np.zeros((0, 0, 3)), gravity, drag_box, drag_coefficient, params,
+                          0.0, force, torque, True, wall_count, wall_index)
+
+
 @njit(cache=True, inline="always")
 def pair_forces(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, index, pair, shear_in, shear_out,
                 slip_out, box_len, params, dt_shear):

@@ -99,3 +99,36 @@ def test_cell_list_forces_equal_brute_force(periodic):
     assert in_contact.sum() > n / 4
     np.testing.assert_allclose(state.force, force, rtol=0, atol=1e-12 * np.abs(force).max())
     np.testing.assert_allclose(state.torque, torque, rtol=0, atol=1e-12 * np.abs(torque).max())
+
+
+THREADS_SCRIPT = """
+import hashlib, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from test_solver_conservation import cluster
+from granval.scene import parse_scene
+from granval.solver.engine import advance, build_model, initial_state
+model = build_model(parse_scene(cluster("paper", "history", n=1331, spacing=2.1)))
+state = initial_state(model)
+advance(model, state, 300)
+h = hashlib.sha256()
+for a in (state.x, state.v, state.w, state.nbr[2]):
+    h.update(np.ascontiguousarray(a).tobytes())
+print(h.hexdigest())
+"""
+
+
+def test_one_and_two_threads_give_the_same_bits():
+    """Each pair once, each particle's sum by one thread in list order: no thread count changes a bit
+    (1331 beads: the threaded kernels; fresh processes, since make exports NUMBA_NUM_THREADS=1)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    digests = []
+    for threads in ("1", "2"):
+        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
+        out = subprocess.run([sys.executable, "-c", THREADS_SCRIPT, str(Path(__file__).parent)], env=env,
+                             capture_output=True, text=True, check=True)
+        digests.append(out.stdout.strip().splitlines()[-1])
+    assert digests[0] == digests[1]
