@@ -167,3 +167,18 @@ def rose_tanaka_figure(alpha_deg, rate, err, a: float, *, title: str = "", out=N
         fig.savefig(out, dpi=130)
         plt.close(fig)
     return fig
+
+
+def expected_rates(scene, diameter: float) -> tuple[tuple[float, float], float | None]:
+    """(Beverloo band, the paper's Eq. 19 rate or None) for a scene's slit: width from [hopper], length from the
+    hopper plates' extent in z (the plates are the scene's last two segments); the paper's rate only where the
+    slit and beads are the paper's (its A belongs to that channel)."""
+    plate = scene.segments[-1]
+    z = [plate.corner[2] + a * plate.edge1[2] + b * plate.edge2[2] for a in (0, 1) for b in (0, 1)]
+    width, length = scene.hopper.slit, max(z) - min(z)
+    band = beverloo_band(density=scene.material.density, gravity=float(np.linalg.norm(scene.gravity)),
+                         slit_width=width, slit_length=length, diameter=diameter)
+    paper = None
+    if np.allclose((width, length, diameter), PAPER_SLIT, rtol=0.02):
+        paper = PAPER_A * float(rose_tanaka_factor(scene.hopper.angle))
+    return band, paper

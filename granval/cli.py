@@ -121,8 +121,7 @@ def _drain(args) -> int:
     Beverloo band; writes RUN.drain.csv and RUN.drain.png next to the run (or into --out-dir)."""
     import numpy as np
 
-    from granval.comparison.drain import (BEVERLOO_C, BEVERLOO_K, PAPER_A, PAPER_SLIT, beverloo_band,
-                                          drain_analysis, drain_figure, rose_tanaka_factor)
+    from granval.comparison.drain import BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, expected_rates
     from granval.scene import parse_scene
     from granval.trajectory import read_trajectory
     try:
@@ -130,21 +129,13 @@ def _drain(args) -> int:
         scene = parse_scene(traj.attrs["scene"], "<run>", traj.attrs.get("preset") or args.preset or None)
         if scene.hopper is None:
             raise ValueError(f"{args.run}: the scene has no [hopper]: nothing drains through a slit")
-        slit_y = scene.hopper.y
-        result = drain_analysis(traj, slit_y, window=args.window, t_start=args.t_start, tolerance=args.tolerance)
-        plate = scene.segments[-1]   # the hopper's plates are the scene's last two segments: the slit's length
-        z = [plate.corner[2] + a * plate.edge1[2] + b * plate.edge2[2] for a in (0, 1) for b in (0, 1)]
-        band = beverloo_band(density=scene.material.density, gravity=float(np.linalg.norm(scene.gravity)),
-                             slit_width=scene.hopper.slit, slit_length=max(z) - min(z),
-                             diameter=float(2 * np.mean(traj.radius[~traj.fixed])))
+        result = drain_analysis(traj, scene.hopper.y, window=args.window, t_start=args.t_start,
+                                tolerance=args.tolerance)
+        band, paper = expected_rates(scene, float(2 * np.mean(traj.radius[~traj.fixed])))
         run = Path(args.run)
         folder = Path(args.out_dir) if args.out_dir else run.parent
         folder.mkdir(parents=True, exist_ok=True)
         result.history.to_csv(folder / f"{run.stem}.drain.csv", index=False, float_format="%.9g")
-        diameter = float(2 * np.mean(traj.radius[~traj.fixed]))
-        paper = None
-        if np.allclose((scene.hopper.slit, max(z) - min(z), diameter), PAPER_SLIT, rtol=0.02):
-            paper = PAPER_A * float(rose_tanaka_factor(scene.hopper.angle))   # the same channel as the paper's
         drain_figure(result, band=band, paper_rate=paper,
                      title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
                      out=folder / f"{run.stem}.drain.png")
