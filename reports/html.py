@@ -215,9 +215,10 @@ def _accuracy(accuracy: str | None) -> str:
                          _num(100 * a["flow_error"], "{:.1f}"), _num(100 * b["flow_error"], "{:.1f}"),
                          _num(100 * a["v_exit_error"], "{:.1f}"), _num(100 * a["beta_exit_error"], "{:.1f}")])
     if rows:
-        noise = 100 * float(table["reference_flow_uncertainty"].iloc[0])
-        out += (f"<p>How much faster is N = 15 than N = 50, and what does it cost? (errors in %, against the "
-                f"reference run; its own flow-rate uncertainty is {noise:.1f} %)</p>"
+        noise = 100 * table["reference_flow_uncertainty"].astype(float)
+        out += (f"<p>How much faster is N = 15 than N = 50, and what does it cost? (errors in %, against each "
+                f"friction model's resolved run; their own flow-rate uncertainty is {noise.min():.1f}-"
+                f"{noise.max():.1f} %)</p>"
                 + _table(["integrator", "friction", "N=50 / N=15 time", "e error N=15", "e error N=50",
                           "flow error N=15", "flow error N=50", "&lt;v&gt; exit N=15", "&beta; exit N=15"],
                          rows, left=2))
