@@ -112,16 +112,8 @@ def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, paper
         ax.axhline(paper_rate, color="tab:purple", ls=":", lw=1.5,
                    label=f"paper's DEM, Eq. 19 with A = 0.149 kg/s: {paper_rate * 1e3:.0f} g/s")
     ax.set_xlabel("bed height above the slit $H$ (m)")
-    ax.set_ylabel(r"mass flow rate $\dot m$ (kg/s)")
     ax.set_ylim(bottom=0.0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    if title:
-        ax.set_title(title, fontsize=10)
-    if out is not None:
-        fig.savefig(out, dpi=130)
-        plt.close(fig)
-    return fig
+    return _finish(fig, ax, title, out, legend="lower right")
 
 
 # --- Eq. 19: the hopper angle (Rose & Tanaka 1959) -------------------------------------------------------------
@@ -158,12 +150,18 @@ def rose_tanaka_figure(alpha_deg, rate, err, a: float, *, title: str = "", out=N
     ax.plot(grid, a * rose_tanaka_factor(grid), "--", color="tab:red",
             label=f"Eq. 19, A = {a * 1e3:.1f} g/s (fit to the two largest alpha)")
     ax.set_xlabel(r"hopper angle $\alpha$ (deg)")
+    return _finish(fig, ax, title, out)
+
+
+def _finish(fig, ax, title: str, out, legend: str = "best"):
+    """The rate axis, grid, legend and title of a drain figure; saved (and closed) when `out` is given."""
     ax.set_ylabel(r"mass flow rate $\dot m$ (kg/s)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc=legend)
     if title:
         ax.set_title(title, fontsize=10)
     if out is not None:
+        import matplotlib.pyplot as plt
         fig.savefig(out, dpi=130)
         plt.close(fig)
     return fig

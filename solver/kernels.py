@@ -278,19 +278,24 @@ def particle_force(i, x, v, w, v_dash, w_dash, radius, mass, fixed, start, tstar
         torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
 
 
+@njit(cache=True, inline="always")
+def wrap_one(i, x, image, box_lo, box_len):
+    """Particle i back into the periodic box, its image counts kept."""
+    for a in range(3):
+        if box_len[a] > 0.0:
+            while x[i, a] >= box_lo[a] + box_len[a]:
+                x[i, a] -= box_len[a]
+                image[i, a] += 1
+            while x[i, a] < box_lo[a]:
+                x[i, a] += box_len[a]
+                image[i, a] -= 1
+
+
 @njit(cache=True)
 def wrap_periodic(x, image, fixed, box_lo, box_len):
     for i in range(x.shape[0]):
-        if fixed[i]:
-            continue
-        for a in range(3):
-            if box_len[a] > 0.0:
-                while x[i, a] >= box_lo[a] + box_len[a]:
-                    x[i, a] -= box_len[a]
-                    image[i, a] += 1
-                while x[i, a] < box_lo[a]:
-                    x[i, a] += box_len[a]
-                    image[i, a] -= 1
+        if not fixed[i]:
+            wrap_one(i, x, image, box_lo, box_len)
 
 
 @njit(cache=True)
@@ -355,14 +360,7 @@ def kick_drift(dt, x, v, w, image, force, torque, inv_mass, inv_inertia, fixed, 
             for a in range(3):
                 x[i, a] += dt * v[i, a]
             if PERIODIC:
-                for a in range(3):
-                    if box_len[a] > 0.0:
-                        while x[i, a] >= box_lo[a] + box_len[a]:
-                            x[i, a] -= box_len[a]
-                            image[i, a] += 1
-                        while x[i, a] < box_lo[a]:
-                            x[i, a] += box_len[a]
-                            image[i, a] -= 1
+                wrap_one(i, x, image, box_lo, box_len)
             if PREDICT:
                 for a in range(3):
                     v_eval[i, a] = v[i, a] + h * force[i, a] * inv_mass[i]
