@@ -398,6 +398,13 @@ def wall_candidates(x, radius, fixed, planes, segments, skin):
 
 
 @njit(cache=True)
+def listed_for(nbr, x_built, radius, fixed, planes, segments, skin):
+    """What goes with a neighbour list: each particle's candidate walls and the per-entry pair buffer."""
+    wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
+    return wall_count, wall_index, pair_buffer(nbr[1].shape[0])
+
+
+@njit(cache=True)
 def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed,
             nbr, x_built, wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
             params, skin, scratch):
@@ -411,16 +418,14 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
     v_eval, w_eval = scratch[0], scratch[1]
     no_slip = np.zeros((0, 3))
     no_wall_slip = np.zeros((0, 0, 3))
-    wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
-    pair = pair_buffer(nbr[1].shape[0])
+    wall_count, wall_index, pair = listed_for(nbr, x_built, radius, fixed, planes, segments, skin)
     for _ in range(n_steps):
         if not RK2:
             worst = kick_drift(dt, x, v, w, image, force, torque, inv_mass, inv_inertia, fixed, x_built, box_lo,
                                box_len, v_eval, w_eval)
             if worst > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
-                wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
-                pair = pair_buffer(nbr[1].shape[0])
+                wall_count, wall_index, pair = listed_for(nbr, x_built, radius, fixed, planes, segments, skin)
                 rebuilds += 1
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
@@ -434,8 +439,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, radius, mass, inv_mass, 
         else:
             if max_displacement_squared(x, x_built, fixed, box_len) > trigger:
                 nbr = rebuild(x, radius, fixed, box_lo, box_len, skin, nbr, x_built)
-                wall_count, wall_index = wall_candidates(x_built, radius, fixed, planes, segments, skin)
-                pair = pair_buffer(nbr[1].shape[0])
+                wall_count, wall_index, pair = listed_for(nbr, x_built, radius, fixed, planes, segments, skin)
                 rebuilds += 1
             heun_step(dt, x, v, w, image, force, torque, radius, mass, inv_mass, inv_inertia, fixed, nbr, pair,
                       wall_shear, planes, segments, box_lo, box_len, gravity, drag_box, drag_coefficient,
