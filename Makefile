@@ -1,12 +1,27 @@
 # granval: make-style entry points. `make demo` is the main job on the small default scene, `make test` the tests.
+# Everything runs inside the project's own virtual environment, .venv/ (made by $(PYTHON) -m venv), so a system
+# Python that refuses pip (Debian's PEP 668 "externally-managed-environment") is only used to create it.
 PYTHON ?= python3
-PIP ?= $(PYTHON) -m pip
+VENV ?= .venv
+VENV_PYTHON ?= $(VENV)/bin/python
+PIP ?= $(VENV_PYTHON) -m pip
 RUNS ?= runs
+# the install is redone only when pyproject.toml's content changes (its checksum names the stamp)
+INSTALLED := $(VENV)/.installed-$(firstword $(shell cksum pyproject.toml))
 
-.PHONY: main install install-liggghts demo test clean
+.PHONY: main install venv install-liggghts demo test clean
 
-install:
+install: $(INSTALLED)
+venv: $(VENV_PYTHON)
+
+# Debian and Ubuntu ship venv's pip (ensurepip) separately: python3-venv, installed with apt where it is missing
+$(VENV_PYTHON):
+	$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV) && apt-get update -qq && \
+	  apt-get install -y -qq --no-install-recommends python3-venv && $(PYTHON) -m venv $(VENV); }
+
+$(INSTALLED): | $(VENV_PYTHON)
 	$(PIP) install -q -e '.[test]'
+	rm -f $(VENV)/.installed-* && touch $@
 
 # LIGGGHTS (Debian's 3.8.0) is the second engine; the tests need it.
 install-liggghts:
@@ -17,12 +32,12 @@ main: install install-liggghts install-report-tools
 	$(MAKE) -j2 report PRESET=$(PRESET)
 
 demo: install install-liggghts
-	granval plan scenes/bounce.toml
-	granval run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
-	granval run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
+	$(GRANVAL) plan scenes/bounce.toml
+	$(GRANVAL) run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
+	$(GRANVAL) run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
 
 test: install install-liggghts install-report-tools
-	$(PYTHON) -m pytest -q
+	$(VENV_PYTHON) -m pytest -q
 
 clean:
 	rm -rf $(RUNS) reports/build
@@ -31,13 +46,13 @@ clean:
 # Two threads for the bench (it measures 1 and 2 itself); the sweep runs one thread per run.
 .PHONY: bench bench-quick accuracy accuracy-quick
 bench:
-	NUMBA_NUM_THREADS=2 granval bench --out reports/build/bench.csv
+	NUMBA_NUM_THREADS=2 $(GRANVAL) bench --out reports/build/bench.csv
 bench-quick:
-	NUMBA_NUM_THREADS=2 granval bench --quick --out reports/build/bench-quick.csv
+	NUMBA_NUM_THREADS=2 $(GRANVAL) bench --quick --out reports/build/bench-quick.csv
 accuracy:
-	NUMBA_NUM_THREADS=1 granval accuracy --out-dir reports/build
+	NUMBA_NUM_THREADS=1 $(GRANVAL) accuracy --out-dir reports/build
 accuracy-quick:
-	NUMBA_NUM_THREADS=1 granval accuracy --quick --out-dir reports/build/accuracy-quick
+	NUMBA_NUM_THREADS=1 $(GRANVAL) accuracy --quick --out-dir reports/build/accuracy-quick
 
 # --- Appendix A: friction-model comparison runs, parameter sweeps, statistics, figures, report ----------------
 # Every run, statistic and figure is a file target: make redoes a target only when its scene, its engine's code
@@ -52,12 +67,12 @@ PRESET ?= ci
 EXPERIMENT ?=
 BENCH ?= $(wildcard reports/build/bench.csv)
 ACCURACY ?= $(wildcard reports/build/accuracy.csv)
-GRANVAL ?= granval
+GRANVAL ?= $(VENV)/bin/granval
 SCENES ?= scenes
 R := $(RUNS)/$(PRESET)
 BUILD := reports/build
 REPORT := $(BUILD)/appendix-a-$(PRESET)
-PIPELINE := $(PYTHON) -m granval.reports.pipeline
+PIPELINE := $(VENV_PYTHON) -m granval.reports.pipeline
 # numba's default TBB threading layer can spin forever in its exit handler once a run is done (seen here with
 # Debian's libtbb 2021): the OpenMP layer exits cleanly, and make needs its commands to exit
 export NUMBA_THREADING_LAYER ?= omp

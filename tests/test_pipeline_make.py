@@ -42,7 +42,7 @@ ROUGH_WALLS = ("rough_wall = [{ point = [-0.025, 0.0257, 0.0], normal = [1.0, 0.
 
 def make(tmp_path, *args, check=True):
     cmd = ["make", "-C", str(ROOT), f"RUNS={tmp_path / 'runs'}", f"SCENES={tmp_path / 'scenes'}", "PRESET=tiny",
-           f"PYTHON={sys.executable}", f"GRANVAL={sys.executable} -m granval.cli", *args]
+           f"VENV_PYTHON={sys.executable}", f"GRANVAL={sys.executable} -m granval.cli", *args]
     return subprocess.run(cmd, capture_output=True, text=True, env=clean_env(), check=check, timeout=600)
 
 
