@@ -1,15 +1,18 @@
 """Trajectories in HDF5 laid out per H5MD 1.1, written by both engines and read by everything downstream.
 
-Layout (F frames, N particles):
-  /h5md                                   version [1, 1], author, creator (granval + version)
-  /particles/all/box                      dimension = 3, boundary = periodic|none per axis, edges (3,), origin (3,)
-  /particles/all/position/{step,time,value}          value (F, N, 3), wrapped into periodic boxes
+Layout (F frames, N particles; every dataset with a physical dimension carries H5MD's `unit` attribute, SI):
+  /h5md                                   version [1, 1], author, creator (granval + version), modules/units (SI)
+  /particles/all/box                      dimension = 3, boundary = periodic|none per axis, offset (3,) m
+  /particles/all/box/edges/{step,time,value}         value (F, 3) m: the box is constant, stored per frame as
+                                                     H5MD's time-dependent element (what MDAnalysis reads)
+  /particles/all/position/{step,time,value}          value (F, N, 3) m, wrapped into periodic boxes; time in s
   /particles/all/image/{step,time,value}             value (F, N, 3) int32: periodic image counts
-  /particles/all/velocity/{step,time,value}          (F, N, 3)
-  /particles/all/angular_velocity/{step,time,value}  (F, N, 3)
-  /particles/all/{radius, mass, fixed, id}           time-independent, (N,)
+  /particles/all/velocity/{step,time,value}          (F, N, 3) m s-1
+  /particles/all/angular_velocity/{step,time,value}  (F, N, 3) s-1
+  /particles/all/{radius, mass, fixed, id}           time-independent, (N,): m, kg, flag, index
   /observables/kinetic_energy/{step,time,value}      (F,) translational + rotational, J
   /parameters/granval                     attributes: scene (TOML text), engine, engine_version, dt, ...
+Files written before the units (edges a fixed (3,) dataset, the lower corner named `origin`) are read as well.
 
 The file is written to `<out>.partial` and renamed on `close()`, so a crash never leaves a truncated file under the
 final name and never overwrites a good earlier run.
@@ -26,6 +29,9 @@ import numpy as np
 from granval import __version__
 
 TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
+# H5MD's units module spelling (https://nongnu.org/h5md/modules/units.html)
+UNITS = dict(position="m", velocity="m s-1", angular_velocity="s-1", kinetic_energy="J", edges="m",
+             radius="m", mass="kg", offset="m", time="s")
 
 
 class TrajectoryWriter:
@@ -45,20 +51,23 @@ class TrajectoryWriter:
         creator = h5md.create_group("creator")
         creator.attrs["name"] = "granval"
         creator.attrs["version"] = __version__
+        units = h5md.create_group("modules/units")
+        units.attrs["version"] = np.array([1, 0])
+        units.attrs["system"] = "SI"
         group = f.create_group("particles/all")
         box = group.create_group("box")
         box.attrs["dimension"] = 3
         box.attrs["boundary"] = np.array([b"periodic" if p else b"none" for p in periodic])
-        box.create_dataset("edges", data=np.asarray(box_hi, float) - np.asarray(box_lo, float))
-        box.create_dataset("origin", data=np.asarray(box_lo, float))
-        group.create_dataset("radius", data=np.asarray(radius, float))
-        group.create_dataset("mass", data=np.asarray(mass, float))
-        group.create_dataset("fixed", data=np.asarray(fixed, np.int8))
-        group.create_dataset("id", data=np.arange(n, dtype=np.int64))
+        self.edges = np.asarray(box_hi, float) - np.asarray(box_lo, float)
+        self._unit(box.create_dataset("offset", data=np.asarray(box_lo, float)), "offset")
+        for name, data, dtype in (("radius", radius, float), ("mass", mass, float), ("fixed", fixed, np.int8),
+                                  ("id", np.arange(n), np.int64)):
+            self._unit(group.create_dataset(name, data=np.asarray(data, dtype)), name)
         self.series = {}
         for name in TIME_SERIES:
             dtype = np.int32 if name == "image" else np.float64
             self.series[name] = self._element(group, name, (n, 3), dtype)
+        self.series["edges"] = self._element(box, "edges", (3,), np.float64)
         self.series["kinetic_energy"] = self._element(f.require_group("observables"), "kinetic_energy", (), np.float64)
         params = f.create_group("parameters/granval")
         for key, value in attrs.items():
@@ -67,20 +76,28 @@ class TrajectoryWriter:
         self.pending = []
 
     @staticmethod
-    def _element(parent, name, shape, dtype):
+    def _unit(dataset, name):
+        if name in UNITS:
+            dataset.attrs["unit"] = UNITS[name]
+        return dataset
+
+    @classmethod
+    def _element(cls, parent, name, shape, dtype):
+        """An H5MD time-dependent element: step, time (s) and value (F, *shape) datasets, extensible in F."""
         g = parent.create_group(name)
         chunk_frames = max(1, min(64, int(4e6 // max(1, 8 * int(np.prod(shape, dtype=np.int64))))))
         return (g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,)),
-                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)),
-                g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
-                                 chunks=(chunk_frames,) + shape))
+                cls._unit(g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)),
+                          "time"),
+                cls._unit(g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                                           chunks=(chunk_frames,) + shape), name))
 
     def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, kinetic_energy):
         """Queue one frame; frames are written in blocks (resizing HDF5 datasets per frame is slow)."""
         self.pending.append((step, time, dict(position=np.array(position, float), image=np.array(image, np.int32),
                                               velocity=np.array(velocity, float),
                                               angular_velocity=np.array(angular_velocity, float),
-                                              kinetic_energy=float(kinetic_energy))))
+                                              kinetic_energy=float(kinetic_energy), edges=self.edges)))
         if len(self.pending) * self.n * 100 > 32e6 or len(self.pending) >= 256:
             self.flush()
 
@@ -159,8 +176,9 @@ def read_trajectory(path: str | Path) -> Trajectory:
             raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
         g = f["particles/all"]
         box = g["box"]
-        origin = box["origin"][()]
-        edges = box["edges"][()]
+        origin = box["offset" if "offset" in box else "origin"][()]
+        # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
+        edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
         boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
         return Trajectory(
             step=g["position/step"][()], time=g["position/time"][()], position=g["position/value"][()],

@@ -30,6 +30,11 @@ LIGGGHTS_INSTALL = "apt-get install -y --no-install-recommends liggghts"
 @pytest.fixture
 def liggghts():
     """LIGGGHTS must be there in CI (fail, never skip); locally a missing binary skips with the install line."""
+    return require_liggghts()
+
+
+def require_liggghts():
+    """The `liggghts` fixture's check, for fixtures of a wider scope (module-scoped runs of both engines)."""
     path = shutil.which("liggghts")
     if path is None:
         if os.environ.get("CI"):
