@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 from pathlib import Path
 
+from granval.limits import MemoryLimitError
 from granval.scene import SceneError, load_scene
 
 
@@ -23,6 +25,11 @@ def _plan(args) -> int:
     print(f"  stability limit of the stiffest contact: {ts.stability_limit:.6e} s "
           f"(dt is {ts.dt / ts.stability_limit:.3f} of it)")
     print(f"  {ts.frames} frames of {ts.steps_per_frame} steps: {ts.total_steps} steps")
+    from granval.limits import available_memory, human, run_bytes
+    available, source = available_memory()
+    needed = run_bytes(scene)
+    print(f"  memory of a numba run: about {human(needed)} ({needed / scene.particles.count:.0f} B per particle); "
+          f"{human(available)} available ({source})")
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     check_initial_overlaps(scene)
     for text in impact_warnings(scene):
@@ -36,6 +43,8 @@ def _run(args) -> int:
     scene = with_angle(load_scene(args.scene, args.preset), args.angle)   # geometry: settles its own bed
     out = Path(args.out)
     _check_writable(out)
+    from granval.solver.parameters import time_step
+    time_step(scene)               # an unusable dt is refused before the bed settles
     # settle once with the slit closed (Section 2.4); both engines then start from the same saved bed
     if args.settled:
         scene, info = open_settled(scene, Path(args.settled))
@@ -47,8 +56,10 @@ def _run(args) -> int:
                        settled=info.get("settled_state"))
     from granval.solver.engine import SimulationError, run_scene
     from granval.solver.guards import check_initial_overlaps, impact_warnings
-    from granval.solver.parameters import time_step
     time_step(scene)               # a refused dt stops both engines before anything is written
+    if args.engine == "numba":
+        from granval.limits import check_run_memory
+        check_run_memory(scene)    # as does a run whose arrays would not fit
     check_initial_overlaps(scene)  # so does a bad packing
     fast = impact_warnings(scene)  # and an impact that would pass through (the numba engine warns itself)
     if args.engine == "liggghts":
@@ -186,8 +197,39 @@ def _check_writable(out: Path):
         raise SceneError(f"--out {out}: cannot write there ({err.strerror})") from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage block): `granval run: error: argument --np: ...`, exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind, lo=None, lo_open=False, hi=None, hi_open=False):
+    """An argparse type: a finite int or float within [lo, hi] (open ends where asked); NaN and inf refused."""
+    left, right = "(" if lo_open else "[", ")" if hi_open else "]"
+    allowed = ("a whole number" if kind is int else "a finite number") + (
+        "" if lo is None and hi is None else f" in {left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}")
+
+    def convert(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {allowed}") from None
+        ok = math.isfinite(value) and (lo is None or (value > lo if lo_open else value >= lo)) and \
+            (hi is None or (value < hi if hi_open else value <= hi))
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {allowed}")
+        return value
+    return convert
+
+
+FINITE = _number(float)
+POSITIVE = _number(float, lo=0.0, lo_open=True)
+NONNEGATIVE = _number(float, lo=0.0)
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="granval", description=__doc__)
+    parser = _Parser(prog="granval", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     plan = sub.add_parser("plan", help="print the effects a scene switches on and the dt it will use")
     plan.add_argument("scene")
@@ -197,11 +239,11 @@ def main(argv=None) -> int:
     run.add_argument("scene")
     run.add_argument("--engine", choices=["numba", "liggghts"], default="numba")
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
-    run.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
+    run.add_argument("--np", type=_number(int, lo=1), default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--checkpoint-seconds", type=float, default=60.0, metavar="T",
+    run.add_argument("--checkpoint-seconds", type=NONNEGATIVE, default=60.0, metavar="T",
                      help="numba: checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames)")
-    run.add_argument("--checkpoint-frames", type=int, default=0, metavar="K",
+    run.add_argument("--checkpoint-frames", type=_number(int, lo=0), default=0, metavar="K",
                      help="numba: also checkpoint every K stored frames (default 0 = off)")
     run.add_argument("--fresh", action="store_true",
                      help="numba: start over even if a checkpoint of this scene exists (default: resume from it)")
@@ -209,42 +251,42 @@ def main(argv=None) -> int:
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.add_argument("--settled", metavar="STATE.h5", help="start from this bed (from granval settle) instead")
     run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
-    run.add_argument("--friction", type=float, metavar="MU", help="override [material] friction")
-    run.add_argument("--restitution", type=float, metavar="E", help="override [material] restitution")
-    run.add_argument("--angle", type=float, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
+    run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
+    run.add_argument("--restitution", type=_number(float, lo=0.0, lo_open=True, hi=1.0), metavar="E", help="override [material] restitution")
+    run.add_argument("--angle", type=_number(float, lo=0.0, lo_open=True, hi=90.0, hi_open=True), metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     settle.add_argument("scene")
     settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
-    settle.add_argument("--angle", type=float, metavar="ALPHA", help="override [hopper] angle, degrees")
+    settle.add_argument("--angle", type=_number(float, lo=0.0, lo_open=True, hi=90.0, hi_open=True), metavar="ALPHA", help="override [hopper] angle, degrees")
     settle.add_argument("--quiet", action="store_true", help="no progress bar")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")
     stats.add_argument("--out", help="profile CSV to write (default: RUN.profiles.csv next to the run)")
-    stats.add_argument("--y-window", nargs=2, type=float, metavar=("LO", "HI"), help="y range of the bins, m")
-    stats.add_argument("--slit-y", type=float, metavar="Y", help="also print the mass flow rate through y = Y, m")
-    stats.add_argument("--bin-width-diameters", type=float, default=1.5, help="bin width in mean diameters D")
+    stats.add_argument("--y-window", nargs=2, type=FINITE, metavar=("LO", "HI"), help="y range of the bins, m")
+    stats.add_argument("--slit-y", type=FINITE, metavar="Y", help="also print the mass flow rate through y = Y, m")
+    stats.add_argument("--bin-width-diameters", type=POSITIVE, default=1.5, help="bin width in mean diameters D")
     stats.add_argument("--curtain", action="store_true",
                        help="the curtain's grid of 2 D x 10 D bins over x and the y window (Section 4.1)")
-    stats.add_argument("--depth", type=float, help="domain depth along z for the volume fraction, m (default: box)")
-    stats.add_argument("--t-start", type=float, default=0.0, help="skip the start-up transient before this time, s")
-    stats.add_argument("--blocks", type=int, default=10, help="blocks for the block-averaging uncertainty")
+    stats.add_argument("--depth", type=POSITIVE, help="domain depth along z for the volume fraction, m (default: box)")
+    stats.add_argument("--t-start", type=NONNEGATIVE, default=0.0, help="skip the start-up transient before this time, s")
+    stats.add_argument("--blocks", type=_number(int, lo=2), default=10, help="blocks for the block-averaging uncertainty")
     stats.set_defaults(func=_stats)
     drain = sub.add_parser("drain", help="draining hopper: mass flow rate against bed height, critical height")
     drain.add_argument("run", help="trajectory of a hopper_drain run (H5MD)")
     drain.add_argument("--preset", help="the preset the run used (default: the one stored in the run)")
-    drain.add_argument("--window", type=float, default=0.2, help="time window per rate sample, s (default 0.2)")
-    drain.add_argument("--t-start", type=float, default=0.2, help="skip the opening transient, s (default 0.2)")
-    drain.add_argument("--tolerance", type=float, default=0.05, help="plateau band, relative (default 0.05)")
+    drain.add_argument("--window", type=POSITIVE, default=0.2, help="time window per rate sample, s (default 0.2)")
+    drain.add_argument("--t-start", type=NONNEGATIVE, default=0.2, help="skip the opening transient, s (default 0.2)")
+    drain.add_argument("--tolerance", type=_number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True), default=0.05, help="plateau band, relative (default 0.05)")
     drain.add_argument("--out-dir", help="folder for RUN.drain.csv and RUN.drain.png (default: next to the run)")
     drain.set_defaults(func=_drain)
     bench = sub.add_parser("bench", help="particle-steps/s of both engines on the bench scenes, effect costs")
     bench.add_argument("--out", metavar="BENCH.csv", help="write one row per measurement")
     bench.add_argument("--quick", action="store_true", help="a small, fast version (1,000 particles, few steps)")
-    bench.add_argument("--steps", type=int, help="steps per measurement (default 2000; quick 200)")
-    bench.add_argument("--repeats", type=int, help="measurements per number, the median is kept (default 3)")
+    bench.add_argument("--steps", type=_number(int, lo=1), help="steps per measurement (default 2000; quick 200)")
+    bench.add_argument("--repeats", type=_number(int, lo=1), help="measurements per number, the median is kept (default 3)")
     bench.add_argument("--numba-only", action="store_true", help="skip LIGGGHTS")
     bench.add_argument("--states", default="runs/bench/states", help="folder of the cached settled bench bed")
     bench.set_defaults(func=_bench)
@@ -259,7 +301,7 @@ def main(argv=None) -> int:
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"
     try:
         return args.func(args)
-    except SceneError as err:
+    except (SceneError, MemoryLimitError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:

@@ -28,17 +28,19 @@ def truncated_gaussian_diameters(count: int, mean: float, std: float, cutoff: fl
 
 
 def lattice_positions(count: int, lo, hi, spacing: float, jitter: float, rng, where="[sample]") -> np.ndarray:
-    """The `count` lowest sites (in y) of a cubic lattice of `spacing` inside [lo, hi], each jittered a little."""
+    """The `count` lowest sites (in y) of a cubic lattice of `spacing` inside [lo, hi], each jittered a little.
+
+    Layers fill from the bottom, each row by row along x then z; site k is found by arithmetic, so a region
+    far larger than the sample costs nothing."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    n = np.floor((hi - lo) / spacing + 1e-9).astype(int)
-    if np.any(n < 1) or int(np.prod(n)) < count:
+    n = np.floor((hi - lo) / spacing + 1e-9)
+    if np.any(n < 1) or float(np.prod(n)) < count:
         raise GeneratorError(f"{where}: count = {count} does not fit the region {lo.tolist()} .. {hi.tolist()} "
-                             f"(at most {int(np.prod(np.maximum(n, 0)))} particles at spacing {spacing:g} m); "
+                             f"(at most {float(np.prod(np.maximum(n, 0))):.0f} particles at spacing {spacing:g} m); "
                              "enlarge the region or lower the count")
-    ix, iy, iz = np.meshgrid(np.arange(n[0]), np.arange(n[1]), np.arange(n[2]), indexing="ij")
-    sites = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1)
-    order = np.lexsort((sites[:, 2], sites[:, 0], sites[:, 1]))  # fill layer by layer from the bottom
-    sites = sites[order[:count]]
+    nx, nz = (int(min(n[a], count)) for a in (0, 2))   # more sites per row or layer than particles: never reached
+    k = np.arange(count)
+    sites = np.stack([(k % (nx * nz)) // nz, k // (nx * nz), k % nz], axis=1)
     start = lo + 0.5 * (hi - lo - (n - 1) * spacing)
     return start + sites * spacing + rng.uniform(-jitter, jitter, (count, 3))
 
@@ -78,6 +80,13 @@ def random_positions(radius: np.ndarray, lo, hi, rng, max_tries: int = 200, wher
                                  f"overlap after {max_tries} tries; use placement = \"lattice\", enlarge the "
                                  "region or lower the count")
     return pos
+
+
+def hcp_layer_count(u_range, v_range, diameter: float) -> float:
+    """An upper bound of the beads `hcp_layer` places (a float: the ranges may be absurdly large)."""
+    with np.errstate(over="ignore"):
+        rows = (v_range[1] - v_range[0]) / (math.sqrt(3.0) / 2.0 * diameter) + 1.0
+        return float(rows * ((u_range[1] - u_range[0]) / diameter + 2.0))
 
 
 def hcp_layer(point, normal, u, v, u_range, v_range, diameter: float) -> np.ndarray:

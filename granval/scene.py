@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from granval.generators import (GeneratorError, hcp_layer, hopper_segments, lattice_positions,
+from granval.generators import (GeneratorError, hcp_layer, hcp_layer_count, hopper_segments, lattice_positions,
                                 random_positions, truncated_gaussian_diameters)
+from granval.limits import (MemoryLimitError, bytes_per_particle, check_memory, lattice_capacity,
+                            random_capacity)
 
 TANGENTIAL_MODELS = ("none", "static", "history")
 VARIANTS = ("paper", "liggghts")
@@ -212,6 +214,17 @@ def _bool(table: dict, key: str, where: str, default: bool) -> bool:
     return value
 
 
+def _pair(table: dict, key: str, where: str, meaning: str) -> tuple[float, float]:
+    """[lo, hi]: two finite numbers with hi > lo (booleans, strings, nested lists, NaN and inf refused)."""
+    value = table.get(key)
+    ok = (isinstance(value, list) and len(value) == 2
+          and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value)
+          and value[1] > value[0])
+    if not ok:
+        _fail(where, key, value, f"[lo, hi], two finite numbers in m with hi > lo ({meaning})")
+    return float(value[0]), float(value[1])
+
+
 # --- sections ------------------------------------------------------------------------------------
 
 def _material(t: dict) -> Material:
@@ -352,34 +365,56 @@ def _build(data: dict, text: str, source: str, preset: str) -> Scene:
             raise SceneError(f"missing section [{required}]")
     if "particles" not in data and "sample" not in data:
         raise SceneError("the scene has no particles; add [[particles]] tables or a [sample] generator")
+    material, contact, time = _material(data["material"]), _contact(data["contact"]), _time(data["time"])
     gravity = data.get("gravity", {})
     _check_keys(gravity, {"acceleration"}, "[gravity]")
     neighbours = data.get("neighbours", {})
     _check_keys(neighbours, {"skin"}, "[neighbours]")
+    skin = _number(neighbours, "skin", "[neighbours]", default=0.3, lo=0.0, hi=2.0, lo_open=True)
     planes, segments = _walls(data.get("walls", {}))
     box = _box(data["box"]) if "box" in data else None
     hopper = None
     if "hopper" in data:
         hopper, plates = _hopper(data["hopper"], box)
         segments = segments + plates
+    reserve = _Reserve(material, contact, time, len(planes) + len(segments), skin)
     groups = []
     if "particles" in data:
         groups.append(_particles(data["particles"]))
+        reserve(groups[-1].count, "[[particles]]")
     if "sample" in data:
-        groups.append(_sample(data["sample"]))
+        groups.append(_sample(data["sample"], reserve))
     for k, wall in enumerate(_list_of_tables(data.get("rough_wall", []), "[[rough_wall]]")):
-        groups.append(_rough_wall(wall, f"[[rough_wall]] #{k + 1}"))
-    scene = Scene(material=_material(data["material"]), contact=_contact(data["contact"]), time=_time(data["time"]),
+        groups.append(_rough_wall(wall, f"[[rough_wall]] #{k + 1}", reserve))
+    scene = Scene(material=material, contact=contact, time=time,
                   gravity=_vector(gravity, "acceleration", "[gravity]", default=[0.0, 0.0, 0.0]),
                   planes=planes, segments=segments, box=box,
                   drag=_drag(data["drag"]) if "drag" in data else None,
-                  particles=_concatenate(groups),
-                  skin=_number(neighbours, "skin", "[neighbours]", default=0.3, lo=0.0, hi=2.0, lo_open=True),
+                  particles=_concatenate(groups), skin=skin,
                   hopper=hopper, settle=_settle(data["settle"]) if "settle" in data else None,
                   statistics=_statistics(data["statistics"]) if "statistics" in data else None,
                   preset=preset, text=text, source=source)
     _check_consistency(scene)
     return scene
+
+
+class _Reserve:
+    """Counts the particles of each group before it is generated and refuses a total whose run would not fit
+    the memory available (`granval.limits`), so nothing large is allocated for a scene that cannot run."""
+
+    def __init__(self, material: Material, contact: Contact, time: Time, walls: int, skin: float):
+        rotation = material.friction > 0.0 and contact.tangential != "none"
+        self.per_particle = bytes_per_particle(rotation=rotation, history=rotation and contact.tangential == "history",
+                                               walls=walls, skin=skin, rk2=time.integrator == "rk2")
+        self.count = 0
+
+    def __call__(self, count: float, where: str):
+        self.count += count
+        try:
+            check_memory(self.count * self.per_particle,
+                         f"{where}: {count:.0f} particles ({self.count:.0f} in the scene); a run of them")
+        except MemoryLimitError as err:
+            raise SceneError(str(err)) from None
 
 
 def _concatenate(groups: list[Particles]) -> Particles:
@@ -389,38 +424,55 @@ def _concatenate(groups: list[Particles]) -> Particles:
                        for name in ("position", "velocity", "angular_velocity", "radius", "fixed")))
 
 
-def _sample(t: dict) -> Particles:
-    """[sample]: `count` free particles, truncated-Gaussian diameters, placed without overlap in a region."""
+def _sample(t: dict, reserve) -> Particles:
+    """[sample]: `count` free particles, truncated-Gaussian diameters, placed without overlap in a region.
+
+    The count is checked against what the region can hold and against the memory before anything is drawn."""
     w = "[sample]"
     _check_keys(t, {"count", "mean_diameter", "std_fraction", "cutoff_sigma", "region_lo", "region_hi",
                     "placement", "seed", "velocity"}, w)
-    count = int(_number(t, "count", w, lo=1))
-    if count != t["count"]:
+    count = _number(t, "count", w, lo=1)
+    if count != int(count):
         _fail(w, "count", t["count"], "a whole number >= 1")
     mean = _number(t, "mean_diameter", w, lo=0.0, lo_open=True)
-    std = _number(t, "std_fraction", w, default=0.0, lo=0.0, hi=0.2) * mean
+    std_fraction = _number(t, "std_fraction", w, default=0.0, lo=0.0, hi=0.2)
+    std = std_fraction * mean
     cutoff = _number(t, "cutoff_sigma", w, default=2.0, lo=0.0, lo_open=True)
+    if std_fraction > 0 and cutoff * std_fraction >= 1.0:
+        _fail(w, "cutoff_sigma", cutoff, f"a number below 1 / std_fraction = {1 / std_fraction:g} "
+              "(diameters must stay positive)")
     lo, hi = _vector(t, "region_lo", w), _vector(t, "region_hi", w)
-    if not np.all(hi > lo):
-        _fail(w, "region_hi", t["region_hi"], f"every component larger than region_lo = {t['region_lo']}")
+    if not (np.all(hi > lo) and np.all(np.isfinite(hi - lo))):
+        _fail(w, "region_hi", t["region_hi"], f"every component larger than region_lo = {t['region_lo']} "
+              "(and a finite extent)")
     placement = _choice(t, "placement", w, ("lattice", "random"), "lattice")
     seed = int(_number(t, "seed", w, default=12345, lo=0))
+    velocity = _vector(t, "velocity", w, default=[0.0, 0.0, 0.0])
+    largest = mean + cutoff * std
+    if placement == "lattice":
+        spacing, inset = 1.03 * largest, 0.51 * largest
+        capacity = lattice_capacity(lo + inset, hi - inset, spacing)
+        how = f"a lattice of spacing {spacing:g} m"
+    else:
+        capacity = random_capacity(lo, hi, mean - cutoff * std)
+        how = "random placement (it jams near 38 % solid)"
+    if count > capacity:
+        _fail(w, "count", t["count"], f"at most {capacity:.0f}: the region {lo.tolist()} .. {hi.tolist()} holds no "
+              f"more with {how}; enlarge the region or lower the count")
+    reserve(count, w)
+    count = int(count)
     rng = np.random.default_rng(seed)
     diameter = truncated_gaussian_diameters(count, mean, std, cutoff, rng) if std > 0 else np.full(count, mean)
     radius = 0.5 * diameter
     if placement == "lattice":
-        largest = mean + cutoff * std
-        spacing = 1.03 * largest
-        inset = 0.51 * largest
         position = lattice_positions(count, lo + inset, hi - inset, spacing, 0.01 * largest, rng)
     else:
         position = random_positions(radius, lo, hi, rng)
-    velocity = np.tile(_vector(t, "velocity", w, default=[0.0, 0.0, 0.0]), (count, 1))
-    return Particles(position=position, velocity=velocity, angular_velocity=np.zeros((count, 3)), radius=radius,
-                     fixed=np.zeros(count, bool))
+    return Particles(position=position, velocity=np.tile(velocity, (count, 1)), angular_velocity=np.zeros((count, 3)),
+                     radius=radius, fixed=np.zeros(count, bool))
 
 
-def _rough_wall(t: dict, w: str) -> Particles:
+def _rough_wall(t: dict, w: str, reserve) -> Particles:
     """[[rough_wall]]: a hexagonal close-packed layer of fixed particles on a wall (Section 3.1, Fig. 1)."""
     _check_keys(t, {"point", "normal", "u", "v", "u_range", "v_range", "diameter"}, w)
     normal = _vector(t, "normal", w, nonzero=True)
@@ -430,14 +482,11 @@ def _rough_wall(t: dict, w: str) -> Particles:
             _fail(w, name, t[name], "a direction in the wall plane (perpendicular to normal)")
     if abs(u @ v) > 1e-9 * np.linalg.norm(u) * np.linalg.norm(v):
         _fail(w, "v", t["v"], "a direction perpendicular to u")
-    ranges = []
-    for name in ("u_range", "v_range"):
-        r = t.get(name)
-        if not (isinstance(r, list) and len(r) == 2 and all(isinstance(c, (int, float)) for c in r) and r[1] > r[0]):
-            _fail(w, name, r, "[lo, hi] in m with hi > lo")
-        ranges.append(r)
+    u_range = _pair(t, "u_range", w, "the layer's extent along u")
+    v_range = _pair(t, "v_range", w, "the layer's extent along v")
     diameter = _number(t, "diameter", w, lo=0.0, lo_open=True)
-    centres = hcp_layer(_vector(t, "point", w), normal, u, v, ranges[0], ranges[1], diameter)
+    reserve(hcp_layer_count(u_range, v_range, diameter), w)
+    centres = hcp_layer(_vector(t, "point", w), normal, u, v, u_range, v_range, diameter)
     n = len(centres)
     return Particles(position=centres, velocity=np.zeros((n, 3)), angular_velocity=np.zeros((n, 3)),
                      radius=np.full(n, 0.5 * diameter), fixed=np.ones(n, bool))
@@ -450,11 +499,8 @@ def _hopper(t: dict, box: Box | None):
     slit = _number(t, "slit", w, lo=0.0, lo_open=True, hi=2 * half_width, hi_open=True)
     angle = _number(t, "angle", w, lo=0.0, hi=90.0, lo_open=True, hi_open=True)
     y = _number(t, "y", w, default=0.0)
-    z = t.get("z_range")
-    if not (isinstance(z, list) and len(z) == 2 and all(isinstance(c, (int, float)) for c in z) and z[1] > z[0]):
-        _fail(w, "z_range", z, "[lo, hi] in m with hi > lo (the depth the plates span)")
     # Across a periodic depth the plates span exactly the box: wrapped centres always project onto the face.
-    z_lo, z_hi = float(z[0]), float(z[1])
+    z_lo, z_hi = _pair(t, "z_range", w, "the depth the plates span")
     plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
                    for c, e1, e2 in hopper_segments(half_width, slit, angle, y, z_lo, z_hi))
     return Hopper(half_width=half_width, slit=slit, angle=angle, y=y), plates
@@ -474,10 +520,7 @@ def _settle(t: dict) -> Settle:
 def _statistics(t: dict) -> Statistics:
     w = "[statistics]"
     _check_keys(t, {"y_window", "slit_y", "start"}, w)
-    window = t.get("y_window")
-    if window is not None and not (isinstance(window, list) and len(window) == 2 and window[1] > window[0]):
-        _fail(w, "y_window", window, "[lo, hi] in m with hi > lo")
-    return Statistics(y_window=tuple(float(c) for c in window) if window is not None else None,
+    return Statistics(y_window=_pair(t, "y_window", w, "the channel profiles' y range") if "y_window" in t else None,
                       slit_y=_number(t, "slit_y", w) if "slit_y" in t else None,
                       start=_number(t, "start", w, default=0.0, lo=0.0))
 

@@ -27,6 +27,7 @@ import h5py
 import numpy as np
 
 from granval import __version__
+from granval.limits import check_memory
 
 TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
 # H5MD's units module spelling (https://nongnu.org/h5md/modules/units.html)
@@ -175,6 +176,8 @@ def read_trajectory(path: str | Path) -> Trajectory:
         if not f.attrs.get("complete", False):
             raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
         g = f["particles/all"]
+        frames, n = g["position/value"].shape[:2]
+        check_memory(frames * n * (3 * 3 * 8 + 4 * 3), f"{path}: reading its {frames} frames of {n} particles")
         box = g["box"]
         origin = box["offset" if "offset" in box else "origin"][()]
         # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)

@@ -144,8 +144,10 @@ class FrameLog:
         if not self.file.closed:
             self.file.close()
 
-    def blocks(self, size: int = 256):
-        """Yield the logged frames in blocks (structured arrays) without loading the whole log."""
+    def blocks(self, size: int = 256, max_bytes: float = 32e6):
+        """Yield the logged frames in blocks (structured arrays) without loading the whole log: at most `size`
+        frames and `max_bytes` per block (a 1.5 M-particle frame is 130 MB; 256 of them would not fit)."""
+        size = max(1, min(size, int(max_bytes // self.dtype.itemsize)))
         self.file.flush()
         data = np.memmap(self.path, dtype=self.dtype, mode="r", shape=(self.frames,)) if self.frames else []
         for k in range(0, self.frames, size):

@@ -1,0 +1,119 @@
+"""How many particles a region can hold and how much memory a run needs, checked before anything is allocated.
+
+A typo'd `count = 2000000000` must be refused in a millisecond with the numbers, not allocated until the kernel
+kills the process (and other work on the machine with it). Two bounds:
+- capacity: a cubic lattice holds prod(floor(L / spacing)) sites; random sequential addition of spheres jams
+  near a volume fraction of 0.38, so no more than 0.40 V / v_smallest fit.
+- memory: the run's arrays per particle (below) times the count, against MemAvailable of /proc/meminfo or the
+  cgroup's limit, whichever is smaller.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+RANDOM_JAMMING = 0.40   # just above the jamming fraction of random sequential addition (0.38 in 3 D)
+# Half-list entries per particle: contacts within d (1 + skin) at the densest packing (0.74), half of them.
+DENSE_FRACTION = 0.7405
+
+
+class MemoryLimitError(ValueError):
+    """The arrays of a run (or of a trajectory to read) would not fit the memory available."""
+
+
+def lattice_capacity(lo, hi, spacing: float) -> float:
+    """Sites of a cubic lattice of `spacing` inside [lo, hi] (a float: it may exceed any integer type)."""
+    with np.errstate(over="ignore"):
+        per_axis = np.floor((np.asarray(hi, float) - np.asarray(lo, float)) / spacing + 1e-9)
+        return float(np.prod(np.maximum(per_axis, 0.0)))
+
+
+def random_capacity(lo, hi, smallest_diameter: float) -> float:
+    """An upper bound of the spheres random sequential addition can place in [lo, hi]."""
+    with np.errstate(over="ignore"):
+        volume = float(np.prod(np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 0.0)))
+    sphere = math.pi / 6.0 * smallest_diameter ** 3
+    return math.inf if sphere == 0.0 else float(np.floor(RANDOM_JAMMING * volume / sphere))
+
+
+def neighbour_entries(skin: float) -> float:
+    """Half-list entries per particle at the densest packing: spheres within a cut-off d (1 + skin), halved."""
+    return 0.5 * DENSE_FRACTION * 8.0 * (1.0 + skin) ** 3
+
+
+def bytes_per_particle(*, rotation: bool, history: bool, walls: int, skin: float, rk2: bool = False) -> float:
+    """Peak bytes per particle of a Numba run: scene, model, State and its per-frame copy, neighbour list (old
+    and new at a rebuild, cells, transpose, pair buffer), wall candidates and springs, one frame record, and the
+    trajectory's bounded blocks (`checkpoint.FrameLog.blocks`, the writer's queue: counted as 2 frames)."""
+    vec = 24.0
+    per = 81.0 + 33.0                                  # scene particles; model radius, masses, inertia, fixed
+    state = 4 * vec + 12 + (2 * vec if rotation else 0) + (walls * vec if history else 0) + 8
+    per += 2 * state                                   # State and the frame's good copy (guards)
+    per += vec + (vec if rotation else 0)              # scratch velocities
+    columns = 3 if not rotation else 7
+    entry = 8 + 8 + 8 * columns + (3 * vec if history else 0)   # index, tentry, pair buffer, springs (+copies)
+    per += 2 * (neighbour_entries(skin) * entry + 16)  # old and new list at a rebuild (start, tstart)
+    per += 8 * 3 + 8 * 9                               # rebuild: cell ids, order, counts; cell starts (<= 8 n)
+    per += 8 + 8 * max(1, walls)                       # wall candidates
+    frame = 3 * 3 * 8 + 12                             # position, image, velocity, spin of one frame
+    per += 3 * frame                                   # the frame being logged, two frames of trajectory blocks
+    if rk2:
+        per += 3 * vec + (2 * vec if rotation else 0) + neighbour_entries(skin) * 3 * vec * history + \
+            (3 * walls * vec if history else 0)
+    return per
+
+
+def available_memory() -> tuple[int, str]:
+    """(bytes, where from): MemAvailable of /proc/meminfo, lowered to the cgroup's free limit when there is one."""
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append((int(line.split()[1]) * 1024, "MemAvailable in /proc/meminfo"))
+    except (OSError, ValueError, IndexError):
+        pass
+    for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            cap = Path(limit).read_text().strip()
+            if cap != "max" and int(cap) < 1 << 60:
+                found.append((max(0, int(cap) - int(Path(usage).read_text())), f"the cgroup limit {limit}"))
+        except (OSError, ValueError):
+            pass
+    if not found:
+        return (1 << 62), "unknown (no /proc/meminfo)"
+    return min(found)
+
+
+def human(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if abs(n) < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}" if unit != "B" else f"{n:.0f} B"
+        n /= 1000.0
+    return f"{n:.3g} PB"
+
+
+def check_memory(needed: float, what: str):
+    """MemoryLimitError naming `what`, the bytes needed and those available, when `needed` does not fit."""
+    override = os.environ.get("GRANVAL_MEMORY_AVAILABLE")   # tests: pretend a smaller machine
+    available, source = (int(override), "GRANVAL_MEMORY_AVAILABLE") if override else available_memory()
+    if needed > available:
+        raise MemoryLimitError(f"{what} needs about {human(needed)} of memory, {human(available)} is available "
+                               f"({source}); lower the count or use a larger machine")
+
+
+def run_bytes(scene) -> float:
+    """Peak bytes of a Numba run of `scene` (its effects decide which arrays exist)."""
+    from granval.solver.effects import effects_of
+    fx = effects_of(scene)
+    per = bytes_per_particle(rotation=fx.rotation, history=fx.history, walls=len(scene.planes) + len(scene.segments),
+                             skin=scene.skin, rk2=scene.time.integrator == "rk2")
+    return per * scene.particles.count
+
+
+def check_run_memory(scene, what: str = "the run"):
+    """Refuse a Numba run whose arrays would not fit (after command-line overrides changed the model)."""
+    check_memory(run_bytes(scene), f"{what} of {scene.particles.count} particles")
