@@ -15,7 +15,8 @@ Layout (F frames, N particles; every dataset with a physical dimension carries H
 Files written before the units (edges a fixed (3,) dataset, the lower corner named `origin`) are read as well.
 
 The file is written to `<out>.partial` and renamed on `close()`, so a crash never leaves a truncated file under the
-final name and never overwrites a good earlier run.
+final name and never overwrites a good earlier run. `close()` also writes RUN.xdmf beside it (granval/xdmf.py: the
+frames as a point cloud for ParaView and VisIt, over per-frame views in /xdmf) the same way.
 """
 from __future__ import annotations
 
@@ -28,11 +29,17 @@ import numpy as np
 
 from granval import __version__
 from granval.limits import check_memory
+from granval.xdmf import write_views
 
 TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
 # H5MD's units module spelling (https://nongnu.org/h5md/modules/units.html)
 UNITS = dict(position="m", velocity="m s-1", angular_velocity="s-1", kinetic_energy="J", edges="m",
              radius="m", mass="kg", offset="m", time="s")
+
+
+def xdmf_path(run: str | Path) -> Path:
+    """RUN.xdmf beside RUN.h5: the run for ParaView and VisIt (granval/xdmf.py)."""
+    return Path(run).with_suffix(".xdmf")
 
 
 class TrajectoryWriter:
@@ -123,11 +130,16 @@ class TrajectoryWriter:
             self.file["parameters/granval"].attrs[key] = value
 
     def close(self):
-        """Finish the file and move it to its final name (atomic on POSIX)."""
+        """Finish the file and move it, and the RUN.xdmf that describes it, to their final names (each rename
+        atomic on POSIX)."""
         self.flush()
         self.file.attrs["complete"] = True
+        xdmf = xdmf_path(self.out)
+        xdmf_partial = xdmf.with_name(xdmf.name + ".partial")
+        xdmf_partial.write_text(write_views(self.file, self.out.name))
         self.file.close()
         os.replace(self.partial, self.out)
+        os.replace(xdmf_partial, xdmf)
 
     def close_incomplete(self, path: str | Path, reason: str):
         """Keep the frames written so far under `path`, marked failed and without `complete` (readers refuse it)."""

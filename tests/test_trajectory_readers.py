@@ -8,7 +8,7 @@ from conftest import require_liggghts
 from granval.liggghts_inputs.runner import run_liggghts
 from granval.scene import parse_scene
 from granval.solver.engine import run_scene
-from granval.trajectory import UNITS, read_trajectory
+from granval.trajectory import UNITS, read_trajectory, xdmf_path
 
 # three beads in a periodic box over a floor, one of them fixed: every array a reader sees varies per particle
 SCENE = """
@@ -114,3 +114,26 @@ def test_old_files_without_units_still_read(run, tmp_path):
     np.testing.assert_array_equal(a.box_lo, b.box_lo)
     np.testing.assert_array_equal(a.box_hi, b.box_hi)
     np.testing.assert_array_equal(a.position, b.position)
+
+
+def test_meshio_reads_the_xdmf_beside_the_run_frame_by_frame(run):
+    meshio = pytest.importorskip("meshio")   # a test dependency ([test] extra): installed by make test
+    traj = read_trajectory(run)
+    xdmf = xdmf_path(run)
+    assert xdmf == run.with_name("run.xdmf") and xdmf.exists()
+    assert not list(run.parent.glob("*.partial"))
+    with meshio.xdmf.TimeSeriesReader(xdmf) as reader:
+        assert reader.num_steps == len(traj.time)
+        points, cells = reader.read_points_cells()
+        assert cells[0].type == "vertex" and len(cells[0].data) == 3
+        np.testing.assert_array_equal(points, traj.position[0])
+        for k in range(reader.num_steps):
+            t, point_data, _ = reader.read_data(k)
+            assert t == traj.time[k]
+            np.testing.assert_array_equal(point_data["velocity"], traj.velocity[k])
+            np.testing.assert_array_equal(point_data["radius"], traj.radius)
+            np.testing.assert_array_equal(point_data["fixed"].astype(bool), traj.fixed)
+            # meshio keeps the first frame's geometry as the mesh; each frame's own grid holds its positions
+            reader.mesh_grid = reader.collection[k]
+            np.testing.assert_array_equal(reader.read_points_cells()[0], traj.position[k])
+    assert not np.array_equal(traj.position[0], traj.position[-1])
