@@ -84,7 +84,7 @@ def reference(tmp_path_factory):
     done = subprocess.run(command(scene, folder / "bed.h5"), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "resuming" not in done.stdout
-    assert sorted(p.name for p in folder.iterdir()) == ["bed.h5", "bed.toml"]  # no checkpoint or log left
+    assert sorted(p.name for p in folder.iterdir()) == ["bed.h5", "bed.toml", "bed.xdmf"]  # no checkpoint or log left
     return arrays(folder / "bed.h5")
 
 
@@ -105,7 +105,7 @@ def test_sigkill_then_rerun_resumes_to_the_same_trajectory(reference, tmp_path):
     assert again.returncode == 0, again.stderr
     assert "resuming" in again.stdout and "from checkpoint" in again.stdout
     assert_bitwise_equal(arrays(out), reference)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bed.h5", "bed.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bed.h5", "bed.toml", "bed.xdmf"]
 
 
 def test_sigint_checkpoints_and_exits_cleanly_then_resumes(reference, tmp_path):
