@@ -127,12 +127,19 @@ ALL_STATS := $(SMOOTH_STATS) $(ROUGH_STATS) $(sort $(FRICTION_STATS) $(RESTITUTI
 FIGURES := $(R)/figures/fig13-channel_smooth.png $(R)/figures/fig14-channel_rough.png \
   $(R)/figures/fig12-friction.png $(R)/figures/fig12-restitution.png \
   $(R)/figures/z-channel_smooth.png $(R)/figures/z-channel_rough.png
+# pictures of each case's scene (granval snapshot): the last frame of its Numba static run, and a strip of frames
+SCENE_PICTURES := $(foreach c,$(CASES),$(R)/figures/scene-$(c).png $(R)/figures/frames-$(c).png)
+FIGURES += $(SCENE_PICTURES)
 EXP := $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
 
 # the statistics a run gives (profile, flow rate, run facts): comparison/ and the run
 $(R)/%.stats.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) stats $< --preset $(PRESET) --out $@
 
+$(R)/figures/scene-%.png: $(R)/%.numba-static.h5 granval/snapshot.py
+	$(GRANVAL) snapshot $< --out $@
+$(R)/figures/frames-%.png: $(R)/%.numba-static.h5 granval/snapshot.py
+	$(GRANVAL) snapshot $< --strip 6 --out $@
 $(R)/figures/fig13-channel_smooth.png: $(SMOOTH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
 	$(PIPELINE) figure matrix $(SMOOTH_STATS) $(EXP) --title "Smooth-walled channel (Fig. 13)" --out $@
 $(R)/figures/fig14-channel_rough.png: $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from pathlib import Path
 
 import pandas as pd
@@ -17,19 +16,12 @@ import pandas as pd
 from granval.comparison.agreement import Agreement, Thresholds, compare_profiles
 from granval.comparison.flow import FlowRate, mass_flow_rate
 from granval.comparison.profiles import channel_profile
+from granval.overrides import overrides_of
 from granval.scene import parse_scene
 from granval.trajectory import read_trajectory
 
 RUN_KEYS = ("engine", "engine_version", "tangential", "liggghts_tangential", "variant", "integrator", "dt",
             "steps", "wall_s", "particle_steps_per_s", "ranks", "model_differences")
-
-
-def overrides_of(text: str) -> dict:
-    """The `# overrides: key=value ...` lines a run's scene text carries (granval.overrides), merged."""
-    found = {}
-    for line in re.findall(r"^# overrides: (.*)$", text, flags=re.M):
-        found.update(word.split("=", 1) for word in line.split() if "=" in word)
-    return found
 
 
 def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int | None = None) -> dict:

@@ -1,4 +1,4 @@
-"""The `granval` command line: plan, run (and, as they land, stats, bench, report)."""
+"""The `granval` command line: plan, run, settle, stats, drain, snapshot, bench, accuracy."""
 from __future__ import annotations
 
 import argparse
@@ -100,26 +100,36 @@ def _settle(args) -> int:
 
 
 def _stats(args) -> int:
-    """Channel-flow profiles of a run (Section 3.3) to CSV, or with --curtain the 2 D x 10 D grid of Section 4.1;
-    with --slit-y also the mass flow rate there."""
+    """Channel-flow profiles of a run (Section 3.3) to CSV, or with --curtain the 2 D x 10 D grid of Section 4.1,
+    and the mass flow rate through the slit plane. The y window, slit plane, start time and depth are the run's
+    own (the scene stored in it: [statistics], the glass walls); options override them."""
     from granval.comparison.flow import mass_flow_rate
+    from granval.comparison.from_scene import settings_of
     from granval.comparison.profiles import channel_profile, curtain_profile, profile_path, write_profile
+    from granval.overrides import scene_of_run
     from granval.trajectory import read_trajectory
     try:
         traj = read_trajectory(args.run)
+        s = settings_of(traj, scene_of_run(traj.attrs), y_window=args.y_window, slit_y=args.slit_y,
+                        t_start=args.t_start, depth=args.depth)
+        taken = ", ".join(f"{name} from {where}" for name, where in s.sources.items() if where != "option")
+        if taken:
+            print(f"from the run's scene: {taken}")
         if args.curtain:
-            table = curtain_profile(traj, y_range=args.y_window, depth=args.depth, t_start=args.t_start,
+            table = curtain_profile(traj, y_range=s.y_window, x_range=s.x_range, depth=s.depth, t_start=s.t_start,
                                     n_blocks=args.blocks)
             bins = f"{len(table)} bins 2 D x 10 D (rows from the top of the y window)"
         else:
-            table = channel_profile(traj, y_window=args.y_window, bin_width_diameters=args.bin_width_diameters,
-                                    depth=args.depth, t_start=args.t_start, n_blocks=args.blocks)
+            table = channel_profile(traj, y_window=s.y_window, bin_width_diameters=args.bin_width_diameters,
+                                    x_range=s.x_range, depth=s.depth, t_start=s.t_start, n_blocks=args.blocks)
             bins = f"{len(table)} bins {args.bin_width_diameters:g} D wide"
+        window = f"y {s.y_window[0]:g} to {s.y_window[1]:g} m" if s.y_window else "the whole height"
         out = write_profile(table, args.out or profile_path(args.run))
-        print(f"wrote {out}: {bins} (D = {table.attrs['D']:.4g} m), {int(table['n'].sum())} velocity samples")
-        if args.slit_y is not None:
-            flow = mass_flow_rate(traj, args.slit_y, t_start=args.t_start, n_blocks=args.blocks)
-            print(f"mass flow rate through y = {args.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
+        print(f"wrote {out}: {bins} over {window} from t = {s.t_start:g} s (D = {table.attrs['D']:.4g} m, depth "
+              f"{table.attrs['depth']:.4g} m), {int(table['n'].sum())} velocity samples")
+        if s.slit_y is not None:
+            flow = mass_flow_rate(traj, s.slit_y, t_start=s.t_start, n_blocks=args.blocks)
+            print(f"mass flow rate through y = {s.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
                   f"({flow.crossings} passages in {flow.duration:.4g} s)")
     except (OSError, ValueError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
@@ -163,6 +173,22 @@ def _drain(args) -> int:
     except (OSError, ValueError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _snapshot(args) -> int:
+    """Side and top view of one frame (or with --strip N, side views of N frames): particles to scale coloured by
+    speed, the scene's walls, plates, slit, drag zone and statistics window outlined (granval.snapshot)."""
+    from granval.snapshot import frame_strip, snapshot
+    try:
+        if args.strip:
+            out = frame_strip(args.run, args.out, count=args.strip, y_range=args.y_range)
+        else:
+            out = snapshot(args.run, args.out, frame=args.frame, y_range=args.y_range)
+    except (OSError, ValueError) as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
     return 0
 
 
@@ -265,13 +291,14 @@ def main(argv=None) -> int:
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")
     stats.add_argument("--out", help="profile CSV to write (default: RUN.profiles.csv next to the run)")
-    stats.add_argument("--y-window", nargs=2, type=FINITE, metavar=("LO", "HI"), help="y range of the bins, m")
-    stats.add_argument("--slit-y", type=FINITE, metavar="Y", help="also print the mass flow rate through y = Y, m")
+    stats.add_argument("--y-window", nargs=2, type=FINITE, metavar=("LO", "HI"), help="y range of the bins, m (default: the scene's [statistics] y_window)")
+    stats.add_argument("--slit-y", type=FINITE, metavar="Y", help="mass flow rate through y = Y, m (default: the scene's [statistics] slit_y)")
     stats.add_argument("--bin-width-diameters", type=POSITIVE, default=1.5, help="bin width in mean diameters D")
     stats.add_argument("--curtain", action="store_true",
                        help="the curtain's grid of 2 D x 10 D bins over x and the y window (Section 4.1)")
-    stats.add_argument("--depth", type=POSITIVE, help="domain depth along z for the volume fraction, m (default: box)")
-    stats.add_argument("--t-start", type=NONNEGATIVE, default=0.0, help="skip the start-up transient before this time, s")
+    stats.add_argument("--depth", type=POSITIVE, help="domain depth along z for the volume fraction, m (default: between the glass walls, else the box)")
+    stats.add_argument("--t-start", type=NONNEGATIVE,
+                       help="skip the start-up transient before this time, s (default: the scene's [statistics] start)")
     stats.add_argument("--blocks", type=_number(int, lo=2), default=10, help="blocks for the block-averaging uncertainty")
     stats.set_defaults(func=_stats)
     drain = sub.add_parser("drain", help="draining hopper: mass flow rate against bed height, critical height")
@@ -282,6 +309,13 @@ def main(argv=None) -> int:
     drain.add_argument("--tolerance", type=_number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True), default=0.05, help="plateau band, relative (default 0.05)")
     drain.add_argument("--out-dir", help="folder for RUN.drain.csv and RUN.drain.png (default: next to the run)")
     drain.set_defaults(func=_drain)
+    snap = sub.add_parser("snapshot", help="a picture of a run's scene: side (x-y) and top (x-z) view of a frame")
+    snap.add_argument("run", help="trajectory file (H5MD) written by either engine")
+    snap.add_argument("--out", required=True, help="PNG to write")
+    snap.add_argument("--frame", type=int, default=-1, help="frame index, negative from the end (default: the last)")
+    snap.add_argument("--strip", type=_number(int, lo=1), metavar="N", help="instead: side views of N frames spread over the run")
+    snap.add_argument("--y-range", nargs=2, type=FINITE, metavar=("LO", "HI"), help="draw only this y range, m")
+    snap.set_defaults(func=_snapshot)
     bench = sub.add_parser("bench", help="particle-steps/s of both engines on the bench scenes, effect costs")
     bench.add_argument("--out", metavar="BENCH.csv", help="write one row per measurement")
     bench.add_argument("--quick", action="store_true", help="a small, fast version (1,000 particles, few steps)")

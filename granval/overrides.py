@@ -11,9 +11,10 @@ trajectory (attrs['scene']), so a run says what it was run with without a change
 from __future__ import annotations
 
 import dataclasses
+import re
 
 from granval.generators import hopper_segments
-from granval.scene import Scene, SceneError, Segment
+from granval.scene import Scene, SceneError, Segment, parse_scene
 
 TANGENTIAL = ("none", "static", "history")
 
@@ -62,3 +63,23 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
     changed = dataclasses.replace(scene, material=material, contact=contact)
     return note(changed, tangential=tangential, friction=None if friction is None else f"{friction:g}",
                 restitution=None if restitution is None else f"{restitution:g}", settled=settled)
+
+
+def overrides_of(text: str) -> dict:
+    """The `# overrides: key=value ...` lines a run's scene text carries, merged."""
+    found = {}
+    for line in re.findall(r"^# overrides: (.*)$", text, flags=re.M):
+        found.update(word.split("=", 1) for word in line.split() if "=" in word)
+    return found
+
+
+def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
+    """The scene a run was made from: the text and preset stored in it, its geometry override (alpha) applied
+    again, so walls, plates, slit, drag zone and [statistics] are those the engine ran with. None without a scene
+    (synthetic trajectories)."""
+    text = attrs.get("scene")
+    if not text:
+        return None
+    scene = parse_scene(text, attrs.get("scene_path") or "<run>", preset or attrs.get("preset") or None)
+    angle = overrides_of(text).get("angle")
+    return with_angle(scene, float(angle)) if angle is not None else scene

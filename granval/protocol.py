@@ -15,6 +15,7 @@ import h5py
 import numpy as np
 
 from granval.scene import Material, Particles, Plane, Scene, SceneError
+from granval.trajectory import hdf5_reason
 
 
 def settling_scene(scene: Scene) -> Scene:
@@ -82,12 +83,33 @@ def save_state(path: Path, state: dict, attrs: dict):
     os.replace(partial, path)
 
 
+STATE_ARRAYS = ("position", "velocity", "angular_velocity", "radius", "fixed")
+STATE_ATTRS = ("time", "max_speed", "rested")
+
+
 def load_state(path: Path) -> dict:
-    with h5py.File(path, "r") as f:
-        state = {key: f[key][()] for key in ("position", "velocity", "angular_velocity", "radius", "fixed")}
-        state.update({key: f.attrs[key] for key in ("time", "max_speed", "rested")})
+    with _open_state(path) as f:
+        state = {key: f[key][()] for key in STATE_ARRAYS}
+        state.update({key: f.attrs[key] for key in STATE_ATTRS})
     state["fixed"] = state["fixed"].astype(bool)
     return state
+
+
+def _open_state(path: Path) -> h5py.File:
+    """A settled bed opened for reading; a missing, foreign or unreadable file refused in one line naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: no such settled bed (make one with granval settle, or run with --states)")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise SceneError(f"{path}: not a settled bed: not an HDF5 file granval can open ({hdf5_reason(err)})") \
+            from None
+    missing = [k for k in STATE_ARRAYS if k not in f] + [k for k in STATE_ATTRS if k not in f.attrs]
+    if missing:
+        f.close()
+        raise SceneError(f"{path}: not a settled bed of granval settle: it has no {missing[0]}")
+    return f
 
 
 def settled_state_path(scene: Scene, folder: Path) -> Path:
@@ -115,7 +137,7 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
     else:
         log(f"settling the bed (up to {scene.settle.duration:g} s) ...")
         state = settle(scene, progress=progress)
-        save_state(path, state, dict(scene=scene.text, preset=scene.preset))
+        save_state(path, state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
         log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
             f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
     return _opened(scene, path)
@@ -130,9 +152,11 @@ def settle_to(scene: Scene, path: Path, *, progress: bool = False) -> dict:
 
 def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
     """The scene opened from a bed saved by `settle_to`; refused if the bed was settled from another scene."""
-    with h5py.File(path, "r") as f:
+    with _open_state(path) as f:
         key = f.attrs.get("key", "")
     key = key.decode() if isinstance(key, bytes) else str(key)
+    # beds saved by `prepare` before they carried their key have it in their name (settled_state_path)
+    key = key or path.name.removesuffix(".settled.h5").rsplit("-", 1)[-1]
     if key != state_key(scene):
         raise SceneError(f"{path}: this settled bed belongs to another scene, preset or solver version "
                          "(settle it again: granval settle)")

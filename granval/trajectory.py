@@ -32,6 +32,9 @@ from granval.limits import check_memory
 from granval.xdmf import write_views
 
 TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
+REQUIRED = ("particles/all/box", "particles/all/radius", "particles/all/mass", "particles/all/fixed",
+            *(f"particles/all/{name}/value" for name in TIME_SERIES), "observables/kinetic_energy/value",
+            "parameters/granval")
 # H5MD's units module spelling (https://nongnu.org/h5md/modules/units.html)
 UNITS = dict(position="m", velocity="m s-1", angular_velocity="s-1", kinetic_energy="J", edges="m",
              radius="m", mass="kg", offset="m", time="s")
@@ -180,26 +183,88 @@ class Trajectory:
         return self.position + self.image * (self.box_hi - self.box_lo)
 
 
-def read_trajectory(path: str | Path) -> Trajectory:
+def read_trajectory(path: str | Path, frames=None) -> Trajectory:
+    """The run at `path`; `frames` (indices, negative from the end) reads only those frames. A file that is not a
+    complete run raises ValueError (FileNotFoundError if absent) naming the file and what is wrong with it."""
     path = Path(path)
+    with _open_run(path) as f:
+        try:
+            g = f["particles/all"]
+            count, n = g["position/value"].shape[:2]
+            pick = slice(None) if frames is None else _frame_indices(path, frames, count)
+            frames = count if frames is None else len(pick)
+            check_memory(frames * n * (3 * 3 * 8 + 4 * 3), f"{path}: reading its {frames} frames of {n} particles")
+            box = g["box"]
+            origin = box["offset" if "offset" in box else "origin"][()]
+            # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
+            edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
+            boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
+            return Trajectory(
+                step=g["position/step"][pick], time=g["position/time"][pick], position=g["position/value"][pick],
+                image=g["image/value"][pick], velocity=g["velocity/value"][pick],
+                angular_velocity=g["angular_velocity/value"][pick],
+                kinetic_energy=f["observables/kinetic_energy/value"][pick],
+                radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
+                box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
+                attrs={k: (v.decode() if isinstance(v, bytes) else v)
+                       for k, v in f["parameters/granval"].attrs.items()})
+        except KeyError as err:
+            raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None
+        except OSError as err:
+            raise ValueError(f"{path}: unreadable run file ({hdf5_reason(err)})") from None
+
+
+def trajectory_frames(path: str | Path) -> int:
+    """How many frames the run at `path` holds (checked as read_trajectory checks it)."""
+    path = Path(path)
+    with _open_run(path) as f:
+        try:
+            return int(f["particles/all/position/value"].shape[0])
+        except KeyError as err:
+            raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None
+
+
+def _open_run(path: Path) -> h5py.File:
+    """The run opened for reading; a missing, non-HDF5 or unfinished file refused in one line naming it."""
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such trajectory file")
-    with h5py.File(path, "r") as f:
-        if not f.attrs.get("complete", False):
-            raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
-        g = f["particles/all"]
-        frames, n = g["position/value"].shape[:2]
-        check_memory(frames * n * (3 * 3 * 8 + 4 * 3), f"{path}: reading its {frames} frames of {n} particles")
-        box = g["box"]
-        origin = box["offset" if "offset" in box else "origin"][()]
-        # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
-        edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
-        boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
-        return Trajectory(
-            step=g["position/step"][()], time=g["position/time"][()], position=g["position/value"][()],
-            image=g["image/value"][()], velocity=g["velocity/value"][()],
-            angular_velocity=g["angular_velocity/value"][()],
-            kinetic_energy=f["observables/kinetic_energy/value"][()],
-            radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
-            box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
-            attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["parameters/granval"].attrs.items()})
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, not a trajectory file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise ValueError(f"{path}: not a run: not an HDF5 file granval can open ({hdf5_reason(err)})") from None
+    missing = [name for name in REQUIRED if name not in f]
+    complete = f.attrs.get("complete", False)
+    if missing or not complete:
+        f.close()
+        if missing:
+            raise ValueError(f"{path}: not a granval run: it has no {missing[0]} (an HDF5 file, but not the H5MD "
+                             "layout of granval/trajectory.py)")
+        raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
+    return f
+
+
+def hdf5_reason(err) -> str:
+    """h5py's message without its call-site prefix ("Unable to synchronously open file (file signature ...)")."""
+    text = str(err)
+    inner = text[text.find("(") + 1:text.rfind(")")] if "(" in text and text.endswith(")") else text
+    return inner or text
+
+
+def _missing(err: KeyError) -> str:
+    return hdf5_reason(err.args[0]) if err.args and isinstance(err.args[0], str) else "a dataset"
+
+
+def _frame_indices(path: Path, frames, count: int) -> list:
+    """Frame indices in [-count, count) as the increasing, distinct list h5py selects with."""
+    picked = sorted({int(k) % count if -count <= int(k) < count else _no_frame(path, int(k), count)
+                     for k in frames})
+    if not picked:
+        raise ValueError(f"{path}: no frames asked for")
+    return picked
+
+
+def _no_frame(path: Path, k: int, count: int):
+    raise ValueError(f"{path}: frame {k} does not exist (the run has {count} frames: 0 to {count - 1}, "
+                     f"or -{count} to -1 from the end)")

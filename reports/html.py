@@ -71,12 +71,28 @@ def _table(header: list[str], rows: list[list[str]], left: int = 1) -> str:
     return f"<table><tr>{cells(header, 'th')}</tr>{body}</table>"
 
 
-def _figure(path: str | Path) -> str:
+def _figure(path: str | Path, caption: str | None = None) -> str:
     path = Path(path)
     data = base64.b64encode(path.read_bytes()).decode()
     key = next((k for k in CAPTIONS if path.stem.startswith(k)), "")
     return (f'<figure><img alt="{_esc(path.stem)}" src="data:image/png;base64,{data}">'
-            f"<figcaption>{_esc(CAPTIONS.get(key, path.stem))}</figcaption></figure>")
+            f"<figcaption>{_esc(caption or CAPTIONS.get(key, path.stem))}</figcaption></figure>")
+
+
+def _scene_pictures(figures: list[Path]) -> str:
+    """Each case's scene (granval snapshot: figures/scene-<case>.png) and its strip of frames (frames-<case>.png)."""
+    parts = []
+    for picture in sorted(f for f in figures if f.stem.startswith("scene-")):
+        case = picture.stem.removeprefix("scene-")
+        parts += [f"<h3>{_esc(case)}</h3>",
+                  _figure(picture, f"{case}: the last frame of the Numba static run, side view (x-y) and top view "
+                                   "(x-z) to scale; beads coloured by speed, fixed beads grey; plane walls, hopper "
+                                   "plates, slit, drag zone (Eq. 18) and statistics window outlined.")]
+        strip = picture.with_name(f"frames-{case}.png")
+        if strip in figures:
+            parts.append(_figure(strip, f"{case}: side views of frames spread over the run (the bed opening, "
+                                        "the curtain below the slit, recycling through the drag zone)."))
+    return "<h2>The scenes</h2>" + "".join(parts) if parts else ""
 
 
 def _wall_value(profile: pd.DataFrame, column: str) -> float:
@@ -247,6 +263,7 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         f"<p class=sub>Goetsch &amp; Regele (2015) channel flow, preset <b>{_esc(preset)}</b>; granval "
         f"{_esc(__version__)}; generated {datetime.date.today().isoformat()}.</p>",
         f"<p class=verdict>{verdict}</p>",
+        _scene_pictures(figures),
         "<h2>What the paper reports</h2><ul>" + "".join(f"<li>{_esc(t)}</li>" for t in PAPER_FINDINGS) + "</ul>",
         "<h3>The same quantities in these runs</h3>", _model_comparison(stats),
         "<h2>Agreement</h2>",
