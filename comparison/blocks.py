@@ -16,6 +16,11 @@ import numpy as np
 DEFAULT_BLOCKS = 10
 
 
+def blocks_for(pairs: int) -> int:
+    """Ten blocks as a rule; short runs (the ci preset) get fewer, so each block spans a few 30 fps frame pairs."""
+    return max(2, min(DEFAULT_BLOCKS, pairs // 3))
+
+
 def block_index(count: int, n_blocks: int = DEFAULT_BLOCKS) -> np.ndarray:
     """Block number 0..n_blocks-1 of each of `count` consecutive samples (contiguous, near-equal blocks)."""
     if n_blocks < 2:

@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from granval.comparison.agreement import Agreement, Thresholds, compare_profiles
+from granval.comparison.blocks import blocks_for
 from granval.comparison.flow import FlowRate, mass_flow_rate
 from granval.comparison.profiles import channel_profile
 from granval.overrides import overrides_of
@@ -32,9 +33,7 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
     stats = scene.statistics
     if stats is None:
         raise ValueError(f"{run}: the scene has no [statistics] section (y window, slit, start time)")
-    pairs = int(round((traj.time[-1] - stats.start) * 30.0))
-    # ten blocks as a rule (blocks.py); short runs (the ci preset) get fewer so each block spans a few frame pairs
-    blocks = n_blocks or max(2, min(10, pairs // 3))
+    blocks = n_blocks or blocks_for(int(round((traj.time[-1] - stats.start) * 30.0)))
     profile = channel_profile(traj, y_window=stats.y_window, t_start=stats.start, n_blocks=blocks)
     flow = mass_flow_rate(traj, stats.slit_y, t_start=stats.start, n_blocks=blocks) if stats.slit_y is not None \
         else None
@@ -72,7 +71,10 @@ def write_statistics(stats: dict, out: str | Path) -> Path:
 
 
 def read_statistics(path: str | Path) -> dict:
-    return json.loads(Path(path).read_text())
+    try:
+        return json.loads(Path(path).read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a statistics JSON file ({err})") from None
 
 
 def profile_of(stats: dict) -> pd.DataFrame:

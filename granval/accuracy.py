@@ -215,13 +215,49 @@ def finish(rows: list[dict], ref_case: dict, out_dir: Path):
 
 
 def from_csv(path: Path, *, quick: bool = False, out_dir: Path | None = None, say=print) -> list[dict]:
-    """Errors, CSV and figure again from a study's saved raw values (no run): `granval accuracy --from-csv`."""
-    with open(path) as f:
-        rows = [{k: (v if k in ("case", "integrator", "tangential", "reference") else float(v))
-                 for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
+    """Errors, CSV and figure again from a study's saved raw values (no run): `granval accuracy --from-csv`.
+    A file that is not such a CSV raises ValueError naming it, the line and the column."""
+    rows = read_study(Path(path))
     ref_case = dict(REFERENCE, k_n=1.0e4) if quick else REFERENCE
-    finish(rows, ref_case, Path(out_dir or Path(path).parent))
+    try:
+        finish(rows, ref_case, Path(out_dir or Path(path).parent))
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
     say(answer(rows, ref_case))
+    return rows
+
+
+# the raw values finish() and answer() need of every row
+RAW_COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "cpu_s", "e_error", "flow_rate", "flow_err",
+               "v_exit", "beta_exit")
+
+
+def read_study(path: Path) -> list[dict]:
+    """The rows of a saved accuracy.csv, numbers as floats; refused in one line where it is not one."""
+    text_columns = ("case", "integrator", "tangential", "reference")
+    if not path.is_file():
+        raise ValueError(f"{path}: no such accuracy CSV")
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in RAW_COLUMNS if c not in (reader.fieldnames or ())]
+            if missing:
+                raise ValueError(f"{path}: not an accuracy CSV of granval accuracy: no column {missing[0]!r}")
+            rows = []
+            for line, r in enumerate(reader, start=2):
+                row = {}
+                for k, v in r.items():
+                    if v in ("", None) or k is None:
+                        continue
+                    try:
+                        row[k] = v if k in text_columns else float(v)
+                    except ValueError:
+                        raise ValueError(f"{path}: line {line}, column {k!r}: {v!r} is not a number") from None
+                rows.append(row)
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not an accuracy CSV of granval accuracy: not text") from None
+    if not rows:
+        raise ValueError(f"{path}: the accuracy CSV has no rows")
     return rows
 
 

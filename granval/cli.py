@@ -103,6 +103,7 @@ def _stats(args) -> int:
     """Channel-flow profiles of a run (Section 3.3) to CSV, or with --curtain the 2 D x 10 D grid of Section 4.1,
     and the mass flow rate through the slit plane. The y window, slit plane, start time and depth are the run's
     own (the scene stored in it: [statistics], the glass walls); options override them."""
+    from granval.comparison.blocks import blocks_for
     from granval.comparison.flow import mass_flow_rate
     from granval.comparison.from_scene import settings_of
     from granval.comparison.profiles import channel_profile, curtain_profile, profile_path, write_profile
@@ -112,23 +113,24 @@ def _stats(args) -> int:
         traj = read_trajectory(args.run)
         s = settings_of(traj, scene_of_run(traj.attrs), y_window=args.y_window, slit_y=args.slit_y,
                         t_start=args.t_start, depth=args.depth)
+        blocks = args.blocks or blocks_for(int(round((traj.time[-1] - s.t_start) * 30.0)))
         taken = ", ".join(f"{name} from {where}" for name, where in s.sources.items() if where != "option")
         if taken:
             print(f"from the run's scene: {taken}")
         if args.curtain:
             table = curtain_profile(traj, y_range=s.y_window, x_range=s.x_range, depth=s.depth, t_start=s.t_start,
-                                    n_blocks=args.blocks)
+                                    n_blocks=blocks)
             bins = f"{len(table)} bins 2 D x 10 D (rows from the top of the y window)"
         else:
             table = channel_profile(traj, y_window=s.y_window, bin_width_diameters=args.bin_width_diameters,
-                                    x_range=s.x_range, depth=s.depth, t_start=s.t_start, n_blocks=args.blocks)
+                                    x_range=s.x_range, depth=s.depth, t_start=s.t_start, n_blocks=blocks)
             bins = f"{len(table)} bins {args.bin_width_diameters:g} D wide"
         window = f"y {s.y_window[0]:g} to {s.y_window[1]:g} m" if s.y_window else "the whole height"
         out = write_profile(table, args.out or profile_path(args.run))
         print(f"wrote {out}: {bins} over {window} from t = {s.t_start:g} s (D = {table.attrs['D']:.4g} m, depth "
               f"{table.attrs['depth']:.4g} m), {int(table['n'].sum())} velocity samples")
         if s.slit_y is not None:
-            flow = mass_flow_rate(traj, s.slit_y, t_start=s.t_start, n_blocks=args.blocks)
+            flow = mass_flow_rate(traj, s.slit_y, t_start=s.t_start, n_blocks=blocks)
             print(f"mass flow rate through y = {s.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
                   f"({flow.crossings} passages in {flow.duration:.4g} s)")
     except (OSError, ValueError) as err:
@@ -143,11 +145,13 @@ def _drain(args) -> int:
     import numpy as np
 
     from granval.comparison.drain import BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, expected_rates
-    from granval.scene import parse_scene
+    from granval.overrides import scene_of_run
     from granval.trajectory import read_trajectory
     try:
         traj = read_trajectory(args.run)
-        scene = parse_scene(traj.attrs["scene"], "<run>", traj.attrs.get("preset") or args.preset or None)
+        scene = scene_of_run(traj.attrs, args.preset)
+        if scene is None:
+            raise ValueError(f"{args.run}: the run stores no scene: nothing says where the slit is")
         if scene.hopper is None:
             raise ValueError(f"{args.run}: the scene has no [hopper]: nothing drains through a slit")
         result = drain_analysis(traj, scene.hopper.y, window=args.window, t_start=args.t_start,
@@ -204,7 +208,11 @@ def _accuracy(args) -> int:
     """Error against wall time over N, k_n, integrator and friction model (granval.accuracy, Fig. 10 + cost)."""
     from granval.accuracy import from_csv, run_study
     if args.from_csv:
-        from_csv(Path(args.from_csv), quick=args.quick, out_dir=Path(args.out_dir))
+        try:
+            from_csv(Path(args.from_csv), quick=args.quick, out_dir=Path(args.out_dir))
+        except ValueError as err:   # not a study's CSV, or a study without its reference run
+            print(f"granval: error: {err}", file=sys.stderr)
+            return 2
         return 0
     run_study(quick=args.quick, out_dir=Path(args.out_dir), cache=Path(args.states))
     return 0
@@ -299,7 +307,8 @@ def main(argv=None) -> int:
     stats.add_argument("--depth", type=POSITIVE, help="domain depth along z for the volume fraction, m (default: between the glass walls, else the box)")
     stats.add_argument("--t-start", type=NONNEGATIVE,
                        help="skip the start-up transient before this time, s (default: the scene's [statistics] start)")
-    stats.add_argument("--blocks", type=_number(int, lo=2), default=10, help="blocks for the block-averaging uncertainty")
+    stats.add_argument("--blocks", type=_number(int, lo=2),
+                       help="blocks for the block-averaging uncertainty (default 10, fewer for short runs)")
     stats.set_defaults(func=_stats)
     drain = sub.add_parser("drain", help="draining hopper: mass flow rate against bed height, critical height")
     drain.add_argument("run", help="trajectory of a hopper_drain run (H5MD)")

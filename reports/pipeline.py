@@ -193,7 +193,11 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True)
     p.set_defaults(func=pdf)
     args = parser.parse_args(argv)
-    args.func(args)
+    try:
+        args.func(args)
+    except (OSError, ValueError) as err:   # an unreadable run, statistics file or CSV: its name and why, one line
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
     return 0
 
 
