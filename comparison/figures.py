@@ -11,7 +11,7 @@ Experimental points (Natarajan et al. 1995) come from an optional CSV, drawn as 
     value      m/s
     error      optional, m/s. Where absent, fluctuations get the paper's error bars: 7 % of u' (transverse) and
                4 % of v' (streamwise) (Section 3.3); means get none.
-No digitized tables are public (see notes/verification.md): a user with digitized profiles supplies this file.
+No digitized tables are public (docs/verification.md): a user with digitized profiles supplies this file.
 """
 from __future__ import annotations
 

@@ -4,5 +4,5 @@ import os
 __version__ = "0.1.0"
 
 # Numba's TBB layer spun forever in its shutdown here (and ran slower than OpenMP in the probe of
-# ../shared/notes/performance.md): prefer OpenMP, then the built-in workqueue. Must be set before numba loads.
+# docs/performance.md): prefer OpenMP, then the built-in workqueue. Must be set before numba loads.
 os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")

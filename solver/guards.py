@@ -24,7 +24,7 @@ from .parameters import particle_masses
 
 DEEP_OVERLAP = 0.1      # refuse initial overlaps deeper than this fraction of the smaller radius
 FAST_OVERLAP = 0.1      # warn when a particle's speed gives a peak overlap above this fraction of its radius
-# Physical runs stay below 1 x budget. RK2 gains about x 2.7 after 300 bounces at N = 20 (verification.md) and must
+# Physical runs stay below 1 x budget. RK2 gains about x 2.7 after 300 bounces at N = 20 (docs/verification.md) and must
 # not trip the guard; an instability grows geometrically (x |G|^2 per step) and passes x 10 within a few steps.
 RUNAWAY_FACTOR = 10.0
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from granval.scene import Scene, SceneError
 
-# LIGGGHTS "no_history" with a huge gammat is the paper's static friction (../shared/notes/liggghts-3.8.md);
+# LIGGGHTS "no_history" with a huge gammat is the paper's static friction (docs/liggghts.md);
 # the LIGGGHTS-equivalent variant uses the same number so both engines compute min(gammat m* |v_t|, mu |F_n|).
 STATIC_GAMMAT = 1.0e10
 INERTIA_FACTOR = 0.4  # I = 2/5 m R^2, solid sphere
@@ -56,7 +56,7 @@ class TimeStep:
     stability_limit: float = math.inf   # largest dt the integrator tolerates for the stiffest contact
 
 
-# RK2 (Heun) has no stable dt for an undamped spring: |G|^2 = 1 + (w dt)^4 / 4 per step (verification.md). Its
+# RK2 (Heun) has no stable dt for an undamped spring: |G|^2 = 1 + (w dt)^4 / 4 per step (docs/verification.md). Its
 # bound is therefore one of energy gain: an undamped contact (pi / w long) may gain at most this fraction.
 RK2_GAIN_PER_CONTACT = 0.05
 # A train of impacts is harsher than one linear spring: each contact's onset and end err at random phase, and near
@@ -101,7 +101,7 @@ def stability_limit(scene: Scene) -> tuple[float, str]:
     normal mode w_n = sqrt(k_n / m*), damping ratio zeta_n = eta_n / (2 sqrt(m* k_n)) from Eq. 10. With history
     friction the sticking tangential mode runs at w_t = sqrt(3.5 kappa) w_n, kappa = k_t / k_n (the spring sees
     1/m* + R_i^2/I_i + R_j^2/I_j = 3.5/m*), damping ratio eta_t / (2 sqrt(k_t m* / 3.5)). Verlet: VERLET_SAFETY
-    times the damped bound of each mode; RK2: `rk2_bound`. Dense packings have higher eigenfrequencies (verification.md): this is
+    times the damped bound of each mode; RK2: `rk2_bound`. Dense packings have higher eigenfrequencies (docs/verification.md): this is
     a necessary limit, not a sufficient one.
     """
     c = scene.contact

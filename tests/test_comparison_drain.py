@@ -48,7 +48,7 @@ def test_a_drain_too_short_for_windows_is_refused(tmp_path):
 
 
 def test_beverloo_slot_rate_for_the_papers_slit():
-    """The 1.3 cm x 2.18 cm slit with 3 mm glass beads: 0.07-0.09 kg/s (../shared/notes/verification.md)."""
+    """The 1.3 cm x 2.18 cm slit with 3 mm glass beads: 0.07-0.09 kg/s (docs/verification.md)."""
     rate = beverloo_slot_rate(density=2600.0, packing=0.6, gravity=9.81, slit_width=0.013, slit_length=0.0218,
                               diameter=0.003, c=1.03, k=1.4)
     assert 0.065 < rate < 0.09

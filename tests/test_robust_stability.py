@@ -1,4 +1,4 @@
-"""Hard cases stay stable: each test asserts the physics (closed forms of ../shared/notes/verification.md), not
+"""Hard cases stay stable: each test asserts the physics (closed forms of docs/verification.md), not
 just that nothing raised. Plus the guards: the dt stability limit, runaway energy, deep overlaps, fast impacts.
 
 K = m R^2 / I = 5/2 for a solid sphere; w_n = sqrt(k_n / m*); Verlet is stable for w dt < 2.
@@ -307,7 +307,7 @@ def test_the_limit_is_the_real_one(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("integrator,words", [("verlet", "sticking tangential"), ("rk2", "RK2")])
 def test_the_limit_knows_the_tangential_mode_and_rk2(integrator, words):
-    """History with k_t = k_n: w_t = sqrt(3.5) w_n sets the limit (0.5 x 1.07 sqrt(m*/k_n), verification.md); RK2's
+    """History with k_t = k_n: w_t = sqrt(3.5) w_n sets the limit (0.5 x 1.07 sqrt(m*/k_n), docs/verification.md); RK2's
     bound is its own (one undamped contact may gain 5 %: w dt <= 0.396)."""
     text = rattle(integrator=integrator, tangential="history", tangential_stiffness=K_N)
     ts = time_step(parse_scene(text))

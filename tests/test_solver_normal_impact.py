@@ -1,4 +1,4 @@
-"""Normal impacts against closed forms (../shared/notes/verification.md): restitution e and contact time tau."""
+"""Normal impacts against closed forms (docs/verification.md): restitution e and contact time tau."""
 import math
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Oblique sphere-plane impacts against rigid-body and linear-spring closed forms (../shared/notes/verification.md).
+"""Oblique sphere-plane impacts against rigid-body and linear-spring closed forms (docs/verification.md).
 
 Plane y = 0, sphere incident with velocity (V_t, -V_n, 0) and no spin; K = m R^2 / I = 5/2. The contact point of
 the sphere slides with v_x + R w_z.
