@@ -5,48 +5,21 @@ import numpy as np
 import pytest
 
 from conftest import require_liggghts
+from scene_text import scene_toml
 from granval.liggghts_inputs.runner import run_liggghts
 from granval.scene import parse_scene
 from granval.solver.engine import run_scene
 from granval.trajectory import UNITS, read_trajectory, xdmf_path
 
 # three beads in a periodic box over a floor, one of them fixed: every array a reader sees varies per particle
-SCENE = """
-[material]
-density = 2500.0
-restitution = 0.9
-friction = 0.3
-[contact]
-normal_stiffness = 1.0e4
-tangential = "history"
-variant = "liggghts"
-[time]
-steps_per_collision = 50
-duration = 4.0e-4
-output_interval = 5.0e-5
-[gravity]
-acceleration = [0.0, 0.0, -9.81]
-[box]
-lo = [-0.01, -0.01, 0.0]
-hi = [0.01, 0.01, 0.02]
-periodic = [true, true, false]
-[[walls.plane]]
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 0.0, 1.0]
-[[particles]]
-position = [0.0, 0.0, 0.00205]
-velocity = [0.3, 0.0, -0.5]
-angular_velocity = [0.0, 20.0, 0.0]
-radius = 0.002
-[[particles]]
-position = [0.005, 0.0, 0.0021]
-radius = 0.002
-fixed = true
-[[particles]]
-position = [-0.006, 0.004, 0.008]
-velocity = [-0.2, 0.4, 0.1]
-radius = 0.0015
-"""
+SCENE = scene_toml(
+    particles=[dict(position=(0.0, 0.0, 0.00205), velocity=(0.3, 0.0, -0.5), angular_velocity=(0.0, 20.0, 0.0),
+                    radius=0.002),
+               dict(position=(0.005, 0.0, 0.0021), radius=0.002, fixed=True),
+               dict(position=(-0.006, 0.004, 0.008), velocity=(-0.2, 0.4, 0.1), radius=0.0015)],
+    planes=[((0.0, 0.0, 0.0), (0.0, 0.0, 1.0))], box=((-0.01, -0.01, 0.0), (0.01, 0.01, 0.02), (True, True, False)),
+    density=2500.0, restitution=0.9, friction=0.3, normal_stiffness=1.0e4, variant="liggghts",
+    duration=4.0e-4, output_interval=5.0e-5, gravity=(0.0, 0.0, -9.81))
 
 
 @pytest.fixture(scope="module", params=["numba", "liggghts"])
