@@ -162,7 +162,10 @@ def _finish(fig, ax, title: str, out, legend: str = "best"):
         ax.set_title(title, fontsize=10)
     if out is not None:
         import matplotlib.pyplot as plt
-        fig.savefig(out, dpi=130)
+
+        from granval.integrity import written_whole
+        with written_whole(out) as partial:
+            fig.savefig(partial, dpi=130)
         plt.close(fig)
     return fig
 

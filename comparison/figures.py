@@ -124,5 +124,7 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
         fig.suptitle(title)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=150)
+        from granval.integrity import written_whole
+        with written_whole(out) as partial:
+            fig.savefig(partial, dpi=150)
     return fig

@@ -36,6 +36,7 @@ import pandas as pd
 
 from granval.comparison.blocks import DEFAULT_BLOCKS, block_index, standard_error_of_blocks
 from granval.comparison.velocities import PAPER_FRAME_RATE, displacement_velocities
+from granval.integrity import written_whole
 from granval.trajectory import Trajectory
 
 MIN_SAMPLES = 10            # fewer velocity samples than this: the bin's velocity statistics are masked
@@ -94,7 +95,8 @@ def profile_path(run: str | Path) -> Path:
 def write_profile(profile: pd.DataFrame, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    profile.to_csv(path, index=False, float_format="%.9g")
+    with written_whole(path) as partial:
+        profile.to_csv(partial, index=False, float_format="%.9g")
     return path
 
 

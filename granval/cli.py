@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import sys
 import warnings
@@ -54,6 +55,7 @@ def _run(args) -> int:
     # the model overrides come after opening: settling used the [settle] values, so they share the bed
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
                        settled=info.get("settled_state"))
+    from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     time_step(scene)               # a refused dt stops both engines before anything is written
@@ -74,11 +76,15 @@ def _run(args) -> int:
             print(f"granval: the simulation failed: {err}", file=sys.stderr)
             return 3
         except OSError as err:
-            print(f"granval: error: writing {out} failed: {err}", file=sys.stderr)
-            return 2
+            return _write_failed(out, err, ckpt.checkpoint_path(out))
     else:
-        from granval.liggghts_inputs.runner import run_liggghts
-        meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np)
+        from granval.liggghts_inputs.runner import restart_folder, run_liggghts
+        try:
+            meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
+                                checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
+                                resume=not args.fresh)
+        except OSError as err:
+            return _write_failed(out, err, restart_folder(out))
     print(f"wrote {out}: {meta['steps']} steps in {meta['wall_s']:.2f} s "
           f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s)")
     return 0
@@ -134,7 +140,7 @@ def _stats(args) -> int:
             print(f"mass flow rate through y = {s.slit_y:g} m: {flow.rate:.6g} +- {flow.err:.2g} kg/s "
                   f"({flow.crossings} passages in {flow.duration:.4g} s)")
     except (OSError, ValueError) as err:
-        print(f"granval: error: {err}", file=sys.stderr)
+        print(f"granval: error: {_os_error(err) if isinstance(err, OSError) else err}", file=sys.stderr)
         return 2
     return 0
 
@@ -160,7 +166,9 @@ def _drain(args) -> int:
         run = Path(args.run)
         folder = Path(args.out_dir) if args.out_dir else run.parent
         folder.mkdir(parents=True, exist_ok=True)
-        result.history.to_csv(folder / f"{run.stem}.drain.csv", index=False, float_format="%.9g")
+        from granval.integrity import written_whole
+        with written_whole(folder / f"{run.stem}.drain.csv") as partial:
+            result.history.to_csv(partial, index=False, float_format="%.9g")
         drain_figure(result, band=band, paper_rate=paper,
                      title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
                      out=folder / f"{run.stem}.drain.png")
@@ -175,7 +183,7 @@ def _drain(args) -> int:
                   f"kg/s; the plateau is {100 * (result.plateau_rate / paper - 1):+.1f} % from it")
         print(f"wrote {folder / (run.stem + '.drain.csv')} and {folder / (run.stem + '.drain.png')}")
     except (OSError, ValueError) as err:
-        print(f"granval: error: {err}", file=sys.stderr)
+        print(f"granval: error: {_os_error(err) if isinstance(err, OSError) else err}", file=sys.stderr)
         return 2
     return 0
 
@@ -218,6 +226,21 @@ def _accuracy(args) -> int:
     return 0
 
 
+def _os_error(err: OSError) -> str:
+    """One line for an OSError: a full disk or a file-size limit said as such (h5py's own text kept short)."""
+    text = " ".join(str(err).split())
+    if err.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT) or "errno = 27" in text or "errno = 28" in text:
+        return f"{text} (the disk is full or a file-size limit was reached)"
+    return text
+
+
+def _write_failed(out: Path, err: OSError, kept: Path) -> int:
+    resume = f"; {kept} is intact: run the same command again to resume" if kept.exists() else ""
+    earlier = f"; the earlier {out} is untouched" if out.exists() else ""
+    print(f"granval: error: writing {out} failed: {_os_error(err)}{earlier}{resume}", file=sys.stderr)
+    return 2
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -241,8 +264,9 @@ class _Parser(argparse.ArgumentParser):
 def _number(kind, lo=None, lo_open=False, hi=None, hi_open=False):
     """An argparse type: a finite int or float within [lo, hi] (open ends where asked); NaN and inf refused."""
     left, right = "(" if lo_open else "[", ")" if hi_open else "]"
-    allowed = ("a whole number" if kind is int else "a finite number") + (
-        "" if lo is None and hi is None else f" in {left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}")
+    allowed = "a whole number" if kind is int else "a finite number"
+    if lo is not None or hi is not None:
+        allowed += f" in {left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
 
     def convert(text: str):
         try:
@@ -260,6 +284,9 @@ def _number(kind, lo=None, lo_open=False, hi=None, hi_open=False):
 FINITE = _number(float)
 POSITIVE = _number(float, lo=0.0, lo_open=True)
 NONNEGATIVE = _number(float, lo=0.0)
+ANGLE = _number(float, lo=0.0, lo_open=True, hi=90.0, hi_open=True)
+RESTITUTION = _number(float, lo=0.0, lo_open=True, hi=1.0)
+FRACTION = _number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True)
 
 
 def main(argv=None) -> int:
@@ -276,24 +303,27 @@ def main(argv=None) -> int:
     run.add_argument("--np", type=_number(int, lo=1), default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--checkpoint-seconds", type=NONNEGATIVE, default=60.0, metavar="T",
-                     help="numba: checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames)")
+                     help="checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames); liggghts: a "
+                          "restart file every T s at a nominal 5 M particle-steps/s per rank")
     run.add_argument("--checkpoint-frames", type=_number(int, lo=0), default=0, metavar="K",
-                     help="numba: also checkpoint every K stored frames (default 0 = off)")
+                     help="also checkpoint every K stored frames (default 0 = off); liggghts: a restart file "
+                          "every K frames instead")
     run.add_argument("--fresh", action="store_true",
-                     help="numba: start over even if a checkpoint of this scene exists (default: resume from it)")
+                     help="start over even if a checkpoint (liggghts: restart file) of this scene exists (default: "
+                          "resume from it)")
     run.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.add_argument("--settled", metavar="STATE.h5", help="start from this bed (from granval settle) instead")
     run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
     run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
-    run.add_argument("--restitution", type=_number(float, lo=0.0, lo_open=True, hi=1.0), metavar="E", help="override [material] restitution")
-    run.add_argument("--angle", type=_number(float, lo=0.0, lo_open=True, hi=90.0, hi_open=True), metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
+    run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
+    run.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     settle.add_argument("scene")
     settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
-    settle.add_argument("--angle", type=_number(float, lo=0.0, lo_open=True, hi=90.0, hi_open=True), metavar="ALPHA", help="override [hopper] angle, degrees")
+    settle.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees")
     settle.add_argument("--quiet", action="store_true", help="no progress bar")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
@@ -315,7 +345,7 @@ def main(argv=None) -> int:
     drain.add_argument("--preset", help="the preset the run used (default: the one stored in the run)")
     drain.add_argument("--window", type=POSITIVE, default=0.2, help="time window per rate sample, s (default 0.2)")
     drain.add_argument("--t-start", type=NONNEGATIVE, default=0.2, help="skip the opening transient, s (default 0.2)")
-    drain.add_argument("--tolerance", type=_number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True), default=0.05, help="plateau band, relative (default 0.05)")
+    drain.add_argument("--tolerance", type=FRACTION, default=0.05, help="plateau band, relative (default 0.05)")
     drain.add_argument("--out-dir", help="folder for RUN.drain.csv and RUN.drain.png (default: next to the run)")
     drain.set_defaults(func=_drain)
     snap = sub.add_parser("snapshot", help="a picture of a run's scene: side (x-y) and top (x-z) view of a frame")
@@ -346,6 +376,9 @@ def main(argv=None) -> int:
         return args.func(args)
     except (SceneError, MemoryLimitError) as err:
         print(f"granval: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:   # an output that cannot be written (settled beds, profiles, figures)
+        print(f"granval: error: {_os_error(err)}; nothing written before was changed", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
         print(f"granval: interrupted{': ' + str(err) if str(err) else ''}", file=sys.stderr)

@@ -14,6 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from granval.integrity import DamagedFile, digest, set_aside
 from granval.scene import Material, Particles, Plane, Scene, SceneError
 from granval.trajectory import hdf5_reason
 
@@ -70,28 +71,71 @@ def settle(scene: Scene, *, progress: bool = False) -> dict:
                 max_speed=max_speed, rested=bool(max_speed < scene.settle.rest_speed))
 
 
-def save_state(path: Path, state: dict, attrs: dict):
-    partial = path.with_name(path.name + ".partial")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(partial, "w") as f:
-        for key in ("position", "velocity", "angular_velocity", "radius", "fixed"):
-            f.create_dataset(key, data=state[key])
-        for key in ("time", "max_speed", "rested"):
-            f.attrs[key] = state[key]
-        for key, value in attrs.items():
-            f.attrs[key] = value
-    os.replace(partial, path)
-
-
 STATE_ARRAYS = ("position", "velocity", "angular_velocity", "radius", "fixed")
 STATE_ATTRS = ("time", "max_speed", "rested")
 
 
+def _bed_digest(state: dict) -> str:
+    return digest(*(np.asarray(state[key]) for key in STATE_ARRAYS),
+                  np.array([float(state["time"]), float(state["max_speed"]), float(bool(state["rested"]))]))
+
+
+def save_state(path: Path, state: dict, attrs: dict):
+    """The bed to `path` (via .partial and a rename), with the SHA-256 of its arrays and facts."""
+    partial = path.with_name(path.name + ".partial")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with h5py.File(partial, "w") as f:
+            for key in STATE_ARRAYS:
+                f.create_dataset(key, data=state[key])
+            for key in STATE_ATTRS:
+                f.attrs[key] = state[key]
+            for key, value in attrs.items():
+                f.attrs[key] = value
+            f.attrs["sha256"] = _bed_digest(state)
+        os.replace(partial, path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+
+
 def load_state(path: Path) -> dict:
-    with _open_state(path) as f:
-        state = {key: f[key][()] for key in STATE_ARRAYS}
-        state.update({key: f.attrs[key] for key in STATE_ATTRS})
+    """A saved bed, checked: readable HDF5 with every array (`_open_state`), shapes that fit together, finite
+    values, its SHA-256 (beds written before the checksum: the structure alone). DamagedFile says what is wrong."""
+    try:
+        with _open_state(path) as f:
+            state = {key: f[key][()] for key in STATE_ARRAYS}
+            state.update({key: f.attrs[key] for key in STATE_ATTRS})
+            stored = f.attrs.get("sha256")
+            attrs = {key: f.attrs[key] for key in ("scene", "preset", "key") if key in f.attrs}
+    except SceneError as err:
+        raise DamagedFile(str(err)) from None
+    except Exception as err:   # OSError (a truncated dataset), ...
+        raise DamagedFile(f"{path}: not a readable settled bed ({type(err).__name__}: {err})") from None
+    n = len(np.atleast_1d(state["radius"]))
+    shapes = {key: np.shape(state[key]) for key in STATE_ARRAYS}
+    if any(shapes[key] != (n, 3) for key in STATE_ARRAYS[:3]) or shapes["fixed"] != (n,) or shapes["radius"] != (n,):
+        raise DamagedFile(f"{path}: the bed's arrays do not fit together ({shapes})")
+    if not all(np.isfinite(np.asarray(state[key], float)).all() for key in STATE_ARRAYS[:4]):
+        raise DamagedFile(f"{path}: the bed holds non-finite values")
     state["fixed"] = state["fixed"].astype(bool)
+    if stored is not None and (stored.decode() if isinstance(stored, bytes) else str(stored)) != _bed_digest(state):
+        raise DamagedFile(f"{path}: its SHA-256 does not match its contents")
+    state["attrs"] = {k: (v.decode() if isinstance(v, bytes) else str(v)) for k, v in attrs.items()}
+    return state
+
+
+def check_bed(scene: Scene, path: Path) -> dict:
+    """load_state, and the bed must be this scene's: its particle count, radii and fixed flags (DamagedFile)."""
+    state = load_state(path)
+    p = scene.particles
+    if len(state["radius"]) != p.count or not (np.array_equal(state["radius"], p.radius)
+                                                and np.array_equal(state["fixed"], p.fixed)):
+        raise DamagedFile(f"{path}: a bed of {len(state['radius'])} particles that are not this scene's "
+                          f"{p.count} (it belongs to another scene)")
+    attrs = state["attrs"]
+    if attrs.get("scene", scene.text) != scene.text or attrs.get("preset", scene.preset) != scene.preset:
+        raise DamagedFile(f"{path}: this settled bed belongs to another scene text or preset")
     return state
 
 
@@ -133,8 +177,12 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
         return scene, {}
     path = settled_state_path(scene, state_folder)
     if path.exists():
-        log(f"settled bed: reusing {path}")
-    else:
+        try:
+            check_bed(scene, path)
+            log(f"settled bed: reusing {path}")
+        except DamagedFile as err:
+            set_aside(path, str(err).removeprefix(f"{path}: "), "settling the bed again")
+    if not path.exists():
         log(f"settling the bed (up to {scene.settle.duration:g} s) ...")
         state = settle(scene, progress=progress)
         save_state(path, state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
@@ -152,12 +200,17 @@ def settle_to(scene: Scene, path: Path, *, progress: bool = False) -> dict:
 
 def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
     """The scene opened from a bed saved by `settle_to`; refused if the bed was settled from another scene."""
-    with _open_state(path) as f:
-        key = f.attrs.get("key", "")
-    key = key.decode() if isinstance(key, bytes) else str(key)
+    try:
+        key = load_state(path)["attrs"].get("key", "")
+    except DamagedFile as err:
+        raise SceneError(f"--settled {err}; settle it again: granval settle") from None
     # beds saved by `prepare` before they carried their key have it in their name (settled_state_path)
     key = key or path.name.removesuffix(".settled.h5").rsplit("-", 1)[-1]
     if key != state_key(scene):
         raise SceneError(f"{path}: this settled bed belongs to another scene, preset or solver version "
                          "(settle it again: granval settle)")
+    try:
+        check_bed(scene, path)
+    except DamagedFile as err:
+        raise SceneError(f"--settled {err}; settle it again: granval settle") from None
     return _opened(scene, path)

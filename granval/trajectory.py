@@ -97,11 +97,13 @@ class TrajectoryWriter:
         """An H5MD time-dependent element: step, time (s) and value (F, *shape) datasets, extensible in F."""
         g = parent.create_group(name)
         chunk_frames = max(1, min(64, int(4e6 // max(1, 8 * int(np.prod(shape, dtype=np.int64))))))
-        return (g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,)),
-                cls._unit(g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)),
-                          "time"),
+        # fletcher32: HDF5 checksums every chunk, so a reader meets a damaged chunk as an error, not as data
+        return (g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,),
+                                 fletcher32=True),
+                cls._unit(g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,),
+                                           fletcher32=True), "time"),
                 cls._unit(g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
-                                           chunks=(chunk_frames,) + shape), name))
+                                           chunks=(chunk_frames,) + shape, fletcher32=True), name))
 
     def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, kinetic_energy):
         """Queue one frame; frames are written in blocks (resizing HDF5 datasets per frame is slow)."""
@@ -199,7 +201,7 @@ def read_trajectory(path: str | Path, frames=None) -> Trajectory:
             # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
             edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
             boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
-            return Trajectory(
+            traj = Trajectory(
                 step=g["position/step"][pick], time=g["position/time"][pick], position=g["position/value"][pick],
                 image=g["image/value"][pick], velocity=g["velocity/value"][pick],
                 angular_velocity=g["angular_velocity/value"][pick],
@@ -208,10 +210,23 @@ def read_trajectory(path: str | Path, frames=None) -> Trajectory:
                 box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
                 attrs={k: (v.decode() if isinstance(v, bytes) else v)
                        for k, v in f["parameters/granval"].attrs.items()})
+            return _fitting(path, traj)
         except KeyError as err:
             raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None
         except OSError as err:
             raise ValueError(f"{path}: unreadable run file ({hdf5_reason(err)})") from None
+
+
+def _fitting(path: Path, traj: Trajectory) -> Trajectory:
+    """The trajectory if its elements' shapes fit together (F frames of N particles), else ValueError."""
+    frames, n = traj.position.shape[:2]
+    per_particle = (traj.position, traj.velocity, traj.angular_velocity, traj.image)
+    fits = (all(a.shape == (frames, n, 3) for a in per_particle)
+            and traj.step.shape == traj.time.shape == traj.kinetic_energy.shape == (frames,)
+            and traj.radius.shape == traj.mass.shape == traj.fixed.shape == (n,))
+    if not fits:
+        raise ValueError(f"{path}: not a complete granval run (its elements' shapes do not fit together)")
+    return traj
 
 
 def trajectory_frames(path: str | Path) -> int:

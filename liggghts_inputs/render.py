@@ -34,6 +34,7 @@ class Rendered:
     dt: float
     tangential: str                   # the LIGGGHTS tangential model name
     model_differences: tuple[str, ...]
+    segment_steps: int = 0            # a restart file after every segment (explicit.in)
 
 
 def _num(x) -> str:
@@ -227,7 +228,8 @@ def _data_text(scene: Scene, lo, hi) -> str:
     return "\n".join(out) + "\n"
 
 
-def render_scene(scene: Scene, folder, *, thermo_every: int | None = None) -> Rendered:
+def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
+                 segment_frames: int | None = None) -> Rendered:
     """Write the deck, params.in, walls.in, particles.data and STL files for `scene` into `folder`."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -242,6 +244,9 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None) -> Re
     g = float(np.linalg.norm(scene.gravity))
     if thermo_every is None:
         thermo_every = ts.steps_per_frame * max(1, ts.frames // 100)
+    # a restart file every segment_frames frames (the runner's checkpoint cadence); by default one segment
+    segment_frames = min(ts.frames, segment_frames or ts.frames)
+    segment_steps = segment_frames * ts.steps_per_frame
 
     params = {
         "data_file": "particles.data", "walls_file": "walls.in", "dump_file": DUMP_FILE,
@@ -253,6 +258,8 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None) -> Re
         "mu": _num(mu), "tangential": tangential,
         "dt": _num(ts.dt), "steps": str(ts.total_steps), "steps_per_frame": str(ts.steps_per_frame),
         "thermo_every": str(thermo_every),
+        "segment_steps": str(segment_steps), "n_segments": str(-(-ts.total_steps // segment_steps)),
+        "first_segment": "1", "resume": "0", "restart_file": "none",
         "n_frozen": str(int(scene.particles.fixed.sum())),
         "gravity": _num(g),
         "gravity_x": _num(scene.gravity[0] / g if g else 0.0), "gravity_y": _num(scene.gravity[1] / g if g else 0.0),
@@ -287,4 +294,4 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None) -> Re
         deck_text = "\n".join(note) + "\n#\n" + deck_text
     (folder / DECK).write_text(deck_text)
     return Rendered(folder=folder, deck=DECK, steps=ts.total_steps, steps_per_frame=ts.steps_per_frame, dt=ts.dt,
-                    tangential=tangential, model_differences=tuple(differences))
+                    tangential=tangential, model_differences=tuple(differences), segment_steps=segment_steps)

@@ -4,19 +4,30 @@
 (under `mpirun -np K` for K > 1 ranks), streams the step count to a progress bar, and on success converts the
 dump frame by frame with `granval.trajectory.TrajectoryWriter`. A failed run raises `LiggghtsError` with the
 ERROR line of LIGGGHTS and leaves no trajectory behind (the scratch folder is kept for inspection).
+
+Resuming (the Numba engine's checkpoints, for LIGGGHTS): with a checkpoint cadence the run lives in RUN.h5.liggghts/
+next to the output and runs in segments, a LIGGGHTS restart file after each (explicit.in). Killed, it leaves
+restart.STEP and the dump parts frames.START.dump; the same command again continues from the last restart
+(`read_restart`), writing a new dump part, and the parts are spliced at the restart steps. A changed scene, other
+ranks or another cadence start over (granval-resume.json says what the folder holds), as does --fresh.
 """
 from __future__ import annotations
 
+import json
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time as wallclock
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from granval.integrity import DamagedFileWarning
 from granval.scene import Scene
+from granval.solver.checkpoint import scene_hash
 from granval.solver.effects import effects_of
 from granval.solver.parameters import INERTIA_FACTOR, particle_masses, time_step
 from granval.trajectory import TrajectoryWriter
@@ -36,8 +47,38 @@ def find_liggghts() -> str:
     return path
 
 
-def _command(binary: str, deck: str, ranks: int) -> list[str]:
+RESUME_FILE = "granval-resume.json"
+NOMINAL_RATE = 5e6   # particle-steps/s per rank: turns --checkpoint-seconds into a fixed number of frames
+
+
+def restart_folder(out) -> Path:
+    """Where a resumable LIGGGHTS run keeps its deck, restart files and dump parts: RUN.h5.liggghts/."""
+    out = Path(out)
+    return out.with_name(out.name + ".liggghts")
+
+
+def segment_frames(scene: Scene, ranks: int, checkpoint_frames: int | None, checkpoint_seconds: float | None) -> int:
+    """Frames between restart files: --checkpoint-frames K, else what LIGGGHTS runs in about T seconds at a
+    nominal 5 M particle-steps/s per rank (a fixed number: an interrupted and an uninterrupted run must cut
+    their segments at the same steps), 0 without either (one segment, no restart files)."""
+    ts = time_step(scene)
+    if checkpoint_frames:
+        return int(checkpoint_frames)
+    if checkpoint_seconds:
+        per_frame = scene.particles.count * ts.steps_per_frame / (NOMINAL_RATE * ranks)
+        return max(1, round(checkpoint_seconds / per_frame))
+    return 0
+
+
+def _latest_restart(folder: Path) -> int | None:
+    steps = [int(p.name.split(".", 1)[1]) for p in folder.glob("restart.*") if p.name.split(".", 1)[1].isdigit()]
+    return max(steps) if steps else None
+
+
+def _command(binary: str, deck: str, ranks: int, variables: dict | None = None) -> list[str]:
     cmd = [binary, "-in", deck, "-log", "log.liggghts"]
+    for name, value in (variables or {}).items():
+        cmd += ["-var", name, str(value)]
     # LIGGGHTS' stdout is block-buffered into our pipe, and error->one() (e.g. "ERROR on proc 0: assertion
     # failed ...") calls MPI_Abort without flushing it: the ERROR line was lost and only Open MPI's MPI_ABORT
     # banner came back. Line buffering (coreutils stdbuf) keeps it.
@@ -61,6 +102,16 @@ def _error_text(lines: list[str]) -> str:
     return "no ERROR line; the output ended with:\n" + "\n".join(tail)
 
 
+def _die_with_parent():
+    """In the child before exec (Linux): SIGKILL it when granval dies, even by SIGKILL, so no orphaned LIGGGHTS
+    goes on writing into a restart folder that a rerun resumes from."""
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool) -> tuple[list[str], str]:
     """Run LIGGGHTS in `folder`, streaming its thermo lines into a progress bar; returns (output lines, version)."""
     bar = None
@@ -72,7 +123,8 @@ def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool)
     thermo = re.compile(r"^\s*(\d+)\s+\d+\s+\S+\s*$")  # "step atoms ke"
     done = 0
     proc = subprocess.Popen(cmd, cwd=folder, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, errors="replace", bufsize=1)
+                            stderr=subprocess.STDOUT, text=True, errors="replace", bufsize=1,
+                            preexec_fn=_die_with_parent)
     try:
         for line in proc.stdout:
             lines.append(line)
@@ -113,8 +165,9 @@ def _rebuilds(lines: list[str]) -> int:
     return -1
 
 
-def read_dump_frames(path: Path, n: int):
-    """Yield (step, columns (n, 13) float array) per frame of a `dump custom` file sorted by id."""
+def read_dump_frames(path: Path, n: int, stop: int | None = None):
+    """Yield (step, columns (n, 13) float array) per frame of a `dump custom` file sorted by id, up to (not
+    including) step `stop`."""
     with open(path) as f:
         while True:
             line = f.readline()
@@ -123,6 +176,8 @@ def read_dump_frames(path: Path, n: int):
             if not line.startswith("ITEM: TIMESTEP"):
                 raise LiggghtsError(f"{path}: unexpected dump line {line!r}")
             step = int(f.readline())
+            if stop is not None and step >= stop:
+                return
             f.readline()
             count = int(f.readline())
             if count != n:
@@ -155,21 +210,53 @@ def wrap(x: np.ndarray, image: np.ndarray, lo: np.ndarray, hi: np.ndarray, perio
 
 
 def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = "", ranks: int = 1,
-                 keep_folder=None) -> dict:
+                 keep_folder=None, checkpoint_frames: int | None = None, checkpoint_seconds: float | None = None,
+                 resume: bool = False, say=print) -> dict:
     """Run `scene` in LIGGGHTS and write an H5MD trajectory to `out`; returns run metadata.
 
-    `keep_folder`: render and run there instead of a scratch folder, and keep it (for inspection).
+    `keep_folder`: render and run there instead of a scratch folder, and keep it (for inspection). With a
+    checkpoint cadence the run keeps restart files in `restart_folder(out)`, and `resume` continues from the last.
     """
     if ranks < 1:
         raise LiggghtsError(f"--np {ranks}: the number of MPI ranks must be >= 1")
     binary = find_liggghts()
-    folder = Path(keep_folder) if keep_folder is not None else Path(tempfile.mkdtemp(prefix="granval-liggghts-"))
+    segments = segment_frames(scene, ranks, checkpoint_frames, checkpoint_seconds)
+    if keep_folder is not None:
+        folder = Path(keep_folder)
+    elif segments:
+        folder = restart_folder(out)
+    else:
+        folder = Path(tempfile.mkdtemp(prefix="granval-liggghts-"))
     t0 = wallclock.perf_counter()
-    rendered = render_scene(scene, folder)
     ts = time_step(scene)
+    held = dict(scene_sha256=scene_hash(scene), ranks=ranks, segment_frames=segments, dt=ts.dt,
+                steps=ts.total_steps)
+    start = _resume_point(folder, held, say) if (resume and segments and keep_folder is None) else None
+    if start is None and keep_folder is None and segments and folder.exists():
+        shutil.rmtree(folder)
+    rendered = render_scene(scene, folder, segment_frames=segments or None)
+    (folder / RESUME_FILE).write_text(json.dumps(held))
     t1 = wallclock.perf_counter()
     watch = progress and ts.total_steps * scene.particles.count > 2e7
-    lines, version = _run_process(_command(binary, rendered.deck, ranks), folder, rendered.steps, watch)
+    try:
+        lines, version = _run_process(_command(binary, rendered.deck, ranks, _segment_vars(rendered, start)),
+                                      folder, rendered.steps, watch)
+    except LiggghtsError as err:
+        if start is None:
+            raise
+        # a restart file LIGGGHTS cannot read (damaged) is never fatal: the run starts over
+        warnings.warn(f"resuming from {folder / f'restart.{start}'} failed ({str(err).splitlines()[-1]}); the run "
+                      "starts over", DamagedFileWarning, stacklevel=2)
+        for part in folder.glob("frames.*.dump"):
+            part.unlink()
+        start = None
+        lines, version = _run_process(_command(binary, rendered.deck, ranks, _segment_vars(rendered, None)),
+                                      folder, rendered.steps, watch)
+    except KeyboardInterrupt:
+        if segments and _latest_restart(folder) is not None:
+            raise KeyboardInterrupt(f"LIGGGHTS stopped; its restart files are kept in {folder}: run the same "
+                                    "command again to resume (--fresh starts over)") from None
+        raise
     process_s = wallclock.perf_counter() - t1
     run_s = _loop_time(lines) or process_s
 
@@ -192,7 +279,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     try:
         frames = 0
         expected = 0
-        for step, rows in read_dump_frames(folder / DUMP_FILE, p.count):
+        for step, rows in read_dump_parts(folder, p.count):
             if step != expected:
                 raise LiggghtsError(f"dump frame at step {step}, expected step {expected}")
             x, image = wrap(rows[:, 1:4], rows[:, 4:7].astype(np.int32), box_lo, box_hi, periodic)
@@ -213,6 +300,53 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     except BaseException:
         writer.abort()
         raise
+    meta["resumed_from_step"] = start or 0
     if keep_folder is None:
         shutil.rmtree(folder, ignore_errors=True)
     return meta
+
+
+def _resume_point(folder: Path, held: dict, say) -> int | None:
+    """The step of the last restart file in `folder` if it holds this very run (scene, ranks, cadence), else
+    None (said why)."""
+    if not folder.exists():
+        return None
+    try:
+        found = json.loads((folder / RESUME_FILE).read_text())
+    except (OSError, ValueError):
+        found = None
+    if found != held:
+        what = "the scene changed" if isinstance(found, dict) and found.get("scene_sha256") != \
+            held["scene_sha256"] else "the ranks or the cadence differ" if isinstance(found, dict) else \
+            "it does not say which run it holds"
+        say(f"LIGGGHTS restart folder {folder} does not match this run ({what}); starting over")
+        return None
+    start = _latest_restart(folder)
+    if start is None:
+        say(f"no LIGGGHTS restart file in {folder} yet; starting over")
+        return None
+    say(f"resuming the LIGGGHTS run from {folder / f'restart.{start}'} (step {start} of {held['steps']})")
+    return start
+
+
+def _segment_vars(rendered, start: int | None) -> dict:
+    """-var overrides of explicit.in: the dump part's name and, resuming, the restart and the next segment."""
+    if start is None:
+        return dict(dump_file="frames.0.dump")
+    return dict(dump_file=f"frames.{start}.dump", resume=1, restart_file=f"restart.{start}",
+                first_segment=start // rendered.segment_steps + 1)
+
+
+def read_dump_parts(folder: Path, n: int):
+    """The frames of the dump parts frames.START.dump in order: each part up to the next one's start (a part
+    cut off by a kill ends after that restart step, so its whole frames are the ones used)."""
+    parts = sorted((int(p.name.split(".")[1]), p) for p in folder.glob("frames.*.dump")
+                   if p.name.split(".")[1].isdigit())
+    if not parts:   # a folder rendered and run by hand
+        yield from read_dump_frames(folder / DUMP_FILE, n)
+        return
+    for k, (first, path) in enumerate(parts):
+        end = parts[k + 1][0] if k + 1 < len(parts) else None
+        for step, rows in read_dump_frames(path, n, stop=end):
+            if step >= first:
+                yield step, rows

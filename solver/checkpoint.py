@@ -8,6 +8,9 @@ Files next to the output RUN.h5 while a run is under way:
                       step, the neighbour list with its springs, the list's build positions, the wall springs) plus
                       the number of frames in the log, the scene's SHA-256 and the solver's source digest. Written
                       to a temporary name, fsync'ed and renamed, so it is always a whole checkpoint or the old one.
+Neither is trusted when read back: the checkpoint stores the SHA-256 of its arrays and meta, and the CRC-32 of
+the frame log's first `frames` records; a damaged checkpoint (cut short, a bit flipped) is moved aside to
+RUN.h5.checkpoint.corrupt with a warning and the run starts over, a frame log that fails its CRC starts over too.
 The frame log is fsync'ed before the checkpoint that counts its frames is renamed into place, so a checkpoint
 never counts frames the disk does not hold. Only at the end is the log converted into RUN.h5 (via RUN.h5.partial
 and an atomic rename); a reader therefore sees a complete trajectory or none.
@@ -17,13 +20,15 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from granval import __version__
+from granval.integrity import DamagedFile, digest
 
-FORMAT = 2  # 2: the half neighbour list (start, index, shear, tstart, tentry)
+FORMAT = 3  # 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32
 STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear")
 NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear", "nbr_tstart", "nbr_tentry")
 
@@ -77,23 +82,41 @@ def save_checkpoint(path: Path, meta: dict, state):
     for name, array in zip(NBR_ARRAYS, state.nbr):
         arrays[name] = array
     meta = dict(meta, format=FORMAT, step=int(state.step), rebuilds=int(state.rebuilds))
+    text = json.dumps(meta, sort_keys=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, meta=np.array(text), sha256=np.array(_checksum(text, arrays)), **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # (a full disk: the previous checkpoint stays as it was)
+        raise
     _fsync_folder(path.parent)
 
 
+def _checksum(meta_text: str, arrays: dict) -> str:
+    return digest(np.frombuffer(meta_text.encode(), np.uint8), *(arrays[name] for name in sorted(arrays)))
+
+
 def load_checkpoint(path: Path):
-    """(meta, arrays) of a checkpoint, or None when it is missing or unreadable."""
+    """(meta, arrays) of a checkpoint, None when there is none; DamagedFile when it cannot be trusted
+    (not a readable archive, arrays missing, or the SHA-256 of meta and arrays not the one stored)."""
+    if not path.exists():
+        return None
     try:
         with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in data.files if name != "meta"}
-    except (OSError, ValueError, KeyError, EOFError):
-        return None
+            text, stored = str(data["meta"]), str(data["sha256"])
+            arrays = {name: data[name] for name in data.files if name not in ("meta", "sha256")}
+        meta = json.loads(text)
+    except Exception as err:  # zipfile.BadZipFile, zlib.error, EOFError, KeyError, ValueError, OSError, ...
+        raise DamagedFile(f"unreadable: {type(err).__name__}: {err}") from None
+    if _checksum(text, arrays) != stored:
+        raise DamagedFile("its SHA-256 does not match its contents")
+    missing = [name for name in STATE_ARRAYS + NBR_ARRAYS if name not in arrays]
+    if missing or not isinstance(meta, dict):
+        raise DamagedFile(f"arrays missing: {', '.join(missing)}")
     return meta, arrays
 
 
@@ -109,8 +132,9 @@ def restore_state(state, arrays: dict, meta: dict):
 class FrameLog:
     """Append-only raw frames: step, time, kinetic energy, position, image, velocity, angular velocity."""
 
-    def __init__(self, path: Path, n: int, keep_frames: int | None = None):
-        """Open for appending; `keep_frames` (resume) truncates to that many frames, None starts empty."""
+    def __init__(self, path: Path, n: int, keep_frames: int | None = None, crc: int | None = None):
+        """Open for appending; `keep_frames` (resume) truncates to that many frames, whose CRC-32 must be `crc`
+        (ValueError otherwise), None starts empty. `self.crc` runs over every record appended."""
         self.path = path
         self.dtype = np.dtype([("step", "<i8"), ("time", "<f8"), ("kinetic_energy", "<f8"),
                                ("position", "<f8", (n, 3)), ("image", "<i4", (n, 3)),
@@ -118,12 +142,20 @@ class FrameLog:
         if keep_frames is None:
             self.file = open(path, "wb")
             self.frames = 0
+            self.crc = 0
         else:
             size = path.stat().st_size
             if size < keep_frames * self.dtype.itemsize:
                 raise ValueError(f"{path} holds {size // self.dtype.itemsize} frames, the checkpoint counts "
                                  f"{keep_frames}")
             self.file = open(path, "r+b")
+            self.crc = 0
+            for _ in range(keep_frames):
+                self.crc = zlib.crc32(self.file.read(self.dtype.itemsize), self.crc)
+            if crc is not None and self.crc != crc:
+                self.file.close()
+                raise ValueError(f"{path}: its first {keep_frames} frames do not have the CRC-32 the checkpoint "
+                                 "stored (the log is damaged)")
             self.file.truncate(keep_frames * self.dtype.itemsize)
             self.file.seek(0, os.SEEK_END)
             self.frames = keep_frames
@@ -133,7 +165,9 @@ class FrameLog:
         record["step"], record["time"], record["kinetic_energy"] = step, time, kinetic_energy
         record["position"][0], record["image"][0] = position, image
         record["velocity"][0], record["angular_velocity"][0] = velocity, angular_velocity
-        self.file.write(record.tobytes())
+        data = record.tobytes()
+        self.file.write(data)
+        self.crc = zlib.crc32(data, self.crc)
         self.frames += 1
 
     def sync(self):

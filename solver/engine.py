@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from granval import __version__
+from granval.integrity import DamagedFile, DamagedFileWarning, set_aside
 from granval.scene import Scene
 from granval.trajectory import TrajectoryWriter
 
@@ -229,11 +230,12 @@ class _StopFlag:
 def _try_resume(scene, model, out, digest, say):
     """(state, frames logged, guard budget) from a valid checkpoint next to `out`, else None (said why)."""
     path = ckpt.checkpoint_path(out)
-    if not path.exists():
+    try:
+        loaded = ckpt.load_checkpoint(path)
+    except DamagedFile as err:
+        set_aside(path, str(err), "the run starts over")
         return None
-    loaded = ckpt.load_checkpoint(path)
     if loaded is None:
-        say(f"checkpoint {path} is unreadable; starting over")
         return None
     meta, arrays = loaded
     ts = model.timestep
@@ -245,8 +247,12 @@ def _try_resume(scene, model, out, digest, say):
         say(f"checkpoint {path} does not match this run ({what}); starting over")
         return None
     state = initial_state(model)
-    ckpt.restore_state(state, arrays, meta)
-    return state, int(meta["frames"]), meta["guard"]
+    try:
+        ckpt.restore_state(state, arrays, meta)
+        return state, int(meta["frames"]), meta["guard"], meta.get("frames_crc32")
+    except (KeyError, TypeError, ValueError) as err:   # a checkpoint of another layout
+        set_aside(path, f"{type(err).__name__}: {err}", "the run starts over")
+        return None
 
 
 def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "", checkpoint_frames: int | None = None,
@@ -276,12 +282,13 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     out.parent.mkdir(parents=True, exist_ok=True)
     resumed = _try_resume(scene, model, out, digest, say) if resume else None
     if resumed is not None:
-        state, logged, (budget0, floor) = resumed
+        state, logged, (budget0, floor), crc = resumed
         guard = EnergyGuard(budget0, floor, scene.particles.position.copy())
         try:
-            log = ckpt.FrameLog(log_path, scene.particles.count, keep_frames=logged)
+            log = ckpt.FrameLog(log_path, scene.particles.count, keep_frames=logged, crc=crc)
         except (OSError, ValueError) as err:
-            say(f"the frame log does not match the checkpoint ({err}); starting over")
+            warnings.warn(f"the frame log does not match the checkpoint ({err}); the run starts over",
+                          DamagedFileWarning, stacklevel=2)
             resumed = None
     if resumed is not None:
         say(f"resuming {out} from checkpoint {ckpt_path}: step {state.step} of {ts.total_steps}, "
@@ -303,7 +310,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     def save():
         log.sync()
         meta = dict(scene_sha256=ckpt.scene_hash(scene), solver=digest, particles=scene.particles.count,
-                    dt=ts.dt, steps_per_frame=ts.steps_per_frame, frames=log.frames,
+                    dt=ts.dt, steps_per_frame=ts.steps_per_frame, frames=log.frames, frames_crc32=log.crc,
                     guard=[guard.budget0, guard.floor])
         ckpt.save_checkpoint(ckpt_path, meta, state)
 

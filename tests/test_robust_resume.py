@@ -166,3 +166,116 @@ def test_fresh_ignores_a_checkpoint(reference, tmp_path):
     assert done.returncode == 0, done.stderr
     assert "resuming" not in done.stdout and "starting over" in done.stdout
     assert_bitwise_equal(arrays(out), reference)
+
+
+def killed_with_a_checkpoint(scene, out):
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
+def truncate(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def flip_a_bit(path, where=0.6):
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * where)] ^= 0x10
+    path.write_bytes(bytes(data))
+
+
+def test_a_truncated_checkpoint_is_moved_aside_and_the_run_starts_over(reference, tmp_path):
+    """A checkpoint cut short (a full disk, a copy cut short) was a zipfile traceback; now one warning line,
+    the file kept as .corrupt, and a run from the start that writes the uninterrupted trajectory."""
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(DURATION))
+    killed_with_a_checkpoint(scene, out)
+    truncate(out.with_name("bed.h5.checkpoint"))
+    again = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "Traceback" not in again.stderr and "resuming" not in again.stdout
+    warning = [line for line in again.stderr.splitlines() if "damaged" in line]
+    assert len(warning) == 1 and warning[0].startswith("granval: warning: ")
+    assert "moved aside to bed.h5.checkpoint.corrupt" in warning[0] and "starts over" in warning[0], warning
+    assert out.with_name("bed.h5.checkpoint.corrupt").exists()
+    assert_bitwise_equal(arrays(out), reference)
+
+
+def test_checkpoints_and_frame_logs_carry_checksums(tmp_path):
+    """Library level (no run): a truncated, bit-flipped or foreign checkpoint raises DamagedFile, never a
+    zipfile or numpy error; a frame log whose records changed fails the CRC-32 the checkpoint stored."""
+    from types import SimpleNamespace
+
+    from granval.integrity import DamagedFile
+    from granval.solver import checkpoint as ckpt
+    n = 5
+    state = SimpleNamespace(step=7, rebuilds=1, nbr=tuple(np.arange(3.0) for _ in ckpt.NBR_ARRAYS),
+                            **{name: np.full((n, 3), float(k)) for k, name in enumerate(ckpt.STATE_ARRAYS)})
+    good = tmp_path / "good.checkpoint"
+    ckpt.save_checkpoint(good, dict(frames=2), state)
+    meta, arrays_back = ckpt.load_checkpoint(good)
+    assert meta["step"] == 7 and np.array_equal(arrays_back["v"], state.v)
+    assert ckpt.load_checkpoint(tmp_path / "none") is None
+    data = good.read_bytes()
+    damaged = {"truncated": data[: len(data) // 2], "empty": b"", "foreign": b"PK not a checkpoint"}
+    for k in range(0, len(data), max(1, len(data) // 40)):   # a bit flipped anywhere in the file
+        flipped = bytearray(data)
+        flipped[k] ^= 0x04
+        damaged[f"bit {k}"] = bytes(flipped)
+    refused = 0
+    for name, content in damaged.items():
+        path = tmp_path / "bad.checkpoint"
+        path.write_bytes(content)
+        try:
+            read = ckpt.load_checkpoint(path)
+        except DamagedFile:
+            refused += 1
+            continue
+        # a flip in a field the archive does not depend on (a timestamp) leaves every value as it was
+        assert name.startswith("bit") and read[0] == meta, name
+        assert all(np.array_equal(read[1][key], value) for key, value in arrays_back.items()), name
+    assert refused >= len(damaged) - 8, f"only {refused} of {len(damaged)} damaged files refused"
+
+    log_path = tmp_path / "frames"
+    log = ckpt.FrameLog(log_path, n)
+    for step in range(3):
+        log.append(step, 0.1 * step, 1.0, state.x, np.zeros((n, 3), np.int32), state.v, state.w)
+    log.close()
+    crc = ckpt.FrameLog(log_path, n, keep_frames=2, crc=None).crc
+    ckpt.FrameLog(log_path, n, keep_frames=2, crc=crc).close()     # the same records: accepted
+    flip_a_bit(log_path, where=0.2)
+    with pytest.raises(ValueError, match="CRC-32"):
+        ckpt.FrameLog(log_path, n, keep_frames=2, crc=crc)
+
+
+def file_size_limit(limit):
+    """preexec_fn: writes past `limit` bytes fail with EFBIG (a full disk, without root); SIGXFSZ ignored."""
+    def apply():
+        import resource
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    return apply
+
+
+def test_a_full_disk_ends_with_one_line_and_keeps_the_earlier_output_and_the_checkpoint(reference, tmp_path):
+    from granval.solver.checkpoint import load_checkpoint
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(0.004))
+    assert subprocess.run(command(scene, out), capture_output=True, timeout=300).returncode == 0
+    earlier = out.read_bytes()
+    scene.write_text(bed(DURATION))
+    # the frame log (25 kB a frame) hits 1 MB near frame 40, after checkpoints every 4 frames
+    full = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300,
+                          preexec_fn=file_size_limit(1_000_000))
+    assert full.returncode == 2 and "Traceback" not in full.stderr, full.stderr
+    lines = full.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"granval: error: writing {out} failed: "), lines
+    assert "file-size limit" in lines[0] and "checkpoint is intact" in lines[0], lines[0]
+    assert out.read_bytes() == earlier
+    meta, _ = load_checkpoint(out.with_name("bed.h5.checkpoint"))   # whole: it loads, checksum and all
+    assert 0 < meta["frames"] < 41
+    again = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "resuming" in again.stdout, again.stderr
+    assert_bitwise_equal(arrays(out), reference)

@@ -1,0 +1,63 @@
+"""Files that are read back are never trusted: checksums of what was written, and damaged files moved aside.
+
+Checkpoints, settled beds and the frame log carry a digest of their arrays; a reader recomputes it. A file
+that fails (cut short by a full disk, a bit flipped, another scene's file under the same name) is renamed to
+`NAME.corrupt` with a one-line warning, and the work it would have saved is redone.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+
+class DamagedFile(ValueError):
+    """A file that cannot be trusted: unreadable, structurally wrong, or its checksum does not match."""
+
+
+class DamagedFileWarning(UserWarning):
+    """A damaged file was moved aside and its work is redone."""
+
+
+def digest(*arrays) -> str:
+    """SHA-256 of arrays: dtype, shape and bytes of each, in order."""
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def move_aside(path: Path) -> Path:
+    """Rename a damaged file to NAME.corrupt (replacing an older one) and return the new name."""
+    path = Path(path)
+    corrupt = path.with_name(path.name + ".corrupt")
+    os.replace(path, corrupt)
+    return corrupt
+
+
+def set_aside(path: Path, reason: str, redo: str):
+    """Move a damaged file aside with a one-line warning saying why and what is redone."""
+    corrupt = move_aside(path)
+    warnings.warn(f"{path} is damaged ({reason}); moved aside to {corrupt.name}; {redo}", DamagedFileWarning,
+                  stacklevel=3)
+
+
+@contextmanager
+def written_whole(path):
+    """Yield a partial name next to `path` (NAME.partial.EXT: the suffix keeps tools' format detection) that is
+    renamed onto `path` when the block ends, and removed if it fails: a full disk or a file-size limit leaves
+    no half-written file and the earlier `path` untouched."""
+    path = Path(path)
+    partial = path.with_name(f"{path.stem}.partial{path.suffix}")
+    try:
+        yield partial
+        os.replace(partial, path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
