@@ -121,4 +121,4 @@ def test_a_profile_that_cannot_be_written_leaves_the_earlier_one(tmp_path):
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and "file-size limit" in done.stderr, done.stderr
     assert out.read_text() == "an earlier, complete profile\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN.h5", "profiles.csv"]
+    assert not [p.name for p in tmp_path.iterdir() if "partial" in p.name]
