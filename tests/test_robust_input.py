@@ -48,7 +48,8 @@ BASE = {
 }
 
 
-def _key(k: str) -> str:
+def _key(k) -> str:
+    k = str(k)   # (a mutation may index a table with a list position)
     return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
 
 
