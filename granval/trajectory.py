@@ -187,7 +187,8 @@ class Trajectory:
 
 def read_trajectory(path: str | Path, frames=None) -> Trajectory:
     """The run at `path`; `frames` (indices, negative from the end) reads only those frames. A file that is not a
-    complete run raises ValueError (FileNotFoundError if absent) naming the file and what is wrong with it."""
+    complete run raises ValueError (FileNotFoundError if absent) naming the file and what is wrong with it: not HDF5,
+    an element missing, shapes that do not fit, a chunk failing its Fletcher-32 checksum."""
     path = Path(path)
     with _open_run(path) as f:
         try:

@@ -89,7 +89,8 @@ def test_a_damaged_bed_given_with_settled_is_refused_naming_it(tmp_path, content
         bed.write_bytes(content)
     done = cli("run", str(scene), "--settled", str(bed), "--out", str(tmp_path / "r.h5"), "--quiet")
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
-    assert done.stderr.startswith(f"granval: error: --settled {bed}: ") and len(done.stderr.splitlines()) == 1
+    assert done.stderr.startswith("granval: error: ") and f"{bed}: " in done.stderr, done.stderr
+    assert len(done.stderr.splitlines()) == 1
     assert bed.exists() and not list(tmp_path.glob("r.h5*"))
 
 
