@@ -105,3 +105,39 @@ def test_a_killed_liggghts_run_resumes_to_the_uninterrupted_trajectory(liggghts,
     fresh = subprocess.run(command(scene, out, "--fresh"), capture_output=True, text=True, timeout=300)
     assert fresh.returncode == 0 and "resuming" not in fresh.stdout, fresh.stdout
     assert per_frame_difference(read_trajectory(out), a) == 0.0
+
+
+def test_a_restart_keeps_the_contact_history_of_mesh_walls(liggghts, tmp_path):
+    """Frictional beads thrown onto a mesh floor (a plane segment as STL): the deck run by hand in
+    segments, then resumed by hand from its last restart; the resumed frames are the uninterrupted ones bit
+    for bit, with beads touching the mesh at the restart step (so its springs were carried)."""
+    from granval.liggghts_inputs.render import render_scene
+    from granval.liggghts_inputs.runner import read_dump_frames
+    from granval.scene import parse_scene
+    from scene_text import scene_toml
+    R, n = 0.0015, 60
+    rng = np.random.default_rng(2)
+    length, depth = 5 * 2.4 * R, 4 * 2.4 * R
+    beads = [dict(position=((k % 5 + 0.5) * 2.4 * R, 1.2 * R + (k // 20) * 2.4 * R,
+                            ((k // 5) % 4 + 0.5) * 2.4 * R), velocity=rng.normal(0, 0.1, 3),
+                  radius=R * rng.uniform(0.9, 1.0)) for k in range(n)]
+    scene = parse_scene(scene_toml(
+        particles=beads, segments=[((0, 0, 0), (length, 0, 0), (0, 0, depth))],
+        box=((0, -0.002, 0), (length, 1.0, depth), (True, False, True)), gravity=(0, -9.81, 0), restitution=0.7,
+        friction=0.3, tangential="history", variant="liggghts", duration=0.04, output_interval=1e-3))
+    rendered = render_scene(scene, tmp_path, segment_frames=8)
+    run = ["liggghts", "-in", "explicit.in"]
+    first = subprocess.run(run + ["-var", "dump_file", "frames.0.dump"], cwd=tmp_path, capture_output=True)
+    assert first.returncode == 0
+    (step,) = [int(p.name.split(".")[1]) for p in tmp_path.glob("restart.[0-9]*")]   # only the last one is kept
+    resumed = subprocess.run(run + ["-var", "dump_file", "frames.resumed.dump", "-var", "resume", "1", "-var",
+                                    "restart_file", f"restart.{step}", "-var", "first_segment",
+                                    str(step // rendered.segment_steps + 1)], cwd=tmp_path, capture_output=True)
+    assert resumed.returncode == 0
+    whole = dict(read_dump_frames(tmp_path / "frames.0.dump", n))
+    again = dict(read_dump_frames(tmp_path / "frames.resumed.dump", n))
+    assert min(again) == step and max(again) == max(whole) and len(again) > 3
+    for s, rows in again.items():
+        assert np.array_equal(rows[:, 7:13], whole[s][:, 7:13]), s   # velocities and spins, bit for bit
+    gap = whole[step][:, 2] - scene.particles.radius                 # height above the mesh floor y = 0
+    assert (gap < 0).sum() >= 1   # beads pressed into the mesh at the restart step
