@@ -375,7 +375,9 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except (SceneError, MemoryLimitError) as err:
-        print(f"granval: error: {err}", file=sys.stderr)
+        # one line, always: LIGGGHTS' ERROR lines joined after the reason
+        print(f"granval: error: {'; '.join(line.strip() for line in str(err).splitlines() if line.strip())}",
+              file=sys.stderr)
         return 2
     except OSError as err:   # an output that cannot be written (settled beds, profiles, figures)
         print(f"granval: error: {_os_error(err)}; nothing written before was changed", file=sys.stderr)

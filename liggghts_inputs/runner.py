@@ -97,7 +97,7 @@ def _error_text(lines: list[str]) -> str:
     """The ERROR line(s) LIGGGHTS printed, else the last lines of its output."""
     errors = [line.strip() for line in lines if "ERROR" in line]
     if errors:
-        return "\n".join(dict.fromkeys(errors))
+        return "\n".join(list(dict.fromkeys(errors))[:4])
     tail = [line.rstrip() for line in lines[-15:]]
     return "no ERROR line; the output ended with:\n" + "\n".join(tail)
 
@@ -144,9 +144,20 @@ def _run_process(cmd: list[str], folder: Path, total_steps: int, progress: bool)
         if bar is not None:
             bar.close()
     if rc != 0 or not any(line.startswith("Loop time") for line in lines):
-        raise LiggghtsError(f"LIGGGHTS failed (exit status {rc}); its folder {folder} is kept for inspection "
-                            f"(log.liggghts):\n{_error_text(lines)}")
+        raise LiggghtsError(f"LIGGGHTS failed (exit status {rc}){_no_room(folder)}; its folder {folder} is kept "
+                            f"for inspection (log.liggghts):\n{_error_text(lines)}")
     return lines, version
+
+
+def _no_room(folder: Path) -> str:
+    """Why writing may have failed: a file-size limit in force, or a disk nearly full (else nothing)."""
+    import resource
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY:
+        return f" with a file-size limit of {limit} bytes in force (ulimit -f): its files may not have fit"
+    if shutil.disk_usage(folder).free < 64e6:
+        return " with the disk nearly full: its files may not have fit"
+    return ""
 
 
 def _loop_time(lines: list[str]) -> float:

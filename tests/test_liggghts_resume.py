@@ -141,3 +141,15 @@ def test_a_restart_keeps_the_contact_history_of_mesh_walls(liggghts, tmp_path):
         assert np.array_equal(rows[:, 7:13], whole[s][:, 7:13]), s   # velocities and spins, bit for bit
     gap = whole[step][:, 2] - scene.particles.radius                 # height above the mesh floor y = 0
     assert (gap < 0).sum() >= 1   # beads pressed into the mesh at the restart step
+
+
+def test_liggghts_under_a_file_size_limit_ends_in_one_line_and_keeps_the_earlier_run(liggghts, tmp_path):
+    from test_robust_resume import file_size_limit
+    scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
+    scene.write_text(bed(DURATION))
+    out.write_bytes(b"an earlier run")
+    done = subprocess.run(command(scene, out), capture_output=True, text=True, timeout=300,
+                          preexec_fn=file_size_limit(1_000_000))
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "file-size limit" in done.stderr, done.stderr
+    assert out.read_bytes() == b"an earlier run"
