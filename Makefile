@@ -59,9 +59,10 @@ accuracy-quick:
 # (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs) or comparison/ changed,
 # and an interrupted `make` resumes (trajectories are renamed into place when complete; numba runs also resume
 # from their checkpoints). The preset is part of every path: runs/<preset>/... `make -j2` runs two at a time.
-#   make appendix-a [PRESET=ci|quick]  runs, statistics, figures, agreement table      (ci: minutes on 2 cores)
+#   make appendix-a [PRESET=ci|flow]   runs, statistics, figures, agreement.csv         (ci: minutes on 2 cores)
 #   make report [PRESET=...]           reports/build/appendix-a-<preset>.html and .pdf
-#   make paper                         the same at the paper's size (hours to days: not for a laptop)
+#   make publish PRESET=flow           the channel-flow report into reports/published/ (hours: resumable)
+#   make paper                         the same at the paper's size (days: not for a laptop)
 # EXPERIMENT=digitized.csv adds Natarajan et al. (1995) points to the figures (columns: comparison/figures.py).
 PRESET ?= ci
 EXPERIMENT ?=
@@ -85,60 +86,66 @@ LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) granval/s
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
 
-# the four friction-model runs of Figs. 13-14, all from one settled bed per channel
-MATRIX := numba-static numba-history liggghts-history liggghts-static
+# Independent replicas: each its own bed, settled from another [sample] seed (granval settle --replica K), so the
+# noise of a case comes from runs that share nothing (reports/appendix_a.py, comparison/equivalence.py).
+REPLICAS ?= 1 2 3
+# the friction-model matrix of Figs. 13-14: the paper's laws and LIGGGHTS' laws in Numba, and LIGGGHTS itself
+MATRIX := numba-static numba-history numba-static-liggghtslaw numba-history-liggghtslaw liggghts-history liggghts-static
 # Fig. 12's sweeps: rough channel at the smooth-wall alpha = 49.4 (Appendix A), Numba with the paper's model
 SWEEP := channel_rough-a49.4
 MU := 0 0.05 0.15
 E := 0.9 0.95 1
 SWEEP_TAGS := numba-static $(foreach m,$(MU),numba-static-mu$(m)) $(foreach e,$(E),numba-static-e$(e))
 
-# tag -> engine and overrides: <engine>-<tangential>[-mu<MU>|-e<E>]
-engine_of = $(word 1,$(subst -, ,$(1)))
-options_of = --engine $(word 1,$(subst -, ,$(1))) --tangential $(word 2,$(subst -, ,$(1))) \
-  $(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(word 3,$(subst -, ,$(1)))))
+# tag -> engine and overrides: <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]
+words_of = $(subst -, ,$(1))
+engine_of = $(word 1,$(call words_of,$(1)))
+option_of = $(if $(filter liggghtslaw,$(1)),--variant liggghts,$(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(1))))
+options_of = --engine $(call engine_of,$(1)) --tangential $(word 2,$(call words_of,$(1))) \
+  $(foreach w,$(wordlist 3,9,$(call words_of,$(1))),$(call option_of,$(w)))
 code_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(LIGGGHTS_CODE),$(SOLVER_CODE))
 scene_of = $(SCENES)/$(word 1,$(subst -a, ,$(1))).toml
 angle_of = $(if $(word 2,$(subst -a, ,$(1))),--angle $(word 2,$(subst -a, ,$(1))))
 
-# settled beds: one per geometry (alpha changes the plates, so the sweep case settles its own)
+# settled beds: one per geometry and replica (alpha changes the plates, so the sweep case settles its own)
 define BED
-$(R)/$(1).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
-	$(GRANVAL) settle $$< --preset $(PRESET) $(call angle_of,$(1)) --out $$@ --quiet
+$(R)/$(1).r$(2).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
+	$(GRANVAL) settle $$< --preset $(PRESET) $(call angle_of,$(1)) --replica $(2) --out $$@ --quiet
 endef
 
-# one run: case (scene[-a<alpha>]) and tag
+# one run: case (scene[-a<alpha>]), replica and tag; every tag of a replica starts from that replica's bed
 define RUN
-$(R)/$(1).$(2).h5: $(call scene_of,$(1)) $(R)/$(1).settled.h5 $(call code_of,$(2))
-	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) $(call options_of,$(2)) \
-	  --settled $(R)/$(1).settled.h5 --out $$@ --quiet
+$(R)/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) $(R)/$(1).r$(2).settled.h5 $(call code_of,$(3))
+	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) $(call options_of,$(3)) \
+	  --settled $(R)/$(1).r$(2).settled.h5 --out $$@ --quiet
 endef
 
 CASES := channel_smooth channel_rough $(SWEEP)
-$(foreach c,$(CASES),$(eval $(call BED,$(c))))
-$(foreach c,channel_smooth channel_rough,$(foreach t,$(MATRIX),$(eval $(call RUN,$(c),$(t)))))
-$(foreach t,$(SWEEP_TAGS),$(eval $(call RUN,$(SWEEP),$(t))))
+$(foreach c,$(CASES),$(foreach k,$(REPLICAS),$(eval $(call BED,$(c),$(k)))))
+$(foreach c,channel_smooth channel_rough,$(foreach k,$(REPLICAS),$(foreach t,$(MATRIX),$(eval $(call RUN,$(c),$(k),$(t))))))
+$(foreach k,$(REPLICAS),$(foreach t,$(SWEEP_TAGS),$(eval $(call RUN,$(SWEEP),$(k),$(t)))))
 
-SMOOTH_STATS := $(foreach t,$(MATRIX),$(R)/channel_smooth.$(t).stats.json)
-ROUGH_STATS := $(foreach t,$(MATRIX),$(R)/channel_rough.$(t).stats.json)
-FRICTION_STATS := $(foreach t,numba-static-mu0 numba-static-mu0.05 numba-static numba-static-mu0.15,$(R)/$(SWEEP).$(t).stats.json)
-RESTITUTION_STATS := $(foreach t,numba-static-e0.9 numba-static-e0.95 numba-static numba-static-e1,$(R)/$(SWEEP).$(t).stats.json)
+stats_of = $(foreach k,$(REPLICAS),$(foreach t,$(2),$(R)/$(1).r$(k).$(t).stats.json))
+SMOOTH_STATS := $(call stats_of,channel_smooth,$(MATRIX))
+ROUGH_STATS := $(call stats_of,channel_rough,$(MATRIX))
+FRICTION_STATS := $(call stats_of,$(SWEEP),numba-static-mu0 numba-static-mu0.05 numba-static numba-static-mu0.15)
+RESTITUTION_STATS := $(call stats_of,$(SWEEP),numba-static-e0.9 numba-static-e0.95 numba-static numba-static-e1)
 ALL_STATS := $(SMOOTH_STATS) $(ROUGH_STATS) $(sort $(FRICTION_STATS) $(RESTITUTION_STATS))
 FIGURES := $(R)/figures/fig13-channel_smooth.png $(R)/figures/fig14-channel_rough.png \
   $(R)/figures/fig12-friction.png $(R)/figures/fig12-restitution.png \
-  $(R)/figures/z-channel_smooth.png $(R)/figures/z-channel_rough.png
+  $(foreach c,$(CASES),$(R)/figures/verdicts-$(c).png)
 # pictures of each case's scene (granval snapshot): the last frame of its Numba static run, and a strip of frames
 SCENE_PICTURES := $(foreach c,$(CASES),$(R)/figures/scene-$(c).png $(R)/figures/frames-$(c).png)
 FIGURES += $(SCENE_PICTURES)
 EXP := $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
 
-# the statistics a run gives (profile, flow rate, run facts): comparison/ and the run
+# the statistics a run gives (profile, flow rate, the six quantities with their errors, run facts)
 $(R)/%.stats.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) stats $< --preset $(PRESET) --out $@
 
-$(R)/figures/scene-%.png: $(R)/%.numba-static.h5 granval/snapshot.py
+$(R)/figures/scene-%.png: $(R)/%.r1.numba-static.h5 granval/snapshot.py
 	$(GRANVAL) snapshot $< --out $@
-$(R)/figures/frames-%.png: $(R)/%.numba-static.h5 granval/snapshot.py
+$(R)/figures/frames-%.png: $(R)/%.r1.numba-static.h5 granval/snapshot.py
 	$(GRANVAL) snapshot $< --strip 6 --out $@
 $(R)/figures/fig13-channel_smooth.png: $(SMOOTH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
 	$(PIPELINE) figure matrix $(SMOOTH_STATS) $(EXP) --title "Smooth-walled channel (Fig. 13)" --out $@
@@ -148,10 +155,10 @@ $(R)/figures/fig12-friction.png: $(FRICTION_STATS) $(STATS_CODE) $(REPORT_CODE) 
 	$(PIPELINE) figure sweep $(FRICTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: friction mu (Fig. 12)" --out $@
 $(R)/figures/fig12-restitution.png: $(RESTITUTION_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
 	$(PIPELINE) figure sweep $(RESTITUTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: restitution e" --out $@
-$(R)/figures/z-%.png: $(foreach t,$(MATRIX),$(R)/%.$(t).stats.json) $(STATS_CODE) $(REPORT_CODE)
-	$(PIPELINE) figure z $(filter %.json,$^) --title "$* : per-bin z between the runs of each pair" --out $@
-$(R)/agreement.csv: $(SMOOTH_STATS) $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE)
-	$(PIPELINE) agreement $(SMOOTH_STATS) $(ROUGH_STATS) --out $@
+$(R)/figures/verdicts-%.png: $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) figure verdicts $< --case $* --title "$*: differences against their margins" --out $@
+$(R)/agreement.csv: $(ALL_STATS) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) agreement $(ALL_STATS) --out $@
 
 # optional parts, shown when made: make bench, make accuracy, make rose-tanaka
 FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
@@ -162,12 +169,19 @@ $(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENC
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 
-.PHONY: appendix-a report paper install-report-tools
+.PHONY: appendix-a report paper publish install-report-tools
 appendix-a: $(FIGURES) $(R)/agreement.csv
-	@cat $(R)/agreement.csv
+	@$(PIPELINE) verdicts $(R)/agreement.csv
 report: $(REPORT).html $(REPORT).pdf
 paper:
 	$(MAKE) report PRESET=paper
+# the published channel-flow report: built like `make report`, then copied with its agreement table
+PUBLISHED := reports/published
+publish: $(REPORT).html $(REPORT).pdf
+	@mkdir -p $(PUBLISHED)
+	cp $(REPORT).html $(PUBLISHED)/appendix-a-$(PRESET).html
+	cp $(REPORT).pdf $(PUBLISHED)/appendix-a-$(PRESET).pdf
+	cp $(R)/agreement.csv $(PUBLISHED)/agreement-$(PRESET).csv
 
 # the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
 install-report-tools:
@@ -188,9 +202,9 @@ $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 #                                  largest (the paper's A = 0.149 kg/s at its size and stiffness)
 ANGLES ?= 45 55 65 75
 ANGLE_CASES := $(foreach a,$(ANGLES),channel_smooth-a$(a))
-$(foreach c,$(ANGLE_CASES),$(eval $(call BED,$(c))))
-$(foreach c,$(ANGLE_CASES),$(eval $(call RUN,$(c),numba-static)))
-ANGLE_STATS := $(foreach c,$(ANGLE_CASES),$(R)/$(c).numba-static.stats.json)
+$(foreach c,$(ANGLE_CASES),$(eval $(call BED,$(c),1)))
+$(foreach c,$(ANGLE_CASES),$(eval $(call RUN,$(c),1,numba-static)))
+ANGLE_STATS := $(foreach c,$(ANGLE_CASES),$(R)/$(c).r1.numba-static.stats.json)
 .PHONY: rose-tanaka
 rose-tanaka: $(R)/figures/fig2-rose-tanaka.png
 $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)

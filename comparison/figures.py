@@ -128,3 +128,48 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
         with written_whole(out) as partial:
             fig.savefig(partial, dpi=150)
     return fig
+
+
+VERDICT_COLOURS = {"equivalent": "tab:green", "different": "tab:red", "inconclusive": "0.55"}
+QUANTITY_LABELS = {"mass_flow_rate": "m-dot", "v_mean": "<v>", "u_mean": "<u>", "v_fluct": "v'", "u_fluct": "u'",
+                   "beta": "beta"}
+
+
+def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title: str | None = None,
+                   limit: float = 4.0) -> plt.Figure:
+    """Each verdict's difference and 90 % interval in units of its margin (the +-1 band shaded): what was compared,
+    how far apart, how sure. One row per pair and quantity (replica pairs left out: the report counts them), one
+    colour per verdict; intervals beyond +-`limit` margins are cut with an arrow."""
+    rows = table[table["kind"] != "replica"].reset_index(drop=True)
+    fig, ax = plt.subplots(figsize=(7.5, 0.8 + 0.19 * max(len(rows), 1)), constrained_layout=True)
+    ax.axvspan(-1, 1, color="0.92", zorder=0, label="inside the margin")
+    ax.axvline(0, color="0.6", lw=0.8)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = rows["difference"] / rows["margin"]
+        lo, hi = rows["ci_low"] / rows["margin"], rows["ci_high"] / rows["margin"]
+    for k, row in rows.iterrows():
+        y = len(rows) - 1 - k
+        colour = VERDICT_COLOURS.get(row["verdict"], "k")
+        a, b = np.clip([lo[k], hi[k]], -limit, limit)
+        ax.plot([a, b], [y, y], color=colour, lw=2.2, solid_capstyle="butt")
+        ax.plot(np.clip(centre[k], -limit, limit), y, "o", color=colour, ms=3.5)
+        for end, raw in ((a, lo[k]), (b, hi[k])):
+            if abs(raw) > limit:
+                ax.annotate("", xy=(end + 0.25 * np.sign(raw), y), xytext=(end, y),
+                            arrowprops=dict(arrowstyle="->", color=colour, lw=1.2))
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([f"{r.case}: {r.pair}  {QUANTITY_LABELS.get(r.quantity, r.quantity)}"
+                        for r in rows.iloc[::-1].itertuples()], fontsize=6.5)
+    ax.set_xlim(-limit - 0.5, limit + 0.5)
+    ax.set_ylim(-0.7, len(rows) - 0.3)
+    ax.set_xlabel("difference / margin (90 % interval)")
+    for verdict, colour in VERDICT_COLOURS.items():
+        ax.plot([], [], color=colour, lw=2.2, label=verdict)
+    ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
+    ax.grid(axis="x", alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=130)
+    return fig

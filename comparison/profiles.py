@@ -29,6 +29,7 @@ The DataFrame's attrs hold D, W, x_centre, depth, stride, interval, n_blocks and
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -159,28 +160,68 @@ def _depth(traj: Trajectory, depth: float | None) -> float:
 # --- statistics -----------------------------------------------------------------------------------
 
 
-def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, frame_rate) -> pd.DataFrame:
-    samples = displacement_velocities(traj, frame_rate=frame_rate, t_start=t_start)
-    nx, ny = len(x_edges) - 1, len(y_edges) - 1
-    nbins = nx * ny
-    pairs = len(samples.time)
-    blocks = block_index(pairs, n_blocks)
+@dataclass(frozen=True)
+class BinSums:
+    """Additive per-sample sums of the bin statistics, before any averaging (what block averaging cuts into blocks).
 
-    # Velocity statistics: sums per (block, bin), so every block statistic comes from one pass over the samples.
+    Velocity sums, one row per 30 fps frame pair (M pairs, nbins bins): count, and sums of (u - u0), (u - u0)^2,
+    (v - v0), (v - v0)^2 about the global means u0, v0 (so that variances do not cancel badly). Volume, one row per
+    30 fps frame (M + 1): the sphere volume whose centres lie in each bin. bin_volume: (nbins,) in m^3.
+    """
+    count: np.ndarray
+    su: np.ndarray
+    suu: np.ndarray
+    sv: np.ndarray
+    svv: np.ndarray
+    u0: float
+    v0: float
+    volume: np.ndarray
+    bin_volume: np.ndarray
+    stride: int
+    interval: float
+
+
+def bin_sums(traj, x_edges, y_edges, depth, t_start, frame_rate=PAPER_FRAME_RATE) -> BinSums:
+    """Per frame pair and per frame sums of the samples in each bin (bins as _bin_of numbers them)."""
+    samples = displacement_velocities(traj, frame_rate=frame_rate, t_start=t_start)
+    nbins = (len(x_edges) - 1) * (len(y_edges) - 1)
+    pairs = len(samples.time)
     where = _bin_of(samples.position[..., 0], samples.position[..., 1], x_edges, y_edges)   # (M, n)
     keep = where >= 0
-    slot = (blocks[:, None] * nbins + where)[keep]
+    slot = (np.arange(pairs)[:, None] * nbins + where)[keep]
     u, v = samples.velocity[..., 0][keep], samples.velocity[..., 1][keep]
-    # Sums of squares are taken about a global reference so that var = <w^2> - <w>^2 does not cancel badly.
     u0, v0 = (float(u.mean()), float(v.mean())) if len(u) else (0.0, 0.0)
 
     def sums(w):
-        return np.bincount(slot, weights=w, minlength=n_blocks * nbins).reshape(n_blocks, nbins)
+        return np.bincount(slot, weights=w, minlength=pairs * nbins).reshape(pairs, nbins)
 
-    count = sums(None)
+    # Volume fraction on the 30 fps frames themselves (Section 4.1).
+    position = traj.position[samples.frames][:, samples.particles]
+    sphere = (4.0 / 3.0) * np.pi * traj.radius[samples.particles] ** 3
+    frame_bins = _bin_of(position[..., 0], position[..., 1], x_edges, y_edges)
+    volume = np.zeros((len(samples.frames), nbins))
+    for k in range(len(samples.frames)):
+        inside = frame_bins[k] >= 0
+        volume[k] = np.bincount(frame_bins[k][inside], weights=sphere[inside], minlength=nbins)
+    bin_volume = (np.diff(x_edges)[None, :] * np.diff(y_edges)[:, None]).ravel() * _depth(traj, depth)
+    return BinSums(count=sums(None), su=sums(u - u0), suu=sums((u - u0) ** 2), sv=sums(v - v0), svv=sums((v - v0) ** 2),
+                   u0=u0, v0=v0, volume=volume, bin_volume=bin_volume, stride=samples.stride,
+                   interval=samples.interval)
+
+
+def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, frame_rate) -> pd.DataFrame:
+    s = bin_sums(traj, x_edges, y_edges, depth, t_start, frame_rate)
+    nx, ny = len(x_edges) - 1, len(y_edges) - 1
+    pairs = len(s.count)
+    blocks = block_index(pairs, n_blocks)
+
+    def per_block(w):
+        return np.array([w[blocks == b].sum(axis=0) for b in range(n_blocks)])
+
+    count = per_block(s.count)
     stats = {}
-    for name, w, w0 in (("u", u, u0), ("v", v, v0)):
-        s1, s2 = sums(w - w0), sums((w - w0) ** 2)
+    for name, s1, s2, w0 in (("u", s.su, s.suu, s.u0), ("v", s.sv, s.svv, s.v0)):
+        s1, s2 = per_block(s1), per_block(s2)
         block_mean, block_std = _mean_std(count, s1, s2)
         mean, std = _mean_std(count.sum(0), s1.sum(0), s2.sum(0))
         stats[f"{name}_mean"] = mean + w0
@@ -191,19 +232,9 @@ def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, f
     for key in stats:
         stats[key] = np.where(n >= min_samples, stats[key], np.nan)
 
-    # Volume fraction on the 30 fps frames themselves (Section 4.1), blocked the same way (frame k joins pair k).
-    position = traj.position[samples.frames][:, samples.particles]
-    volume = (4.0 / 3.0) * np.pi * traj.radius[samples.particles] ** 3
-    frame_bins = _bin_of(position[..., 0], position[..., 1], x_edges, y_edges)
-    frames = len(samples.frames)
-    occupied = np.zeros((frames, nbins))
-    for k in range(frames):
-        inside = frame_bins[k] >= 0
-        occupied[k] = np.bincount(frame_bins[k][inside], weights=volume[inside], minlength=nbins)
-    depth = _depth(traj, depth)
-    bin_volume = (np.diff(x_edges)[None, :] * np.diff(y_edges)[:, None]).ravel() * depth
-    beta = occupied / bin_volume
-    frame_blocks = np.minimum(np.arange(frames), pairs - 1)
+    # beta blocked like the velocities (frame k joins pair k; the last frame the last pair)
+    beta = s.volume / s.bin_volume
+    frame_blocks = np.minimum(np.arange(len(beta)), pairs - 1)
     block_beta = np.array([beta[blocks[frame_blocks] == b].mean(axis=0) for b in range(n_blocks)])
 
     ix, iy = np.tile(np.arange(nx), ny), np.repeat(np.arange(ny), nx)
@@ -213,8 +244,8 @@ def _profile(traj, x_edges, y_edges, depth, d, t_start, n_blocks, min_samples, f
         ix=ix, iy=iy, x=x, x_lo=x_edges[ix], x_hi=x_edges[ix + 1], x_over_W=(x - x_centre) / half_width,
         y=0.5 * (y_edges[iy] + y_edges[iy + 1]), y_lo=y_edges[iy], y_hi=y_edges[iy + 1], n=n, **stats,
         beta=beta.mean(axis=0), beta_err=standard_error_of_blocks(block_beta)))[COLUMNS]
-    table.attrs.update(D=d, W=half_width, x_centre=x_centre, depth=depth, stride=samples.stride,
-                       interval=samples.interval, n_blocks=n_blocks, t_start=t_start)
+    table.attrs.update(D=d, W=half_width, x_centre=x_centre, depth=_depth(traj, depth),
+                       stride=s.stride, interval=s.interval, n_blocks=n_blocks, t_start=t_start)
     return table
 
 

@@ -1,7 +1,7 @@
 """One run's statistics as the paper takes them, in one small JSON file (the pipeline's per-run statistic target).
 
 The channel profile (Section 3.3, bins 1.5 D wide in the scene's [statistics] y window, from its start time on), the
-mass flow rate through the slit plane, and what the report says about the run: engine, version, tangential model,
+mass flow rate through the slit plane, the six compared quantities with their Flyvbjerg-Petersen errors (noise.py), and what the report says about the run: engine, version, tangential model,
 mu, e, alpha, wall time, steps, particles. Where the [statistics] come from: the scene text stored in the run itself
 (attrs['scene'], with the preset), so a statistic depends on the run and on comparison/*.py only.
 """
@@ -13,10 +13,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from granval.comparison.agreement import Agreement, Thresholds, compare_profiles
 from granval.comparison.blocks import blocks_for
 from granval.comparison.flow import FlowRate, mass_flow_rate
+from granval.comparison.noise import channel_estimates, to_json
 from granval.comparison.profiles import channel_profile
+from granval.comparison.regime import hopper_top
 from granval.overrides import overrides_of
 from granval.scene import parse_scene
 from granval.trajectory import read_trajectory
@@ -37,6 +38,7 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
     profile = channel_profile(traj, y_window=stats.y_window, t_start=stats.start, n_blocks=blocks)
     flow = mass_flow_rate(traj, stats.slit_y, t_start=stats.start, n_blocks=blocks) if stats.slit_y is not None \
         else None
+    estimates, x_over_w = channel_estimates(traj, y_window=stats.y_window, t_start=stats.start, slit_y=stats.slit_y)
     attrs = traj.attrs
     free = int((~traj.fixed).sum())
     info = {key: _plain(attrs[key]) for key in RUN_KEYS if key in attrs}
@@ -44,6 +46,9 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
                 friction=scene.material.friction, restitution=scene.material.restitution,
                 normal_stiffness=scene.contact.normal_stiffness, duration=scene.time.duration,
                 angle=scene.hopper.angle if scene.hopper else None, preset=preset or "",
+                hopper_top=hopper_top(scene.hopper.y, scene.hopper.half_width, scene.hopper.slit,
+                                      float(overrides_of(text).get("angle", scene.hopper.angle)))
+                if scene.hopper else None,
                 scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(text))
     overrides = info["overrides"]
     # the run's scene text holds the file as written; the overrides say what the engine really ran with
@@ -57,7 +62,8 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
                                                          start=stats.start, n_blocks=blocks),
                 profile=profile.to_dict(orient="list"), profile_attrs={k: _plain(v) for k, v in profile.attrs.items()},
                 flow=None if flow is None else dict(rate=flow.rate, err=flow.err, mass=flow.mass,
-                                                    duration=flow.duration, crossings=flow.crossings))
+                                                    duration=flow.duration, crossings=flow.crossings),
+                estimates=to_json(estimates, x_over_w))
 
 
 def write_statistics(stats: dict, out: str | Path) -> Path:
@@ -85,12 +91,6 @@ def profile_of(stats: dict) -> pd.DataFrame:
 
 def flow_of(stats: dict) -> FlowRate | None:
     return None if stats.get("flow") is None else FlowRate(**stats["flow"])
-
-
-def agreement_of(a: dict, b: dict, thresholds: Thresholds = Thresholds()) -> Agreement:
-    """compare_profiles on two runs' statistics: per-bin z, RMS z per quantity, flow-rate ratio, verdicts."""
-    return compare_profiles(profile_of(a), profile_of(b), flow_a=flow_of(a), flow_b=flow_of(b),
-                            thresholds=thresholds)
 
 
 def _plain(value):

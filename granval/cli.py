@@ -39,9 +39,10 @@ def _plan(args) -> int:
 
 
 def _run(args) -> int:
-    from granval.overrides import with_angle, with_model
+    from granval.overrides import with_angle, with_model, with_replica
     from granval.protocol import open_settled, prepare
-    scene = with_angle(load_scene(args.scene, args.preset), args.angle)   # geometry: settles its own bed
+    # replica and geometry come before settling: each settles its own bed
+    scene = with_angle(with_replica(load_scene(args.scene, args.preset), args.replica), args.angle)
     out = Path(args.out)
     _check_writable(out)
     from granval.solver.parameters import time_step
@@ -54,7 +55,7 @@ def _run(args) -> int:
                               progress=not args.quiet)
     # the model overrides come after opening: settling used the [settle] values, so they share the bed
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
-                       settled=info.get("settled_state"))
+                       variant=args.variant, settled=info.get("settled_state"))
     from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
     from granval.solver.guards import check_initial_overlaps, impact_warnings
@@ -92,9 +93,9 @@ def _run(args) -> int:
 
 def _settle(args) -> int:
     """Settle a scene's bed (Section 2.4) into one state file, for `granval run --settled` (the make pipeline)."""
-    from granval.overrides import with_angle
+    from granval.overrides import with_angle, with_replica
     from granval.protocol import settle_to
-    scene = with_angle(load_scene(args.scene, args.preset), args.angle)
+    scene = with_angle(with_replica(load_scene(args.scene, args.preset), args.replica), args.angle)
     if scene.settle is None:
         raise SceneError(f"{args.scene}: the scene has no [settle] stage")
     out = Path(args.out)
@@ -318,12 +319,17 @@ def main(argv=None) -> int:
     run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
     run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
     run.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
+    run.add_argument("--variant", choices=["paper", "liggghts"], help="override [contact] variant (the law set)")
+    run.add_argument("--replica", type=_number(int, lo=1), metavar="K",
+                     help="independent replica K = 1, 2, ...: [sample] seed + K - 1 (own bed)")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     settle.add_argument("scene")
     settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
     settle.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees")
+    settle.add_argument("--replica", type=_number(int, lo=1), metavar="K",
+                        help="independent replica K = 1, 2, ...: [sample] seed + K - 1")
     settle.add_argument("--quiet", action="store_true", help="no progress bar")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")

@@ -1,9 +1,11 @@
 """Command-line overrides of a loaded scene (Appendix A: the friction-model and parameter comparisons).
 
-Two kinds, applied at two moments of the settle-then-open protocol (`protocol.py`):
+Three kinds, applied at two moments of the settle-then-open protocol (`protocol.py`):
+- replica (`with_replica`): another random packing of the same scene, an independent replica; applied BEFORE
+  settling, like geometry.
 - geometry (`with_angle`): the hopper angle alpha moves the plates, so the bed must settle again. It is applied
   BEFORE settling and noted in the scene text, which keys the settled bed, so such a run gets its own bed.
-- model (`with_model`): tangential model, mu, e. Settling uses the [settle] values, so every model shares the bed;
+- model (`with_model`): tangential model, law variant, mu, e. Settling uses the [settle] values, so every model shares the bed;
   they are applied AFTER opening.
 Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
 trajectory (attrs['scene']), so a run says what it was run with without a change to either engine's writer.
@@ -17,6 +19,7 @@ from granval.generators import hopper_segments
 from granval.scene import Scene, SceneError, Segment, parse_scene
 
 TANGENTIAL = ("none", "static", "history")
+VARIANTS = ("paper", "liggghts")
 
 
 def note(scene: Scene, **items) -> Scene:
@@ -26,6 +29,22 @@ def note(scene: Scene, **items) -> Scene:
         return scene
     text = scene.text if scene.text.endswith("\n") or not scene.text else scene.text + "\n"
     return dataclasses.replace(scene, text=text + f"# overrides: {words}\n")
+
+
+def with_replica(scene: Scene, replica: int | None) -> Scene:
+    """Independent replica `replica` (1, 2, ...) of the scene: the [sample] drawn with seed + replica - 1, so the
+    bed settles from another random packing (replica 1 is the scene as written). Applied before settling, and
+    noted in the text, which keys the bed: each replica has its own."""
+    if replica is None or replica == 1:
+        return scene
+    if not isinstance(replica, int) or replica < 1:
+        raise SceneError(f"--replica {replica!r}: a replica is numbered 1, 2, ...")
+    if "[sample]" not in scene.text:
+        raise SceneError("--replica: the scene has no [sample] generator whose seed could change")
+    from granval.scene import parse_scene
+    again = parse_scene(scene.text, scene.source or "<scene>", scene.preset or None, seed_offset=replica - 1)
+    again = dataclasses.replace(again, source=scene.source)
+    return note(again, replica=replica)
 
 
 def with_angle(scene: Scene, angle: float | None) -> Scene:
@@ -47,10 +66,12 @@ def with_angle(scene: Scene, angle: float | None) -> Scene:
 
 
 def with_model(scene: Scene, *, tangential: str | None = None, friction: float | None = None,
-               restitution: float | None = None, settled: str | None = None) -> Scene:
-    """The scene with another tangential model, mu or e (and the settled bed it started from noted)."""
+               restitution: float | None = None, variant: str | None = None, settled: str | None = None) -> Scene:
+    """The scene with another tangential model, mu, e or law variant (and the settled bed it started from noted)."""
     if tangential is not None and tangential not in TANGENTIAL:
         raise SceneError(f"--tangential {tangential!r}: use one of {', '.join(TANGENTIAL)}")
+    if variant is not None and variant not in VARIANTS:
+        raise SceneError(f"--variant {variant!r}: use one of {', '.join(VARIANTS)}")
     if friction is not None and not friction >= 0.0:
         raise SceneError(f"--friction {friction!r}: mu must be >= 0")
     if restitution is not None and not 0.0 < restitution <= 1.0:
@@ -59,9 +80,10 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
         scene.material,
         friction=scene.material.friction if friction is None else float(friction),
         restitution=scene.material.restitution if restitution is None else float(restitution))
-    contact = dataclasses.replace(scene.contact, tangential=tangential or scene.contact.tangential)
+    contact = dataclasses.replace(scene.contact, tangential=tangential or scene.contact.tangential,
+                                  variant=variant or scene.contact.variant)
     changed = dataclasses.replace(scene, material=material, contact=contact)
-    return note(changed, tangential=tangential, friction=None if friction is None else f"{friction:g}",
+    return note(changed, tangential=tangential, variant=variant, friction=None if friction is None else f"{friction:g}",
                 restitution=None if restitution is None else f"{restitution:g}", settled=settled)
 
 

@@ -326,14 +326,20 @@ SECTIONS = {"material", "contact", "time", "gravity", "walls", "box", "drag", "p
             "sample", "rough_wall", "hopper", "settle", "statistics", "presets"}
 
 
-def parse_scene(text: str, source: str = "<string>", preset: str | None = None) -> Scene:
-    """Validate TOML text (with `preset` merged in) and build a Scene; SceneError names the key and allowed range."""
+def parse_scene(text: str, source: str = "<string>", preset: str | None = None, seed_offset: int = 0) -> Scene:
+    """Validate TOML text (with `preset` merged in) and build a Scene; SceneError names the key and allowed range.
+
+    seed_offset shifts the [sample] seed (an independent replica of the same scene: another random packing)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SceneError(f"{source}: not valid TOML: {err}") from None
     try:
         data = _apply_preset(data, preset)
+        if seed_offset and isinstance(data.get("sample"), dict):
+            seed = data["sample"].get("seed", 12345)
+            if isinstance(seed, int) and not isinstance(seed, bool):
+                data["sample"] = dict(data["sample"], seed=seed + int(seed_offset))
         return _build(data, text, source, preset or "")
     except (SceneError, GeneratorError) as err:
         raise SceneError(f"{source}: {err}") from None

@@ -1,20 +1,28 @@
-"""Appendix A of Goetsch & Regele (2015): what is compared with what, and by which thresholds.
+"""Appendix A of Goetsch & Regele (2015): what is compared with what, and what kind of question each pair asks.
 
-Runs are files `<case>.<tag>.h5` under runs/<preset>/: the case is a scene, with `-a<alpha>` where the hopper angle
-was changed (own settled bed); the tag is `<engine>-<tangential>[-mu<MU>|-e<E>]`. The Makefile lists the runs; this
-module gives the tags their meaning, the pairs that are compared, and the thresholds they are judged by.
+Runs are files `<case>.r<K>.<tag>.h5` under runs/<preset>/: the case is a scene, with `-a<alpha>` where the hopper
+angle was changed; K numbers the independent replica (its own bed, settled from another sample seed); the tag is
+`<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The Makefile lists the runs; this module gives the tags their
+meaning and lists the pairs. Every pair is judged by the same margins (comparison/equivalence.py, MARGINS), fixed
+before any run was looked at; what differs between pairs is only the kind of question:
+  same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): must be equivalent
+  model     static (Eq. 16) against history (Eqs. 12-15) in one code: the paper's question
+  variant   the paper's laws against LIGGGHTS' laws in one code (Numba): what the documented law differences do
+  replica   one case, two independent replicas: must not be different (beyond the false-alarm rate)
+  sweep     Fig. 12: a friction or restitution value against the base case
 """
 from __future__ import annotations
 
+import itertools
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from granval.comparison.agreement import Thresholds
-
 LABELS = {
     "numba-static": "Numba, static (Eq. 16)",
     "numba-history": "Numba, history (Eqs. 12-15)",
+    "numba-static-liggghtslaw": "Numba, LIGGGHTS' no_history law",
+    "numba-history-liggghtslaw": "Numba, LIGGGHTS' history law",
     "liggghts-history": "LIGGGHTS, tangential history",
     "liggghts-static": "LIGGGHTS, no_history as static",
 }
@@ -25,36 +33,30 @@ CASES = {
     "channel_rough-a49.4": "rough-walled channel at the smooth-wall alpha = 49.4 deg (Fig. 12)",
 }
 
+KINDS = ("same-law", "model", "variant", "replica", "sweep")
+SWEEP_BASE = "numba-static"
+
 
 @dataclass(frozen=True)
 class Pair:
     a: str
-    b: str
+    b: str          # the reference: its values scale the margins
+    kind: str
     question: str
-    thresholds: Thresholds
 
+    @property
+    def name(self) -> str:
+        return f"{self.a} vs {self.b}"
 
-# Thresholds for the ci preset, calibrated on measured runs. A ci run averages only 0.45 s of flow (13 pairs of
-# 30 fps frames in 4 blocks), so the block errors are themselves uncertain by about 40 % and the RMS z of two
-# statistically equal runs scatters well above 1. Measured (solver of this commit, both channels): over the
-# same-model pairs, the near-equal pairs of the e sweep and the cross-model pairs of the two engines (about 15
-# pairs that should agree within noise), RMS z reached 1.4 for the means, 2.9 for the fluctuations (u', rough
-# channel, Numba static vs LIGGGHTS no_history), 1.7 for beta; the flow-rate z reached 3.3 for a same-model pair
-# (smooth, history, Numba vs LIGGGHTS: ratio 1.066 +- 0.020) and 3.7 across models. The limits sit above those with
-# margin, and below what a real change gives: mu = 0 against mu = 0.092 gives RMS z 7.1 (v'), 4.3 (u'), 3.9 (beta)
-# and flow z 7.5.
-# - solver vs reference: the same contact law in two codes; they must agree within the ci preset's noise.
-# - static vs history: the paper finds the two friction models "roughly equivalent"; the profiles agree within
-#   noise (RMS z <= 1.6 measured), but the smooth channel drains 6 % faster with the static model (ratio
-#   0.940 +- 0.013, z 4.6), a real difference, so that pair's flow limit is wider.
-CI_SAME_MODEL = Thresholds(mean_z_rms=4.0, fluctuation_z_rms=4.5, beta_z_rms=4.0, flow_ratio_z=5.0)
-CI_FRICTION_MODEL = Thresholds(mean_z_rms=4.0, fluctuation_z_rms=4.5, beta_z_rms=4.0, flow_ratio_z=6.5)
 
 PAIRS = (
-    Pair("numba-static", "numba-history", "friction model: static (Eq. 16) vs history (Eqs. 12-15)",
-         CI_FRICTION_MODEL),
-    Pair("numba-history", "liggghts-history", "solver vs reference: history model", CI_SAME_MODEL),
-    Pair("numba-static", "liggghts-static", "solver vs reference: static vs no_history", CI_SAME_MODEL),
+    Pair("numba-static", "numba-history", "model", "the paper's question: static (Eq. 16) vs history (Eqs. 12-15), "
+         "the paper's laws"),
+    Pair("liggghts-static", "liggghts-history", "model", "static vs history in LIGGGHTS (no_history vs history)"),
+    Pair("numba-history-liggghtslaw", "liggghts-history", "same-law", "one history law, two codes"),
+    Pair("numba-static-liggghtslaw", "liggghts-static", "same-law", "one no_history law, two codes"),
+    Pair("numba-static", "numba-static-liggghtslaw", "variant", "static: the paper's law vs LIGGGHTS' no_history"),
+    Pair("numba-history", "numba-history-liggghtslaw", "variant", "history: the paper's law vs LIGGGHTS' law"),
 )
 
 # What the paper reports (Section 3.3 and Appendix A), quoted where the report compares.
@@ -70,14 +72,36 @@ PAPER_FINDINGS = (
 )
 
 
-def parse_name(path: str | Path) -> tuple[str, str]:
-    """(case, tag) of runs/<preset>/<case>.<tag>[.stats.json|.h5]."""
+def parse_name(path: str | Path) -> tuple[str, int, str]:
+    """(case, replica, tag) of runs/<preset>/<case>.r<K>.<tag>[.stats.json|.h5] (replica 1 where none is named)."""
     name = Path(path).name
     for suffix in (".stats.json", ".h5"):
         if name.endswith(suffix):
             name = name[: -len(suffix)]
-    match = re.match(r"^(.*?)\.((?:numba|liggghts)-.*)$", name)   # the case may hold a dot (alpha = 49.4)
-    return (match.group(1), match.group(2)) if match else (name, "")
+    match = re.match(r"^(.*?)(?:\.r(\d+))?\.((?:numba|liggghts)-.*)$", name)   # the case may hold a dot (49.4)
+    if not match:
+        return name, 1, ""
+    return match.group(1), int(match.group(2) or 1), match.group(3)
+
+
+def sweep_pairs(tags) -> list[Pair]:
+    """Fig. 12's pairs among `tags`: each `numba-static-mu<MU>` / `-e<E>` against the base, named `mu<MU> vs base`."""
+    out = []
+    for tag in sorted(tags):
+        last = tag.split("-")[-1]
+        if tag.startswith(SWEEP_BASE + "-") and re.fullmatch(r"(mu|e)[0-9.]+", last):
+            out.append(Pair(tag, SWEEP_BASE, "sweep", f"Fig. 12: {sweep_label(tag, {})} against the base"))
+    return out
+
+
+def pair_name(pair: Pair) -> str:
+    """The `pair` column of agreement.csv: sweeps as `mu<MU> vs base` / `e<E> vs base`, others `a vs b`."""
+    return f"{pair.a.split('-')[-1]} vs base" if pair.kind == "sweep" else pair.name
+
+
+def replica_pairs(replicas) -> list[tuple[int, int]]:
+    """Every pair of distinct replica numbers: independent draws of one case."""
+    return list(itertools.combinations(sorted(replicas), 2))
 
 
 def sweep_label(tag: str, info: dict) -> str:
@@ -85,6 +109,6 @@ def sweep_label(tag: str, info: dict) -> str:
     last = tag.split("-")[-1]
     if last.startswith("mu"):
         return f"mu = {float(last[2:]):g}"
-    if last.startswith("e"):
+    if last.startswith("e") and re.fullmatch(r"e[0-9.]+", last):
         return f"e = {float(last[1:]):g}"
     return f"mu = {info['friction']:g}, e = {info['restitution']:g} (base)"

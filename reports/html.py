@@ -13,7 +13,8 @@ import numpy as np
 import pandas as pd
 
 from granval import __version__
-from granval.reports.appendix_a import CASES, LABELS, PAIRS, PAPER_FINDINGS
+from granval.comparison.equivalence import VERDICTS
+from granval.reports.appendix_a import CASES, LABELS, PAPER_FINDINGS
 
 STYLE = """
 body { font: 15px/1.45 "DejaVu Sans", "Helvetica Neue", Arial, sans-serif; color: #222; max-width: 1060px;
@@ -25,6 +26,7 @@ table { border-collapse: collapse; margin: 0.6em 0 1em; font-size: 0.84em; }
 th, td { border-bottom: 1px solid #ddd; padding: 0.25em 0.6em; text-align: right; vertical-align: top; }
 th { background: #f3f3f3; } td { white-space: nowrap; } td.l, th.l { text-align: left; white-space: normal; }
 .agree { color: #1a7f37; font-weight: bold; } .differ { color: #b42318; font-weight: bold; }
+.undecided { color: #7a5b00; font-weight: bold; }
 .verdict { font-size: 1.1em; padding: 0.6em 0.9em; background: #f6f8fa; border-left: 4px solid #888; }
 figure { margin: 1em 0 1.6em; break-inside: avoid; } figure img { width: 100%; }
 figcaption { font-size: 0.88em; color: #444; }
@@ -38,14 +40,15 @@ QUANTITY_NAMES = {"u_mean": "&lang;u&rang;", "v_mean": "&lang;v&rang;", "u_std":
                   "beta": "&beta;"}
 
 CAPTIONS = {
-    "fig13": "Smooth-walled channel: the four friction-model runs from one settled bed (the paper's Fig. 13). "
-             "Blue: transverse u, red: streamwise v; (a) means, (b) fluctuations; error bars are block-averaging "
-             "standard errors.",
+    "fig13": "Smooth-walled channel: the friction-model matrix, each case the mean of its independent replicas (the "
+             "paper's Fig. 13). Blue: transverse u, red: streamwise v; (a) means, (b) fluctuations; error bars are "
+             "the pooled standard errors (Flyvbjerg-Petersen blocks within runs, scatter between replicas).",
     "fig14": "Rough-walled channel (alpha = 54.2 deg), as Fig. 13 (the paper's Fig. 14).",
     "fig12-friction": "Friction sweep on the rough channel at alpha = 49.4 deg (the paper's Fig. 12), Numba with the "
                       "static model; darker shades are larger mu.",
     "fig12-restitution": "Restitution sweep, same set-up; darker shades are larger e.",
-    "z": "Per-bin z of each compared pair; the grey band is the pair's RMS-z limit.",
+    "verdicts": "Each pair's difference and its 90 % interval in units of its margin (grey band: inside the margin); "
+                "green equivalent, red different, grey inconclusive. Arrows: the interval runs beyond the axis.",
     "fig2": "Mass flow rate against the hopper angle (the paper's Fig. 2), Eq. 19 fitted to the two largest angles.",
     "accuracy": "Accuracy against cost (the paper's Fig. 10 with the cost axis it lacks): relative error of e, the "
                 "mass flow rate, <v> and beta below the slit against one core's time for the run; the dashed line "
@@ -107,12 +110,13 @@ def _model_comparison(stats) -> str:
     """Numbers behind the paper's friction-model statements: static against the full (history) model."""
     from granval.comparison.runstats import profile_of
     by_case: dict[str, dict] = {}
-    for (case, tag), s in stats:
-        by_case.setdefault(case, {})[tag] = s
+    for (case, replica, tag), s in stats:
+        if replica == 1:
+            by_case.setdefault(case, {})[tag] = s
     rows = []
     for case in ("channel_smooth", "channel_rough"):
         runs = by_case.get(case, {})
-        for tag in ("numba-static", "numba-history", "liggghts-history", "liggghts-static"):
+        for tag in LABELS:
             if tag not in runs:
                 continue
             p = profile_of(runs[tag])
@@ -126,27 +130,139 @@ def _model_comparison(stats) -> str:
                    "v&prime; mean (m/s)", "u&prime; mean (m/s)", "m&#775; (kg/s)"], rows, left=2)
 
 
+VERDICT_CLASS = {"equivalent": "agree", "different": "differ", "inconclusive": "undecided"}
+QUANTITY_HTML = {"mass_flow_rate": "m&#775;", "v_mean": "&lang;v&rang;", "u_mean": "&lang;u&rang;",
+                 "v_fluct": "v&prime;", "u_fluct": "u&prime;", "beta": "&beta;"}
+KIND_TITLES = {"model": "Two friction models (the paper's question)", "same-law": "One law, two codes",
+               "variant": "The paper's laws against LIGGGHTS' laws (Numba)", "sweep": "Fig. 12 sweeps against the base",
+               "replica": "Independent replicas of one case"}
+
+
+def _verdict(v: str) -> str:
+    return f"<span class={VERDICT_CLASS.get(v, 'undecided')}>{_esc(v)}</span>"
+
+
+def _interval(r) -> str:
+    where = "" if not np.isfinite(r.x_over_W) else f" at x/W = {r.x_over_W:+.2f}"
+    return (f"{r.difference:+.3g} [{r.ci_low:+.3g}, {r.ci_high:+.3g}]{where}")
+
+
+def _verdict_rows(rows: pd.DataFrame) -> str:
+    body = []
+    for r in rows.itertuples():
+        body.append([_esc(r.case), _esc(r.pair), QUANTITY_HTML.get(r.quantity, _esc(r.quantity)), _interval(r),
+                     _num(r.margin), _verdict(r.verdict),
+                     "" if r.verdict != "inconclusive" else _num(r.more_data, "{:.1f}&times;"),
+                     f"{r.replicas_a}+{r.replicas_b}", _num(r.dof, "{:.0f}"), _num(100 * r.plateau, "{:.0f} %")])
+    return _table(["case", "pair (a vs b)", "quantity", "a &minus; b [90 % interval] (deciding bin)", "margin",
+                   "verdict", "more data needed", "replicas", "dof", "FP plateau"], body, left=3)
+
+
 def _agreement(table: pd.DataFrame) -> str:
+    """Every verdict, grouped by the kind of question (replica pairs summarised by their false-alarm count)."""
+    out = []
+    for kind in ("model", "same-law", "variant", "sweep"):
+        rows = table[table["kind"] == kind]
+        if len(rows):
+            out.append(f"<h3>{_esc(KIND_TITLES[kind])}</h3>" + _verdict_rows(rows))
+    return "".join(out)
+
+
+def _false_alarms(table: pd.DataFrame) -> str:
+    rows = table[table["kind"] == "replica"]
+    if rows.empty:
+        return "<p class=note>No case has two replicas here: the false-alarm rate was not measured.</p>"
+    counts = rows["verdict"].value_counts()
+    wrong = int(counts.get("different", 0))
+    return (f"<p>Sensitivity and false alarms: {len(rows)} replica-pair rows (two independent replicas of one "
+            f"case, so no real difference): {int(counts.get('equivalent', 0))} equivalent, "
+            f"{int(counts.get('inconclusive', 0))} inconclusive, <b>{wrong} different</b> "
+            f"({100 * wrong / len(rows):.1f} %; the verdict rules allow at most 10 %, the familywise error of a "
+            "`different` call).</p>")
+
+
+def _answer(table: pd.DataFrame) -> str:
+    """The first section: the paper's claim, and what the measured differences say about it."""
+    out = ["<p>The paper (Appendix A): <i>&ldquo;In general, both models produce roughly equivalent results, however "
+           "the full linear model requires additional computational expense and memory.&rdquo;</i> Here that claim is "
+           "an equivalence test per quantity: the static model (Eq. 16) against the full linear model (Eqs. 12-15), "
+           "both with the paper's laws in the Numba engine, each case run as independent replicas.</p>"]
+    model = table[(table["kind"] == "model") & (table["pair"] == "numba-static vs numba-history")]
+    for case, rows in model.groupby("case", sort=False):
+        by = {v: [QUANTITY_HTML.get(q, q) for q in rows.loc[rows["verdict"] == v, "quantity"]] for v in VERDICTS}
+        parts = [f"{_verdict(v)} on {', '.join(by[v])}" for v in VERDICTS if by[v]]
+        out.append(f"<p class=verdict><b>{_esc(CASES.get(case, case))}</b>: static vs history is "
+                   + "; ".join(parts) + ".</p>")
+        out.append(_verdict_rows(rows))
+    sens = table[(table["kind"] == "sweep") & (table["pair"] == "mu0 vs base") & (table["quantity"] == "v_mean")]
+    for r in sens.itertuples():
+        out.append(f"<p>Can the test see a difference? mu = 0 against mu = 0.092 on &lang;v&rang; (the paper: mu has "
+                   f"&ldquo;the most pronounced effect on &lang;v&rang;&rdquo;): {_interval(r)} m/s against a margin "
+                   f"of {r.margin:.3g} m/s: {_verdict(r.verdict)}.</p>")
+    out.append(_false_alarms(table))
+    return "".join(out)
+
+
+def _margins() -> str:
+    from granval.comparison.equivalence import MARGINS
+    rows = [[QUANTITY_HTML[q], f"{100 * m.fraction:g} % of the reference's "
+             + ("plug speed" if m.scale == "plug_speed" else "value (per bin)"), _esc(m.source)]
+            for q, m in MARGINS.items()]
+    return ("<p>The margins were fixed before any run was judged by them, in one place "
+            "(comparison/equivalence.py); the reference is the second case of a pair.</p>"
+            + _table(["quantity", "margin", "source"], rows, left=3))
+
+
+def _regime(stats) -> str:
+    """Is each case's window the paper's channel flow (comparison/regime.py), from the pooled replicas."""
+    from granval.comparison.agreement import pooled_profile
+    from granval.comparison.regime import channel_regime, is_channel_flow
+    groups: dict[tuple, list] = {}
+    for (case, replica, tag), s in stats:
+        groups.setdefault((case, tag), []).append(s)
     rows = []
-    for _, r in table.iterrows():
-        z = " ".join(f"{QUANTITY_NAMES[q]}&nbsp;{r[f'z_rms_{q}']:.2f}" for q in QUANTITY_NAMES)
-        ok = str(r["verdict"]).startswith("agree")
-        rows.append([_esc(r["case"]), _esc(r["question"]), z,
-                     f"{r['flow_ratio']:.3f} &plusmn; {r['flow_ratio_err']:.3f}",
-                     f"{r['limit_means']:g} / {r['limit_flow']:g}",
-                     f"<span class={'agree' if ok else 'differ'}>{_esc(r['verdict'])}</span>"])
-    return _table(["case", "pair (a vs b)", "RMS z per quantity", "m&#775; ratio a/b", "limits (RMS z / flow z)",
-                   "verdict"], rows, left=3)
+    for (case, tag), runs in groups.items():
+        if tag not in ("numba-static", "numba-history") or "estimates" not in runs[0]:
+            continue
+        reg = channel_regime(pooled_profile(runs), runs[0]["statistics"]["y_window"], runs[0]["info"].get("hopper_top"))
+        cell = {k: f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in ('plug', 'flat') else '&gt;'} "
+                   f"{limit:.3g})" for k, (value, limit, ok) in reg.items()}
+        rows.append([_esc(case), _esc(LABELS.get(tag, tag)), cell.get("plug", ""), cell.get("flat", ""),
+                     cell.get("dense", ""), cell.get("above", ""),
+                     "<span class=agree>channel flow</span>" if is_channel_flow(reg)
+                     else "<span class=differ>not the paper's channel flow</span>"])
+    if not rows:
+        return ""
+    return ("<p>Before its numbers stand for the paper's channel, each window must show channel flow: a plug "
+            "(max |&lang;u&rang;| / plug speed &lt; 0.1), flat (&lang;v&rang; within 5 % over |x/W| &lt; 0.3), dense "
+            "(core &beta; &gt; 0.55), and above the hopper plates (window bottom &gt; plate top, m).</p>"
+            + _table(["case", "run", "plug", "flat", "dense", "above the hopper", "verdict"], rows, left=2))
+
+
+def _beds(stats) -> str:
+    """Each replica's bed: how still it was when the slit opened (the paper starts from a static bed)."""
+    rows, seen = [], set()
+    for (case, replica, tag), s in stats:
+        i = s["info"]
+        if (case, replica) in seen or "settled_max_speed" not in i:
+            continue
+        seen.add((case, replica))
+        rows.append([_esc(case), f"r{replica}", _num(i.get("settled_max_speed"), "{:.2e}"),
+                     _esc("yes" if i.get("settled_at_rest") else "NO"),
+                     _esc("allowed" if i.get("allow_moving_bed") else "")])
+    if not rows:
+        return ""
+    return _table(["case", "replica", "fastest particle at opening (m/s)", "at rest", "moving bed"], rows, left=2)
 
 
 def _runs(stats) -> str:
     rows = []
-    for (case, tag), s in stats:
+    for (case, replica, tag), s in stats:
         i, flow = s["info"], s.get("flow") or {}
         model = i.get("tangential", "")
         if i.get("liggghts_tangential"):
             model += f" ({i['liggghts_tangential']})"
-        rows.append([_esc(case), _esc(tag), _esc(_engine(i)),
+        rows.append([_esc(case), _esc(f"r{replica} {tag}"), _esc(_engine(i)),
                      _esc(model), _num(i.get("friction")), _num(i.get("restitution")), _num(i.get("angle")),
                      _num(i.get("free_particles"), "{:d}"), _num(i.get("steps"), "{:d}"),
                      _num(i.get("wall_s"), "{:.1f}"), _num((i.get("particle_steps_per_s") or np.nan) / 1e6, "{:.2f}"),
@@ -164,7 +280,7 @@ def _engine(info: dict) -> str:
 
 def _scenes(stats) -> str:
     seen, rows = set(), []
-    for (case, tag), s in stats:
+    for (case, replica, tag), s in stats:
         if case in seen:
             continue
         seen.add(case)
@@ -182,8 +298,9 @@ def _scenes(stats) -> str:
 def _cost(stats, bench: str | None) -> str:
     """Accuracy against cost: the history model's wall time relative to static, and a bench CSV if one is given."""
     by: dict[tuple, float] = {}
-    for (case, tag), s in stats:
-        by[(case, tag)] = s["info"].get("wall_s", np.nan)
+    for (case, replica, tag), s in stats:
+        if replica == 1:
+            by[(case, tag)] = s["info"].get("wall_s", np.nan)
     rows = []
     for case in ("channel_smooth", "channel_rough"):
         for engine in ("numba", "liggghts"):
@@ -241,48 +358,69 @@ def _accuracy(accuracy: str | None) -> str:
     return out
 
 
+def provenance(stats) -> str:
+    """Commit, machine, engines and the total run time: what a published report must state."""
+    import platform
+    import subprocess
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent, timeout=10).stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=Path(__file__).parent, timeout=10).stdout.strip()
+        commit += " (with uncommitted changes)" if dirty else ""
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    engines = sorted({_engine(s["info"]) for _, s in stats})
+    total = sum(float(s["info"].get("wall_s") or 0.0) for _, s in stats)
+    cpus = os.cpu_count()
+    return (f"commit {_esc(commit)}; machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
+            f"{_esc(platform.python_implementation())} {_esc(platform.python_version())}); engines "
+            f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all")
+
+
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
                  bench: str | None = None, experiment: str | None = None, accuracy: str | None = None) -> Path:
     figures = [Path(f) for f in figures]
-    agreed = sum(str(v).startswith("agree") for v in agreement["verdict"])
-    verdict = (f"{agreed} of {len(agreement)} compared pairs agree within their thresholds."
-               if len(agreement) else "No pairs to compare.")
-    pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "z-")}
-    thresholds = "".join(
-        f"<li>{_esc(p.question)}: RMS z &lt; {p.thresholds.mean_z_rms:g} (means), "
-        f"{p.thresholds.fluctuation_z_rms:g} (fluctuations), {p.thresholds.beta_z_rms:g} (&beta;); "
-        f"|m&#775; ratio &minus; 1| / error &lt; {p.thresholds.flow_ratio_z:g}</li>" for p in PAIRS)
+    pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "verdicts-")}
     experiment_note = (f"Experimental points: {_esc(Path(experiment).name)} (Natarajan et al. 1995, digitized)."
                        if experiment else "No digitized experimental CSV was given (--experiment / EXPERIMENT=): "
                        "the figures show the simulations only.")
     cases = "".join(f"<li><b>{_esc(k)}</b>: {_esc(v)}</li>" for k, v in CASES.items())
+    replicas = sorted({replica for (_, replica, _), _ in stats})
     parts = [
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
         f"<title>Appendix A: friction model and parameters ({_esc(preset)})</title><style>{STYLE}</style></head><body>",
         "<h1>Appendix A: effect of collision model and parameters</h1>",
-        f"<p class=sub>Goetsch &amp; Regele (2015) channel flow, preset <b>{_esc(preset)}</b>; granval "
-        f"{_esc(__version__)}; generated {datetime.date.today().isoformat()}.</p>",
-        f"<p class=verdict>{verdict}</p>",
-        _scene_pictures(figures),
-        "<h2>What the paper reports</h2><ul>" + "".join(f"<li>{_esc(t)}</li>" for t in PAPER_FINDINGS) + "</ul>",
-        "<h3>The same quantities in these runs</h3>", _model_comparison(stats),
-        "<h2>Agreement</h2>",
-        "<p>Per bin, z = (a &minus; b) / &radic;(e<sub>a</sub>&sup2; + e<sub>b</sub>&sup2;) with block-averaging "
-        "errors; per quantity the RMS of z over the bins both runs populated; the mass flow rates through the slit "
-        "as a ratio with its propagated error.</p>", _agreement(agreement),
-        "<p class=note>Limits per pair:</p><ul class=note>" + thresholds + "</ul>",
+        f"<p class=sub>Goetsch &amp; Regele (2015) channel flow, preset <b>{_esc(preset)}</b>, {len(replicas)} "
+        f"independent replica(s) per case; granval {_esc(__version__)}; generated "
+        f"{datetime.date.today().isoformat()}.<br>{provenance(stats)}.</p>",
+        "<h2>Does the static friction model change channel-flow statistics?</h2>", _answer(agreement),
+        "<h2>Is this the paper's flow?</h2>", _regime(stats), _scene_pictures(figures),
+        "<h2>Verdicts</h2>",
+        "<p>Each row: the difference a &minus; b of one quantity, its 90 % confidence interval (t-distribution with "
+        "the degrees of freedom available), the margin, and the verdict: <b>equivalent</b> (the interval lies inside "
+        "&plusmn;margin), <b>different</b> (it excludes 0 and reaches beyond the margin; for profiles at the "
+        "Bonferroni level over the bins), <b>inconclusive</b> (neither; the factor says about how much more replicas "
+        "or flow time would decide). Profiles are judged bin by bin; the row shows the deciding bin.</p>",
+        _agreement(agreement), _false_alarms(agreement), *[_figure(f) for f in pick["verdicts-"]],
+        "<h3>Margins</h3>", _margins(),
         "<h2>Friction model (Figs. 13 and 14)</h2>", *[_figure(f) for f in pick["fig13"] + pick["fig14"]],
-        *[_figure(f) for f in pick["z-"]],
+        "<h3>The same quantities per run (replica 1)</h3>", _model_comparison(stats),
         "<h2>Parameter sweeps (Fig. 12)</h2>", *[_figure(f) for f in pick["fig12"]],
         *(["<h2>Hopper angle (Fig. 2, Eq. 19)</h2>"] + [_figure(f) for f in pick["fig2-"]] if pick["fig2-"] else []),
         f"<p class=note>{experiment_note}</p>",
+        "<h2>What the paper reports</h2><ul>" + "".join(f"<li>{_esc(t)}</li>" for t in PAPER_FINDINGS) + "</ul>",
         "<h2>Accuracy and cost</h2>", _accuracy(accuracy), _cost(stats, bench),
+        "<h2>Noise</h2>",
+        "<p>Every case is run as independent replicas: each replica's bed is settled from its own random packing "
+        "(the [sample] seed + K &minus; 1), with the slit closed (Section 2.4), and every model and engine of that "
+        "replica starts from that bed. Within a run, the error of each time average comes from Flyvbjerg-Petersen "
+        "blocking (block lengths doubled until the Lee-Needs-Towler criterion finds the plateau; the share of "
+        "errors that reached it is the 'FP plateau' column). Across replicas, the scatter of the replica means "
+        "replaces the within-run errors where it is larger than they allow (chi-square test at 10 %).</p>",
+        _beds(stats),
         "<h2>Runs</h2>", _runs(stats),
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
-        "<p class=note>Every case starts from one bed settled by the Numba engine with the slit closed "
-        "(Section 2.4); the models and engines differ only after the slit opens. A small preset (ci) averages a "
-        "fraction of a second of flow: its statistics are noisy, and its verdicts say whether the codes agree, "
-        "not how the paper's full-size flow behaves.</p>",
         "</body></html>",
     ]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from granval.reports.appendix_a import LABELS, PAIRS, parse_name, sweep_label
+from granval.reports.appendix_a import (LABELS, PAIRS, pair_name, parse_name, replica_pairs, sweep_label,
+                                        sweep_pairs)
 
 
 def stats(args):
@@ -30,23 +31,36 @@ def _load(paths):
     return [(parse_name(p), read_statistics(p)) for p in paths]
 
 
+def by_tag(runs) -> dict[str, list[dict]]:
+    """The loaded statistics grouped by tag: tag -> the replicas' statistics, in replica order."""
+    out: dict[str, list] = {}
+    for (_, replica, tag), s in sorted(runs, key=lambda item: item[0][1]):
+        out.setdefault(tag, []).append(s)
+    return out
+
+
 def figure(args):
     import matplotlib.pyplot as plt
 
-    from granval.comparison.figures import profile_figure, sweep_figure
-    from granval.comparison.runstats import profile_of
-    runs = _load(args.stats)
+    from granval.comparison.agreement import pooled_profile
+    from granval.comparison.figures import profile_figure, sweep_figure, verdict_figure
     partial = Path(args.out).with_name("partial-" + Path(args.out).name)   # keeps the .png suffix for savefig
-    if args.kind == "matrix":
-        profiles = {LABELS.get(tag, tag): profile_of(s) for (_, tag), s in runs}
-        fig = profile_figure(profiles, experiment=args.experiment, out=partial, title=args.title, dodge=0.025)
-    elif args.kind == "sweep":
-        profiles = {sweep_label(tag, s["info"]): profile_of(s) for (_, tag), s in runs}
-        fig = sweep_figure(profiles, experiment=args.experiment, out=partial, title=args.title)
-    elif args.kind == "rose-tanaka":
-        fig = rose_tanaka(runs, out=partial, title=args.title)
+    if args.kind == "verdicts":
+        table = pd.read_csv(args.stats[0])
+        if args.case:
+            table = table[table["case"] == args.case]
+        fig = verdict_figure(table, out=partial, title=args.title)
     else:
-        fig = z_figure({tag: s for (_, tag), s in runs}, out=partial, title=args.title)
+        runs = _load(args.stats)
+        tags = by_tag(runs)
+        if args.kind == "matrix":
+            profiles = {f"{LABELS.get(tag, tag)} ({len(r)} repl.)": pooled_profile(r) for tag, r in tags.items()}
+            fig = profile_figure(profiles, experiment=args.experiment, out=partial, title=args.title, dodge=0.02)
+        elif args.kind == "sweep":
+            profiles = {sweep_label(tag, r[0]["info"]): pooled_profile(r) for tag, r in tags.items()}
+            fig = sweep_figure(profiles, experiment=args.experiment, out=partial, title=args.title)
+        else:
+            fig = rose_tanaka(runs, out=partial, title=args.title)
     plt.close(fig)
     os.replace(partial, args.out)
     print(f"wrote {args.out}")
@@ -67,57 +81,35 @@ def rose_tanaka(runs, *, out, title=None):
     return rose_tanaka_figure(alpha, rate, err, a, title=title or "", out=out)
 
 
-def z_figure(by_tag: dict, *, out, title=None):
-    """Per-bin z of each compared pair: one panel per pair, z against x/W per quantity, the limit shaded."""
-    import matplotlib.pyplot as plt
-
-    from granval.comparison.runstats import agreement_of
-    pairs = [p for p in PAIRS if p.a in by_tag and p.b in by_tag]
-    fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.8), sharey=True, constrained_layout=True,
-                             squeeze=False)
-    styles = {"u_mean": ("tab:blue", "o", r"$\langle u \rangle$"), "v_mean": ("tab:red", "o", r"$\langle v \rangle$"),
-              "u_std": ("tab:blue", "^", r"$u'$"), "v_std": ("tab:red", "^", r"$v'$"),
-              "beta": ("0.3", "s", r"$\beta$")}
-    for ax, pair in zip(axes[0], pairs):
-        agreement = agreement_of(by_tag[pair.a], by_tag[pair.b], pair.thresholds)
-        limit = pair.thresholds.mean_z_rms
-        ax.axhspan(-limit, limit, color="0.92", zorder=0, label=f"|z| < {limit:g} (RMS limit)")
-        for q, (colour, marker, label) in styles.items():
-            ax.plot(agreement.z["x_over_W"], agreement.z[f"z_{q}"], marker, color=colour, mfc="none", ms=5,
-                    label=f"{label}: RMS {agreement.z_rms[q]:.2f}")
-        ax.axhline(0, color="0.6", lw=0.8)
-        ax.set_title(f"{LABELS[pair.a]}\nvs {LABELS[pair.b]}", fontsize=9)
-        ax.set_xlabel("x / W")
-        ax.set_xlim(-1.05, 1.05)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
-    axes[0][0].set_ylabel("z = (a - b) / sqrt(ea^2 + eb^2)")
-    if title:
-        fig.suptitle(title)
-    fig.savefig(out, dpi=130)
-    return fig
-
-
 def agreement_table(stats_by_run: list) -> pd.DataFrame:
-    """One row per (case, pair): RMS z per quantity, the flow-rate ratio, the verdict against the pair's limits."""
-    from granval.comparison.runstats import agreement_of
-    by_case: dict[str, dict] = {}
-    for (case, tag), s in stats_by_run:
-        by_case.setdefault(case, {})[tag] = s
+    """agreement.csv: one row per (case, pair, quantity) with the difference, its 90 % interval, the margin and the
+    verdict (comparison/equivalence.py), for the matrix pairs, Fig. 12's sweep pairs and every replica pair."""
+    from granval.comparison.agreement import compare_cases, plateau_fraction
+    cases: dict[str, dict[str, dict[int, dict]]] = {}
+    for (case, replica, tag), s in stats_by_run:
+        cases.setdefault(case, {}).setdefault(tag, {})[replica] = s
     rows = []
-    for case, runs in by_case.items():
-        for pair in PAIRS:
-            if pair.a not in runs or pair.b not in runs:
-                continue
-            ag = agreement_of(runs[pair.a], runs[pair.b], pair.thresholds)
-            ratio, err = ag.flow_ratio if ag.flow_ratio is not None else (np.nan, np.nan)
-            failed = [q for q, ok in ag.passed.items() if not ok]
-            rows.append(dict(case=case, a=pair.a, b=pair.b, question=pair.question,
-                             **{f"z_rms_{q}": ag.z_rms[q] for q in ag.z_rms},
-                             flow_ratio=ratio, flow_ratio_err=err,
-                             limit_means=pair.thresholds.mean_z_rms, limit_flow=pair.thresholds.flow_ratio_z,
-                             verdict="agree" if ag.all_passed else "DIFFER: " + ", ".join(failed)))
-    return pd.DataFrame(rows)
+
+    def add(case, name, kind, question, a, b):
+        for j in compare_cases(a, b):
+            rows.append(dict(case=case, pair=name, kind=kind, quantity=j.quantity, difference=j.difference,
+                             ci_low=j.ci_low, ci_high=j.ci_high, margin=j.margin, verdict=j.verdict,
+                             x_over_W=j.x_over_W, bins=j.bins, dof=j.dof, more_data=j.more_data,
+                             replicas_a=len(a), replicas_b=len(b),
+                             plateau=0.5 * (plateau_fraction(a, j.quantity) + plateau_fraction(b, j.quantity)),
+                             question=question))
+
+    for case, tags in cases.items():
+        runs = {tag: [reps[k] for k in sorted(reps)] for tag, reps in tags.items()}
+        for pair in list(PAIRS) + sweep_pairs(runs):
+            if pair.a in runs and pair.b in runs:
+                add(case, pair_name(pair), pair.kind, pair.question, runs[pair.a], runs[pair.b])
+        for tag, reps in sorted(tags.items()):
+            for i, k in replica_pairs(reps):
+                add(case, f"{tag} r{i} vs r{k}", "replica", "one case, two independent replicas", [reps[i]], [reps[k]])
+    columns = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict", "x_over_W",
+               "bins", "dof", "more_data", "replicas_a", "replicas_b", "plateau", "question"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def agreement(args):
@@ -126,6 +118,24 @@ def agreement(args):
     table.to_csv(partial, index=False, float_format="%.4g")
     os.replace(partial, args.out)
     print(f"wrote {args.out}")
+
+
+def false_alarms(table: pd.DataFrame) -> tuple[int, int]:
+    """(different, all) over the replica pairs' rows: the measured false-alarm count of the verdicts."""
+    rows = table[table["kind"] == "replica"]
+    return int((rows["verdict"] == "different").sum()), int(len(rows))
+
+
+def verdicts(args):
+    table = pd.read_csv(args.agreement)
+    for kind, rows in table[table["kind"] != "replica"].groupby("kind", sort=False):
+        print(f"{kind}:")
+        for r in rows.itertuples():
+            print(f"  {r.case:22s} {r.pair:50s} {r.quantity:15s} {r.difference:+.3g} [{r.ci_low:+.3g}, "
+                  f"{r.ci_high:+.3g}] margin {r.margin:.3g}: {r.verdict}")
+    wrong, total = false_alarms(table)
+    if total:
+        print(f"replica pairs: {wrong} of {total} rows 'different' ({wrong / total:.1%}; the verdicts allow 10 %)")
 
 
 def report(args):
@@ -166,14 +176,19 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="")
     p.add_argument("--out", required=True)
     p.set_defaults(func=stats)
-    p = sub.add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), per-bin z (z) or Fig. 2 (rose-tanaka)")
-    p.add_argument("kind", choices=["matrix", "sweep", "z", "rose-tanaka"])
+    p = sub.add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), Fig. 2 (rose-tanaka) from stats; the "
+                                      "verdicts' intervals (verdicts) from agreement.csv")
+    p.add_argument("kind", choices=["matrix", "sweep", "verdicts", "rose-tanaka"])
     p.add_argument("stats", nargs="+")
     p.add_argument("--experiment", help="digitized Natarajan et al. (1995) points (comparison/figures.py)")
     p.add_argument("--title")
+    p.add_argument("--case", help="verdicts: only this case's rows")
     p.add_argument("--out", required=True)
     p.set_defaults(func=figure)
-    p = sub.add_parser("agreement", help="the agreement table of the compared pairs to CSV")
+    p = sub.add_parser("verdicts", help="print agreement.csv's verdicts and the replica pairs' false-alarm rate")
+    p.add_argument("agreement")
+    p.set_defaults(func=verdicts)
+    p = sub.add_parser("agreement", help="agreement.csv: differences, intervals, margins and verdicts of every pair")
     p.add_argument("stats", nargs="+")
     p.add_argument("--out", required=True)
     p.set_defaults(func=agreement)

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parent.parent
-MATRIX = ("numba-static", "numba-history", "liggghts-history", "liggghts-static")
+MATRIX = ("numba-static", "numba-history", "numba-static-liggghtslaw", "numba-history-liggghtslaw", "liggghts-history",
+          "liggghts-static")
 
 
 def clean_env():
@@ -33,5 +34,8 @@ def appendix_ci(tmp_path_factory):
     return build
 
 
-def stats_names(case, tags=MATRIX):
-    return [f"{case}.{tag}.stats.json" for tag in tags]
+REPLICAS = (1, 2, 3)
+
+
+def stats_names(case, tags=MATRIX, replicas=REPLICAS):
+    return [f"{case}.r{k}.{tag}.stats.json" for k in replicas for tag in tags]

@@ -5,7 +5,20 @@ import pandas as pd
 import pytest
 
 from granval.comparison.figures import profile_figure, read_experiment
-from test_comparison_agreement import profile
+from granval.comparison.profiles import COLUMNS
+
+
+def profile(seed=0, bins=8):
+    """A plausible channel profile with its errors."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(-0.021875, 0.021875, bins)
+    table = pd.DataFrame({c: np.zeros(bins) for c in COLUMNS})
+    table["ix"], table["iy"], table["x"], table["x_over_W"] = np.arange(bins), 0, x, x / 0.025
+    table["n"] = 1000
+    for q, value in dict(u_mean=0.0, v_mean=-0.1, u_std=0.005, v_std=0.01, beta=0.55).items():
+        table[q] = value + 1e-3 * rng.normal(size=bins)
+        table[f"{q}_err"] = 2e-4
+    return table
 
 
 def count_errorbars(ax):

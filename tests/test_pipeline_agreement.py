@@ -1,51 +1,78 @@
-"""CI check of Appendix A's friction-model question on the ci preset: static vs history, and our solver vs LIGGGHTS.
-
-The thresholds are those of reports/appendix_a.py (PAIRS), the ones the report prints. They were calibrated on
-measured ci runs (values below, from the runs of this commit's solver); a pair failing here means the two runs
-differ by more than the ci preset's own noise allows, which is a regression in one engine or in the statistics.
-"""
-import math
-
+"""CI check of Appendix A's verdicts on the ci preset (`make appendix-a PRESET=ci`): agreement.csv has its fixed
+columns, the check can fail (mu = 0 against mu = 0.092 is `different` on <v>), replica pairs of one case do not
+cry wolf beyond the false-alarm rate the verdict rules allow, one law in two codes is never `different`, and the
+report shows intervals, margins and verdicts."""
+import numpy as np
+import pandas as pd
 import pytest
+from scipy import stats
 
-from appendix_ci import appendix_ci, stats_names  # noqa: F401  (the session fixture)
-from granval.comparison.runstats import agreement_of, read_statistics
-from granval.reports.appendix_a import PAIRS
+from appendix_ci import appendix_ci  # noqa: F401  (the session fixture)
+from granval.comparison.equivalence import FAMILY_ALPHA, VERDICTS
+from granval.comparison.noise import QUANTITIES
 
-CASES = ("channel_smooth", "channel_rough")
-
-
-def agreement(folder, case, pair):
-    a = read_statistics(folder / f"{case}.{pair.a}.stats.json")
-    b = read_statistics(folder / f"{case}.{pair.b}.stats.json")
-    return agreement_of(a, b, pair.thresholds)
+COLUMNS = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict"]
+KINDS = {"same-law", "model", "variant", "replica", "sweep"}
 
 
-def check(ag, pair):
-    lines = "\n".join(ag.summary())
-    assert ag.all_passed, f"{pair.question}: the runs disagree beyond the ci thresholds\n{lines}"
-    ratio, err = ag.flow_ratio
-    assert math.isfinite(ratio) and err > 0, "no flow through the slit: the ci bed did not drain"
+@pytest.fixture(scope="module")
+def agreement(request, appendix_ci):
+    request.getfixturevalue("liggghts")             # the matrix has LIGGGHTS runs
+    folder = appendix_ci("agreement.csv")
+    return pd.read_csv(folder / "agreement.csv"), folder
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_static_and_history_friction_models_agree(appendix_ci, case):
-    folder = appendix_ci(*stats_names(case, ("numba-static", "numba-history")))
-    check(agreement(folder, case, PAIRS[0]), PAIRS[0])
+def test_agreement_csv_has_the_fixed_interface(agreement):
+    table, _ = agreement
+    assert list(table.columns[: len(COLUMNS)]) == COLUMNS
+    assert set(table["kind"]) == KINDS
+    assert set(table["quantity"]) == set(QUANTITIES)
+    assert set(table["verdict"]) <= set(VERDICTS)
+    assert {"mu0 vs base", "mu0.05 vs base", "mu0.15 vs base", "e0.9 vs base", "e0.95 vs base", "e1 vs base"} <= \
+        set(table.loc[table["kind"] == "sweep", "pair"])
+    rows = table[table["kind"] != "replica"]
+    assert (rows["ci_low"] <= rows["difference"]).all() and (rows["difference"] <= rows["ci_high"]).all()
+    assert (rows["margin"] > 0).all()
+    assert {"channel_smooth", "channel_rough", "channel_rough-a49.4"} == set(table["case"])
 
 
-@pytest.mark.parametrize("pair", PAIRS[1:], ids=lambda p: f"{p.a}-vs-{p.b}")
-@pytest.mark.parametrize("case", CASES)
-def test_our_solver_agrees_with_liggghts(request, appendix_ci, case, pair):
-    request.getfixturevalue("liggghts")
-    folder = appendix_ci(*stats_names(case))   # the whole matrix at once: make -j2 runs both LIGGGHTS models together
-    check(agreement(folder, case, pair), pair)
+def test_no_friction_is_different_on_the_mean_velocity(agreement):
+    table, _ = agreement
+    row = table[(table["pair"] == "mu0 vs base") & (table["quantity"] == "v_mean")].iloc[0]
+    assert row["verdict"] == "different", row.to_dict()
+    assert row["difference"] < 0            # less friction: faster downward flow, <v> more negative
 
 
-def test_statistics_record_the_overrides_and_the_shared_bed(appendix_ci):
-    folder = appendix_ci(*stats_names("channel_smooth", ("numba-static", "numba-history")))
-    static = read_statistics(folder / "channel_smooth.numba-static.stats.json")["info"]
-    history = read_statistics(folder / "channel_smooth.numba-history.stats.json")["info"]
-    assert static["tangential"] == "static" and history["tangential"] == "history"
-    assert history["overrides"]["settled"] == static["overrides"]["settled"]
-    assert history["overrides"]["settled"].endswith("channel_smooth.settled.h5")
+def test_replica_pairs_do_not_cry_wolf(agreement):
+    table, _ = agreement
+    rows = table[table["kind"] == "replica"]
+    assert len(rows) >= 30
+    wrong = int((rows["verdict"] == "different").sum())
+    # at most FAMILY_ALPHA of the rows may be false alarms; allow the binomial scatter of that many rows (99 %)
+    bound = stats.binom.ppf(0.99, len(rows), FAMILY_ALPHA)
+    assert wrong <= bound, f"{wrong} of {len(rows)} replica rows are 'different' (bound {bound:.0f})\n" \
+        + rows[rows["verdict"] == "different"].to_string()
+
+
+def test_one_law_in_two_codes_is_never_different(agreement):
+    table, _ = agreement
+    rows = table[table["kind"] == "same-law"]
+    assert len(rows) == 2 * 2 * len(QUANTITIES)           # two laws x two channels
+    assert not (rows["verdict"] == "different").any(), rows[rows["verdict"] == "different"].to_string()
+
+
+def test_the_report_shows_intervals_margins_and_verdicts(agreement, tmp_path):
+    from granval.reports.pipeline import main
+    table, folder = agreement
+    stats_files = sorted(str(p) for p in folder.glob("*.stats.json"))
+    html = tmp_path / "appendix-a-ci.html"
+    assert main(["report", "--preset", "ci", "--stats", *stats_files, "--agreement", str(folder / "agreement.csv"),
+                 "--out", str(html)]) == 0
+    text = html.read_text()
+    assert "Does the static friction model change channel-flow statistics?" in text
+    assert "90 % interval" in text and "margin" in text and "FP plateau" in text
+    for verdict in set(table["verdict"]):
+        assert f">{verdict}</span>" in text
+    assert "replica-pair rows" in text and "Is this the paper's flow?" in text
+    row = table[(table["pair"] == "mu0 vs base") & (table["quantity"] == "v_mean")].iloc[0]
+    assert f"{row['difference']:+.3g}" in text

@@ -58,7 +58,7 @@ def pipeline(tmp_path_factory):
     (scenes / "channel_rough.toml").write_text((ROOT / "scenes/channel_rough.toml").read_text()
                                                + TINY.format(x_hi=0.0219) + ROUGH_WALLS)
     runs = tmp / "runs" / "tiny"
-    targets = [str(runs / f"{case}.numba-static.stats.json") for case in ("channel_smooth", "channel_rough")]
+    targets = [str(runs / f"{case}.r1.numba-static.stats.json") for case in ("channel_smooth", "channel_rough")]
     first = make(tmp, "-j2", *targets)
     return tmp, runs, targets, first
 
@@ -66,9 +66,9 @@ def pipeline(tmp_path_factory):
 def test_first_make_settles_runs_and_takes_statistics(pipeline):
     tmp, runs, targets, first = pipeline
     for case in ("channel_smooth", "channel_rough"):
-        assert (runs / f"{case}.settled.h5").exists()
-        assert (runs / f"{case}.numba-static.h5").exists()
-        assert (runs / f"{case}.numba-static.stats.json").exists()
+        assert (runs / f"{case}.r1.settled.h5").exists()
+        assert (runs / f"{case}.r1.numba-static.h5").exists()
+        assert (runs / f"{case}.r1.numba-static.stats.json").exists()
     assert not list(runs.glob("*.partial")), "a finished pipeline leaves no partial files"
 
 
@@ -84,7 +84,7 @@ def test_a_changed_scene_redoes_only_its_own_targets(pipeline):
     rough_text = (tmp / "scenes/channel_rough.toml").read_text()
     (tmp / "scenes/channel_rough.toml").write_text(rough_text.replace("restitution = 0.97", "restitution = 0.96", 1))
     planned = [line for line in make(tmp, "-n", *targets).stdout.splitlines() if "granval" in line]
-    assert any("channel_rough.settled.h5" in line for line in planned)     # e is a scene change: settle again
+    assert any("channel_rough.r1.settled.h5" in line for line in planned)  # e is a scene change: settle again
     assert not any("channel_smooth" in line for line in planned)
     make(tmp, *targets)
     assert make(tmp, "-q", *targets, check=False).returncode == 0

@@ -25,10 +25,13 @@ def tool(name):
 def report(appendix_ci, tmp_path_factory):
     """The report of the Numba friction-model runs of both channels (no LIGGGHTS needed), with a bench CSV."""
     names = stats_names("channel_smooth", NUMBA) + stats_names("channel_rough", NUMBA)
-    folder = appendix_ci(*names, "figures/fig13-channel_smooth.png", "figures/z-channel_smooth.png")
+    folder = appendix_ci(*names, "figures/fig13-channel_smooth.png")
     out = tmp_path_factory.mktemp("report")
     stats = [str(folder / n) for n in names]
     assert main(["agreement", *stats, "--out", str(out / "agreement.csv")]) == 0
+    verdicts = out / "verdicts-channel_smooth.png"
+    assert main(["figure", "verdicts", str(out / "agreement.csv"), "--case", "channel_smooth",
+                 "--out", str(verdicts)]) == 0
     bench = out / "bench.csv"
     bench.write_text("scene,engine,workers,particles,steps,wall_s,particle_steps_per_s\n"
                      "channel_smooth,numba,2,1500,1000,10.0,150000\n")
@@ -39,7 +42,7 @@ def report(appendix_ci, tmp_path_factory):
                         "b,100000.0,50,verlet,static,26.0,24.0,0.0001,0.0,0.0,0.0,0.04\n")
     html = out / "appendix-a-ci.html"
     assert main(["report", "--preset", "ci", "--stats", *stats, "--figures",
-                 str(folder / "figures/fig13-channel_smooth.png"), str(folder / "figures/z-channel_smooth.png"),
+                 str(folder / "figures/fig13-channel_smooth.png"), str(verdicts),
                  "--agreement", str(out / "agreement.csv"), "--bench", str(bench), "--accuracy", str(accuracy),
                  "--out", str(html)]) == 0
     return html, pd.read_csv(out / "agreement.csv")
@@ -50,9 +53,13 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
     text = html.read_text()
     assert len(re.findall(r'src="data:image/png;base64,', text)) == 2
     assert not re.search(r'(src|href)="(https?:|file:|/)', text), "the report must open offline, on its own"
-    assert set(table["case"]) == {"channel_smooth", "channel_rough"} and len(table) == 2   # one pair per case
-    for question in table["question"]:
-        assert question in text
+    assert set(table["case"]) == {"channel_smooth", "channel_rough"}
+    model = table[table["kind"] == "model"]
+    assert len(model) == 2 * 6                        # static vs history, six quantities, per channel
+    assert set(table["kind"]) == {"model", "replica"}
+    for pair in set(model["pair"]):
+        assert pair in text
+    assert "Does the static friction model change channel-flow statistics?" in text
     assert "What the paper reports" in text and "roughly equivalent" in text
     assert "Benchmark" in text and ("150000" in text or "1.5e+05" in text)
     assert "wall (s)" in text                                                     # the runs' own times
@@ -71,4 +78,4 @@ def test_pdf_has_the_same_content(report, tmp_path):
     assert len(pages) >= 2, "the report (text, tables and figures) spans several A4 pages"
     if shutil.which("pdftotext"):
         text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
-        assert "Agreement" in text and "What the paper reports" in text
+        assert "Verdicts" in text and "What the paper reports" in text

@@ -1,0 +1,96 @@
+"""Equivalence verdicts and their noise: Flyvbjerg-Petersen errors that cover, replicas pooled honestly, verdicts
+that can fail (a known-different pair is `different`), and a measured false-alarm rate for equal cases."""
+import numpy as np
+import pytest
+from scipy import stats
+
+from granval.comparison.blocks import blocking
+from granval.comparison.equivalence import MARGINS, Estimate, judge, more_data, pooled, verdict_of
+
+
+def ar1(rng, n, phi, mean=0.0):
+    e = rng.normal(size=n + 200)
+    x = np.empty(n + 200)
+    x[0] = e[0]
+    for k in range(1, n + 200):
+        x[k] = phi * x[k - 1] + e[k]
+    return mean + x[200:]
+
+
+def mean_of(series):
+    return blocking({"s": series, "c": np.ones(len(series))}, lambda d: d["s"] / d["c"])
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.8])
+def test_blocking_intervals_cover_at_their_level_on_correlated_series(phi):
+    rng = np.random.default_rng(7)
+    hits, plateaus = [], []
+    for _ in range(300):
+        b = mean_of(ar1(rng, 400, phi))
+        hits.append(abs(b.value) < stats.t.ppf(0.95, b.dof) * b.se)
+        plateaus.append(b.plateau)
+    assert 0.82 <= np.mean(hits) <= 0.97, f"90 % intervals covered {np.mean(hits):.0%}"
+    assert np.mean(plateaus) > 0.5
+
+
+def test_blocking_reports_the_effective_sample_count_and_a_missing_plateau():
+    rng = np.random.default_rng(3)
+    white = mean_of(ar1(rng, 1000, 0.0))
+    slow = mean_of(ar1(rng, 1000, 0.95))
+    assert 600 < white.n_eff <= 1200
+    assert slow.n_eff < 0.1 * 1000                    # correlation time ~ 39 samples
+    short = mean_of(ar1(rng, 40, 0.97))               # far shorter than its correlation time
+    assert not short.plateau
+    with pytest.raises(ValueError, match="too few"):
+        mean_of(np.ones(5))
+
+
+def test_verdict_rules():
+    assert verdict_of(-0.5, 0.5, 1.0) == "equivalent"
+    assert verdict_of(0.2, 1.5, 1.0) == "different"       # excludes 0 and reaches beyond the margin
+    assert verdict_of(0.2, 0.9, 1.0) == "equivalent"      # a real but small difference: inside the margin
+    assert verdict_of(-0.5, 1.5, 1.0) == "inconclusive"
+    assert verdict_of(np.nan, 1.0, 1.0) == "inconclusive"
+    assert more_data(0.0, -2.0, 2.0, 1.0) == pytest.approx(4.0)    # half-width 2 must shrink to 1
+    assert more_data(0.0, -0.5, 0.5, 1.0) == 1.0
+
+
+def test_pooled_uses_the_replica_scatter_when_beds_differ_beyond_their_errors():
+    same = pooled([1.0, 1.001, 0.999], [0.01, 0.01, 0.01], [20, 20, 20])
+    assert same.source == "within" and same.se == pytest.approx(0.01 / np.sqrt(3))
+    beds = pooled([1.0, 1.2, 0.8], [0.01, 0.01, 0.01], [20, 20, 20])
+    assert beds.source == "between" and beds.dof == 2 and beds.se == pytest.approx(0.2 / np.sqrt(3))
+
+
+def profile_replicas(rng, shift=0.0, replicas=3, bins=12, noise=0.004):
+    """Replica estimates of a <v> profile (plug speed 0.1 m/s) with per-bin noise of `noise` m/s."""
+    values = -0.1 + shift + noise * rng.normal(size=(replicas, bins))
+    return pooled(values, np.full((replicas, bins), noise), np.full((replicas, bins), 15))
+
+
+def test_a_known_different_pair_is_different_and_equal_pairs_rarely_are():
+    rng = np.random.default_rng(11)
+    x = np.linspace(-0.9, 0.9, 12)
+    base = profile_replicas(rng)
+    shifted = judge("v_mean", profile_replicas(rng, shift=0.02), base, x)    # 20 % of the plug speed
+    assert shifted.verdict == "different" and shifted.difference > 0.01
+    assert shifted.margin == pytest.approx(MARGINS["v_mean"].fraction * 0.1, rel=0.05)
+    verdicts = [judge("v_mean", profile_replicas(rng), profile_replicas(rng), x).verdict for _ in range(300)]
+    false_alarms = verdicts.count("different") / len(verdicts)
+    assert false_alarms <= 0.10, f"false-alarm rate {false_alarms:.1%} over equal pairs"
+    precise = [judge("v_mean", profile_replicas(rng, noise=0.001), profile_replicas(rng, noise=0.001), x).verdict
+               for _ in range(50)]
+    assert precise.count("equivalent") >= 45          # enough data: equal cases are shown equivalent
+
+
+def test_noisy_pairs_are_inconclusive_not_equivalent():
+    rng = np.random.default_rng(5)
+    x = np.linspace(-0.9, 0.9, 12)
+    noisy = judge("v_mean", profile_replicas(rng, noise=0.05), profile_replicas(rng, noise=0.05), x)
+    assert noisy.verdict == "inconclusive" and noisy.more_data > 1.0
+
+
+def test_scalar_flow_rate_margin_is_relative_to_the_reference():
+    verdict = judge("mass_flow_rate", Estimate(1.02, 0.002, 30), Estimate(1.0, 0.002, 30))
+    assert verdict.verdict == "equivalent" and verdict.margin == pytest.approx(0.05)
+    assert judge("mass_flow_rate", Estimate(1.2, 0.002, 30), Estimate(1.0, 0.002, 30)).verdict == "different"
