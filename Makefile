@@ -27,9 +27,12 @@ $(INSTALLED): | $(VENV_PYTHON)
 install-liggghts:
 	@command -v liggghts >/dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends liggghts)
 
-# The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset.
+# The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset, with
+# what accuracy costs (a short accuracy sweep) and both engines' speed (a short bench) in it.
 main: install install-liggghts install-report-tools
-	$(MAKE) -j2 report PRESET=$(PRESET)
+	$(MAKE) accuracy-quick bench-quick
+	$(MAKE) -j2 report PRESET=$(PRESET) BENCH=reports/build/bench-quick.csv \
+	  ACCURACY=reports/build/accuracy-quick/accuracy.csv
 
 demo: install install-liggghts
 	$(GRANVAL) plan scenes/bounce.toml
@@ -116,7 +119,7 @@ endef
 # one run: case (scene[-a<alpha>]), replica and tag; every tag of a replica starts from that replica's bed
 define RUN
 $(R)/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) $(R)/$(1).r$(2).settled.h5 $(call code_of,$(3))
-	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) $(call options_of,$(3)) \
+	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) --replica $(2) $(call options_of,$(3)) \
 	  --settled $(R)/$(1).r$(2).settled.h5 --out $$@ --quiet
 endef
 

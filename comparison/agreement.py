@@ -24,10 +24,11 @@ def case_estimate(runs: list[dict], quantity: str) -> Estimate | None:
 
 
 def bins_of(runs: list[dict]) -> np.ndarray:
-    """x/W of the bins every replica shares (their bins must agree: the same geometry)."""
+    """x/W of the bins every replica shares: the same geometry gives the same bins, up to the 1.5 D width whose D
+    is each packing's own mean diameter (replicas differ in it by a fraction of a percent)."""
     bins = [np.asarray(r["estimates"]["x_over_W"], float) for r in runs]
     for other in bins[1:]:
-        if other.shape != bins[0].shape or not np.allclose(other, bins[0], atol=1e-9):
+        if other.shape != bins[0].shape or not np.allclose(other, bins[0], atol=0.02):
             raise ValueError("the runs use different bins across x: bin them alike to compare")
     return bins[0]
 
