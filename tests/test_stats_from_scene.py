@@ -71,7 +71,7 @@ def test_stats_of_a_hopper_drain_run_takes_depth_slit_and_start_from_its_scene(h
 
 
 def test_stats_of_a_channel_run_average_over_its_window_from_its_start(appendix_ci, tmp_path):  # noqa: F811
-    run = appendix_ci("channel_smooth.numba-static.h5") / "channel_smooth.numba-static.h5"
+    run = appendix_ci("channel_smooth.r1.numba-static.h5") / "channel_smooth.r1.numba-static.h5"
     done = granval("stats", run, "--out", tmp_path / "own.csv", check=True)
     assert "y_window from [statistics] y_window" in done.stdout and "slit_y from [statistics] slit_y" in done.stdout
     own = read_profile(tmp_path / "own.csv")
