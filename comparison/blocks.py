@@ -96,8 +96,10 @@ def blocking(sums: dict, statistic, min_blocks: int = MIN_BLOCKS) -> Blocking:
     """
     first = next(iter(sums.values()))
     n = len(first)
-    if n < 2 * min_blocks:
-        raise ValueError(f"{n} time samples are too few for block averaging (at least {2 * min_blocks})")
+    if n < 2:
+        raise ValueError(f"{n} time sample(s) are too few for block averaging (at least 2)")
+    # a series shorter than 2 * min_blocks keeps its single samples as blocks (and can meet no plateau)
+    min_blocks = min(min_blocks, n)
     total = statistic({k: np.asarray(v, float).sum(axis=0, keepdims=True) for k, v in sums.items()})[0]
     levels = []     # (block length, SE, valid blocks)
     length = 1

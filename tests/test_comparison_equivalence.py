@@ -41,8 +41,10 @@ def test_blocking_reports_the_effective_sample_count_and_a_missing_plateau():
     assert slow.n_eff < 0.1 * 1000                    # correlation time ~ 39 samples
     short = mean_of(ar1(rng, 40, 0.97))               # far shorter than its correlation time
     assert not short.plateau
+    tiny = mean_of(np.arange(5.0))                    # too short for two levels: single samples, no plateau
+    assert not tiny.plateau and tiny.dof == 4 and tiny.block_length == 1
     with pytest.raises(ValueError, match="too few"):
-        mean_of(np.ones(5))
+        mean_of(np.ones(1))
 
 
 def test_verdict_rules():
