@@ -158,14 +158,15 @@ def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title:
                 ax.annotate("", xy=(end + 0.25 * np.sign(raw), y), xytext=(end, y),
                             arrowprops=dict(arrowstyle="->", color=colour, lw=1.2))
     ax.set_yticks(range(len(rows)))
-    ax.set_yticklabels([f"{r.case}: {r.pair}  {QUANTITY_LABELS.get(r.quantity, r.quantity)}"
+    one_case = rows["case"].nunique() == 1
+    ax.set_yticklabels([("" if one_case else f"{r.case}: ") + f"{r.pair}  {QUANTITY_LABELS.get(r.quantity, r.quantity)}"
                         for r in rows.iloc[::-1].itertuples()], fontsize=6.5)
     ax.set_xlim(-limit - 0.5, limit + 0.5)
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("difference / margin (90 % interval)")
     for verdict, colour in VERDICT_COLOURS.items():
         ax.plot([], [], color=colour, lw=2.2, label=verdict)
-    ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.5 / max(len(rows), 8)), ncol=4, frameon=False)
     ax.grid(axis="x", alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
