@@ -30,6 +30,7 @@ th { background: #f3f3f3; } td { white-space: nowrap; } td.l, th.l { text-align:
 .verdict { font-size: 1.1em; padding: 0.6em 0.9em; background: #f6f8fa; border-left: 4px solid #888; }
 figure { margin: 1em 0 1.6em; break-inside: avoid; } figure img { width: 100%; }
 figcaption { font-size: 0.88em; color: #444; }
+.scene { break-inside: avoid; } .scene figure img { width: 58%; }
 ul { padding-left: 1.3em; } li { margin: 0.2em 0; } .note { font-size: 0.88em; color: #555; }
 @page { size: A4; margin: 12mm; }
 @media print { body { max-width: none; margin: 0; padding: 0; font-size: 12px; } h2 { break-after: avoid; }
@@ -85,12 +86,12 @@ def _figure(path: str | Path, caption: str | None = None) -> str:
 def _scene_pictures(figures: list[Path]) -> str:
     """Each case's scene (granval snapshot: figures/scene-<case>.png) and its strip of frames (frames-<case>.png)."""
     parts = []
-    for picture in sorted(f for f in figures if f.stem.startswith("scene-")):
+    for picture in [f for f in figures if f.stem.startswith("scene-")]:     # in the order given (the cases')
         case = picture.stem.removeprefix("scene-")
-        parts += [f"<h3>{_esc(case)}</h3>",
+        parts += [f"<div class=scene><h3>{_esc(case)}</h3>",
                   _figure(picture, f"{case}: the last frame of the Numba static run, side view (x-y) and top view "
                                    "(x-z) to scale; beads coloured by speed, fixed beads grey; plane walls, hopper "
-                                   "plates, slit, drag zone (Eq. 18) and statistics window outlined.")]
+                                   "plates, slit, drag zone (Eq. 18) and statistics window outlined."), "</div>"]
         strip = picture.with_name(f"frames-{case}.png")
         if strip in figures:
             parts.append(_figure(strip, f"{case}: side views of frames spread over the run (the bed opening, "
