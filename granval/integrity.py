@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
@@ -61,3 +62,19 @@ def written_whole(path):
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
+
+
+def check_room(path: Path, needed: float):
+    """OSError (ENOSPC or EFBIG, naming `path`) before a file of about `needed` bytes is begun that the disk or
+    the file-size limit could not take: HDF5 failing a write mid-file is not a clean error, this is."""
+    import errno
+    import resource
+    path = Path(path)
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY and needed > limit:
+        raise OSError(errno.EFBIG, f"File too large: about {needed:.3g} bytes needed, the file-size limit is "
+                                   f"{limit} bytes", str(path))
+    free = shutil.disk_usage(path.parent).free
+    if needed > free:
+        raise OSError(errno.ENOSPC, f"No space left on device: about {needed:.3g} bytes needed, {free} free",
+                      str(path))

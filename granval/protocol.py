@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import os
 from pathlib import Path
 
@@ -81,19 +82,27 @@ def _bed_digest(state: dict) -> str:
 
 
 def save_state(path: Path, state: dict, attrs: dict):
-    """The bed to `path` (via .partial and a rename), with the SHA-256 of its arrays and facts."""
+    """The bed to `path` (via .partial and a rename), with the SHA-256 of its arrays and facts. The HDF5 file is
+    built in memory and written with plain file I/O, so a full disk is a clean OSError (HDF5 failing a write
+    mid-file leaves its library in a state that crashes the interpreter at exit)."""
     partial = path.with_name(path.name + ".partial")
     path.parent.mkdir(parents=True, exist_ok=True)
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
+        for key in STATE_ARRAYS:
+            f.create_dataset(key, data=state[key])
+        for key in STATE_ATTRS:
+            f.attrs[key] = state[key]
+        for key, value in attrs.items():
+            f.attrs[key] = value
+        f.attrs["sha256"] = _bed_digest(state)
     try:
-        with h5py.File(partial, "w") as f:
-            for key in STATE_ARRAYS:
-                f.create_dataset(key, data=state[key])
-            for key in STATE_ATTRS:
-                f.attrs[key] = state[key]
-            for key, value in attrs.items():
-                f.attrs[key] = value
-            f.attrs["sha256"] = _bed_digest(state)
+        with open(partial, "wb") as out:
+            out.write(image.getbuffer())
         os.replace(partial, path)
+    except OSError as err:
+        partial.unlink(missing_ok=True)
+        raise OSError(err.errno, err.strerror, str(path)) from None
     except BaseException:
         partial.unlink(missing_ok=True)
         raise

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granval.integrity import DamagedFileWarning
+from granval.integrity import DamagedFileWarning, check_room
 from granval.scene import Scene
 from granval.solver.checkpoint import scene_hash
 from granval.solver.effects import effects_of
@@ -285,6 +285,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
                  steps_per_collision=scene.time.steps_per_collision, effects="; ".join(effects_of(scene).describe()),
                  liggghts_tangential=rendered.tangential, ranks=ranks,
                  model_differences="; ".join(rendered.model_differences) or "none")
+    check_room(out, 1.1 * (ts.frames + 1) * p.count * (3 * 3 * 8 + 4 * 3 + 16) + 1e6)
     writer = TrajectoryWriter(out, radius=p.radius, mass=mass, fixed=p.fixed, box_lo=box_lo, box_hi=box_hi,
                               periodic=periodic, attrs=attrs)
     try:

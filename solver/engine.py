@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from granval import __version__
-from granval.integrity import DamagedFile, DamagedFileWarning, set_aside
+from granval.integrity import DamagedFile, DamagedFileWarning, check_room, set_aside
 from granval.scene import Scene
 from granval.trajectory import TrajectoryWriter
 
@@ -396,6 +396,7 @@ def _copy_frames(log, writer: TrajectoryWriter):
 
 def _write_trajectory(scene, model, log, out: Path, attrs: dict):
     """The log -> `out`.partial -> `out` (atomic rename): `out` is a complete trajectory or the earlier file."""
+    check_room(out, 1.1 * log.frames * log.dtype.itemsize + 1e6)   # (Fletcher-32, chunk and xdmf overhead)
     writer = _writer(scene, model, out, attrs)
     try:
         _copy_frames(log, writer)

@@ -74,6 +74,29 @@ def test_a_damaged_or_foreign_bed_under_states_is_settled_again(tmp_path):
         assert np.array_equal(again.particles.position, reference)   # the same bed, settled again
 
 
+def test_a_bed_that_cannot_be_written_is_one_line_and_leaves_nothing(tmp_path):
+    """granval run settling a bed under a 1500-byte file-size limit: one line naming the bed, no partial file
+    (the bed is built in memory and written with plain I/O; the kernels were compiled by the test above)."""
+    from test_robust_resume import file_size_limit
+    scene = tmp_path / "drop.toml"
+    scene.write_text(small_bed_scene())
+    done = subprocess.run([sys.executable, "-m", "granval.cli", "run", str(scene), "--out", str(tmp_path / "r.h5"),
+                           "--quiet"], capture_output=True, text=True, preexec_fn=file_size_limit(1500))
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and ".settled.h5" in done.stderr, done.stderr
+    assert "file-size limit" in done.stderr
+    assert not list((tmp_path / "states").iterdir()) and not list(tmp_path.glob("r.h5*"))
+
+
+def test_check_room_refuses_before_a_file_is_begun(tmp_path):
+    code = ("import resource; resource.setrlimit(resource.RLIMIT_FSIZE, (10000, 10000));"
+            "from granval.integrity import check_room; check_room(__import__('pathlib').Path('x.h5'), 5000);"
+            "check_room(__import__('pathlib').Path('x.h5'), 20000)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 1 and "OSError: [Errno 27] File too large: about 2e+04 bytes needed, the file-size " \
+        "limit is 10000 bytes: 'x.h5'" in done.stderr, done.stderr
+
+
 def cli(*args, **kw):
     return subprocess.run([sys.executable, "-m", "granval.cli", *args], capture_output=True, text=True, **kw)
 
