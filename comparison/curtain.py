@@ -1,0 +1,162 @@
+"""Section 4 statistics of a particle-curtain run, taken from the scene stored in the run (engine-blind).
+
+From one trajectory of `scenes/curtain.toml` (either engine), with every setting read from the scene text the run
+carries (its preset, side walls, slit, periodic depth, [statistics] start):
+- the 2 D x 10 D grid of Section 4.1 (`profiles.curtain_profile`): <u>, <v>, u', v' (bins with at least 10
+  velocity samples) and beta, over the hopper's width and from the slit (y = 0, the top row) down to the bottom of
+  the domain;
+- beta against x at the paper's heights of Fig. 6 (PAPER_HEIGHTS, y = 0 to -76.2 mm below the slit). A height is
+  the grid row that contains it; heights below the run's domain are left out and, where fewer than
+  MIN_PAPER_HEIGHTS of them lie inside it (the small presets), every row of the grid is used instead and the
+  result says so (`heights_from`);
+- per row: the centreline beta (beta(x) interpolated at the centre line), the curtain width and a shape factor;
+- the mass flow rate through the slit plane (`flow.mass_flow_rate`), also per unit depth.
+
+Width: the full width at half maximum (FWHM) of beta(x), each half-maximum crossing interpolated linearly between
+bin centres, walking outwards from the highest bin. Shape: FWHM / (2 sqrt(2 ln 2) sigma), sigma the second moment of
+beta(x) about its centroid: 1 for a Gaussian, 1.47 for a uniform (top-hat) profile; it says whether a profile is
+"Gaussian-like" (the paper, at -19.3 mm) or "nearly uniform" (just below the slit).
+
+Velocities are the displacement velocities of Section 3.3 at the paper's 30 frames/s where the averaging window holds
+at least MIN_PAIRS such frame pairs; a shorter run (the ci preset lasts 0.04 s) uses every stored frame instead,
+and the frame rate used is part of the result.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from granval.comparison.blocks import blocks_for
+from granval.comparison.flow import mass_flow_rate
+from granval.comparison.from_scene import settings_of, walls_span
+from granval.comparison.profiles import curtain_profile
+from granval.comparison.velocities import PAPER_FRAME_RATE, output_interval
+from granval.overrides import scene_of_run
+from granval.trajectory import Trajectory
+
+PAPER_HEIGHTS = (0.0, -0.0193, -0.0381, -0.0572, -0.0762)   # m below the slit: Fig. 6 (0 to H_c = -76.2 mm)
+MIN_PAPER_HEIGHTS = 3    # fewer of the paper's heights inside the domain: every grid row is a height
+MIN_PAIRS = 10           # fewer 30 fps frame pairs in the window: the velocities use every stored frame
+GAUSSIAN_FWHM = 2.0 * np.sqrt(2.0 * np.log(2.0))   # FWHM / sigma of a Gaussian
+
+
+def frame_rate_for(traj: Trajectory, t_start: float) -> float:
+    """The paper's 30 frames/s if the window holds MIN_PAIRS pairs of such frames, else every stored frame."""
+    span = float(traj.time[-1]) - t_start
+    if span * PAPER_FRAME_RATE >= MIN_PAIRS:
+        return PAPER_FRAME_RATE
+    return 1.0 / output_interval(traj.time)
+
+
+def full_width_half_maximum(x: np.ndarray, beta: np.ndarray) -> float:
+    """FWHM of a profile beta(x) (bin centres): half-maximum crossings interpolated linearly, walking outwards from
+    the highest bin; a side that never drops to half the maximum ends at its outermost centre. NaN if beta <= 0."""
+    x, beta = np.asarray(x, float), np.asarray(beta, float)
+    if not len(beta) or not np.nanmax(beta) > 0:
+        return np.nan
+    top = int(np.nanargmax(beta))
+    half = 0.5 * beta[top]
+
+    def crossing(step):
+        k = top
+        while 0 <= k + step < len(beta):
+            if beta[k + step] < half:
+                a, b = beta[k], beta[k + step]
+                return x[k] + (x[k + step] - x[k]) * (a - half) / (a - b)
+            k += step
+        return x[k]
+    return float(crossing(+1) - crossing(-1))
+
+
+def shape_factor(x: np.ndarray, beta: np.ndarray) -> float:
+    """FWHM / (2 sqrt(2 ln 2) sigma), sigma from the second moment of beta(x): 1 Gaussian, 1.47 uniform."""
+    x, beta = np.asarray(x, float), np.nan_to_num(np.asarray(beta, float))
+    total = beta.sum()
+    if not total > 0:
+        return np.nan
+    centre = (beta * x).sum() / total
+    sigma = np.sqrt((beta * (x - centre) ** 2).sum() / total)
+    return float(full_width_half_maximum(x, beta) / (GAUSSIAN_FWHM * sigma)) if sigma > 0 else np.nan
+
+
+def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
+    """One line per grid row, top (the slit) first: y, centreline beta, peak beta, FWHM, shape factor, and the
+    sample-weighted mean u', v' over the row's bins (where the fluctuations live: Fig. 8)."""
+    centre = grid.attrs["x_centre"]
+    out = []
+    for iy, row in sorted(grid.groupby("iy"), key=lambda item: -item[1]["y"].iloc[0]):
+        row = row.sort_values("x")
+        x, beta = row["x"].to_numpy(float), row["beta"].to_numpy(float)
+        filled = np.isfinite(row["u_std"]) & np.isfinite(row["v_std"])
+        n = row["n"].to_numpy(float)[filled]
+        weights = n / n.sum() if n.sum() > 0 else n
+        out.append(dict(iy=int(iy), y=float(row["y"].iloc[0]), y_lo=float(row["y_lo"].iloc[0]),
+                        y_hi=float(row["y_hi"].iloc[0]), beta_centre=float(np.interp(centre, x, beta)),
+                        beta_max=float(beta.max()), width=full_width_half_maximum(x, beta),
+                        shape=shape_factor(x, beta), samples=int(row["n"].sum()),
+                        u_std=float((weights * row["u_std"][filled]).sum()) if filled.any() else np.nan,
+                        v_std=float((weights * row["v_std"][filled]).sum()) if filled.any() else np.nan,
+                        v_mean=float((weights * row["v_mean"][filled]).sum()) if filled.any() else np.nan))
+    return pd.DataFrame(out)
+
+
+def heights_of(rows: pd.DataFrame, slit_y: float) -> tuple[list[dict], str]:
+    """The heights beta(x) is shown at, and where they come from: the paper's Fig. 6 heights that lie inside the
+    grid ('paper'), or every row ('rows') where fewer than MIN_PAPER_HEIGHTS of them do."""
+    bottom = float(rows["y_lo"].min())
+    inside = []
+    for h in PAPER_HEIGHTS:
+        y = slit_y + h
+        hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12)]
+        if y >= bottom - 1e-12 and len(hit):
+            inside.append(dict(paper_y=h, iy=int(hit["iy"].iloc[0]), y=float(hit["y"].iloc[0])))
+    if len(inside) >= MIN_PAPER_HEIGHTS:
+        return inside, "paper"
+    return [dict(paper_y=None, iy=int(r.iy), y=float(r.y)) for r in rows.itertuples()], "rows"
+
+
+def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dict:
+    """Section 4's quantities of one curtain run as a JSON-ready dict (grid, rows, heights, flow, scale)."""
+    scene = scene_of_run(traj.attrs)
+    if scene is None or scene.hopper is None:
+        raise ValueError("the run carries no scene with a [hopper]: not a curtain run")
+    s = settings_of(traj, scene, t_start=t_start)
+    slit_y = s.slit_y if s.slit_y is not None else scene.hopper.y
+    sides = walls_span(scene, 0) or (float(traj.box_lo[0]), float(traj.box_hi[0]))
+    bottom = float(traj.box_lo[1])
+    if not bottom < slit_y:
+        raise ValueError(f"the domain has no room below the slit (box bottom {bottom:g} m, slit {slit_y:g} m)")
+    rate = frame_rate_for(traj, s.t_start)
+    pairs = int(np.floor((traj.time[-1] - s.t_start) * rate + 1e-6))
+    blocks = blocks_for(pairs)
+    grid = curtain_profile(traj, x_range=sides, y_range=(bottom, slit_y), depth=s.depth, t_start=s.t_start,
+                           n_blocks=blocks, frame_rate=rate)
+    rows = rows_of(grid)
+    heights, source = heights_of(rows, slit_y)
+    flow = mass_flow_rate(traj, slit_y, t_start=s.t_start, n_blocks=blocks)
+    depth = grid.attrs["depth"]
+    return dict(
+        grid=grid.to_dict(orient="list"), grid_attrs={k: float(v) for k, v in grid.attrs.items()},
+        rows=rows.to_dict(orient="list"), heights=heights, heights_from=source,
+        flow=dict(rate=flow.rate, err=flow.err, per_depth=flow.rate / depth, per_depth_err=flow.err / depth,
+                  crossings=flow.crossings, duration=flow.duration),
+        setting=dict(slit_y=slit_y, t_start=s.t_start, frame_rate=rate, pairs=pairs, n_blocks=blocks, depth=depth,
+                     x_range=list(sides), y_range=[bottom, slit_y]),
+        scale=dict(free_particles=int((~traj.fixed).sum()), normal_stiffness=scene.contact.normal_stiffness,
+                   steps_per_collision=scene.time.steps_per_collision, half_width=scene.hopper.half_width,
+                   slit=scene.hopper.slit, angle=scene.hopper.angle, depth=depth,
+                   depth_diameters=depth / grid.attrs["D"], curtain_length=slit_y - bottom,
+                   diameter=grid.attrs["D"], duration=scene.time.duration))
+
+
+def run_curtain_statistics(run) -> dict:
+    """curtain_statistics of the trajectory file `run`, with the run's facts (engine, steps, wall time, ...)."""
+    from granval.comparison.runstats import RUN_KEYS, _plain
+    from granval.trajectory import read_trajectory
+    traj = read_trajectory(run)
+    out = curtain_statistics(traj)
+    attrs = traj.attrs
+    info = {key: _plain(attrs[key]) for key in RUN_KEYS if key in attrs}
+    info.update(preset=str(_plain(attrs.get("preset", "")) or ""), scene_path=str(_plain(attrs.get("scene_path", ""))),
+                frames=int(len(traj.time)))
+    return dict(run=str(run), info=info, **out)
