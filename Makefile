@@ -74,7 +74,7 @@ ACCURACY ?= $(wildcard reports/build/accuracy.csv)
 GRANVAL ?= $(VENV)/bin/granval
 SCENES ?= scenes
 R := $(RUNS)/$(PRESET)
-BUILD := reports/build
+BUILD ?= reports/build
 REPORT := $(BUILD)/appendix-a-$(PRESET)
 PIPELINE := $(VENV_PYTHON) -m granval.reports.pipeline
 # numba's default TBB threading layer can spin forever in its exit handler once a run is done (seen here with
@@ -213,3 +213,25 @@ rose-tanaka: $(R)/figures/fig2-rose-tanaka.png
 $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
 	@mkdir -p $(@D)
 	$(PIPELINE) figure rose-tanaka $(ANGLE_STATS) --title "Smooth channel: m-dot against alpha (Fig. 2, Eq. 19)" --out $@
+
+# --- Section 4: the particle curtain (Figs. 6-8): one run, its statistics, figures and report -------------------
+#   make curtain [PRESET=ci|quick]   reports/build/curtain-<preset>.html and .pdf from runs/<preset>/curtain.r1.*
+# Incremental like Appendix A: the bed, the run, its statistics JSON (comparison/curtain.py), the figures and the
+# report are file targets redone only when their scene, code or inputs change.
+CURTAIN_TAG ?= numba-static
+CURTAIN_RUN := $(R)/curtain.r1.$(CURTAIN_TAG)
+CURTAIN_STATS := $(CURTAIN_RUN).curtain.json
+CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width,$(R)/figures/curtain-$(k).png)
+CURTAIN_REPORT := $(BUILD)/curtain-$(PRESET)
+$(eval $(call BED,curtain,1))
+$(eval $(call RUN,curtain,1,$(CURTAIN_TAG)))
+$(CURTAIN_STATS): $(CURTAIN_RUN).h5 $(STATS_CODE)
+	$(PIPELINE) curtain-stats $< --out $@
+$(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) curtain-figure $* $< --out $@
+$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(CURTAIN_FIGURES) $(REPORT_CODE)
+	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< --figures $(CURTAIN_FIGURES) --out $@
+$(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
+	$(PIPELINE) pdf $< --out $@
+.PHONY: curtain
+curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf

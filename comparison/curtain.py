@@ -7,8 +7,8 @@ carries (its preset, side walls, slit, periodic depth, [statistics] start):
   the domain;
 - beta against x at the paper's heights of Fig. 6 (PAPER_HEIGHTS, y = 0 to -76.2 mm below the slit). A height is
   the grid row that contains it; heights below the run's domain are left out and, where fewer than
-  MIN_PAPER_HEIGHTS of them lie inside it (the small presets), every row of the grid is used instead and the
-  result says so (`heights_from`);
+  MIN_PAPER_HEIGHTS of them lie inside it (the small presets), up to MAX_HEIGHTS rows spread evenly from the slit
+  to the bottom join them and the result says so (`heights_from`);
 - per row: the centreline beta (beta(x) interpolated at the centre line), the curtain width and a shape factor;
 - the mass flow rate through the slit plane (`flow.mass_flow_rate`), also per unit depth.
 
@@ -36,6 +36,7 @@ from granval.trajectory import Trajectory
 
 PAPER_HEIGHTS = (0.0, -0.0193, -0.0381, -0.0572, -0.0762)   # m below the slit: Fig. 6 (0 to H_c = -76.2 mm)
 MIN_PAPER_HEIGHTS = 3    # fewer of the paper's heights inside the domain: every grid row is a height
+MAX_HEIGHTS = 6          # ... at most this many rows, spread evenly from the slit down
 MIN_PAIRS = 10           # fewer 30 fps frame pairs in the window: the velocities use every stored frame
 GAUSSIAN_FWHM = 2.0 * np.sqrt(2.0 * np.log(2.0))   # FWHM / sigma of a Gaussian
 
@@ -101,18 +102,23 @@ def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
 
 
 def heights_of(rows: pd.DataFrame, slit_y: float) -> tuple[list[dict], str]:
-    """The heights beta(x) is shown at, and where they come from: the paper's Fig. 6 heights that lie inside the
-    grid ('paper'), or every row ('rows') where fewer than MIN_PAPER_HEIGHTS of them do."""
-    bottom = float(rows["y_lo"].min())
-    inside = []
+    """The heights beta(x) is shown at, top first, and where they come from: the paper's Fig. 6 heights that lie
+    inside the grid ('paper'); or, where fewer than MIN_PAPER_HEIGHTS of them do, those joined by up to
+    MAX_HEIGHTS rows spread evenly from the top row to the lowest ('rows')."""
+    inside = {}
     for h in PAPER_HEIGHTS:
         y = slit_y + h
         hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12)]
-        if y >= bottom - 1e-12 and len(hit):
-            inside.append(dict(paper_y=h, iy=int(hit["iy"].iloc[0]), y=float(hit["y"].iloc[0])))
-    if len(inside) >= MIN_PAPER_HEIGHTS:
-        return inside, "paper"
-    return [dict(paper_y=None, iy=int(r.iy), y=float(r.y)) for r in rows.itertuples()], "rows"
+        if len(hit):
+            inside.setdefault(int(hit["iy"].iloc[0]), h)
+    source = "paper" if len(inside) >= MIN_PAPER_HEIGHTS else "rows"
+    picked = set(inside)
+    if source == "rows":
+        spread = np.unique(np.linspace(0, len(rows) - 1, MAX_HEIGHTS).round().astype(int))
+        picked |= {int(rows["iy"].iloc[k]) for k in spread}
+    out = [dict(paper_y=inside.get(int(r.iy)), iy=int(r.iy), y=float(r.y)) for r in rows.itertuples()
+           if int(r.iy) in picked]
+    return out, source
 
 
 def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dict:
@@ -156,7 +162,7 @@ def run_curtain_statistics(run) -> dict:
     traj = read_trajectory(run)
     out = curtain_statistics(traj)
     attrs = traj.attrs
-    info = {key: _plain(attrs[key]) for key in RUN_KEYS if key in attrs}
+    info = {key: _plain(attrs[key]) for key in RUN_KEYS + ("setup_s",) if key in attrs}
     info.update(preset=str(_plain(attrs.get("preset", "")) or ""), scene_path=str(_plain(attrs.get("scene_path", ""))),
                 frames=int(len(traj.time)))
     return dict(run=str(run), info=info, **out)

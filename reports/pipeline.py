@@ -1,4 +1,5 @@
-"""The make pipeline's steps after the runs: `python -m granval.reports.pipeline stats|figure|agreement|report|pdf`.
+"""The make pipeline's steps after the runs: `python -m granval.reports.pipeline stats|figure|agreement|report|pdf`,
+and for Section 4's curtain `curtain-stats|curtain-figure|curtain-report`.
 
 Each step reads files and writes one file (renamed into place when complete), so make's timestamps decide what is
 redone. Runs are named runs/<preset>/<case>.<tag>.h5 (reports/appendix_a.py).
@@ -146,6 +147,45 @@ def report(args):
     print(f"wrote {out}")
 
 
+def curtain_stats(args):
+    from granval.comparison.curtain import run_curtain_statistics
+    from granval.comparison.runstats import write_statistics
+    write_statistics(run_curtain_statistics(args.run), args.out)
+    print(f"wrote {args.out}")
+
+
+CURTAIN_FIGURES = {"fig6": ("beta", None), "fig7": ("field", ("u_mean", "v_mean")),
+                   "fig8": ("field", ("u_std", "v_std")), "width": ("width", None)}
+
+
+def curtain_figure(args):
+    """Fig. 6 (beta against x), Figs. 7-8 (maps of <u>, <v> and u', v'), width and centreline beta against y."""
+    import matplotlib.pyplot as plt
+
+    from granval.comparison.curtain_figures import beta_figure, field_figure, width_figure
+    from granval.comparison.runstats import read_statistics
+    stats = read_statistics(args.stats)
+    partial = Path(args.out).with_name("partial-" + Path(args.out).name)
+    kind, quantities = CURTAIN_FIGURES[args.kind]
+    if kind == "beta":
+        fig = beta_figure(stats, out=partial, title=args.title)
+    elif kind == "field":
+        fig = field_figure(stats, quantities, out=partial, title=args.title)
+    else:
+        fig = width_figure(stats, out=partial, title=args.title)
+    plt.close(fig)
+    os.replace(partial, args.out)
+    print(f"wrote {args.out}")
+
+
+def curtain_report(args):
+    from granval.comparison.runstats import read_statistics
+    from granval.reports.curtain import write_curtain_report
+    out = write_curtain_report(Path(args.out), preset=args.preset, stats=read_statistics(args.stats),
+                               figures=args.figures)
+    print(f"wrote {out}")
+
+
 CHROMIUM_INSTALL = "apt-get install -y --no-install-recommends chromium poppler-utils"
 
 
@@ -207,6 +247,22 @@ def main(argv=None) -> int:
     p.add_argument("html")
     p.add_argument("--out", required=True)
     p.set_defaults(func=pdf)
+    p = sub.add_parser("curtain-stats", help="Section 4 statistics of a curtain run to JSON (comparison/curtain.py)")
+    p.add_argument("run")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=curtain_stats)
+    p = sub.add_parser("curtain-figure", help="the curtain's Fig. 6, 7, 8 or width/centreline beta from its JSON")
+    p.add_argument("kind", choices=sorted(CURTAIN_FIGURES))
+    p.add_argument("stats")
+    p.add_argument("--title")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=curtain_figure)
+    p = sub.add_parser("curtain-report", help="the self-contained Section 4 HTML report")
+    p.add_argument("--preset", default="")
+    p.add_argument("--stats", required=True)
+    p.add_argument("--figures", nargs="+", default=[])
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=curtain_report)
     args = parser.parse_args(argv)
     try:
         args.func(args)

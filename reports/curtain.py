@@ -1,0 +1,181 @@
+"""The Section 4 report: one curtain run's statistics (comparison/curtain.py) next to the paper's statements and the
+experiment's (Wagner et al. 2012 as the paper quotes it), with the preset, how it scales to the paper's run, and the
+run's cost. One self-contained HTML file (reports/html.py's style and helpers); the PDF is printed from it.
+"""
+from __future__ import annotations
+
+import datetime
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from granval import __version__
+from granval.reports.html import STYLE, _esc, _figure, _num, _table, provenance
+
+MM = 1e3
+# The paper's run (Section 4.1-4.2) and its statements (Section 4.3), and the experiment as the paper quotes it.
+PAPER_RUN = dict(free_particles=1.5e6, normal_stiffness=32.0, steps_per_collision=15.0, half_width=0.0089,
+                 slit=0.0032, angle=60.0, depth_diameters=10.0, curtain_length=0.0762, diameter=115.5e-6)
+PAPER = dict(beta_exit=0.60, beta_midpoint=0.43, width_midpoint=0.004, midpoint_y=-0.0381, gaussian_y=-0.0193)
+EXPERIMENT = dict(beta=0.21, beta_err=0.02, width_midpoint=0.002, flow_ratio=0.5)
+UNIFORM_SHAPE = 1.47   # FWHM / (2.355 sigma) of a top-hat profile; a Gaussian's is 1
+
+CAPTIONS = {
+    "curtain-fig6": "Volume fraction beta against x at heights below the slit (the paper's Fig. 6); error bars are "
+                    "block standard errors. Dotted: the paper's ~60 % just below the slit.",
+    "curtain-fig7": "Mean velocities <u> (a) and <v> (b) on the 2 D x 10 D grid (the paper's Fig. 7); blank bins hold "
+                    "fewer than 10 velocity samples.",
+    "curtain-fig8": "Fluctuation velocities u' (a) and v' (b) on the same grid (the paper's Fig. 8).",
+    "curtain-width": "(a) the curtain's width, the full width at half maximum of beta(x), and (b) its centreline beta "
+                     "against y, with the paper's and the experiment's values at the curtain's midpoint where the "
+                     "domain reaches it.",
+}
+
+
+def _row_at(stats: dict, paper_y: float) -> dict | None:
+    """The grid row holding the paper's height paper_y below the slit, or None if the domain does not reach it."""
+    rows = pd.DataFrame(stats["rows"])
+    y = stats["setting"]["slit_y"] + paper_y
+    hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12)]
+    return hit.iloc[0].to_dict() if len(hit) else None
+
+
+def _ends(stats: dict) -> tuple[dict, dict]:
+    rows = pd.DataFrame(stats["rows"])
+    return rows.iloc[0].to_dict(), rows.iloc[-1].to_dict()   # top (just below the slit), lowest
+
+
+def _where(row: dict, slit_y: float) -> str:
+    return f"row at y = {(row['y'] - slit_y) * MM:.2f} mm"
+
+
+def claims(stats: dict) -> list[list[str]]:
+    """Each of the paper's Section 4 statements, the experiment's value, and this run's number beside it."""
+    slit = stats["setting"]["slit_y"]
+    top, low = _ends(stats)
+    out = [["&beta; just below the slit (centreline)", "&asymp; 60 %, nearly uniform across the curtain", "&ndash;",
+            f"{100 * top['beta_centre']:.1f} %, shape {top['shape']:.2f} ({_where(top, slit)})"]]
+    gauss = _row_at(stats, PAPER["gaussian_y"])
+    shape_row, shape_note = (gauss, "") if gauss else (low, "; y = -19.3 mm lies below this domain: its lowest row")
+    out.append(["shape of &beta;(x) (FWHM / 2.355&sigma;: 1 Gaussian, 1.47 uniform)",
+                "Gaussian-like by y = -19.3 mm", "&ndash;",
+                f"{shape_row['shape']:.2f} ({_where(shape_row, slit)}{shape_note})"])
+    mid = _row_at(stats, PAPER["midpoint_y"])
+    mid_row, mid_note = (mid, "") if mid else (low, "; y = -38.1 mm lies below this domain: its lowest row")
+    out.append(["centreline &beta; at the midpoint (y = -38.1 mm)", "43 %",
+                f"{100 * EXPERIMENT['beta']:.0f} &plusmn; {100 * EXPERIMENT['beta_err']:.0f} %",
+                f"{100 * mid_row['beta_centre']:.1f} % ({_where(mid_row, slit)}{mid_note})"])
+    out.append(["curtain width at the midpoint", "&asymp; 4 mm", "2 mm",
+                f"{_num(mid_row['width'] * MM, '{:.2f}')} mm FWHM ({_where(mid_row, slit)}{mid_note})"])
+    flow = stats["flow"]
+    out.append(["mass flow rate through the slit", "not given (the experiment's is about half of it)",
+                "about half the paper's simulated rate",
+                f"{flow['rate']:.4g} &plusmn; {flow['err']:.2g} kg/s ({flow['per_depth']:.4g} kg/s per m of depth)"])
+    fall = (low["u_std"] ** 2 + low["v_std"] ** 2) ** 0.5 / (top["u_std"] ** 2 + top["v_std"] ** 2) ** 0.5 \
+        if np.isfinite(top["u_std"]) and np.isfinite(low["u_std"]) else np.nan
+    out.append(["fluctuations", "confined near the exit, decaying quickly as the particles fall", "&ndash;",
+                f"(u&prime;&sup2; + v&prime;&sup2;)<sup>1/2</sup> of the lowest row is {_num(fall, '{:.2f}')} of the "
+                f"top row's (u&prime; {_num(top['u_std'], '{:.3g}')} &rarr; {_num(low['u_std'], '{:.3g}')} m/s, "
+                f"v&prime; {_num(top['v_std'], '{:.3g}')} &rarr; {_num(low['v_std'], '{:.3g}')} m/s)"])
+    return out
+
+
+def scale_table(stats: dict) -> str:
+    """This preset against the paper's run: particles, k_n, N, domain; with the ratio."""
+    s = stats["scale"]
+    items = [("free particles", s["free_particles"], PAPER_RUN["free_particles"], 1, "{:.4g}"),
+             ("k<sub>n</sub> (N/m)", s["normal_stiffness"], PAPER_RUN["normal_stiffness"], 1, "{:.4g}"),
+             ("N (steps per collision)", s["steps_per_collision"], PAPER_RUN["steps_per_collision"], 1, "{:.4g}"),
+             ("hopper width 2W (mm)", 2 * s["half_width"], 2 * PAPER_RUN["half_width"], MM, "{:.3g}"),
+             ("slit (mm)", s["slit"], PAPER_RUN["slit"], MM, "{:.3g}"),
+             ("slit in D", s["slit"] / s["diameter"], PAPER_RUN["slit"] / PAPER_RUN["diameter"], 1, "{:.3g}"),
+             ("&alpha; (deg)", s["angle"], PAPER_RUN["angle"], 1, "{:.3g}"),
+             ("periodic depth in D", s["depth_diameters"], PAPER_RUN["depth_diameters"], 1, "{:.3g}"),
+             ("curtain length below the slit (mm)", s["curtain_length"], PAPER_RUN["curtain_length"], MM, "{:.3g}"),
+             ("mean diameter D (&mu;m)", s["diameter"], PAPER_RUN["diameter"], 1e6, "{:.4g}")]
+    rows = [[name, _num(ours * unit, fmt), _num(paper * unit, fmt), _num(ours / paper, "{:.3g}")]
+            for name, ours, paper, unit, fmt in items]
+    return _table(["", "this run", "the paper", "ratio"], rows)
+
+
+def cost(stats: dict) -> str:
+    i = stats["info"]
+    wall, steps, speed = i.get("wall_s"), i.get("steps"), i.get("particle_steps_per_s")
+    paper_steps = PAPER_RUN["free_particles"] * (1.0 / float(i["dt"])) if i.get("dt") else np.nan
+    return (f"<p>The run: {_esc(i.get('engine', ''))} {_esc(i.get('engine_version', ''))}, {_num(steps, '{:d}')} "
+            f"steps of dt = {_num(i.get('dt'), '{:.3g}')} s, <b>{_num(wall, '{:.1f}')} s</b> of warm run time (the "
+            f"engine's own clock for the time steps, compilation excluded: {_num(i.get('setup_s'), '{:.2f}')} s of "
+            f"set-up), {_num((speed or np.nan) / 1e6, '{:.2f}')} M particle-steps/s on one thread. The paper's run "
+            f"needs about {paper_steps:.2g} particle-steps per simulated second at this dt: "
+            f"{_num(paper_steps / speed / 3600 if speed else np.nan, '{:.3g}')} h per simulated second at this "
+            "speed.</p>")
+
+
+def row_table(stats: dict) -> str:
+    slit = stats["setting"]["slit_y"]
+    rows = [[f"{(r.y - slit) * MM:.2f}", _num(100 * r.beta_centre, "{:.1f}"), _num(100 * r.beta_max, "{:.1f}"),
+             _num(r.width * MM, "{:.2f}"), _num(r.shape, "{:.2f}"), _num(r.v_mean, "{:.3g}"),
+             _num(r.u_std, "{:.3g}"), _num(r.v_std, "{:.3g}"), _num(r.samples, "{:d}")]
+            for r in pd.DataFrame(stats["rows"]).itertuples()]
+    return _table(["y (mm)", "centreline &beta; (%)", "peak &beta; (%)", "FWHM (mm)", "shape", "&lang;v&rang; (m/s)",
+                   "u&prime; (m/s)", "v&prime; (m/s)", "samples"], rows, left=0)
+
+
+def _heights_note(stats: dict) -> str:
+    st = stats["setting"]
+    bottom = (st["y_range"][0] - st["slit_y"]) * MM
+    if stats["heights_from"] == "paper":
+        return "<p>Fig. 6's heights are the paper's (y = 0 to -76.2 mm), each the grid row that contains it.</p>"
+    return (f"<p class=note>This run's domain ends {abs(bottom):.2g} mm below the slit, above most of the paper's "
+            "heights (y = 0, -19.3, -38.1, -57.2, -76.2 mm): Fig. 6 here shows beta at grid rows spread from the "
+            "slit to the bottom (those of the paper's heights that fit are labelled with them), and a statement about a "
+            "height below the domain is answered at its lowest row (the table says so).</p>")
+
+
+def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list) -> Path:
+    figures = [Path(f) for f in figures]
+    st, flow = stats["setting"], stats["flow"]
+    rate = "the paper's 30 frames/s" if abs(st["frame_rate"] - 30.0) < 1e-6 else \
+        f"every stored frame ({st['frame_rate']:.4g} frames/s: the run is too short for 30 fps pairs)"
+    parts = [
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
+        f"<title>Section 4: the particle curtain ({_esc(preset)})</title><style>{STYLE}</style></head><body>",
+        "<h1>Section 4: the particle curtain</h1>",
+        f"<p class=sub>Goetsch &amp; Regele (2015), the curtain of Wagner et al. (2012), preset <b>{_esc(preset)}</b>; "
+        f"granval {_esc(__version__)}; generated {datetime.date.today().isoformat()}.<br>"
+        f"{provenance([(None, stats)])}.</p>",
+        "<h2>The paper's statements and this run's numbers</h2>",
+        _table(["quantity", "the paper (DEM, k<sub>n</sub> = 32 N/m, N = 15)", "the experiment (Wagner et al. 2012)",
+                f"this run ({_esc(preset)})"], claims(stats), left=4),
+        _heights_note(stats),
+        "<p class=note>Definitions: beta is the volume of the spheres whose centres lie in a 2 D x 10 D bin over "
+        "the bin's volume, averaged over frames (Section 4.1); the centreline beta is beta(x) interpolated at the "
+        "centre line; the width is the full width at half maximum of beta(x) (half-maximum crossings interpolated "
+        "between bin centres); the shape factor is FWHM / (2.355 &sigma;), &sigma; the second moment of beta(x): "
+        "1 for a Gaussian, 1.47 for a uniform profile. Velocities: displacements between frames, "
+        f"{_esc(rate)}, from t = {st['t_start']:g} s; {st['n_blocks']} blocks for the errors. The mass flow rate is "
+        f"the net mass passing down through the slit plane y = {st['slit_y']:g} m ({flow['crossings']} passages in "
+        f"{flow['duration']:.3g} s).</p>",
+        "<h2>Preset and scale</h2>",
+        f"<p>Preset <b>{_esc(preset)}</b> against the paper's run (Sections 4.1-4.2). The small presets shrink the "
+        "hopper and the curtain below it, keeping the beads, their stiffness and N; their numbers show the code "
+        "path and the trends (beta falling and the curtain thinning as it falls), not the paper's values.</p>",
+        scale_table(stats),
+        "<h2>Cost</h2>", cost(stats),
+        "<h2>Volume fraction (Fig. 6)</h2>", *[_figure(f, CAPTIONS["curtain-fig6"]) for f in figures
+                                              if f.stem.startswith("curtain-fig6")],
+        "<h2>Width and centreline volume fraction against y</h2>",
+        *[_figure(f, CAPTIONS["curtain-width"]) for f in figures if f.stem.startswith("curtain-width")],
+        row_table(stats),
+        "<h2>Mean and fluctuation velocities (Figs. 7 and 8)</h2>",
+        *[_figure(f, CAPTIONS[key]) for key in ("curtain-fig7", "curtain-fig8") for f in figures
+          if f.stem.startswith(key)],
+        "</body></html>",
+    ]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(out.name + ".partial")
+    partial.write_text("\n".join(parts))
+    os.replace(partial, out)
+    return out

@@ -1,0 +1,120 @@
+"""Section 4: `make curtain PRESET=ci` from a clean folder (bed, run, statistics, figures, report), and what the
+curtain's statistics, figures and report say; the width and shape definitions on profiles of known form."""
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from appendix_ci import ROOT, clean_env
+from granval.comparison.curtain import GAUSSIAN_FWHM, full_width_half_maximum, shape_factor
+
+FIGURES = ("fig6", "fig7", "fig8", "width")
+
+
+def make(base, *targets, check=True):
+    cmd = ["make", "-C", str(ROOT), f"RUNS={base / 'runs'}", f"BUILD={base / 'build'}", "PRESET=ci",
+           f"VENV_PYTHON={sys.executable}", f"GRANVAL={sys.executable} -m granval.cli", *targets]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=clean_env(), timeout=900)
+    if check:
+        assert done.returncode == 0, f"make failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    return done
+
+
+@pytest.fixture(scope="module")
+def curtain(tmp_path_factory):
+    """The folder `make curtain PRESET=ci` built into: runs/ci/... and build/curtain-ci.html, .pdf."""
+    if shutil.which("chromium") is None:
+        pytest.fail("make curtain prints its PDF with chromium: install it (make install-report-tools)")
+    base = tmp_path_factory.mktemp("curtain")
+    make(base, "curtain")
+    return base
+
+
+def stats_of(base):
+    return json.loads((base / "runs/ci/curtain.r1.numba-static.curtain.json").read_text())
+
+
+def test_make_curtain_builds_every_figure_and_is_then_up_to_date(curtain):
+    for name in FIGURES:
+        png = curtain / f"runs/ci/figures/curtain-{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, png
+    assert (curtain / "build/curtain-ci.pdf").read_bytes().startswith(b"%PDF")
+    again = make(curtain, "-q", "curtain", check=False)
+    assert again.returncode == 0, "a second `make curtain` must have nothing to redo"
+
+
+def test_curtain_statistics_fall_and_thin_below_the_slit(curtain):
+    s = stats_of(curtain)
+    rows = pd.DataFrame(s["rows"])
+    assert len(rows) == 3 and s["heights_from"] == "rows"          # the ci curtain is 3 mm: three 10 D rows
+    assert [h["iy"] for h in s["heights"]] == list(rows["iy"])
+    assert rows["y"].is_monotonic_decreasing and rows["y_hi"].iloc[0] == pytest.approx(s["setting"]["slit_y"])
+    top, low = rows.iloc[0], rows.iloc[-1]
+    assert top["beta_centre"] > low["beta_centre"] > 0.0            # dilation as the beads accelerate
+    assert 0.1 < top["beta_centre"] < 0.74                           # a dense curtain, below close packing
+    assert np.hypot(top["u_std"], top["v_std"]) > np.hypot(low["u_std"], low["v_std"])   # confined near the exit
+    assert low["v_mean"] < top["v_mean"] < 0                         # falling, faster further down
+    assert 0 < top["width"] < 2 * s["scale"]["half_width"]
+    assert s["flow"]["rate"] > 3 * s["flow"]["err"] > 0
+    grid = pd.DataFrame(s["grid"])
+    sparse = grid["n"] < 10
+    assert sparse.any() and grid.loc[sparse, ["u_mean", "v_std"]].isna().all().all()
+    assert grid.loc[~sparse, ["u_mean", "v_std"]].notna().all().all()
+    assert s["scale"]["free_particles"] == 2500 and s["scale"]["normal_stiffness"] == 32.0
+
+
+def test_curtain_report_puts_the_run_next_to_the_paper_and_the_experiment(curtain):
+    s = stats_of(curtain)
+    text = (curtain / "build/curtain-ci.html").read_text()
+    assert len(re.findall(r'src="data:image/png;base64,', text)) == len(FIGURES)
+    assert not re.search(r'(src|href)="(https?:|file:|/)', text), "the report must open offline, on its own"
+    for paper in ("&asymp; 60 %", "Gaussian-like by y = -19.3 mm", "43 %", "&asymp; 4 mm", "21 &plusmn; 2 %",
+                  "2 mm", "about half the paper's simulated rate", "confined near the exit"):
+        assert paper in text, paper
+    rows = pd.DataFrame(s["rows"])
+    assert f"{100 * rows['beta_centre'].iloc[0]:.1f} %" in text      # this run's number beside the paper's
+    assert f"{s['flow']['rate']:.4g} &plusmn;" in text
+    assert "preset <b>ci</b>" in text and "lies below this domain" in text
+    assert f"<b>{s['info']['wall_s']:.1f} s</b> of warm run time" in text
+    assert "1.5e+06" in text or "1.5e6" in text                       # the paper's particle count in the scale table
+    if shutil.which("pdftotext"):
+        pdf = subprocess.run(["pdftotext", str(curtain / "build/curtain-ci.pdf"), "-"], capture_output=True,
+                             text=True, check=True).stdout
+        assert "the particle curtain" in pdf and "43 %" in pdf
+
+
+def test_width_and_shape_of_a_gaussian_and_a_top_hat():
+    x = np.linspace(-5e-3, 5e-3, 401)
+    sigma = 0.8e-3
+    gauss = 0.4 * np.exp(-0.5 * (x / sigma) ** 2)
+    assert full_width_half_maximum(x, gauss) == pytest.approx(GAUSSIAN_FWHM * sigma, rel=1e-3)
+    assert shape_factor(x, gauss) == pytest.approx(1.0, abs=0.01)
+    hat = np.where(np.abs(x) < 2e-3, 0.6, 0.0)
+    assert full_width_half_maximum(x, hat) == pytest.approx(4e-3, rel=0.01)
+    assert shape_factor(x, hat) == pytest.approx(1.47, abs=0.02)
+    assert np.isnan(full_width_half_maximum(x, 0 * x))
+
+
+def rows_down_to(depth, height=1.155e-3):
+    """A grid's rows (top first) from the slit y = 0 down to -depth, 10 D high, the lowest cut."""
+    edges = np.maximum(-height * np.arange(int(np.ceil(depth / height - 1e-9)) + 1), -depth)
+    return pd.DataFrame(dict(iy=np.arange(len(edges) - 1)[::-1], y_hi=edges[:-1], y_lo=edges[1:],
+                             y=0.5 * (edges[:-1] + edges[1:])))
+
+
+def test_fig6_heights_are_the_papers_where_the_domain_holds_them():
+    from granval.comparison.curtain import MAX_HEIGHTS, heights_of
+    paper, source = heights_of(rows_down_to(0.0762), 0.0)
+    assert source == "paper"
+    assert [h["paper_y"] for h in paper] == [0.0, -0.0193, -0.0381, -0.0572, -0.0762]
+    assert all(r["y"] - 0.6e-3 <= r["paper_y"] <= r["y"] + 0.6e-3 for r in paper)   # each its own row
+    quick, source = heights_of(rows_down_to(0.020), 0.0)            # the quick preset: 20 mm below the slit
+    assert source == "rows" and len(quick) <= MAX_HEIGHTS + 2
+    assert [h["paper_y"] for h in quick if h["paper_y"] is not None] == [0.0, -0.0193]
+    assert quick[0]["y"] > -1.2e-3 and quick[-1]["y"] < -19e-3       # from just below the slit to the bottom
