@@ -5,14 +5,13 @@ run's cost. One self-contained HTML file (reports/html.py's style and helpers); 
 from __future__ import annotations
 
 import datetime
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from granval import __version__
-from granval.reports.html import STYLE, _esc, _figure, _num, _table, provenance
+from granval.reports.html import STYLE, _esc, _figure, _num, _table, provenance, write_page
 
 MM = 1e3
 # The paper's run (Section 4.1-4.2) and its statements (Section 4.3), and the experiment as the paper quotes it.
@@ -174,8 +173,4 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list) 
           if f.stem.startswith(key)],
         "</body></html>",
     ]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".partial")
-    partial.write_text("\n".join(parts))
-    os.replace(partial, out)
-    return out
+    return write_page(out, parts)

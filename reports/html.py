@@ -424,6 +424,11 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "</body></html>",
     ]
+    return write_page(out, parts)
+
+
+def write_page(out: Path, parts: list[str]) -> Path:
+    """The report's parts joined into one HTML file, written to a partial name and renamed: complete or absent."""
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")
     partial.write_text("\n".join(parts))
