@@ -1,8 +1,11 @@
 """One run's statistics as the paper takes them, in one small JSON file (the pipeline's per-run statistic target).
 
 The channel profile (Section 3.3, bins 1.5 D wide in the scene's [statistics] y window, from its start time on), the
-mass flow rate through the slit plane, the six compared quantities with their Flyvbjerg-Petersen errors (noise.py), and what the report says about the run: engine, version, tangential model,
-mu, e, alpha, wall time, steps, particles. Where the [statistics] come from: the scene text stored in the run itself
+mass flow rate through the slit plane, the six compared quantities with their Flyvbjerg-Petersen errors (noise.py), and
+what the report says about the run: engine, version, tangential model, mu, e, alpha, steps, particles; the warm run
+time (`run_seconds`) and the JIT compile and set-up before it (`compile_seconds`), apart; the settled bed's fastest
+speed when the slit opened, whether it was at rest (and if not, that --allow-moving-bed let it run) against the
+scene's [settle] rest_speed and cap. Where the [statistics] come from: the scene text stored in the run itself
 (attrs['scene'], with the preset), so a statistic depends on the run and on comparison/*.py only.
 """
 from __future__ import annotations
@@ -23,7 +26,8 @@ from granval.scene import parse_scene
 from granval.trajectory import read_trajectory
 
 RUN_KEYS = ("engine", "engine_version", "tangential", "liggghts_tangential", "variant", "integrator", "dt",
-            "steps", "wall_s", "particle_steps_per_s", "ranks", "model_differences")
+            "steps", "run_seconds", "compile_seconds", "wall_s", "particle_steps_per_s", "ranks", "model_differences",
+            "settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed")
 
 
 def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int | None = None) -> dict:
@@ -49,7 +53,9 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
                 hopper_top=hopper_top(scene.hopper.y, scene.hopper.half_width, scene.hopper.slit,
                                       float(overrides_of(text).get("angle", scene.hopper.angle)))
                 if scene.hopper else None,
-                scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(text))
+                scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(text),
+                settle_rest_speed=scene.settle.rest_speed if scene.settle else None,
+                settle_cap=scene.settle.duration if scene.settle else None)
     overrides = info["overrides"]
     # the run's scene text holds the file as written; the overrides say what the engine really ran with
     if "friction" in overrides:

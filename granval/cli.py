@@ -31,6 +31,17 @@ def _plan(args) -> int:
     needed = run_bytes(scene)
     print(f"  memory of a numba run: about {human(needed)} ({needed / scene.particles.count:.0f} B per particle); "
           f"{human(available)} available ({source})")
+    if scene.settle is not None:
+        import numpy as np
+
+        from granval.protocol import rest_frames
+        st = scene.settle
+        scale = np.sqrt(np.linalg.norm(scene.gravity) * 2.0 * scene.particles.radius[~scene.particles.fixed].mean())
+        relative = f" ({st.rest_speed / scale:.2f} sqrt(g D))" if scale > 0 else ""
+        print(f"  settle (Section 2.4): until the fastest bead stays below {st.rest_speed:g} m/s{relative} "
+              f"for {rest_frames(scene)} frames, at most {st.duration:g} s "
+              f"(the cap; a bed not at rest by then stops the run), tangential "
+              f"{st.tangential or scene.contact.tangential}")
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     check_initial_overlaps(scene)
     for text in impact_warnings(scene):
@@ -40,25 +51,36 @@ def _plan(args) -> int:
 
 def _run(args) -> int:
     from granval.overrides import with_angle, with_model, with_replica
-    from granval.protocol import open_settled, prepare
+    from granval.protocol import bed_attrs, open_settled, prepare
     # replica and geometry come before settling: each settles its own bed
     scene = with_angle(with_replica(load_scene(args.scene, args.preset), args.replica), args.angle)
     out = Path(args.out)
     _check_writable(out)
+    from granval.solver.guards import check_initial_overlaps, impact_warnings
     from granval.solver.parameters import time_step
     time_step(scene)               # an unusable dt is refused before the bed settles
+    if args.engine == "liggghts":
+        from granval.liggghts_inputs.runner import find_liggghts
+        find_liggghts()            # a missing LIGGGHTS is found before the bed settles
+    if scene.settle is not None and not args.settled:
+        check_initial_overlaps(scene)   # the bed settles from these particles: a bad packing or an impact
+        impact_warnings(scene)          # that would pass through is refused first, not after a moving bed
     # settle once with the slit closed (Section 2.4); both engines then start from the same saved bed
     if args.settled:
-        scene, info = open_settled(scene, Path(args.settled))
+        scene, info = open_settled(scene, Path(args.settled), allow_moving=args.allow_moving_bed)
     else:
         scene, info = prepare(scene, Path(args.states) if args.states else out.parent / "states",
-                              progress=not args.quiet)
+                              progress=not args.quiet, allow_moving=args.allow_moving_bed)
+    if info and not info["settled_at_rest"]:
+        print(f"granval: warning: starting from a bed that is not at rest (fastest particle "
+              f"{info['settled_max_speed']:.3g} m/s), as --allow-moving-bed asks; the run records it",
+              file=sys.stderr)
+    bed = bed_attrs(info)
     # the model overrides come after opening: settling used the [settle] values, so they share the bed
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
                        variant=args.variant, settled=info.get("settled_state"))
     from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
-    from granval.solver.guards import check_initial_overlaps, impact_warnings
     time_step(scene)               # a refused dt stops both engines before anything is written
     if args.engine == "numba":
         from granval.limits import check_run_memory
@@ -72,7 +94,7 @@ def _run(args) -> int:
         try:
             meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene),
                              checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                             resume=not args.fresh)
+                             resume=not args.fresh, attrs=bed)
         except SimulationError as err:
             print(f"granval: the simulation failed: {err}", file=sys.stderr)
             return 3
@@ -83,11 +105,12 @@ def _run(args) -> int:
         try:
             meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
                                 checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                                resume=not args.fresh)
+                                resume=not args.fresh, attrs=bed)
         except OSError as err:
             return _write_failed(out, err, restart_folder(out))
-    print(f"wrote {out}: {meta['steps']} steps in {meta['wall_s']:.2f} s "
-          f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s)")
+    print(f"wrote {out}: {meta['steps']} steps in {meta['run_seconds']:.2f} s "
+          f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s; compile and set-up "
+          f"{meta['compile_seconds']:.2f} s more)")
     return 0
 
 
@@ -100,7 +123,7 @@ def _settle(args) -> int:
         raise SceneError(f"{args.scene}: the scene has no [settle] stage")
     out = Path(args.out)
     _check_writable(out)
-    state = settle_to(scene, out, progress=not args.quiet)
+    state = settle_to(scene, out, progress=not args.quiet, allow_moving=args.allow_moving_bed)
     print(f"wrote {out}: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
           f"(fastest particle {state['max_speed']:.2e} m/s)")
     return 0
@@ -322,6 +345,8 @@ def main(argv=None) -> int:
     run.add_argument("--variant", choices=["paper", "liggghts"], help="override [contact] variant (the law set)")
     run.add_argument("--replica", type=_number(int, lo=1), metavar="K",
                      help="independent replica K = 1, 2, ...: [sample] seed + K - 1 (own bed)")
+    run.add_argument("--allow-moving-bed", action="store_true",
+                     help="start even if the settled bed is not at rest by the [settle] cap (recorded in the run)")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     settle.add_argument("scene")
@@ -331,6 +356,8 @@ def main(argv=None) -> int:
     settle.add_argument("--replica", type=_number(int, lo=1), metavar="K",
                         help="independent replica K = 1, 2, ...: [sample] seed + K - 1")
     settle.add_argument("--quiet", action="store_true", help="no progress bar")
+    settle.add_argument("--allow-moving-bed", action="store_true",
+                        help="write the bed even if it is not at rest by the [settle] cap")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")

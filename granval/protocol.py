@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
+import math
 import os
 from pathlib import Path
 
@@ -21,16 +22,18 @@ from granval.trajectory import hdf5_reason
 
 
 def settling_scene(scene: Scene) -> Scene:
-    """The scene as it settles: a temporary floor closes the slit, e and mu as [settle] asks, no drag zone."""
+    """The scene as it settles: a temporary floor closes the slit, e, mu and the tangential model as [settle] asks,
+    no drag zone, at most [settle] duration."""
     s = scene.settle
     floor = Plane(point=np.array([0.0, s.floor_y, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
     material = Material(density=scene.material.density,
                         restitution=s.restitution if s.restitution is not None else scene.material.restitution,
                         friction=s.friction if s.friction is not None else scene.material.friction)
+    contact = dataclasses.replace(scene.contact, tangential=s.tangential or scene.contact.tangential)
     frames = max(1, round(s.duration / scene.time.output_interval))
     time = dataclasses.replace(scene.time, duration=frames * scene.time.output_interval)
-    return dataclasses.replace(scene, material=material, time=time, planes=scene.planes + (floor,), drag=None,
-                               settle=None)
+    return dataclasses.replace(scene, material=material, contact=contact, time=time, planes=scene.planes + (floor,),
+                               drag=None, settle=None)
 
 
 def state_key(scene: Scene) -> str:
@@ -43,33 +46,71 @@ def state_key(scene: Scene) -> str:
     return h.hexdigest()[:16]
 
 
+class MovingBed(SceneError):
+    """The settled bed is not at rest by the [settle] cap (and moving beds were not allowed)."""
+
+
+def rest_frames(scene: Scene) -> int:
+    """Consecutive frames the fastest free bead must stay below rest_speed: spanning at least sqrt(2 D / g), the
+    time a bead starting to fall (off an edge, into a gap) needs to drop one diameter, by when it moves at
+    sqrt(2 g D) (0.24 m/s for 3 mm beads), far above rest_speed. So no bead that is on its way is missed."""
+    g = float(np.linalg.norm(scene.gravity))
+    free = ~scene.particles.fixed
+    diameter = 2.0 * float(scene.particles.radius[free].mean())
+    hold = math.sqrt(2.0 * diameter / g) if g > 0 else 0.0
+    return 1 + max(1, math.ceil(hold / scene.time.output_interval - 1e-9))
+
+
 def settle(scene: Scene, *, progress: bool = False) -> dict:
-    """Run the settling stage with the Numba engine until the fastest free particle is slower than rest_speed."""
+    """Run the settling stage with the Numba engine until the bed is at rest, at most [settle] duration (the cap).
+
+    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames.
+    """
     from granval.solver.engine import advance, build_model, check_finite, initial_state
     model = build_model(settling_scene(scene))
     state = initial_state(model)
     ts = model.timestep
     free = ~model.fixed
+    needed, quiet = rest_frames(scene), 0
     max_speed = float("inf")
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=ts.frames, unit="frame", desc="settling", leave=False, disable=None)
-    for frame in range(ts.frames):
+    for _ in range(ts.frames):
         advance(model, state, ts.steps_per_frame)
         check_finite(model, state)
         if bar is not None:
             bar.update(1)
         max_speed = float(np.sqrt((state.v[free] ** 2).sum(axis=1)).max())
-        # a bed at rest: nothing moves faster than rest_speed, after at least a tenth of the settling time
-        if max_speed < scene.settle.rest_speed and frame >= ts.frames // 10:
+        quiet = quiet + 1 if max_speed < scene.settle.rest_speed else 0
+        if quiet >= needed:
             break
     if bar is not None:
         bar.close()
     w = state.w if model.effects.rotation else np.zeros_like(state.v)
     return dict(position=state.x.copy(), velocity=state.v.copy(), angular_velocity=w.copy(),
                 radius=model.radius.copy(), fixed=model.fixed.copy(), time=state.step * ts.dt,
-                max_speed=max_speed, rested=bool(max_speed < scene.settle.rest_speed))
+                max_speed=max_speed, rested=bool(quiet >= needed))
+
+
+def check_at_rest(scene: Scene, state: dict, *, allow_moving: bool = False, where: str = ""):
+    """Refuse a bed that did not come to rest (MovingBed, one line naming its fastest speed and the cap)."""
+    if state["rested"] or allow_moving:
+        return
+    name = where or (scene.source or "the scene")
+    preset = f" (preset {scene.preset})" if scene.preset else ""
+    raise MovingBed(f"{name}{preset}: the bed is not at rest after {float(state['time']):.3g} s of settling "
+                    f"(the cap, [settle] duration = {scene.settle.duration:g} s): its fastest particle moves at "
+                    f"{float(state['max_speed']):.3g} m/s, at rest means below [settle] rest_speed = "
+                    f"{scene.settle.rest_speed:g} m/s for {rest_frames(scene)} frames; raise settle.duration, or "
+                    "run with --allow-moving-bed to accept it")
+
+
+def bed_attrs(info: dict) -> dict:
+    """What a run records of the bed it started from (H5MD run attributes): the settled bed's facts."""
+    keys = ("settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed")
+    return {key: info[key] for key in keys if key in info}
 
 
 STATE_ARRAYS = ("position", "velocity", "angular_velocity", "radius", "fixed")
@@ -170,18 +211,25 @@ def settled_state_path(scene: Scene, folder: Path) -> Path:
     return Path(folder) / f"{name}-{scene.preset or 'base'}-{state_key(scene)}.settled.h5"
 
 
-def _opened(scene: Scene, path: Path) -> tuple[Scene, dict]:
-    """The scene with its particles replaced by the bed saved at `path`, slit open (no [settle] stage left)."""
+def _opened(scene: Scene, path: Path, allow_moving: bool) -> tuple[Scene, dict]:
+    """The scene with its particles replaced by the bed saved at `path`, slit open (no [settle] stage left);
+    refused (MovingBed) if that bed is not at rest, unless `allow_moving`."""
     state = load_state(path)
+    check_at_rest(scene, state, allow_moving=allow_moving, where=str(path))
     opened = dataclasses.replace(scene, particles=Particles(
         position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
         radius=state["radius"], fixed=state["fixed"]), settle=None)
     return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
-                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]))
+                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]),
+                        allow_moving_bed=bool(allow_moving))
 
 
-def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=print) -> tuple[Scene, dict]:
-    """The scene a run starts from: opened after settling (reusing a saved bed) if it has a [settle] stage."""
+def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=print,
+            allow_moving: bool = False) -> tuple[Scene, dict]:
+    """The scene a run starts from: opened after settling (reusing a saved bed) if it has a [settle] stage.
+
+    A bed not at rest by the cap is kept in the folder (a second try with `allow_moving` reuses it) and refused.
+    """
     if scene.settle is None:
         return scene, {}
     path = settled_state_path(scene, state_folder)
@@ -192,23 +240,28 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
         except DamagedFile as err:
             set_aside(path, str(err).removeprefix(f"{path}: "), "settling the bed again")
     if not path.exists():
-        log(f"settling the bed (up to {scene.settle.duration:g} s) ...")
+        log(f"settling the bed (until at rest, at most {scene.settle.duration:g} s) ...")
         state = settle(scene, progress=progress)
         save_state(path, state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
         log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
             f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
-    return _opened(scene, path)
+    return _opened(scene, path, allow_moving)
 
 
-def settle_to(scene: Scene, path: Path, *, progress: bool = False) -> dict:
-    """Settle the bed and save it under an explicit name (the make pipeline's target), keyed like `prepare`'s."""
+def settle_to(scene: Scene, path: Path, *, progress: bool = False, allow_moving: bool = False) -> dict:
+    """Settle the bed and save it under an explicit name (the make pipeline's target), keyed like `prepare`'s.
+
+    A bed not at rest by the cap is refused (MovingBed) and not written, unless `allow_moving`.
+    """
     state = settle(scene, progress=progress)
+    check_at_rest(scene, state, allow_moving=allow_moving, where=str(scene.source or path))
     save_state(Path(path), state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
     return state
 
 
-def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
-    """The scene opened from a bed saved by `settle_to`; refused if the bed was settled from another scene."""
+def open_settled(scene: Scene, path: Path, *, allow_moving: bool = False) -> tuple[Scene, dict]:
+    """The scene opened from a bed saved by `settle_to`; refused if the bed was settled from another scene, or is
+    not at rest (unless `allow_moving`)."""
     try:
         key = load_state(path)["attrs"].get("key", "")
     except DamagedFile as err:
@@ -222,4 +275,4 @@ def open_settled(scene: Scene, path: Path) -> tuple[Scene, dict]:
         check_bed(scene, path)
     except DamagedFile as err:
         raise SceneError(f"--settled {err}; settle it again: granval settle") from None
-    return _opened(scene, path)
+    return _opened(scene, path, allow_moving)

@@ -94,13 +94,14 @@ class Hopper:
 
 @dataclass(frozen=True)
 class Settle:
-    """Section 2.4: settle with the slit closed by a temporary floor at `floor_y`, optionally with larger e and mu,
-    until the fastest free particle is slower than `rest_speed` (or `duration` has passed), then open."""
+    """Section 2.4: settle with the slit closed by a temporary floor at `floor_y`, optionally with larger e and mu
+    and another tangential model, until the bed is at rest (`protocol.settle`), at most `duration` (the cap)."""
     duration: float
     rest_speed: float
     floor_y: float
     restitution: float | None
     friction: float | None
+    tangential: str | None = None
 
 
 @dataclass(frozen=True)
@@ -514,13 +515,14 @@ def _hopper(t: dict, box: Box | None):
 
 def _settle(t: dict) -> Settle:
     w = "[settle]"
-    _check_keys(t, {"duration", "rest_speed", "floor_y", "restitution", "friction"}, w)
+    _check_keys(t, {"duration", "rest_speed", "floor_y", "restitution", "friction", "tangential"}, w)
     return Settle(duration=_number(t, "duration", w, lo=0.0, lo_open=True),
                   rest_speed=_number(t, "rest_speed", w, default=0.01, lo=0.0, lo_open=True),
                   floor_y=_number(t, "floor_y", w),
                   restitution=_number(t, "restitution", w, lo=0.0, hi=1.0, lo_open=True) if "restitution" in t
                   else None,
-                  friction=_number(t, "friction", w, lo=0.0) if "friction" in t else None)
+                  friction=_number(t, "friction", w, lo=0.0) if "friction" in t else None,
+                  tangential=_choice(t, "tangential", w, TANGENTIAL_MODELS, "") if "tangential" in t else None)
 
 
 def _statistics(t: dict) -> Statistics:
@@ -549,6 +551,14 @@ def _check_consistency(scene: Scene):
                     k = int(np.argmax(outside))
                     raise SceneError(f"[[particles]] #{k + 1}: position[{axis}] = {p.position[k, axis]!r} is "
                                      f"outside the periodic box [{box.lo[axis]}, {box.hi[axis]})")
+    if scene.settle is not None:
+        from granval.protocol import rest_frames   # (protocol imports this module)
+        frames = rest_frames(scene)
+        shortest = frames * scene.time.output_interval
+        if scene.settle.duration < shortest * (1.0 - 1e-9):
+            raise SceneError(f"[settle]: duration = {scene.settle.duration!r} is not allowed; expected a cap of at "
+                             f"least {shortest:.3g} s: a bed is at rest only after {frames} frames below rest_speed "
+                             "(spanning sqrt(2 D / g), scenes/README.md)")
     for k, plane in enumerate(scene.planes):
         side = (p.position - plane.point) @ plane.normal
         if np.any(side < 0.0):

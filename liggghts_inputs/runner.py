@@ -161,11 +161,9 @@ def _no_room(folder: Path) -> str:
 
 
 def _loop_time(lines: list[str]) -> float:
-    """LIGGGHTS' own "Loop time of T on P procs": the time stepping and dumps, without start-up."""
-    for line in reversed(lines):
-        if line.startswith("Loop time of"):
-            return float(line.split()[3])
-    return 0.0
+    """LIGGGHTS' own "Loop time of T on P procs", summed over the run's segments: the time stepping and dumps,
+    without start-up."""
+    return sum(float(line.split()[3]) for line in lines if line.startswith("Loop time of"))
 
 
 def _rebuilds(lines: list[str]) -> int:
@@ -222,11 +220,13 @@ def wrap(x: np.ndarray, image: np.ndarray, lo: np.ndarray, hi: np.ndarray, perio
 
 def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = "", ranks: int = 1,
                  keep_folder=None, checkpoint_frames: int | None = None, checkpoint_seconds: float | None = None,
-                 resume: bool = False, say=print) -> dict:
+                 resume: bool = False, say=print, attrs: dict | None = None) -> dict:
     """Run `scene` in LIGGGHTS and write an H5MD trajectory to `out`; returns run metadata.
 
     `keep_folder`: render and run there instead of a scratch folder, and keep it (for inspection). With a
     checkpoint cadence the run keeps restart files in `restart_folder(out)`, and `resume` continues from the last.
+    `attrs` are stored with the run's own attributes (the settled bed's facts). `run_seconds` is LIGGGHTS' own loop
+    time; `compile_seconds` is 0 (compiled ahead of time: its start-up is `setup_s`, the whole process `process_s`).
     """
     if ranks < 1:
         raise LiggghtsError(f"--np {ranks}: the number of MPI ranks must be >= 1")
@@ -284,7 +284,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
                  integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
                  steps_per_collision=scene.time.steps_per_collision, effects="; ".join(effects_of(scene).describe()),
                  liggghts_tangential=rendered.tangential, ranks=ranks,
-                 model_differences="; ".join(rendered.model_differences) or "none")
+                 model_differences="; ".join(rendered.model_differences) or "none", **(attrs or {}))
     check_room(out, 1.1 * (ts.frames + 1) * p.count * (3 * 3 * 8 + 4 * 3 + 16) + 1e6)
     writer = TrajectoryWriter(out, radius=p.radius, mass=mass, fixed=p.fixed, box_lo=box_lo, box_hi=box_hi,
                               periodic=periodic, attrs=attrs)
@@ -304,9 +304,10 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
             expected += rendered.steps_per_frame
         if frames != ts.frames + 1:
             raise LiggghtsError(f"the dump has {frames} frames, expected {ts.frames + 1}")
-        meta = dict(wall_s=run_s, process_s=process_s, setup_s=t1 - t0, steps=ts.total_steps, frames=frames,
-                    rebuilds=_rebuilds(lines),
-                    particle_steps_per_s=ts.total_steps * p.count / max(run_s, 1e-12))
+        stepped = ts.total_steps - (start or 0)   # a resumed run's process stepped from its restart on
+        meta = dict(run_seconds=run_s, compile_seconds=0.0, wall_s=run_s, process_s=process_s, setup_s=t1 - t0,
+                    steps=ts.total_steps, frames=frames, rebuilds=_rebuilds(lines),
+                    particle_steps_per_s=stepped * p.count / max(run_s, 1e-12))
         writer.set_attrs(**meta)
         writer.close()
     except BaseException:

@@ -266,10 +266,23 @@ def _runs(stats) -> str:
         rows.append([_esc(case), _esc(f"r{replica} {tag}"), _esc(_engine(i)),
                      _esc(model), _num(i.get("friction")), _num(i.get("restitution")), _num(i.get("angle")),
                      _num(i.get("free_particles"), "{:d}"), _num(i.get("steps"), "{:d}"),
-                     _num(i.get("wall_s"), "{:.1f}"), _num((i.get("particle_steps_per_s") or np.nan) / 1e6, "{:.2f}"),
+                     _num(i.get("run_seconds"), "{:.1f}"), _num(i.get("compile_seconds"), "{:.1f}"),
+                     _num((i.get("particle_steps_per_s") or np.nan) / 1e6, "{:.2f}"),
                      f"{_num(flow.get('rate'), '{:.4g}')} &plusmn; {_num(flow.get('err'), '{:.2g}')}"])
+    rest = sorted({(i.get("settle_rest_speed"), i.get("settle_cap")) for i in (s["info"] for _, s in stats)
+                   if i.get("settle_rest_speed") is not None})
+    criterion = "; ".join(f"below {v:g} m/s, settled for at most {cap:g} s" for v, cap in rest)
+    moving = [f"{case} {tag}" for (case, tag), s in stats if s["info"].get("settled_at_rest") is False]
+    notes = (f"<p class=note>Run (s): the warm time stepping alone; compile (s): the JIT compile or cache load of "
+             f"the kernels and the set-up before it (0 for LIGGGHTS, compiled ahead of time). Bed: the fastest "
+             f"free particle of the settled bed when the slit opened (at rest: {_esc(criterion or 'no [settle]')}"
+             f").</p>")
+    if moving:
+        notes += (f"<p class=differ>Started from a bed NOT at rest (allowed by --allow-moving-bed): "
+                  f"{_esc(', '.join(moving))}. Their statistics carry the settling transient.</p>")
     return _table(["case", "run", "engine", "tangential", "&mu;", "e", "&alpha; (deg)", "free particles", "steps",
-                   "wall (s)", "M particle-steps/s", "m&#775; (kg/s)"], rows, left=4)
+                   "run (s)", "compile (s)", "M particle-steps/s", "m&#775; (kg/s)"],
+                  rows, left=4) + notes
 
 
 def _engine(info: dict) -> str:
@@ -301,7 +314,7 @@ def _cost(stats, bench: str | None) -> str:
     by: dict[tuple, float] = {}
     for (case, replica, tag), s in stats:
         if replica == 1:
-            by[(case, tag)] = s["info"].get("wall_s", np.nan)
+            by[(case, tag)] = s["info"].get("run_seconds", np.nan)   # warm: the JIT compile is not in it
     rows = []
     for case in ("channel_smooth", "channel_rough"):
         for engine in ("numba", "liggghts"):
@@ -312,8 +325,9 @@ def _cost(stats, bench: str | None) -> str:
     out = ""
     if rows:
         out += ("<p>The full linear model carries a spring per contact; its cost against the static model in these "
-                "runs (same bed, same steps; wall times of single runs on a shared machine, so read the ratios as rough):</p>"
-                + _table(["case", "engine", "static wall (s)", "history wall (s)", "history / static"], rows, left=2))
+                "runs (same bed, same steps; warm run times, the JIT compile excluded, of single runs on a shared "
+                "machine, so read the ratios as rough):</p>"
+                + _table(["case", "engine", "static run (s)", "history run (s)", "history / static"], rows, left=2))
     if bench and Path(bench).exists():
         table = pd.read_csv(bench)
         cols = [c for c in ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s")
@@ -372,11 +386,13 @@ def provenance(stats) -> str:
     except (OSError, subprocess.SubprocessError):
         commit = "unknown"
     engines = sorted({_engine(s["info"]) for _, s in stats})
-    total = sum(float(s["info"].get("wall_s") or 0.0) for _, s in stats)
+    total = sum(float(s["info"].get("run_seconds") or s["info"].get("wall_s") or 0.0) for _, s in stats)
+    compiling = sum(float(s["info"].get("compile_seconds") or 0.0) for _, s in stats)
     cpus = os.cpu_count()
     return (f"commit {_esc(commit)}; machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
             f"{_esc(platform.python_implementation())} {_esc(platform.python_version())}); engines "
-            f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all")
+            f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all (warm time stepping; "
+            f"{compiling / 3600:.2f} h more of JIT compile and set-up)")
 
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,

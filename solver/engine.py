@@ -184,6 +184,12 @@ def copy_state(state: State) -> State:
                    x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy())
 
 
+def warm_up(model: Model, state: State):
+    """One step on a copy of `state`: compiles (or loads from the cache) every kernel the run calls and starts the
+    thread pool, so that a timed run measures the physics, not the JIT. `state` itself is untouched."""
+    advance(model, copy_state(state), 1)
+
+
 def _first_bad_step(model: Model, guard: EnergyGuard, good: State, n_steps: int) -> tuple[int, str]:
     """Replay a frame from its last good State one step at a time: (first bad step, what went wrong).
 
@@ -257,7 +263,7 @@ def _try_resume(scene, model, out, digest, say):
 
 def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "", checkpoint_frames: int | None = None,
               checkpoint_seconds: float | None = None, resume: bool = False, check_overlaps: bool = False,
-              say=print) -> dict:
+              say=print, attrs: dict | None = None) -> dict:
     """Run a scene with the Numba engine and write an H5MD trajectory to `out`; returns run metadata.
 
     Checkpoints (`out`.checkpoint) are written every `checkpoint_frames` frames and/or `checkpoint_seconds` of wall
@@ -266,7 +272,10 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     uninterrupted run writes. A SimulationError (non-finite or runaway state) names the step and the particles;
     the frames up to the last good one are kept in RUN.failed.h5 and an earlier RUN.h5 is left untouched.
     `check_overlaps` refuses deep initial overlaps (`guards.check_initial_overlaps`; the CLI always does, for both
-    engines; library callers such as tests may start from deliberate overlaps).
+    engines; library callers such as tests may start from deliberate overlaps). `attrs` are stored with the run's
+    own attributes (the settled bed's facts, `protocol.bed_attrs`).
+    The returned and stored `run_seconds` time the frame loop only: the kernels are compiled (or loaded from the
+    cache) and warmed on a copy of the state first, and that is `compile_seconds` (`warm_up`).
     """
     out = Path(out)
     checkpointing = bool(checkpoint_frames) or bool(checkpoint_seconds)
@@ -301,6 +310,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
         guard = EnergyGuard.for_scene(scene, kinetic_energy(model, state))
         log = ckpt.FrameLog(log_path, scene.particles.count)
     resumed_from = state.step
+    warm_up(model, state)
     compile_s = wallclock.perf_counter() - t0
 
     def store():
@@ -330,7 +340,8 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
                 advance(model, state, ts.steps_per_frame)
                 if guard.problem(model, state, kinetic_energy(model, state)) is not None:
                     failed = True
-                    _fail(scene, model, guard, good, out, log, ts, attrs_of(scene, model, scene_path))
+                    _fail(scene, model, guard, good, out, log, ts,
+                          dict(attrs_of(scene, model, scene_path), **(attrs or {})))
                 store()
                 since_save += 1
                 if bar is not None:
@@ -353,10 +364,13 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
             bar.close()
         run_s = wallclock.perf_counter() - t1
         steps = ts.total_steps - resumed_from
-        meta = dict(wall_s=run_s, setup_s=compile_s, steps=ts.total_steps, rebuilds=state.rebuilds,
+        # run_seconds: the warm frame loop only; compile_seconds: set-up, JIT compile or cache load, warm-up step.
+        # wall_s is the same warm time under the name the bench, the accuracy study and older runs use.
+        meta = dict(run_seconds=run_s, compile_seconds=compile_s, wall_s=run_s, setup_s=compile_s,
+                    steps=ts.total_steps, rebuilds=state.rebuilds,
                     particle_steps_per_s=steps * scene.particles.count / max(run_s, 1e-12))
         # (the attributes stay those LIGGGHTS' runner writes too: the two layouts must match)
-        _write_trajectory(scene, model, log, out, dict(attrs_of(scene, model, scene_path), **meta))
+        _write_trajectory(scene, model, log, out, dict(attrs_of(scene, model, scene_path), **(attrs or {}), **meta))
         meta["resumed_from_step"] = resumed_from
         finished = True
     finally:

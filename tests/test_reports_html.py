@@ -62,7 +62,10 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
     assert "Does the static friction model change channel-flow statistics?" in text
     assert "What the paper reports" in text and "roughly equivalent" in text
     assert "Benchmark" in text and ("150000" in text or "1.5e+05" in text)
-    assert "wall (s)" in text                                                     # the runs' own times
+    assert "run (s)" in text and "compile (s)" in text                           # warm run times, compile apart
+    assert "history / static" in text and "warm run times" in text
+    assert "fastest particle at opening (m/s)" in text                          # each bed, at rest (ci)
+    assert "Started from a bed NOT at rest" not in text
     assert "How much faster is N = 15 than N = 50" in text and "<td>3.00</td>" in text   # 24 s / 8 s of CPU
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from granval.comparison.flow import mass_flow_rate
 from granval.liggghts_inputs.runner import run_liggghts
-from granval.protocol import prepare
+from granval.protocol import bed_attrs, prepare
 from granval.scene import load_scene
 from granval.solver.engine import run_scene
 from granval.trajectory import read_trajectory
@@ -34,9 +34,9 @@ def ci_runs(tmp_path_factory):
         if engine not in runs:
             out = folder / f"{name}.{engine}.h5"
             if engine == "numba":
-                run_scene(opened, out, progress=False)
+                run_scene(opened, out, progress=False, attrs=bed_attrs(info))
             else:
-                run_liggghts(opened, out, progress=False)
+                run_liggghts(opened, out, progress=False, attrs=bed_attrs(info))
             runs[engine] = read_trajectory(out)
         return scene, info, runs[engine]
     return get
@@ -74,6 +74,7 @@ def test_settled_bed_is_at_rest_before_opening(ci_runs, name):
     scene, info, _ = ci_runs(name, "numba")
     assert info["settled_at_rest"], info
     assert info["settled_max_speed"] < scene.settle.rest_speed
+    assert info["settled_time"] < scene.settle.duration   # at rest before the cap, not stopped by it
 
 
 @pytest.mark.parametrize("engine", ["numba", "liggghts"])
@@ -81,8 +82,12 @@ def test_settled_bed_is_at_rest_before_opening(ci_runs, name):
 def test_ci_preset_runs_without_leaks_and_conserves_particles(request, ci_runs, name, engine):
     if engine == "liggghts":
         request.getfixturevalue("liggghts")
-    scene, _, traj = ci_runs(name, engine)
+    scene, info, traj = ci_runs(name, engine)
     n = scene.particles.count
+    # the run records the bed it started from (at rest, its fastest speed) and its warm run time
+    assert traj.attrs["settled_at_rest"] and traj.attrs["settled_max_speed"] == info["settled_max_speed"]
+    assert not traj.attrs["allow_moving_bed"]
+    assert traj.attrs["run_seconds"] > 0 and traj.attrs["compile_seconds"] >= 0
     assert traj.position.shape[1] == n and np.isfinite(traj.position).all()
     assert leaks(scene, traj) == 0
     if scene.box is not None:
