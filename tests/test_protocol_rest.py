@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from appendix_ci import appendix_ci, clean_env  # noqa: F401  (the session fixture)
+from test_pipeline_make import TINY
 from granval.cli import main
 from granval.comparison.runstats import run_statistics
 from granval.protocol import rest_frames
@@ -20,25 +21,9 @@ from granval.trajectory import read_trajectory
 
 ROOT = Path(__file__).parent.parent
 
-# 300 beads dropped from a lattice and stopped after 0.05 s of settling: still falling, far from rest
-MOVING = """
-[presets.moving]
-contact.normal_stiffness = 2.0e3
-time.steps_per_collision = 20
-time.duration = 0.1
-time.output_interval = 0.011111111111111111
-box.lo = [-0.025, -0.015, 0.0]
-box.hi = [0.025, 0.07, 0.0218]
-hopper.slit = 0.009
-sample.count = 300
-sample.region_hi = [0.025, 0.065, 0.0218]
-drag.lo = [-0.025, 0.05, 0.0]
-drag.hi = [0.025, 0.07, 0.0218]
-drag.terminal_velocity = 0.3
-settle.duration = 0.05
-statistics.y_window = [0.005, 0.03]
-statistics.start = 0.0
-"""
+# the make pipeline test's 300 beads, stopped after 0.05 s of settling: still falling, far from rest
+MOVING = (TINY.format(x_hi=0.025).replace("[presets.tiny]", "[presets.moving]")
+          .replace("settle.duration = 0.5 ", "settle.duration = 0.05 "))
 
 
 @pytest.fixture(scope="module")
