@@ -391,8 +391,8 @@ def provenance(stats) -> str:
     cpus = os.cpu_count()
     return (f"commit {_esc(commit)}; machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
             f"{_esc(platform.python_implementation())} {_esc(platform.python_version())}); engines "
-            f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all (warm time stepping; "
-            f"{compiling / 3600:.2f} h more of JIT compile and set-up)")
+            f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all (warm time "
+            f"stepping; {compiling / 3600:.2f} h more of JIT compile and set-up)")
 
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
