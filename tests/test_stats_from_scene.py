@@ -24,7 +24,7 @@ hopper.slit = 0.009
 sample.count = 300
 sample.region_hi = [0.025, 0.05, 0.0218]
 walls.plane = [{ point = [-0.025, 0.0, 0.0], normal = [1.0, 0.0, 0.0] }, { point = [0.025, 0.0, 0.0], normal = [-1.0, 0.0, 0.0] }, { point = [0.0, 0.0, 0.0], normal = [0.0, 0.0, 1.0] }, { point = [0.0, 0.0, 0.0218], normal = [0.0, 0.0, -1.0] }, { point = [0.0, -0.08, 0.0], normal = [0.0, 1.0, 0.0] }]
-settle.duration = 0.1
+settle.duration = 0.4       # the cap: the bed comes to rest before it
 settle.rest_speed = 0.05
 statistics.start = 0.05
 """
