@@ -111,16 +111,16 @@ def width_figure(stats: dict, *, out=None, title: str | None = None) -> plt.Figu
         ax_b.errorbar(100 * EXPERIMENT_MIDPOINT["beta"], EXPERIMENT_MIDPOINT["y"],
                       xerr=100 * EXPERIMENT_MIDPOINT["beta_err"], fmt="kD", mfc="none", label="Wagner et al. 2012")
     else:
-        for ax in (ax_w, ax_b):
-            ax.text(0.02, 0.02, f"the paper's midpoint (y = -38.1 mm) lies below this domain ({low:.1f} mm)",
-                    transform=ax.transAxes, fontsize=7, color="0.4")
+        fig.supxlabel(f"the paper's and the experiment's values at the midpoint (y = -38.1 mm) lie below this "
+                      f"domain (its lowest row: {low:.2f} mm)", fontsize=8, color="0.35")
     ax_w.set_xlabel("curtain width, FWHM (mm)")
     ax_b.set_xlabel(r"centreline $\beta$ (%)")
     for name, ax in zip("ab", (ax_w, ax_b)):
         ax.set_ylabel("y (mm)")
-        ax.set_xlim(left=0)
+        ax.set_xlim(0, 1.15 * ax.get_xlim()[1])
+        ax.set_ylim(top=0)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="best")
         ax.set_title(f"({name})", loc="left")
     if title:
         fig.suptitle(title, fontsize=10)
