@@ -118,3 +118,15 @@ def test_fig6_heights_are_the_papers_where_the_domain_holds_them():
     assert source == "rows" and len(quick) <= MAX_HEIGHTS + 2
     assert [h["paper_y"] for h in quick if h["paper_y"] is not None] == [0.0, -0.0193]
     assert quick[0]["y"] > -1.2e-3 and quick[-1]["y"] < -19e-3       # from just below the slit to the bottom
+
+
+def test_velocities_at_30_fps_where_the_run_is_long_enough_else_every_stored_frame():
+    from types import SimpleNamespace
+
+    from granval.comparison.curtain import MIN_PAIRS, frame_rate_for
+    paper_like = SimpleNamespace(time=np.arange(301) / 300.0)       # 1 s at 300 frames/s (scenes/curtain.toml)
+    assert frame_rate_for(paper_like, 0.2) == 30.0
+    ci_like = SimpleNamespace(time=np.arange(41) * 1e-3)             # the ci preset: 0.04 s at 1000 frames/s
+    assert frame_rate_for(ci_like, 0.0) == pytest.approx(1000.0)
+    short = SimpleNamespace(time=np.arange(301) / 300.0)
+    assert frame_rate_for(short, 1.0 - (MIN_PAIRS - 1) / 30.0) == pytest.approx(300.0)
