@@ -162,7 +162,7 @@ def run_curtain_statistics(run) -> dict:
     traj = read_trajectory(run)
     out = curtain_statistics(traj)
     attrs = traj.attrs
-    info = {key: _plain(attrs[key]) for key in RUN_KEYS + ("setup_s",) if key in attrs}
+    info = {key: _plain(attrs[key]) for key in RUN_KEYS + ("setup_s", "process_s") if key in attrs}
     info.update(preset=str(_plain(attrs.get("preset", "")) or ""), scene_path=str(_plain(attrs.get("scene_path", ""))),
                 frames=int(len(traj.time)))
     return dict(run=str(run), info=info, **out)
