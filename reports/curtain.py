@@ -101,20 +101,29 @@ def scale_table(stats: dict) -> str:
 
 def cost(stats: dict) -> str:
     i = stats["info"]
-    wall, steps, speed = i.get("wall_s"), i.get("steps"), i.get("particle_steps_per_s")
+    wall, steps, speed = i.get("run_seconds", i.get("wall_s")), i.get("steps"), i.get("particle_steps_per_s")
     paper_steps = PAPER_RUN["free_particles"] * (1.0 / float(i["dt"])) if i.get("dt") else np.nan
     if i.get("engine") == "liggghts":
         clock = (f"LIGGGHTS' own loop time on {_num(i.get('ranks', 1), '{:d}')} rank(s); the whole process took "
                  f"{_num(i.get('process_s'), '{:.1f}')} s")
     else:
         clock = (f"the engine's own clock for the time steps on one thread, compilation excluded: "
-                 f"{_num(i.get('setup_s'), '{:.2f}')} s of set-up")
+                 f"{_num(i.get('compile_seconds', i.get('setup_s')), '{:.2f}')} s of set-up and JIT compile")
     return (f"<p>The run: {_esc(i.get('engine', ''))} {_esc(i.get('engine_version', ''))}, {_num(steps, '{:d}')} "
             f"steps of dt = {_num(i.get('dt'), '{:.3g}')} s, <b>{_num(wall, '{:.1f}')} s</b> of warm run time "
             f"({clock}), {_num((speed or np.nan) / 1e6, '{:.2f}')} M particle-steps/s. The paper's run needs about "
             f"{paper_steps:.2g} particle-steps per simulated second at this dt: "
             f"{_num(paper_steps / speed / 3600 if speed else np.nan, '{:.3g}')} h per simulated second at this "
-            "speed.</p>")
+            "speed.</p>" + _bed(i))
+
+
+def _bed(info: dict) -> str:
+    """How the bed the run started from settled (Section 2.4: the slit opens on a bed at rest)."""
+    if "settled_time" not in info:
+        return ""
+    return (f"<p>The bed settled with the slit closed for {_num(info['settled_time'], '{:.3g}')} s; fastest particle "
+            f"{_num(info.get('settled_max_speed'), '{:.2e}')} m/s when the slit opened "
+            f"({'at rest' if info.get('settled_at_rest') else 'NOT at rest'}).</p>")
 
 
 def row_table(stats: dict) -> str:

@@ -81,7 +81,7 @@ def test_curtain_report_puts_the_run_next_to_the_paper_and_the_experiment(curtai
     assert f"{100 * rows['beta_centre'].iloc[0]:.1f} %" in text      # this run's number beside the paper's
     assert f"{s['flow']['rate']:.4g} &plusmn;" in text
     assert "preset <b>ci</b>" in text and "lies below this domain" in text
-    assert f"<b>{s['info']['wall_s']:.1f} s</b> of warm run time" in text
+    assert f"<b>{s['info']['run_seconds']:.1f} s</b> of warm run time" in text and "(at rest)" in text
     assert "1.5e+06" in text or "1.5e6" in text                       # the paper's particle count in the scale table
     if shutil.which("pdftotext"):
         pdf = subprocess.run(["pdftotext", str(curtain / "build/curtain-ci.pdf"), "-"], capture_output=True,
