@@ -168,7 +168,7 @@ FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
 $(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2)
 	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) $(FIG2) \
 	  --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
-	  $(EXP) --out $@
+	  $(if $(VERIFY),--verification $(VERIFY)) $(EXP) --out $@
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 
@@ -235,3 +235,10 @@ $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
 .PHONY: curtain
 curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
+
+# --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
+# (docs/verification-benchmarks.md); the report shows them in its Verification section when made.
+.PHONY: verify
+VERIFY ?= $(if $(wildcard reports/build/verify/oblique.csv),reports/build/verify)
+verify:
+	$(GRANVAL) verify --out-dir reports/build/verify

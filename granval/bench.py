@@ -237,6 +237,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
     start, entries, shear, tstart, tentry = s.nbr
     no_slip, no_wall_slip = np.zeros((0, 3)), np.zeros((0, 0, 3))
+    energy = np.zeros((len(s.x), 3))
 
     def passes(which, times):
         k.repeat_pass(times, which, s.x, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, tstart, tentry, pair,
@@ -252,7 +253,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
         k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, tstart, tentry,
                                 pair, shear, shear, no_slip, m.planes, m.segments, s.wall_shear, s.wall_shear,
                                 no_wall_slip, m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0,
-                                s.force, s.torque, count, index)
+                                s.force, s.torque, count, index, energy)
     out["force_kernel_s"] = (wallclock.perf_counter() - t0) / n
     reps = 5
     t0 = wallclock.perf_counter()

@@ -265,6 +265,15 @@ def _write_failed(out: Path, err: OSError, kept: Path) -> int:
     return 2
 
 
+def _verify(args) -> int:
+    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.verify)."""
+    from granval.verify import run_verify
+    bad = run_verify(Path(args.out_dir), n=args.n, psi_count=args.points, liggghts=not args.numba_only)
+    for line in bad:
+        print(f"granval: off the closed form: {line}", file=sys.stderr)
+    return 1 if bad else 0
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -402,6 +411,12 @@ def main(argv=None) -> int:
     accuracy.add_argument("--states", default="runs/accuracy/states", help="folder of the cached settled bed")
     accuracy.add_argument("--from-csv", metavar="ACCURACY.csv", help="errors and figure again from a saved study")
     accuracy.set_defaults(func=_accuracy)
+    verify = sub.add_parser("verify", help="Chung & Ooi impact tests 1-6 against the closed forms, both engines")
+    verify.add_argument("--out-dir", default="reports/build/verify", help="oblique.csv, normal.csv and figures")
+    verify.add_argument("--n", type=float, default=50.0, help="steps per contact (default 50)")
+    verify.add_argument("--points", type=int, default=9, help="impacts per sweep (default 9)")
+    verify.add_argument("--numba-only", action="store_true", help="skip the LIGGGHTS points")
+    verify.set_defaults(func=_verify)
     args = parser.parse_args(argv)
     # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"

@@ -11,6 +11,11 @@ Layout (F frames, N particles; every dataset with a physical dimension carries H
   /particles/all/angular_velocity/{step,time,value}  (F, N, 3) s-1
   /particles/all/{radius, mass, fixed, id}           time-independent, (N,): m, kg, flag, index
   /observables/kinetic_energy/{step,time,value}      (F,) translational + rotational, J
+  /observables/rotational_energy/{...}               (F,) its rotational part, J
+  /observables/gravitational_energy/{...}            (F,) -sum m g.x over free particles, x unwrapped, J
+  /observables/elastic_energy/{...}                  (F,) normal and tangential springs, pairs and walls, J
+  /observables/dissipated_energy/{...}               (F,) cumulative: dashpots, Coulomb sliding, drag, J
+                                          (LIGGGHTS gives no contact energies: NaN in its elastic and dissipated)
   /parameters/granval                     attributes: scene (TOML text), engine, engine_version, dt, ...
 Files written before the units (edges a fixed (3,) dataset, the lower corner named `origin`) are read as well.
 
@@ -35,9 +40,12 @@ TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
 REQUIRED = ("particles/all/box", "particles/all/radius", "particles/all/mass", "particles/all/fixed",
             *(f"particles/all/{name}/value" for name in TIME_SERIES), "observables/kinetic_energy/value",
             "parameters/granval")
+# the energy budget (docs/verification-benchmarks.md): kinetic + gravitational + elastic + dissipated is constant
+ENERGY_BUDGET = ("kinetic_energy", "gravitational_energy", "elastic_energy", "dissipated_energy")
+OBSERVABLES = ("kinetic_energy", "rotational_energy", "gravitational_energy", "elastic_energy", "dissipated_energy")
 # H5MD's units module spelling (https://nongnu.org/h5md/modules/units.html)
-UNITS = dict(position="m", velocity="m s-1", angular_velocity="s-1", kinetic_energy="J", edges="m",
-             radius="m", mass="kg", offset="m", time="s")
+UNITS = dict(position="m", velocity="m s-1", angular_velocity="s-1", edges="m", radius="m", mass="kg", offset="m",
+             time="s", **{name: "J" for name in OBSERVABLES})
 
 
 def xdmf_path(run: str | Path) -> Path:
@@ -48,7 +56,9 @@ def xdmf_path(run: str | Path) -> Path:
 class TrajectoryWriter:
     """Stream frames into an H5MD file; the file appears under its final name only on `close()`."""
 
-    def __init__(self, out: str | Path, *, radius, mass, fixed, box_lo, box_hi, periodic, attrs: dict):
+    def __init__(self, out: str | Path, *, radius, mass, fixed, box_lo, box_hi, periodic, attrs: dict,
+                 observables=("kinetic_energy",)):
+        """`observables`: the per-frame scalars under /observables, each given to every `append`."""
         self.out = Path(out)
         self.partial = self.out.with_name(self.out.name + ".partial")
         self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -79,7 +89,9 @@ class TrajectoryWriter:
             dtype = np.int32 if name == "image" else np.float64
             self.series[name] = self._element(group, name, (n, 3), dtype)
         self.series["edges"] = self._element(box, "edges", (3,), np.float64)
-        self.series["kinetic_energy"] = self._element(f.require_group("observables"), "kinetic_energy", (), np.float64)
+        self.observables = tuple(observables)
+        for name in self.observables:
+            self.series[name] = self._element(f.require_group("observables"), name, (), np.float64)
         params = f.create_group("parameters/granval")
         for key, value in attrs.items():
             params.attrs[key] = value
@@ -105,12 +117,15 @@ class TrajectoryWriter:
                 cls._unit(g.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
                                            chunks=(chunk_frames,) + shape, fletcher32=True), name))
 
-    def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, kinetic_energy):
+    def append(self, step: int, time: float, *, position, image, velocity, angular_velocity, **observables):
         """Queue one frame; frames are written in blocks (resizing HDF5 datasets per frame is slow)."""
-        self.pending.append((step, time, dict(position=np.array(position, float), image=np.array(image, np.int32),
-                                              velocity=np.array(velocity, float),
-                                              angular_velocity=np.array(angular_velocity, float),
-                                              kinetic_energy=float(kinetic_energy), edges=self.edges)))
+        if set(observables) != set(self.observables):
+            raise ValueError(f"frame observables {sorted(observables)} are not the file's {sorted(self.observables)}")
+        frame = dict(position=np.array(position, float), image=np.array(image, np.int32),
+                     velocity=np.array(velocity, float), angular_velocity=np.array(angular_velocity, float),
+                     edges=self.edges)
+        frame.update({name: float(value) for name, value in observables.items()})
+        self.pending.append((step, time, frame))
         if len(self.pending) * self.n * 100 > 32e6 or len(self.pending) >= 256:
             self.flush()
 
@@ -178,6 +193,7 @@ class Trajectory:
     box_hi: np.ndarray
     periodic: tuple[bool, bool, bool]
     attrs: dict = field(default_factory=dict)
+    observables: dict = field(default_factory=dict)  # every /observables/NAME/value, kinetic_energy included
 
     @property
     def unwrapped_position(self) -> np.ndarray:
@@ -210,7 +226,8 @@ def read_trajectory(path: str | Path, frames=None) -> Trajectory:
                 radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
                 box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
                 attrs={k: (v.decode() if isinstance(v, bytes) else v)
-                       for k, v in f["parameters/granval"].attrs.items()})
+                       for k, v in f["parameters/granval"].attrs.items()},
+                observables={name: f[f"observables/{name}/value"][pick] for name in f["observables"]})
             return _fitting(path, traj)
         except KeyError as err:
             raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None

@@ -14,6 +14,7 @@ ranks or another cadence start over (granval-resume.json says what the folder ho
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import signal
@@ -30,7 +31,7 @@ from granval.scene import Scene
 from granval.solver.checkpoint import scene_hash
 from granval.solver.effects import effects_of
 from granval.solver.parameters import INERTIA_FACTOR, particle_masses, time_step
-from granval.trajectory import TrajectoryWriter
+from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from .render import DUMP_FILE, LiggghtsError, render_scene
 
@@ -287,7 +288,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
                  model_differences="; ".join(rendered.model_differences) or "none", **(attrs or {}))
     check_room(out, 1.1 * (ts.frames + 1) * p.count * (3 * 3 * 8 + 4 * 3 + 16) + 1e6)
     writer = TrajectoryWriter(out, radius=p.radius, mass=mass, fixed=p.fixed, box_lo=box_lo, box_hi=box_hi,
-                              periodic=periodic, attrs=attrs)
+                              periodic=periodic, attrs=attrs, observables=OBSERVABLES)
     try:
         frames = 0
         expected = 0
@@ -296,10 +297,15 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
                 raise LiggghtsError(f"dump frame at step {step}, expected step {expected}")
             x, image = wrap(rows[:, 1:4], rows[:, 4:7].astype(np.int32), box_lo, box_hi, periodic)
             v, w = rows[:, 7:10], rows[:, 10:13]
-            ke = 0.5 * float(np.sum(mass[free] * np.sum(v[free] ** 2, axis=1)))
-            ke += 0.5 * float(np.sum(inertia[free] * np.sum(w[free] ** 2, axis=1)))
+            # what LIGGGHTS gives of the energy budget: its kinetic energy, translational + rotational, and the
+            # heights; its contact springs and dashpots are not in the dump (NaN, the same layout as Numba's)
+            rotational = 0.5 * float(np.sum(inertia[free] * np.sum(w[free] ** 2, axis=1)))
+            ke = 0.5 * float(np.sum(mass[free] * np.sum(v[free] ** 2, axis=1))) + rotational
+            unwrapped = x[free] + image[free] * (box_hi - box_lo) * np.asarray(periodic, float)
+            gravitational = -float(np.sum(mass[free] * (unwrapped @ scene.gravity)))
             writer.append(step, step * ts.dt, position=x, image=image, velocity=v, angular_velocity=w,
-                          kinetic_energy=ke)
+                          kinetic_energy=ke, rotational_energy=rotational, gravitational_energy=gravitational,
+                          elastic_energy=math.nan, dissipated_energy=math.nan)
             frames += 1
             expected += rendered.steps_per_frame
         if frames != ts.frames + 1:

@@ -396,7 +396,9 @@ def provenance(stats) -> str:
 
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
-                 bench: str | None = None, experiment: str | None = None, accuracy: str | None = None) -> Path:
+                 bench: str | None = None, experiment: str | None = None, accuracy: str | None = None,
+                 verification: str | None = None) -> Path:
+    from granval.reports.verification import section as verification_section
     figures = [Path(f) for f in figures]
     pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "verdicts-")}
     experiment_note = (f"Experimental points: {_esc(Path(experiment).name)} (Natarajan et al. 1995, digitized)."
@@ -436,6 +438,7 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "errors that reached it is the 'FP plateau' column). Across replicas, the scatter of the replica means "
         "replaces the within-run errors where it is larger than they allow (chi-square test at 10 %).</p>",
         _beds(stats),
+        verification_section(verification),
         "<h2>Runs</h2>", _runs(stats),
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "</body></html>",

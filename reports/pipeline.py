@@ -143,7 +143,7 @@ def report(args):
     from granval.reports.html import write_report
     out = write_report(Path(args.out), preset=args.preset, stats=_load(args.stats), figures=args.figures,
                        agreement=pd.read_csv(args.agreement), bench=args.bench, experiment=args.experiment,
-                       accuracy=args.accuracy)
+                       accuracy=args.accuracy, verification=args.verification)
     print(f"wrote {out}")
 
 
@@ -241,6 +241,7 @@ def main(argv=None) -> int:
                                    "particle_steps_per_s")
     p.add_argument("--experiment")
     p.add_argument("--accuracy", help="optional accuracy.csv of granval accuracy (its .png beside it)")
+    p.add_argument("--verification", help="optional folder of granval verify (its CSVs and figures)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=report)
     p = sub.add_parser("pdf", help="print the HTML report to PDF with headless Chromium")

@@ -5,7 +5,8 @@ Files next to the output RUN.h5 while a run is under way:
                       survive SIGKILL intact up to the last write (HDF5 does not: a writer killed mid-flush can
                       leave an unreadable file), and truncating to k records gives exactly the first k frames.
   RUN.h5.checkpoint   the full solver State (positions, velocities, spins, images, forces and torques of the last
-                      step, the neighbour list with its springs, the list's build positions, the wall springs) plus
+                      step, the neighbour list with its springs, the list's build positions, the wall springs, the
+                      energy budget: dissipated energy, last dissipation rate and elastic energy) plus
                       the number of frames in the log, the scene's SHA-256 and the solver's source digest. Written
                       to a temporary name, fsync'ed and renamed, so it is always a whole checkpoint or the old one.
 Neither is trusted when read back: the checkpoint stores the SHA-256 of its arrays and meta, and the CRC-32 of
@@ -27,9 +28,12 @@ import numpy as np
 
 from granval import __version__
 from granval.integrity import DamagedFile, digest
+from granval.trajectory import OBSERVABLES
 
-FORMAT = 3  # 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32
-STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear")
+# 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32; 4: the energy
+# budget (State.budget) and the energy observables in the frame log
+FORMAT = 4
+STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear", "budget")
 NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear", "nbr_tstart", "nbr_tentry")
 
 
@@ -130,15 +134,15 @@ def restore_state(state, arrays: dict, meta: dict):
 
 
 class FrameLog:
-    """Append-only raw frames: step, time, kinetic energy, position, image, velocity, angular velocity."""
+    """Append-only raw frames: step, time, energy observables, position, image, velocity, angular velocity."""
 
     def __init__(self, path: Path, n: int, keep_frames: int | None = None, crc: int | None = None):
         """Open for appending; `keep_frames` (resume) truncates to that many frames, whose CRC-32 must be `crc`
         (ValueError otherwise), None starts empty. `self.crc` runs over every record appended."""
         self.path = path
-        self.dtype = np.dtype([("step", "<i8"), ("time", "<f8"), ("kinetic_energy", "<f8"),
-                               ("position", "<f8", (n, 3)), ("image", "<i4", (n, 3)),
-                               ("velocity", "<f8", (n, 3)), ("angular_velocity", "<f8", (n, 3))])
+        self.dtype = np.dtype([("step", "<i8"), ("time", "<f8")] + [(name, "<f8") for name in OBSERVABLES]
+                              + [("position", "<f8", (n, 3)), ("image", "<i4", (n, 3)),
+                                 ("velocity", "<f8", (n, 3)), ("angular_velocity", "<f8", (n, 3))])
         if keep_frames is None:
             self.file = open(path, "wb")
             self.frames = 0
@@ -160,9 +164,13 @@ class FrameLog:
             self.file.seek(0, os.SEEK_END)
             self.frames = keep_frames
 
-    def append(self, step: int, time: float, kinetic_energy: float, position, image, velocity, angular_velocity):
+    def append(self, step: int, time: float, kinetic_energy: float, position, image, velocity, angular_velocity,
+               energies: dict | None = None):
+        """One frame; `energies` holds the other OBSERVABLES (NaN where not given)."""
         record = np.zeros(1, self.dtype)
         record["step"], record["time"], record["kinetic_energy"] = step, time, kinetic_energy
+        for name in OBSERVABLES[1:]:
+            record[name] = (energies or {}).get(name, np.nan)
         record["position"][0], record["image"][0] = position, image
         record["velocity"][0], record["angular_velocity"][0] = velocity, angular_velocity
         data = record.tobytes()

@@ -19,7 +19,7 @@ import numpy as np
 from granval import __version__
 from granval.integrity import DamagedFile, DamagedFileWarning, check_room, set_aside
 from granval.scene import Scene
-from granval.trajectory import TrajectoryWriter
+from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
 from .effects import Effects, effects_of
@@ -50,6 +50,7 @@ class State:
     nbr: tuple             # (start, index, shear, tstart, tentry) of the half neighbour list
     x_built: np.ndarray
     wall_shear: np.ndarray
+    budget: np.ndarray     # (3,): dissipated energy so far, dissipation rate and elastic energy at the last forces
     rebuilds: int = 0
 
 
@@ -121,19 +122,24 @@ def initial_state(model: Model) -> State:
                            model.effects.history, np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
     state = State(step=0, x=x, v=v, w=w, image=image, force=np.zeros((n, 3)),
                   torque=np.zeros((n, 3)) if rot else np.zeros((0, 3)), nbr=nbr, x_built=x.copy(),
-                  wall_shear=wall_shear)
-    evaluate_forces(model, state)
+                  wall_shear=wall_shear, budget=np.zeros(3))
+    energy = evaluate_forces(model, state)
+    # the dissipation rate at t = 0 (Verlet's first trapezoid; kernels.advance) and the elastic energy
+    state.budget[1] = energy[:, 1].sum() + energy[:, 2].sum() / model.timestep.dt
+    state.budget[2] = energy[:, 0].sum()
     return state
 
 
-def evaluate_forces(model: Model, state: State):
-    """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts)."""
+def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.ndarray:
+    """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts), into the
+    State's force and torque or the arrays given; returns the per-particle energy terms (kernels.compute_forces)."""
     m = model
     start, index, shear, tstart, tentry = state.nbr
-    m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, start, index, tstart,
-                     tentry, m.pair_buffer(len(index)), shear, shear.copy(), np.zeros((0, 3)), m.planes,
-                     m.segments, state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), m.box_len,
-                     m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0, state.force, state.torque)
+    return m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, start, index,
+                            tstart, tentry, m.pair_buffer(len(index)), shear, shear.copy(), np.zeros((0, 3)),
+                            m.planes, m.segments, state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)),
+                            m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0,
+                            state.force if force is None else force, state.torque if torque is None else torque)
 
 
 def advance(model: Model, state: State, n_steps: int):
@@ -142,7 +148,7 @@ def advance(model: Model, state: State, n_steps: int):
     nbr, rebuilds = m.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image, state.force,
                               state.torque, m.radius, m.mass, m.inv_mass, m.inv_inertia, m.fixed, state.nbr,
                               state.x_built, state.wall_shear, m.planes, m.segments, m.box_lo, m.box_len,
-                              m.gravity, m.drag_box, m.drag_coefficient, m.params, m.skin, scratch)
+                              m.gravity, m.drag_box, m.drag_coefficient, m.params, m.skin, scratch, state.budget)
     state.nbr = nbr
     state.rebuilds += rebuilds
     state.step += n_steps
@@ -159,6 +165,40 @@ def kinetic_energy(model: Model, state: State) -> float:
         w0 = model.scene.particles.angular_velocity[free]
         e += 0.5 * float(np.sum(INERTIA_FACTOR * model.mass[free] * model.radius[free] ** 2 * np.sum(w0 ** 2, 1)))
     return e
+
+
+def gravitational_energy(model: Model, state: State) -> float:
+    """-sum m g.x over the free particles, x unwrapped (periodic recycling keeps falling: no jump)."""
+    free = ~model.fixed
+    x = state.x[free] + state.image[free] * model.box_len
+    return -float(np.sum(model.mass[free] * (x @ model.gravity)))
+
+
+def elastic_energy(model: Model, state: State) -> float:
+    """1/2 k_n d^2 + 1/2 k_t |s|^2 over the contacts of pairs and walls, at the State's positions and springs.
+
+    Verlet's last force evaluation was at these positions (it is in the budget); RK2's last stage was at the
+    predictor, so the frame is evaluated here (on scratch arrays) with the springs as stored: the elastic energy
+    after the cap plus what the cap would remove (the next step counts that as dissipated).
+    """
+    if not model.effects.integrator:
+        return float(state.budget[2])
+    scratch = copy_state(state)
+    energy = evaluate_forces(model, scratch)
+    return float(energy[:, 0].sum() + energy[:, 2].sum())
+
+
+def rotational_energy(model: Model, state: State) -> float:
+    free = ~model.fixed
+    w = angular_velocity(model, state)[free]
+    return 0.5 * float(np.sum(INERTIA_FACTOR * model.mass[free] * model.radius[free] ** 2 * np.sum(w ** 2, 1)))
+
+
+def energies(model: Model, state: State) -> dict:
+    """The frame's energy observables (trajectory.OBSERVABLES): the budget E_kin + E_grav + E_el + E_diss is constant."""
+    return dict(kinetic_energy=kinetic_energy(model, state), rotational_energy=rotational_energy(model, state),
+                gravitational_energy=gravitational_energy(model, state),
+                elastic_energy=elastic_energy(model, state), dissipated_energy=float(state.budget[0]))
 
 
 def angular_velocity(model: Model, state: State) -> np.ndarray:
@@ -181,7 +221,7 @@ def copy_state(state: State) -> State:
     """A deep copy (the kernels work in place)."""
     return replace(state, x=state.x.copy(), v=state.v.copy(), w=state.w.copy(), image=state.image.copy(),
                    force=state.force.copy(), torque=state.torque.copy(), nbr=tuple(a.copy() for a in state.nbr),
-                   x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy())
+                   x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy(), budget=state.budget.copy())
 
 
 def warm_up(model: Model, state: State):
@@ -314,8 +354,9 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     compile_s = wallclock.perf_counter() - t0
 
     def store():
-        log.append(state.step, state.step * ts.dt, kinetic_energy(model, state), state.x, state.image, state.v,
-                   angular_velocity(model, state))
+        frame = energies(model, state)
+        log.append(state.step, state.step * ts.dt, frame["kinetic_energy"], state.x, state.image, state.v,
+                   angular_velocity(model, state), frame)
 
     def save():
         log.sync()
@@ -397,7 +438,8 @@ def _writer(scene: Scene, model: Model, out: Path, attrs: dict) -> TrajectoryWri
     return TrajectoryWriter(out, radius=model.radius, mass=model.mass, fixed=model.fixed,
                             box_lo=box.lo if box is not None else np.zeros(3),
                             box_hi=box.hi if box is not None else np.zeros(3),
-                            periodic=box.periodic if box is not None else (False, False, False), attrs=attrs)
+                            periodic=box.periodic if box is not None else (False, False, False), attrs=attrs,
+                            observables=OBSERVABLES)
 
 
 def _copy_frames(log, writer: TrajectoryWriter):
@@ -405,7 +447,7 @@ def _copy_frames(log, writer: TrajectoryWriter):
         for f in block:
             writer.append(int(f["step"]), float(f["time"]), position=f["position"], image=f["image"],
                           velocity=f["velocity"], angular_velocity=f["angular_velocity"],
-                          kinetic_energy=float(f["kinetic_energy"]))
+                          **{name: float(f[name]) for name in OBSERVABLES})
 
 
 def _write_trajectory(scene, model, log, out: Path, attrs: dict):

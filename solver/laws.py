@@ -24,7 +24,7 @@ ROUNDOFF = 1e-12  # relative: sliding speeds below this fraction of the relative
 
 @njit(cache=True)
 def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
-    """Eq. 5 (scalar along n): k_n d - eta_n v_n, with eta_n from Eq. 10 ("paper") or m* gamman ("liggghts").
+    """Eq. 5 (scalar along n): (k_n d - eta_n v_n, eta_n), eta_n from Eq. 10 ("paper") or m* gamman ("liggghts").
 
     Not clipped: a contact may go tensile just before it ends, as in Eq. 5 and in LIGGGHTS (limitForce off),
     so the rebound restitution is exactly e in continuous time.
@@ -33,7 +33,7 @@ def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
         eta_n = damping_n * math.sqrt(m_eff * k_n)
     else:
         eta_n = m_eff * damping_n
-    return k_n * overlap - eta_n * vn
+    return k_n * overlap - eta_n * vn, eta_n
 
 
 @njit(cache=True)
@@ -68,6 +68,9 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
     mu |F_n|; when sliding F_t = spring rescaled and s = -F_t / k_t, else F_t = spring - m* gammat v_t.
     The spring grows with v_t (Verlet's half-step velocity: time-centred, so a sticking contact keeps its energy);
     the dashpot sees d = v_t evaluated where the dashpots are (a predicted full-step velocity for "paper").
+
+    For the energy budget it also returns the dashpot's power eta_t |d|^2 and `loss`, the energy the update
+    dissipated (`spring_loss`): the Coulomb slider's and, for "liggghts", the projection's.
     """
     if variant == PAPER:
         eta_t = damping_t
@@ -82,6 +85,7 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
             sx *= scale
             sy *= scale
             sz *= scale
+        ox, oy, oz = sx, sy, sz
         sx += vtx * dt_shear
         sy += vty * dt_shear
         sz += vtz * dt_shear
@@ -90,6 +94,7 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
         fz = -k_t * sz - eta_t * dvz
         trial = math.sqrt(fx * fx + fy * fy + fz * fz)
         cap = mu * fn_abs
+        loss = 0.0
         if trial > cap:
             ratio = cap / trial
             fx *= ratio
@@ -98,7 +103,9 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
             sx = -(fx + eta_t * dvx) / k_t
             sy = -(fy + eta_t * dvy) / k_t
             sz = -(fz + eta_t * dvz) / k_t
-        return fx, fy, fz, sx, sy, sz
+            loss = spring_loss(k_t, ox, oy, oz, sx, sy, sz, vtx * dt_shear, vty * dt_shear, vtz * dt_shear)
+        return fx, fy, fz, sx, sy, sz, eta_t * (dvx * dvx + dvy * dvy + dvz * dvz), loss
+    ox, oy, oz = sx, sy, sz
     sx += vtx * dt_shear
     sy += vty * dt_shear
     sz += vtz * dt_shear
@@ -111,6 +118,7 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
     fy = -k_t * sy
     fz = -k_t * sz
     cap = mu * fn_abs
+    power = 0.0
     if k_t * shear_length > cap:
         if shear_length != 0.0:
             ratio = cap / (k_t * shear_length)
@@ -127,7 +135,28 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
         fx -= gammat * dvx
         fy -= gammat * dvy
         fz -= gammat * dvz
-    return fx, fy, fz, sx, sy, sz
+        power = gammat * (dvx * dvx + dvy * dvy + dvz * dvz)
+    # the projection (even without the cap) takes the spring's normal part: a loss of this law, counted
+    loss = spring_loss(k_t, ox, oy, oz, sx, sy, sz, vtx * dt_shear, vty * dt_shear, vtz * dt_shear)
+    return fx, fy, fz, sx, sy, sz, power, loss
+
+
+@njit(cache=True)
+def spring_loss(k_t, ox, oy, oz, sx, sy, sz, ix, iy, iz):
+    """Energy a spring update o -> s with increment i = v_t dt dissipated: what it held, 1/2 k_t |o|^2, plus the
+    work put in, 1/2 k_t (o + s).i (its force averaged over the update), less what it holds, 1/2 k_t |s|^2.
+    Zero when it sticks (s = o + i); k_t c |i| when it slides at the cap c; all it held when the cap collapses.
+    (1/2 k_t (|o + i|^2 - |s|^2) would count the trial's excess over the cap too: O(dt) too much when sliding.)"""
+    return 0.5 * k_t * (ox * ox + oy * oy + oz * oz - (sx * sx + sy * sy + sz * sz)
+                        + (ox + sx) * ix + (oy + sy) * iy + (oz + sz) * iz)
+
+
+@njit(cache=True)
+def released_spring(k_t, sx, sy, sz, nx, ny, nz, vrx, vry, vrz, wx, wy, wz, dt_shear):
+    """What a spring s still held when its contact ended, with the work of its last increment (`spring_loss` with
+    s_new = 0): 1/2 k_t (|s|^2 + s.v_t dt)."""
+    _, vtx, vty, vtz = sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz)
+    return 0.5 * k_t * (sx * sx + sy * sy + sz * sz + (sx * vtx + sy * vty + sz * vtz) * dt_shear)
 
 
 @njit(cache=True)
@@ -141,26 +170,36 @@ def sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz):
 @njit(cache=True)
 def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, drx, dry, drz, dwx, dwy, dwz,
             m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
-    """One contact: returns force on i (3), n x F_t (3; times -c the torque on either side), spring s (3) and the
-    springs' sliding velocity (3).
+    """One contact: returns force on i (3), n x F_t (3; times -c the torque on either side), spring s (3), the
+    springs' sliding velocity (3), and for the energy budget the elastic energy after the update
+    (1/2 k_n d^2 + 1/2 k_t |s|^2), the dissipated power (dashpots, static friction) and the spring energy the
+    update removed (Coulomb slip; `history_friction`).
 
     (vr, w) are the velocities the springs integrate; (dr, dw) those the dashpots and the static friction see.
     Both are the same state for RK2 and for the "liggghts" laws (which damp with Verlet's half step).
     """
     _, vtx, vty, vtz = sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz)
     dvn, dvx, dvy, dvz = sliding_velocity(nx, ny, nz, drx, dry, drz, dwx, dwy, dwz)
-    fn = normal_force(variant, overlap, dvn, m_eff, k_n, damping_n)
+    fn, eta_n = normal_force(variant, overlap, dvn, m_eff, k_n, damping_n)
+    elastic = 0.5 * k_n * overlap * overlap
+    power = eta_n * dvn * dvn
+    loss = 0.0
     ftx = fty = ftz = 0.0
     if tangential == STATIC:
         roundoff = 0.0
         if variant == PAPER:  # the LIGGGHTS law is continuous at v_t = 0: nothing to guard
             roundoff = ROUNDOFF * (abs(drx) + abs(dry) + abs(drz) + abs(dwx) + abs(dwy) + abs(dwz))
         ftx, fty, ftz = static_friction(variant, abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t, roundoff)
+        power -= ftx * dvx + fty * dvy + ftz * dvz
     elif tangential == HISTORY:
-        ftx, fty, ftz, sx, sy, sz = history_friction(variant, abs(fn), nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz,
-                                                      sx, sy, sz, dt_shear, m_eff, k_t, mu, damping_t)
+        ftx, fty, ftz, sx, sy, sz, power_t, loss = history_friction(
+            variant, abs(fn), nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, sx, sy, sz, dt_shear, m_eff, k_t, mu,
+            damping_t)
+        elastic += 0.5 * k_t * (sx * sx + sy * sy + sz * sz)
+        power += power_t
     # n x F_t: the torque on i is -c_i n x F_t (Eq. 4 with n pointing from j to i), on j -c_j n x F_t
     cx = ny * ftz - nz * fty
     cy = nz * ftx - nx * ftz
     cz = nx * fty - ny * ftx
-    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, cx, cy, cz, sx, sy, sz, vtx, vty, vtz)
+    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, cx, cy, cz, sx, sy, sz, vtx, vty, vtz, elastic, power,
+            loss)
