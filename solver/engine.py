@@ -226,7 +226,8 @@ def copy_state(state: State) -> State:
 
 def warm_up(model: Model, state: State):
     """One step on a copy of `state`: compiles (or loads from the cache) every kernel the run calls and starts the
-    thread pool, so that a timed run measures the physics, not the JIT. `state` itself is untouched."""
+    thread pool, so that a timed run measures the physics, not the JIT (docs/performance.md). `state` itself is
+    untouched."""
     advance(model, copy_state(state), 1)
 
 
