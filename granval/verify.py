@@ -284,7 +284,7 @@ def figures(oblique: pd.DataFrame, out_dir: Path) -> list[Path]:
              ("liggghts", "liggghts"): ("x", "#d62728", "LIGGGHTS")}
     for (geometry, tangential), group in oblique.groupby(["geometry", "tangential"], sort=False):
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        line = np.linspace(-3.2, 4.2, 400)
+        line = np.linspace(-8.0, 8.0, 801)  # (test 4 at grazing incidence reaches Psi1 = 27: off the plot)
         axes[0].plot(line, psi2_closed(line, tangential), "k-", lw=1, label="closed form")
         for (engine, variant), points in group.groupby(["engine", "variant"], sort=False):
             marker, colour, label = style[(engine, variant)]
@@ -301,6 +301,8 @@ def figures(oblique: pd.DataFrame, out_dir: Path) -> list[Path]:
         axes[0].legend(fontsize=6, ncol=2)
         for ax in axes:
             ax.grid(alpha=0.3)
+            ax.set_xlim(-8.0, 8.0)
+        axes[0].set_ylim(-7.0, 7.0)
         fig.tight_layout()
         path = out_dir / f"verify-{geometry}-{tangential}.png"
         fig.savefig(path, dpi=110)
