@@ -28,7 +28,7 @@ def appendix_ci(tmp_path_factory):
     def build(*names):
         cmd = ["make", "-C", str(ROOT), "-j2", f"RUNS={base}", "PRESET=ci", f"VENV_PYTHON={sys.executable}",
                f"GRANVAL={sys.executable} -m granval.cli", *(str(folder / n) for n in names)]
-        done = subprocess.run(cmd, capture_output=True, text=True, env=clean_env(), timeout=1200)
+        done = subprocess.run(cmd, capture_output=True, text=True, env=clean_env(), timeout=3600)   # the whole ci matrix: ~10 min on 2 idle cores
         assert done.returncode == 0, f"make failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
         return folder
     return build
