@@ -30,7 +30,7 @@ install-liggghts:
 # The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset, with
 # what accuracy costs (a short accuracy sweep) and both engines' speed (a short bench) in it.
 main: install install-liggghts install-report-tools
-	$(MAKE) accuracy-quick bench-quick
+	$(MAKE) accuracy-quick bench-quick verify
 	$(MAKE) -j2 report PRESET=$(PRESET) BENCH=reports/build/bench-quick.csv \
 	  ACCURACY=reports/build/accuracy-quick/accuracy.csv
 
