@@ -272,7 +272,8 @@ def _runs(stats) -> str:
     rest = sorted({(i.get("settle_rest_speed"), i.get("settle_cap")) for i in (s["info"] for _, s in stats)
                    if i.get("settle_rest_speed") is not None})
     criterion = "; ".join(f"below {v:g} m/s, settled for at most {cap:g} s" for v, cap in rest)
-    moving = [f"{case} {tag}" for (case, tag), s in stats if s["info"].get("settled_at_rest") is False]
+    moving = [f"{case} r{replica} {tag}" for (case, replica, tag), s in stats
+              if s["info"].get("settled_at_rest") is False]
     notes = (f"<p class=note>Run (s): the warm time stepping alone; compile (s): the JIT compile or cache load of "
              f"the kernels and the set-up before it (0 for LIGGGHTS, compiled ahead of time). Bed: the fastest "
              f"free particle of the settled bed when the slit opened (at rest: {_esc(criterion or 'no [settle]')}"
