@@ -82,6 +82,12 @@ def rose_tanaka(runs, *, out, title=None):
     return rose_tanaka_figure(alpha, rate, err, a, title=title or "", out=out)
 
 
+def _mean_info(runs: list[dict], key: str) -> float:
+    """Mean of a run fact over replicas (run_seconds: the warm stepping, the JIT compile excluded), NaN if absent."""
+    values = [float(r["info"][key]) for r in runs if r["info"].get(key) is not None]
+    return float(np.mean(values)) if values else float("nan")
+
+
 def agreement_table(stats_by_run: list) -> pd.DataFrame:
     """agreement.csv: one row per (case, pair, quantity) with the difference, its 90 % interval, the margin and the
     verdict (comparison/equivalence.py), for the matrix pairs, Fig. 12's sweep pairs and every replica pair."""
@@ -97,6 +103,9 @@ def agreement_table(stats_by_run: list) -> pd.DataFrame:
                              ci_low=j.ci_low, ci_high=j.ci_high, margin=j.margin, verdict=j.verdict,
                              x_over_W=j.x_over_W, bins=j.bins, dof=j.dof, more_data=j.more_data,
                              replicas_a=len(a), replicas_b=len(b),
+                             run_seconds_a=_mean_info(a, "run_seconds"), run_seconds_b=_mean_info(b, "run_seconds"),
+                             compile_seconds_a=_mean_info(a, "compile_seconds"),
+                             compile_seconds_b=_mean_info(b, "compile_seconds"),
                              plateau=0.5 * (plateau_fraction(a, j.quantity) + plateau_fraction(b, j.quantity)),
                              question=question))
 
@@ -109,7 +118,8 @@ def agreement_table(stats_by_run: list) -> pd.DataFrame:
             for i, k in replica_pairs(reps):
                 add(case, f"{tag} r{i} vs r{k}", "replica", "one case, two independent replicas", [reps[i]], [reps[k]])
     columns = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict", "x_over_W",
-               "bins", "dof", "more_data", "replicas_a", "replicas_b", "plateau", "question"]
+               "bins", "dof", "more_data", "replicas_a", "replicas_b", "run_seconds_a", "run_seconds_b",
+               "compile_seconds_a", "compile_seconds_b", "plateau", "question"]
     return pd.DataFrame(rows, columns=columns)
 
 

@@ -33,6 +33,7 @@ def test_agreement_csv_has_the_fixed_interface(agreement):
     rows = table[table["kind"] != "replica"]
     assert (rows["ci_low"] <= rows["difference"]).all() and (rows["difference"] <= rows["ci_high"]).all()
     assert (rows["margin"] > 0).all()
+    assert (rows["run_seconds_a"] > 0).all() and (rows["run_seconds_b"] > 0).all()   # warm times, compile apart
     assert {"channel_smooth", "channel_rough", "channel_rough-a49.4"} == set(table["case"])
 
 
