@@ -15,9 +15,8 @@ COLUMNS = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high"
 KINDS = {"same-law", "model", "variant", "replica", "sweep"}
 
 
-@pytest.fixture(scope="module")
-def agreement(request, appendix_ci):
-    request.getfixturevalue("liggghts")             # the matrix has LIGGGHTS runs
+@pytest.fixture
+def agreement(liggghts, appendix_ci):                # the matrix has LIGGGHTS runs; make builds it once
     folder = appendix_ci("agreement.csv")
     return pd.read_csv(folder / "agreement.csv"), folder
 

@@ -87,8 +87,8 @@ def test_rest_lasts_as_long_as_a_bead_takes_to_fall_one_diameter():
 
 
 def test_run_statistics_carry_the_bed_and_the_warm_run_time(appendix_ci):
-    folder = appendix_ci("channel_smooth.numba-static.stats.json")
-    info = json.loads((folder / "channel_smooth.numba-static.stats.json").read_text())["info"]
+    folder = appendix_ci("channel_smooth.r1.numba-static.stats.json")
+    info = json.loads((folder / "channel_smooth.r1.numba-static.stats.json").read_text())["info"]
     assert info["settled_at_rest"] is True and info["allow_moving_bed"] is False
     assert 0 <= info["settled_max_speed"] < info["settle_rest_speed"]
     assert info["run_seconds"] > 0 and info["compile_seconds"] > 0

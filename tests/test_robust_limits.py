@@ -33,9 +33,15 @@ def cli(*args, env=None):
 def test_a_typod_count_is_refused_at_once_with_the_capacity(tmp_path):
     scene = channel(tmp_path, count="2000000000")
     t0 = time.monotonic()
-    done = cli("run", str(scene), "--out", str(tmp_path / "r.h5"), "--quiet")
+    # the peak memory of this one run: measured by a wrapper process whose only child it is (this test process's
+    # own RUSAGE_CHILDREN holds the largest of every child the whole test session has waited for)
+    wrapper = ("import resource, subprocess, sys; done = subprocess.run(sys.argv[1:]); "
+               "sys.stdout.write(str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)); "
+               "sys.exit(done.returncode)")
+    done = subprocess.run([sys.executable, "-c", wrapper, sys.executable, "-m", "granval.cli", "run", str(scene),
+                           "--out", str(tmp_path / "r.h5"), "--quiet"], capture_output=True, text=True)
     took = time.monotonic() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    peak = int(done.stdout.strip().splitlines()[-1]) * 1024
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "count = 2000000000" in done.stderr and "at most 36120" in done.stderr, done.stderr

@@ -88,5 +88,5 @@ def test_presets_merge_into_the_scene_and_unknown_ones_are_named():
     assert base.contact.normal_stiffness == 1e5 and ci.contact.normal_stiffness == 2e3
     assert ci.material == base.material  # untouched tables stay
     assert ci.particles.count == 1500
-    with pytest.raises(SceneError, match="presets are: ci, paper, quick"):
+    with pytest.raises(SceneError, match="presets are: ci, flow, paper, quick"):
         load_scene(SCENES / "channel_smooth.toml", "huge")
