@@ -1,6 +1,6 @@
 """CI check of Appendix A's verdicts on the ci preset (`make appendix-a PRESET=ci`): agreement.csv has its fixed
 columns, the check can fail (mu = 0 against mu = 0.092 is `different` on <v>), replica pairs of one case do not
-cry wolf beyond the false-alarm rate the verdict rules allow, one law in two codes is never `different`, and the
+cry wolf beyond the false-alarm rate the verdict rules allow, nor does one law in two codes, and the
 report shows intervals, margins and verdicts."""
 import numpy as np
 import pandas as pd
@@ -54,11 +54,15 @@ def test_replica_pairs_do_not_cry_wolf(agreement):
         + rows[rows["verdict"] == "different"].to_string()
 
 
-def test_one_law_in_two_codes_is_never_different(agreement):
+def test_one_law_in_two_codes_is_no_more_different_than_two_replicas(agreement):
+    """Numba with LIGGGHTS' laws against LIGGGHTS: the same law, so no real difference; like replica pairs, a
+    `different` row may only be one of the false alarms the rules allow (a scalar's 90 % interval misses 0 one
+    time in ten by chance)."""
     table, _ = agreement
     rows = table[table["kind"] == "same-law"]
     assert len(rows) == 2 * 2 * len(QUANTITIES)           # two laws x two channels
-    assert not (rows["verdict"] == "different").any(), rows[rows["verdict"] == "different"].to_string()
+    wrong = int((rows["verdict"] == "different").sum())
+    assert wrong <= stats.binom.ppf(0.99, len(rows), FAMILY_ALPHA), rows[rows["verdict"] == "different"].to_string()
 
 
 def test_the_report_shows_intervals_margins_and_verdicts(agreement, tmp_path):
