@@ -5,7 +5,8 @@ angle was changed; K numbers the independent replica (its own bed, settled from 
 `<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The Makefile lists the runs; this module gives the tags their
 meaning and lists the pairs. Every pair is judged by the same margins (comparison/equivalence.py, MARGINS), fixed
 before any run was looked at; what differs between pairs is only the kind of question:
-  same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): must be equivalent
+  same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): no real difference
+            (`different` only as a false alarm)
   model     static (Eq. 16) against history (Eqs. 12-15) in one code: the paper's question
   variant   the paper's laws against LIGGGHTS' laws in one code (Numba): what the documented law differences do
   replica   one case, two independent replicas: must not be different (beyond the false-alarm rate)
