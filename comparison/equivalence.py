@@ -163,8 +163,8 @@ def judge(quantity: str, a: Estimate, b: Estimate, x_over_w=None, margin=None) -
     # `different` at the Bonferroni level over the bins
     strict = stats.t.ppf(1 - FAMILY_ALPHA / (2 * n), dof) * (hi - lo) / (2 * stats.t.ppf(0.5 + LEVEL / 2, dof))
     s_lo, s_hi = d - strict, d + strict
-    different = [(lo_ > 0 or hi_ < 0) and (hi_ > m or lo_ < -m) for lo_, hi_, m in zip(s_lo, s_hi, margin)]
-    equivalent = [(-m <= l) and (h <= m) for l, h, m in zip(lo, hi, margin)]
+    different = [verdict_of(*bounds) == "different" for bounds in zip(s_lo, s_hi, margin)]
+    equivalent = [verdict_of(*bounds) == "equivalent" for bounds in zip(lo, hi, margin)]
     with np.errstate(invalid="ignore", divide="ignore"):
         reach = np.maximum(np.abs(lo), np.abs(hi)) / margin         # how far each interval reaches, in margins
         clearance = np.where(d > 0, s_lo, -s_hi) / np.where(margin > 0, margin, 1.0)
