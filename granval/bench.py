@@ -217,7 +217,7 @@ def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[f
             walls.append(meta["wall_s"])
     wall = statistics.median(walls)
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-    return wall, steps * scene.particles.count / wall, dict(peak_rss_children=peak)
+    return wall, steps * scene.particles.count / wall, dict(peak_rss_children=peak, processors=meta["processors"])
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
@@ -351,8 +351,10 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
         if liggghts:
             # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
             for ranks in ([1] if quick or name.startswith("bed-static-") else [1, 2]):
-                wall, rate, _ = liggghts_rate(scene, steps, ranks, repeats)
-                add(name, "liggghts", ranks, scene, wall, rate)
+                wall, rate, info = liggghts_rate(scene, steps, ranks, repeats)
+                # the deck's processors grid: the one that balances the beads (render.processor_grid)
+                note = f"processors {info['processors']}" if ranks > 1 else ""
+                add(name, "liggghts", ranks, scene, wall, rate, note)
     # cost growth with the particle count: 1k and 10k beds cut from the bed, 100k as ten beds side by side
     sizes = {"1k": None} if quick else {"1k": 1000, "10k": None, "100k": 10}
     static = closed(bed)

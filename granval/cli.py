@@ -60,8 +60,10 @@ def _run(args) -> int:
     from granval.solver.parameters import time_step
     time_step(scene)               # an unusable dt is refused before the bed settles
     if args.engine == "liggghts":
-        from granval.liggghts_inputs.runner import find_liggghts
+        from granval.liggghts_inputs.runner import find_liggghts, launcher_command
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
+        if args.np > 1:
+            launcher_command(args.np, args.launcher)   # so is a bad MPI launcher
     if scene.settle is not None and not args.settled:
         check_initial_overlaps(scene)   # the bed settles from these particles: a bad packing or an impact
         impact_warnings(scene)          # that would pass through is refused first, not after a moving bed
@@ -105,7 +107,7 @@ def _run(args) -> int:
         try:
             meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
                                 checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                                resume=not args.fresh, attrs=bed)
+                                resume=not args.fresh, attrs=bed, launcher=args.launcher)
         except OSError as err:
             return _write_failed(out, err, restart_folder(out))
     print(f"wrote {out}: {meta['steps']} steps in {meta['run_seconds']:.2f} s "
@@ -333,7 +335,11 @@ def main(argv=None) -> int:
     run.add_argument("scene")
     run.add_argument("--engine", choices=["numba", "liggghts"], default="numba")
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
-    run.add_argument("--np", type=_number(int, lo=1), default=1, help="MPI ranks for LIGGGHTS (mpirun -np K)")
+    run.add_argument("--np", type=_number(int, lo=1), default=1,
+                     help="MPI ranks for LIGGGHTS (under the launcher; the deck's processors grid balances the beads)")
+    run.add_argument("--launcher", metavar="TEMPLATE",
+                     help="MPI launcher for --np > 1, {ranks} for the rank count (default: $GRANVAL_MPI_LAUNCHER, "
+                          "else 'mpirun --allow-run-as-root -np {ranks}'; in a cluster allocation 'srun -n {ranks}')")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--checkpoint-seconds", type=NONNEGATIVE, default=60.0, metavar="T",
                      help="checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames); liggghts: a "

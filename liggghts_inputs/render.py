@@ -35,6 +35,7 @@ class Rendered:
     tangential: str                   # the LIGGGHTS tangential model name
     model_differences: tuple[str, ...]
     segment_steps: int = 0            # a restart file after every segment (explicit.in)
+    processors: tuple = ("*", "*", "*")   # the `processors` grid Px Py Pz (`*`: LIGGGHTS chooses; one rank)
 
 
 def _num(x) -> str:
@@ -89,6 +90,40 @@ def _domain(scene: Scene) -> tuple[np.ndarray, np.ndarray, list[str]]:
             if scene.box.periodic[a]:
                 lo[a], hi[a], styles[a] = scene.box.lo[a], scene.box.hi[a], "p"
     return lo, hi, styles
+
+
+# A grid whose busiest rank holds within this fraction of the best grid's busiest rank counts as balanced: among
+# those, the one with the least cut area (the ghost layers the ranks exchange every step) is taken.
+BALANCE_SLACK = 0.05
+
+
+def rank_counts(position: np.ndarray, lo, hi, grid) -> np.ndarray:
+    """Particles per rank of LIGGGHTS' uniform processors grid (Px, Py, Pz) over the box [lo, hi]: each axis cut
+    into equal slabs, a particle owned by the sub-box its centre is in."""
+    lo, hi, grid = np.asarray(lo, float), np.asarray(hi, float), np.asarray(grid, int)
+    cell = np.floor((position - lo) / (hi - lo) * grid).astype(np.int64)
+    cell = np.clip(cell, 0, grid - 1)
+    flat = (cell[:, 0] * grid[1] + cell[:, 1]) * grid[2] + cell[:, 2]
+    return np.bincount(flat, minlength=int(np.prod(grid)))
+
+
+def processor_grid(position: np.ndarray, lo, hi, ranks: int) -> tuple[int, int, int]:
+    """The `processors` grid a LIGGGHTS user would pick for `ranks` ranks: the one that balances the particles.
+
+    Rule: of all grids Px Py Pz = ranks, those whose busiest rank holds at most (1 + BALANCE_SLACK) times the
+    particles of the best grid's busiest rank (counted from the initial positions, `rank_counts`), and among them
+    the one with the least cut area. LIGGGHTS' own default minimises the cut area of the box alone, so a tall
+    periodic channel whose bed fills its lower part is cut across y, and one rank gets nearly every bead.
+    """
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    length = hi - lo
+    grids = [(px, py, ranks // (px * py)) for px in range(1, ranks + 1) if ranks % px == 0
+             for py in range(1, ranks // px + 1) if (ranks // px) % py == 0]
+    busiest = {g: int(rank_counts(position, lo, hi, g).max()) for g in grids}
+    best = min(busiest.values())
+    balanced = [g for g in grids if busiest[g] <= (1.0 + BALANCE_SLACK) * best]
+    area = lambda g: sum((g[a] - 1) * length[(a + 1) % 3] * length[(a + 2) % 3] for a in range(3))
+    return min(balanced, key=lambda g: (area(g), g))
 
 
 def _walls_text(scene: Scene) -> tuple[str, list[tuple[str, str]]]:
@@ -229,8 +264,9 @@ def _data_text(scene: Scene, lo, hi) -> str:
 
 
 def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
-                 segment_frames: int | None = None) -> Rendered:
-    """Write the deck, params.in, walls.in, particles.data and STL files for `scene` into `folder`."""
+                 segment_frames: int | None = None, ranks: int = 1) -> Rendered:
+    """Write the deck, params.in, walls.in, particles.data and STL files for `scene` into `folder`, for a run on
+    `ranks` MPI ranks (the `processors` grid: `processor_grid`; on one rank `* * *`, LIGGGHTS' own choice)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ts = time_step(scene)
@@ -239,6 +275,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
     if scene.contact.tangential == "static":
         gammat = np.array([STATIC_GAMMAT, STATIC_GAMMAT])
     lo, hi, styles = _domain(scene)
+    grid = ("*", "*", "*") if ranks == 1 else processor_grid(scene.particles.position, lo, hi, ranks)
     differences = model_differences(scene)
     walls, stls = _walls_text(scene)
     g = float(np.linalg.norm(scene.gravity))
@@ -250,6 +287,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
 
     params = {
         "data_file": "particles.data", "walls_file": "walls.in", "dump_file": DUMP_FILE,
+        "procs_x": str(grid[0]), "procs_y": str(grid[1]), "procs_z": str(grid[2]),
         "boundary_x": styles[0], "boundary_y": styles[1], "boundary_z": styles[2],
         "skin": _num(scene.skin * 2.0 * float(scene.particles.radius.max())),
         "k_n": _num(scene.contact.normal_stiffness), "k_t": _num(scene.contact.tangential_stiffness),
@@ -277,6 +315,11 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
               f"# dt = tau/N lowered to fit the output interval (tau = {ts.collision_time!r} s); "
               f"{ts.frames} frames of {ts.steps_per_frame} steps",
               "# gamman/gammat in 1/s per type pair: _pp = (1,1) free-free, _pw = (1,2) free-wall/frozen"]
+    if ranks > 1:
+        counts = rank_counts(scene.particles.position, lo, hi, grid)
+        header.append(f"# processors {grid[0]} {grid[1]} {grid[2]} for {ranks} ranks: particles per rank "
+                      f"{counts.min()}-{counts.max()} (the grid that balances them; other rank counts: "
+                      "-var procs_x '*' -var procs_y '*' -var procs_z '*')")
     if differences:
         header.append("# MODEL DIFFERENCES (LIGGGHTS cannot express the scene exactly):")
         header += [f"#   - {line}" for line in differences]
@@ -294,4 +337,5 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
         deck_text = "\n".join(note) + "\n#\n" + deck_text
     (folder / DECK).write_text(deck_text)
     return Rendered(folder=folder, deck=DECK, steps=ts.total_steps, steps_per_frame=ts.steps_per_frame, dt=ts.dt,
-                    tangential=tangential, model_differences=tuple(differences), segment_steps=segment_steps)
+                    tangential=tangential, model_differences=tuple(differences), segment_steps=segment_steps,
+                    processors=grid)

@@ -1,7 +1,8 @@
 """Run a scene in LIGGGHTS and convert its dump into the same H5MD trajectory the Numba engine writes.
 
 `run_liggghts(scene, out)` renders the scene into a scratch folder, runs `liggghts -in explicit.in` there
-(under `mpirun -np K` for K > 1 ranks), streams the step count to a progress bar, and on success converts the
+(for K > 1 ranks under the MPI launcher: `launcher_command`, mpirun by default, srun in a cluster allocation;
+the deck's `processors` grid balances the particles over the ranks, render.processor_grid), streams the step count to a progress bar, and on success converts the
 dump frame by frame with `granval.trajectory.TrajectoryWriter`. A failed run raises `LiggghtsError` with the
 ERROR line of LIGGGHTS and leaves no trajectory behind (the scratch folder is kept for inspection).
 
@@ -15,7 +16,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -76,7 +79,44 @@ def _latest_restart(folder: Path) -> int | None:
     return max(steps) if steps else None
 
 
-def _command(binary: str, deck: str, ranks: int, variables: dict | None = None) -> list[str]:
+LAUNCHER_SETTING = "GRANVAL_MPI_LAUNCHER"
+DEFAULT_LAUNCHER = "mpirun --allow-run-as-root -np {ranks}"
+LAUNCHER_EXAMPLES = "e.g. 'mpirun -np {ranks}' or, inside a cluster allocation, 'srun -n {ranks}'"
+
+
+def launcher_command(ranks: int, template: str | None = None) -> list[str]:
+    """The words that start `ranks` MPI ranks: the template `--launcher`, else $GRANVAL_MPI_LAUNCHER, else
+    DEFAULT_LAUNCHER, with {ranks} replaced by the rank count; LiggghtsError (one line naming the setting) for a
+    template without {ranks}, with other fields or unbalanced quotes, or whose program is not found."""
+    if template is not None:
+        where, text = "--launcher", template
+    elif os.environ.get(LAUNCHER_SETTING):
+        where, text = LAUNCHER_SETTING, os.environ[LAUNCHER_SETTING]
+    else:
+        where, text = "the default launcher", DEFAULT_LAUNCHER
+
+    def bad(why):
+        return LiggghtsError(f"{where} = {text!r}: {why}; give the command that starts MPI ranks with {{ranks}} "
+                             f"where their number goes, {LAUNCHER_EXAMPLES}")
+    try:
+        words = shlex.split(text)
+    except ValueError as err:
+        raise bad(f"cannot be split into words ({err})") from None
+    if not any("{ranks}" in w for w in words):
+        raise bad("has no {ranks}")
+    try:
+        words = [w.format(ranks=ranks) for w in words]
+    except (KeyError, IndexError, ValueError) as err:
+        raise bad(f"has a field other than {{ranks}} ({err})") from None
+    program = shutil.which(words[0])
+    if program is None:
+        hint = " (apt-get install -y openmpi-bin)" if words[0] == "mpirun" else ""
+        raise bad(f"its program {words[0]!r} is not found on PATH{hint}")
+    return [program] + words[1:]
+
+
+def _command(binary: str, deck: str, ranks: int, variables: dict | None = None,
+             launcher: str | None = None) -> list[str]:
     cmd = [binary, "-in", deck, "-log", "log.liggghts"]
     for name, value in (variables or {}).items():
         cmd += ["-var", name, str(value)]
@@ -87,10 +127,7 @@ def _command(binary: str, deck: str, ranks: int, variables: dict | None = None) 
     if stdbuf is not None:
         cmd = [stdbuf, "-oL", "-eL"] + cmd
     if ranks > 1:
-        mpirun = shutil.which("mpirun")
-        if mpirun is None:
-            raise LiggghtsError(f"--np {ranks} needs `mpirun` (apt-get install -y openmpi-bin)")
-        cmd = [mpirun, "--allow-run-as-root", "-np", str(ranks)] + cmd
+        cmd = launcher_command(ranks, launcher) + cmd
     return cmd
 
 
@@ -221,17 +258,20 @@ def wrap(x: np.ndarray, image: np.ndarray, lo: np.ndarray, hi: np.ndarray, perio
 
 def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = "", ranks: int = 1,
                  keep_folder=None, checkpoint_frames: int | None = None, checkpoint_seconds: float | None = None,
-                 resume: bool = False, say=print, attrs: dict | None = None) -> dict:
+                 resume: bool = False, say=print, attrs: dict | None = None, launcher: str | None = None) -> dict:
     """Run `scene` in LIGGGHTS and write an H5MD trajectory to `out`; returns run metadata.
 
     `keep_folder`: render and run there instead of a scratch folder, and keep it (for inspection). With a
     checkpoint cadence the run keeps restart files in `restart_folder(out)`, and `resume` continues from the last.
     `attrs` are stored with the run's own attributes (the settled bed's facts). `run_seconds` is LIGGGHTS' own loop
     time; `compile_seconds` is 0 (compiled ahead of time: its start-up is `setup_s`, the whole process `process_s`).
+    `launcher`: the MPI launcher template for ranks > 1 (`launcher_command`).
     """
     if ranks < 1:
         raise LiggghtsError(f"--np {ranks}: the number of MPI ranks must be >= 1")
     binary = find_liggghts()
+    if ranks > 1:
+        launcher_command(ranks, launcher)   # a bad launcher is refused before anything is rendered
     segments = segment_frames(scene, ranks, checkpoint_frames, checkpoint_seconds)
     if keep_folder is not None:
         folder = Path(keep_folder)
@@ -246,13 +286,13 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     start = _resume_point(folder, held, say) if (resume and segments and keep_folder is None) else None
     if start is None and keep_folder is None and segments and folder.exists():
         shutil.rmtree(folder)
-    rendered = render_scene(scene, folder, segment_frames=segments or None)
+    rendered = render_scene(scene, folder, segment_frames=segments or None, ranks=ranks)
     (folder / RESUME_FILE).write_text(json.dumps(held))
     t1 = wallclock.perf_counter()
     watch = progress and ts.total_steps * scene.particles.count > 2e7
     try:
-        lines, version = _run_process(_command(binary, rendered.deck, ranks, _segment_vars(rendered, start)),
-                                      folder, rendered.steps, watch)
+        cmd = _command(binary, rendered.deck, ranks, _segment_vars(rendered, start), launcher)
+        lines, version = _run_process(cmd, folder, rendered.steps, watch)
     except LiggghtsError as err:
         if start is None:
             raise
@@ -262,8 +302,8 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
         for part in folder.glob("frames.*.dump"):
             part.unlink()
         start = None
-        lines, version = _run_process(_command(binary, rendered.deck, ranks, _segment_vars(rendered, None)),
-                                      folder, rendered.steps, watch)
+        cmd = _command(binary, rendered.deck, ranks, _segment_vars(rendered, None), launcher)
+        lines, version = _run_process(cmd, folder, rendered.steps, watch)
     except KeyboardInterrupt:
         if segments and _latest_restart(folder) is not None:
             raise KeyboardInterrupt(f"LIGGGHTS stopped; its restart files are kept in {folder}: run the same "
@@ -285,6 +325,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
                  integrator=scene.time.integrator, dt=ts.dt, collision_time=ts.collision_time,
                  steps_per_collision=scene.time.steps_per_collision, effects="; ".join(effects_of(scene).describe()),
                  liggghts_tangential=rendered.tangential, ranks=ranks,
+                 liggghts_processors=" ".join(str(n) for n in rendered.processors),
                  model_differences="; ".join(rendered.model_differences) or "none", **(attrs or {}))
     check_room(out, 1.1 * (ts.frames + 1) * p.count * (3 * 3 * 8 + 4 * 3 + 16) + 1e6)
     writer = TrajectoryWriter(out, radius=p.radius, mass=mass, fixed=p.fixed, box_lo=box_lo, box_hi=box_hi,
@@ -320,6 +361,7 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
         writer.abort()
         raise
     meta["resumed_from_step"] = start or 0
+    meta["processors"] = attrs["liggghts_processors"]
     if keep_folder is None:
         shutil.rmtree(folder, ignore_errors=True)
     return meta
