@@ -17,6 +17,14 @@ def _plan(args) -> int:
     from granval.solver.parameters import time_step
     scene = load_scene(args.scene, args.preset)
     ts = time_step(scene)
+    from granval.cost import plan_lines
+    threads = args.threads
+    if threads is None:
+        import numba
+        threads = numba.config.NUMBA_NUM_THREADS   # what a run started now would use
+    # the cost first: a bad --bench is refused before anything is printed
+    cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
+                      bench=Path(args.bench) if args.bench else None)
     print(f"scene: {args.scene} ({scene.particles.count} particles, {int(scene.particles.fixed.sum())} fixed)")
     for line in effects_of(scene).describe():
         print(f"  {line}")
@@ -42,6 +50,8 @@ def _plan(args) -> int:
               f"for {rest_frames(scene)} frames, at most {st.duration:g} s "
               f"(the cap; a bed not at rest by then stops the run), tangential "
               f"{st.tangential or scene.contact.tangential}")
+    for line in cost:
+        print(line)
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     check_initial_overlaps(scene)
     for text in impact_warnings(scene):
@@ -327,9 +337,17 @@ FRACTION = _number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True)
 def main(argv=None) -> int:
     parser = _Parser(prog="granval", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    plan = sub.add_parser("plan", help="print the effects a scene switches on and the dt it will use")
+    plan = sub.add_parser("plan", help="print the effects a scene switches on, the dt it will use and the run's "
+                                       "cost: particle-steps and time on this machine (from the bench)")
     plan.add_argument("scene")
     plan.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
+    plan.add_argument("--engine", choices=["numba", "liggghts"], default="numba", help="the engine of the run")
+    plan.add_argument("--threads", type=_number(int, lo=1),
+                      help="Numba threads (the run; the settling always; default: NUMBA_NUM_THREADS)")
+    plan.add_argument("--ranks", type=_number(int, lo=1), default=1, help="LIGGGHTS MPI ranks (--np of the run)")
+    plan.add_argument("--bench", metavar="BENCH.csv",
+                      help="measured rates of granval bench (default reports/build/bench.csv if it exists, else a "
+                           "nominal rate, labelled so)")
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     run.add_argument("scene")

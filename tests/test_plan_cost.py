@@ -1,0 +1,134 @@
+"""`granval plan`: the particle-steps a run takes (as a real run takes them) and its time from the bench's rates."""
+import pytest
+
+from granval import cli
+from granval.bench import write_csv
+from granval.cost import estimate, read_bench, stages
+from granval.protocol import settling_scene
+from granval.scene import load_scene
+from granval.solver.parameters import time_step
+from granval.trajectory import read_trajectory
+from test_pipeline_make import ROOT
+
+# the smooth channel with 100 beads, stopped after 0.05 s of settling (still falling: the settling runs to its cap)
+# and run for 0.03 s: a short real ci-like run whose every step is counted
+SHORT = """
+[presets.short]
+contact.normal_stiffness = 2.0e3
+time.steps_per_collision = 20
+time.duration = 0.03
+time.output_interval = 0.011111111111111111
+box.lo = [-0.025, -0.015, 0.0]
+box.hi = [0.025, 0.07, 0.0218]
+hopper.slit = 0.009
+sample.count = 100
+sample.region_hi = [0.025, 0.065, 0.0218]
+drag.lo = [-0.025, 0.05, 0.0]
+drag.hi = [0.025, 0.07, 0.0218]
+settle.duration = 0.05
+"""
+
+
+@pytest.fixture
+def short_scene(tmp_path):
+    path = tmp_path / "channel_smooth.toml"
+    path.write_text((ROOT / "scenes/channel_smooth.toml").read_text() + SHORT)
+    return path
+
+
+def test_the_planned_particle_steps_are_the_ones_a_run_takes(short_scene, tmp_path, capsys):
+    scene = load_scene(short_scene, "short")
+    settle, run = stages(scene, "numba", threads=1)
+    out = tmp_path / "run.h5"
+    assert cli.main(["run", str(short_scene), "--preset", "short", "--out", str(out), "--quiet",
+                     "--states", str(tmp_path / "states"), "--allow-moving-bed"]) == 0
+    traj = read_trajectory(out)
+    # the run: its particles and the step of its last frame (the steps it took), as recorded
+    assert run.particles == traj.position.shape[1] == 100
+    assert run.steps == int(traj.step[-1]) == traj.attrs["steps"]
+    assert run.particle_steps == 100 * int(traj.step[-1])
+    # the settling ran to its cap (the bed still falling): its time over its dt is the planned step count
+    assert not traj.attrs["settled_at_rest"]
+    dt_settle = time_step(settling_scene(scene)).dt
+    assert settle.steps == round(traj.attrs["settled_time"] / dt_settle) and settle.particles == 100
+    assert dt_settle != traj.attrs["dt"]   # settling has its own e, so its own tau and dt: not the run's steps
+    # LIGGGHTS steps the same dt and frames; the settling stays in the Numba engine
+    lig_settle, lig_run = stages(scene, "liggghts", threads=1, ranks=4)
+    assert (lig_settle.engine, lig_settle.workers, lig_settle.steps) == ("numba", 1, settle.steps)
+    assert (lig_run.engine, lig_run.workers, lig_run.steps) == ("liggghts", 4, run.steps)
+    capsys.readouterr()
+    assert cli.main(["plan", str(short_scene), "--preset", "short", "--bench", str(tmp_path / "none.csv")]) == 2
+    assert cli.main(["plan", str(short_scene), "--preset", "short", "--threads", "1"]) == 0
+    text = capsys.readouterr().out
+    assert f"100 particles x {run.steps} steps = {run.particle_steps:.3e} particle-steps" in text
+    assert f"at most 100 particles x {settle.steps} steps" in text
+
+
+# as granval bench writes them (write_csv), with rows the plan must not use; slow rates, so the short scene's
+# times are seconds, not fractions of one
+ROWS = [
+    dict(scene="bed-static", engine="numba", workers=1, particle_steps_per_s=6.0e4),
+    dict(scene="bed-history", engine="numba", workers=1, particle_steps_per_s=4.0e4),
+    dict(scene="channel-static", engine="numba", workers=1, particle_steps_per_s=5.0e4),
+    dict(scene="channel-static", engine="numba", workers=2, particle_steps_per_s=9.0e4),
+    dict(scene="channel-static", engine="liggghts", workers=1, particle_steps_per_s=3.0e4),
+    dict(scene="channel-static", engine="liggghts", workers=2, particle_steps_per_s=5.5e4),
+    dict(scene="bed-static-drag", engine="numba", workers=1, particle_steps_per_s=1.0e3),
+    dict(scene="size-100k", engine="numba", workers=1, particle_steps_per_s=1.0e3),
+    dict(scene="profile:bed-static:pair_pass", engine="numba", workers=1, particle_steps_per_s=1.0e3),
+    dict(scene="compile-cold", engine="numba", workers=2, particle_steps_per_s=1.0e3),
+]
+
+
+def test_the_time_is_particle_steps_over_the_closest_bench_rate(short_scene, tmp_path, capsys):
+    csv_path = tmp_path / "bench.csv"
+    write_csv([dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS], csv_path)
+    rows = read_bench(csv_path)
+    scene = load_scene(short_scene, "short")        # settles with history, runs with static friction
+    settle, run = stages(scene, "numba", threads=1)
+    assert (settle.kind, run.kind) == ("bed-history", "channel-static")
+    e = estimate(settle, rows, str(csv_path))
+    assert e.rate == 4.0e4 and "bed-history" in e.source
+    assert e.seconds(settle) == pytest.approx(settle.particle_steps / 4.0e4)
+    assert estimate(run, rows, "").rate == 5.0e4
+    assert estimate(stages(scene, "numba", threads=2)[1], rows, "").rate == 9.0e4
+    lig = stages(scene, "liggghts", threads=1, ranks=2)[1]
+    assert estimate(lig, rows, "").seconds(lig) == pytest.approx(lig.particle_steps / 5.5e4)
+    many = stages(scene, "liggghts", threads=1, ranks=8)[1]     # not measured: 2 ranks scaled, said so
+    e = estimate(many, rows, "")
+    assert e.rate == pytest.approx(4 * 5.5e4) and "ideal scaling" in e.source
+    # the command prints the rows it used and the total
+    assert cli.main(["plan", str(short_scene), "--preset", "short", "--engine", "liggghts", "--ranks", "2",
+                     "--threads", "1", "--bench", str(csv_path)]) == 0
+    text = capsys.readouterr().out
+    assert "bench row bed-history, numba, 1 thread" in text and "bench row channel-static, liggghts, 2 ranks" in text
+    total = settle.particle_steps / 4.0e4 + lig.particle_steps / 5.5e4
+    assert total > 5 and f"~{total:.0f} s on this machine" in text
+
+
+def test_without_a_bench_the_rate_is_nominal_and_said_so(short_scene, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)                     # no reports/build/bench.csv here
+    assert cli.main(["plan", str(short_scene), "--preset", "short", "--threads", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "NOMINAL 5 M per worker, not measured: no bench CSV at reports/build/bench.csv" in text
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--bench", "missing.csv"], "--bench missing.csv: cannot be read"),
+    (["--bench", "accuracy.csv"], "not a bench CSV of granval bench: it has no column 'scene'"),
+    (["--bench", "broken.csv"], "line 2: workers 'two'"),
+    (["--threads", "0"], "--threads"),
+    (["--ranks", "1.5"], "--ranks"),
+    (["--engine", "lammps"], "--engine"),
+])
+def test_plan_errors_are_one_line(short_scene, tmp_path, monkeypatch, capsys, args, named):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "accuracy.csv").write_text("case,n,error\nx,50,0.1\n")
+    (tmp_path / "broken.csv").write_text("scene,engine,workers,particle_steps_per_s\nbed-static,numba,two,1e6\n")
+    try:
+        code = cli.main(["plan", str(short_scene), "--preset", "short", *args])
+    except SystemExit as exit_:            # argparse's own one-line error
+        code = exit_.code
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and named in lines[0], err
