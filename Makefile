@@ -105,7 +105,10 @@ words_of = $(subst -, ,$(1))
 engine_of = $(word 1,$(call words_of,$(1)))
 option_of = $(if $(filter liggghtslaw,$(1)),--variant liggghts,$(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(1))))
 options_of = --engine $(call engine_of,$(1)) --tangential $(word 2,$(call words_of,$(1))) \
-  $(foreach w,$(wordlist 3,9,$(call words_of,$(1))),$(call option_of,$(w)))
+  $(foreach w,$(wordlist 3,9,$(call words_of,$(1))),$(call option_of,$(w))) $(call ranks_of,$(1))
+# LIGGGHTS runs on LIGGGHTS_NP MPI ranks (started by $$GRANVAL_MPI_LAUNCHER, default mpirun; srun in an allocation)
+LIGGGHTS_NP ?= 1
+ranks_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP)))
 code_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(LIGGGHTS_CODE),$(SOLVER_CODE))
 scene_of = $(SCENES)/$(word 1,$(subst -a, ,$(1))).toml
 angle_of = $(if $(word 2,$(subst -a, ,$(1))),--angle $(word 2,$(subst -a, ,$(1))))
@@ -172,12 +175,21 @@ $(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENC
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 
-.PHONY: appendix-a report paper publish install-report-tools
+.PHONY: appendix-a report paper paper-plan publish install-report-tools
 appendix-a: $(FIGURES) $(R)/agreement.csv
 	@$(PIPELINE) verdicts $(R)/agreement.csv
 report: $(REPORT).html $(REPORT).pdf
-paper:
+# the paper's size takes hours to days: its cost is printed first (granval plan: particle-steps, and the time on this
+# machine from the bench's rates, reports/build/bench.csv when made), for one bed and one run of each case
+paper: paper-plan
 	$(MAKE) report PRESET=paper
+paper-plan:
+	@for case in channel_smooth channel_rough; do for engine in numba liggghts; do \
+	  $(GRANVAL) plan $(SCENES)/$$case.toml --preset paper --engine $$engine --ranks $(LIGGGHTS_NP) --cost-only \
+	    $(if $(BENCH),--bench $(BENCH)) || exit 2; done; done
+	@echo "make paper settles $(words $(CASES)) x $(words $(REPLICAS)) beds and runs $(words $(filter numba%,$(MATRIX))) Numba and \
+	$(words $(filter liggghts%,$(MATRIX))) LIGGGHTS tags x $(words $(REPLICAS)) replicas of each case and $(words $(SWEEP_TAGS)) \
+	Numba sweep tags x $(words $(REPLICAS)) replicas: about that many times the costs above"
 # the published channel-flow report: built like `make report`, then copied with its agreement table
 PUBLISHED := reports/published
 publish: $(REPORT).html $(REPORT).pdf

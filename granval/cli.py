@@ -25,6 +25,9 @@ def _plan(args) -> int:
     # the cost first: a bad --bench is refused before anything is printed
     cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
                       bench=Path(args.bench) if args.bench else None)
+    if args.cost_only:
+        print("\n".join(cost))
+        return 0
     print(f"scene: {args.scene} ({scene.particles.count} particles, {int(scene.particles.fixed.sum())} fixed)")
     for line in effects_of(scene).describe():
         print(f"  {line}")
@@ -348,6 +351,7 @@ def main(argv=None) -> int:
     plan.add_argument("--bench", metavar="BENCH.csv",
                       help="measured rates of granval bench (default reports/build/bench.csv if it exists, else a "
                            "nominal rate, labelled so)")
+    plan.add_argument("--cost-only", action="store_true", help="print only the cost (make paper prints it first)")
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     run.add_argument("scene")

@@ -134,7 +134,8 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
     where = f" at {path}" if bench is None else ""
     if bench is not None or path.exists():
         rows, where = read_bench(path), str(path)
-    lines = [f"cost of this run ({engine}, {threads} thread{'s' * (threads > 1)}"
+    preset = f" at preset {scene.preset}" if scene.preset else ""
+    lines = [f"cost of {scene.source}{preset} ({engine}, {threads} thread{'s' * (threads > 1)}"
              + (f", {ranks} rank{'s' * (ranks > 1)}" if engine == "liggghts" else "") + "):"]
     total_steps, total_s = 0, 0.0
     for stage in stages(scene, engine, threads, ranks):

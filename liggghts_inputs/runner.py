@@ -2,9 +2,10 @@
 
 `run_liggghts(scene, out)` renders the scene into a scratch folder, runs `liggghts -in explicit.in` there
 (for K > 1 ranks under the MPI launcher: `launcher_command`, mpirun by default, srun in a cluster allocation;
-the deck's `processors` grid balances the particles over the ranks, render.processor_grid), streams the step count to a progress bar, and on success converts the
-dump frame by frame with `granval.trajectory.TrajectoryWriter`. A failed run raises `LiggghtsError` with the
-ERROR line of LIGGGHTS and leaves no trajectory behind (the scratch folder is kept for inspection).
+the deck's `processors` grid balances the particles over the ranks, render.processor_grid), streams the step
+count to a progress bar, and on success converts the dump frame by frame with `granval.trajectory.TrajectoryWriter`.
+A failed run raises `LiggghtsError` with the ERROR line of LIGGGHTS and leaves no trajectory behind (the scratch
+folder is kept for inspection).
 
 Resuming (the Numba engine's checkpoints, for LIGGGHTS): with a checkpoint cadence the run lives in RUN.h5.liggghts/
 next to the output and runs in segments, a LIGGGHTS restart file after each (explicit.in). Killed, it leaves

@@ -132,3 +132,21 @@ def test_plan_errors_are_one_line(short_scene, tmp_path, monkeypatch, capsys, ar
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and named in lines[0], err
+
+
+def test_make_paper_prints_the_cost_first(tmp_path):
+    """`make paper` starts with `make paper-plan`: each case's cost in both engines, hours at the bench's rates."""
+    import subprocess
+    import sys
+    csv_path = tmp_path / "bench.csv"
+    write_csv([dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS], csv_path)
+    done = subprocess.run(["make", "-s", "-C", str(ROOT), "paper-plan", f"BENCH={csv_path}", "LIGGGHTS_NP=2",
+                           "NUMBA_NUM_THREADS=1", f"GRANVAL={sys.executable} -m granval.cli"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    for case in ("channel_smooth", "channel_rough"):
+        assert f"cost of scenes/{case}.toml at preset paper (numba, 1 thread)" in out
+    assert out.count("(liggghts, 1 thread, 2 ranks)") == 2 and "bench row channel-static, liggghts, 2 ranks" in out
+    assert out.count(" days on this machine") == 4          # at these slow rates: days, each
+    assert "make paper settles 3 x 3 beds" in out
