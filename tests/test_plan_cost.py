@@ -8,25 +8,13 @@ from granval.protocol import settling_scene
 from granval.scene import load_scene
 from granval.solver.parameters import time_step
 from granval.trajectory import read_trajectory
-from test_pipeline_make import ROOT
+from test_pipeline_make import ROOT, TINY
 
-# the smooth channel with 100 beads, stopped after 0.05 s of settling (still falling: the settling runs to its cap)
-# and run for 0.03 s: a short real ci-like run whose every step is counted
-SHORT = """
-[presets.short]
-contact.normal_stiffness = 2.0e3
-time.steps_per_collision = 20
-time.duration = 0.03
-time.output_interval = 0.011111111111111111
-box.lo = [-0.025, -0.015, 0.0]
-box.hi = [0.025, 0.07, 0.0218]
-hopper.slit = 0.009
-sample.count = 100
-sample.region_hi = [0.025, 0.065, 0.0218]
-drag.lo = [-0.025, 0.05, 0.0]
-drag.hi = [0.025, 0.07, 0.0218]
-settle.duration = 0.05
-"""
+# the make pipeline test's bed with 100 beads, stopped after 0.05 s of settling (still falling: the settling runs to
+# its cap) and run for 0.03 s: a short real ci-like run whose every step is counted
+SHORT = (TINY.format(x_hi=0.025).replace("[presets.tiny]", "[presets.short]")
+         .replace("sample.count = 300", "sample.count = 100").replace("time.duration = 0.25", "time.duration = 0.03")
+         .replace("settle.duration = 0.5 ", "settle.duration = 0.05 "))
 
 
 @pytest.fixture
