@@ -306,6 +306,7 @@ OPTIONS = {  # option: (subcommand, the values it accepts)
     "--slit-y": ("stats", "finite"), "--bin-width-diameters": ("stats", ">0"), "--depth": ("stats", ">0"),
     "--t-start": ("stats", ">=0"), "--blocks": ("stats", "int>=2"), "--window": ("drain", ">0"),
     "--tolerance": ("drain", "(0,1)"), "--steps": ("bench", "int>=1"), "--repeats": ("bench", "int>=1"),
+    "--threads": ("plan", "int>=1"), "--ranks": ("plan", "int>=1"),
 }
 
 
@@ -336,7 +337,8 @@ def test_fuzzed_numeric_options_give_one_line_and_exit_2(option, value, tmp_path
     command, rule = OPTIONS[option]
     missing = str(tmp_path_factory.getbasetemp() / "missing.h5")
     argv = {"run": ["run", "missing.toml", "--out", missing], "stats": ["stats", missing],
-            "drain": ["drain", missing], "bench": ["bench", "--numba-only"]}[command] + [f"{option}={value}"]
+            "drain": ["drain", missing], "bench": ["bench", "--numba-only"],
+            "plan": ["plan", "missing.toml"]}[command] + [f"{option}={value}"]
     if command == "bench" and accepted(rule, value):
         return  # a valid bench option would start the bench; the refusals are what is tried here
     try:
