@@ -1,13 +1,14 @@
 """The paper's protocol (Section 2.4): settle with the slit closed, detect rest, save the bed, open the slit.
 
-The settled bed is computed once, by the Numba engine, and saved as a state file keyed by the scene text, preset
-and solver code; every run that starts from it (Numba or LIGGGHTS) loads the same particles, so both engines start
+The settled bed is computed once, by the Numba engine, and saved as a state file keyed by what it depends on
+(`state_key`: the scene as it settles and the code that settles it); every run that starts from it (Numba or LIGGGHTS) loads the same particles, so both engines start
 from identical states.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import io
 import math
 import os
@@ -37,13 +38,47 @@ def settling_scene(scene: Scene) -> Scene:
 
 
 def state_key(scene: Scene) -> str:
-    """Hash of what the settled bed depends on: the scene file, the preset and the solver's source."""
-    from granval.solver.specialise import _solver_digest
-    h = hashlib.sha256()
-    h.update(scene.text.encode())
-    h.update(scene.preset.encode())
-    h.update(_solver_digest().encode())
+    """Hash of what the settled bed depends on, and nothing else: the scene as it settles (`settling_scene`: the
+    particles generated, walls, box, material and contact as [settle] makes them, the time step's inputs) and its
+    rest test ([settle] rest_speed), and the code that settles it (`settling_code`). Not the file's text: a
+    comment, the [statistics] window, the run's duration or drag zone do not change the bed (nor does the
+    [hopper] table, whose plates are among the walls)."""
+    h = hashlib.sha256(settling_code().encode())
+    stage = settling_scene(scene) if scene.settle is not None else scene
+    _feed(h, dataclasses.replace(stage, statistics=None, hopper=None, preset="", text="", source=""))
+    _feed(h, scene.settle)
     return h.hexdigest()[:16]
+
+
+def settling_code() -> str:
+    """What a bed's numbers depend on in code: the kernels and the modules they import, the solver modules the
+    engine imports (not the checkpoint module: settling writes no checkpoint; what the engine imports from the
+    rest of granval reads and writes files, and the scene is hashed as data) and the settling functions here."""
+    from granval.solver.specialise import source_digest
+    h = hashlib.sha256(source_digest("kernels").encode())
+    h.update(source_digest("engine", within="granval.solver", skip=("checkpoint",)).encode())
+    for function in (settling_scene, rest_frames, settle):
+        h.update(inspect.getsource(function).encode())
+    return h.hexdigest()[:16]
+
+
+def _feed(h, value):
+    """Every compared field of a (nested) dataclass into the hash h: names, numbers' reprs, arrays' bytes."""
+    if dataclasses.is_dataclass(value):
+        for f in dataclasses.fields(value):
+            if f.compare:
+                h.update(f.name.encode())
+                _feed(h, getattr(value, f.name))
+    elif isinstance(value, tuple):
+        h.update(f"({len(value)}".encode())
+        for item in value:
+            _feed(h, item)
+    elif isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(a.tobytes())
+    else:
+        h.update(f"{type(value).__name__}:{value!r};".encode())
 
 
 class MovingBed(SceneError):
@@ -184,8 +219,12 @@ def check_bed(scene: Scene, path: Path) -> dict:
         raise DamagedFile(f"{path}: a bed of {len(state['radius'])} particles that are not this scene's "
                           f"{p.count} (it belongs to another scene)")
     attrs = state["attrs"]
-    if attrs.get("scene", scene.text) != scene.text or attrs.get("preset", scene.preset) != scene.preset:
-        raise DamagedFile(f"{path}: this settled bed belongs to another scene text or preset")
+    if "key" in attrs:     # the hash of what the bed depends on (state_key); older beds: their scene text
+        other = attrs["key"] != state_key(scene)
+    else:
+        other = attrs.get("scene", scene.text) != scene.text or attrs.get("preset", scene.preset) != scene.preset
+    if other:
+        raise DamagedFile(f"{path}: this settled bed belongs to another scene, preset or solver version")
     return state
 
 

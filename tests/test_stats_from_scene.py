@@ -92,7 +92,8 @@ def test_run_accepts_with_settled_the_bed_it_saved_itself(hopper, tmp_path):
     a, b = read_trajectory(run, frames=[0]), read_trajectory(again, frames=[0])
     np.testing.assert_array_equal(a.position, b.position)    # the same bed, opened the same way
     other = tmp_path / "other.toml"
-    other.write_text(scene.read_text().replace("restitution = 0.97", "restitution = 0.96", 1))
+    # the settling's e ([settle] restitution; the material's would not change the bed, so not its key)
+    other.write_text(scene.read_text().replace("restitution = 0.5", "restitution = 0.4", 1))
     one_line_error(granval("run", other, "--preset", "tiny", "--settled", beds[0], "--out", tmp_path / "x.h5"),
                    str(beds[0]), "belongs to another scene")
 

@@ -1,0 +1,97 @@
+"""Specialisation you can trust: the switches are written in exactly once or not at all (a clear error), the
+kernels' cache key follows the source they import and nothing else, and a settled bed's key follows what the
+settling depends on (the settling scene, its rest test, the kernels and the engine), not the file's text."""
+import shutil
+from pathlib import Path
+
+import pytest
+
+from granval import protocol
+from granval.overrides import with_replica
+from granval.scene import parse_scene
+from granval.solver import specialise
+from granval.solver.effects import effects_of
+from granval.solver.specialise import SpecialisationError, kernels_key, specialised_source, switches_of
+
+ROOT = Path(__file__).parent.parent
+SOLVER = ROOT / "solver"
+SWITCHES = switches_of(effects_of(parse_scene((ROOT / "scenes/bounce.toml").read_text())), parallel=False)
+
+
+def test_the_template_is_specialised_with_every_switch_written_once():
+    source = specialised_source((SOLVER / "kernels.py").read_text(), SWITCHES)
+    for name, value in SWITCHES.items():
+        assert source.count(f"\n{name} = ") == 1 and f"\n{name} = {value!r}\n" in source
+
+
+@pytest.mark.parametrize("edit,words", [
+    (lambda t: t.replace("# --- switches", "# --- switchez", 1), ["kernels.py", "exactly one switches block", "found 0"]),
+    (lambda t: t.replace("# --- end of switches ---", "# --- end of switches", 1), ["found 0"]),
+    (lambda t: t + "\n# --- switches\nDRAG = True\n# --- end of switches ---\n", ["found 2"]),
+    (lambda t: t.replace("\nDRAG = True", "\nDRAGS = True", 1), ["DRAGS", "must be the same names"]),
+])
+def test_an_edited_marker_in_a_template_copy_is_a_clear_error(tmp_path, edit, words):
+    copy = tmp_path / "kernels.py"
+    copy.write_text(edit((SOLVER / "kernels.py").read_text()))
+    with pytest.raises(SpecialisationError) as err:
+        specialised_source(copy.read_text(), SWITCHES, str(copy))
+    assert all(word in str(err.value) for word in words), err.value
+    assert "\n" not in str(err.value)
+
+
+@pytest.fixture
+def solver_copy(tmp_path, monkeypatch):
+    """The solver's sources copied to a folder the digests read instead (so a test may edit them); edit(name,
+    text) appends a line to one of them."""
+    copy = tmp_path / "solver"
+    shutil.copytree(SOLVER, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(specialise, "HERE", copy)
+
+    def edit(name, line):
+        with open(copy / name, "a") as f:
+            f.write(f"\n{line}\n")
+    return edit
+
+
+def test_the_kernel_key_follows_the_imported_source_only(solver_copy):
+    assert specialise.imported_modules("kernels") == [
+        "granval.solver.geometry", "granval.solver.kernels", "granval.solver.laws", "granval.solver.neighbours"]
+    key = kernels_key(SWITCHES)
+    solver_copy("guards.py", "# a comment in the guards")
+    solver_copy("checkpoint.py", "FORMAT_NOTE = 'not read by a kernel'")
+    assert kernels_key(SWITCHES) == key
+    assert kernels_key(dict(SWITCHES, DRAG=not SWITCHES["DRAG"])) != key
+    solver_copy("laws.py", "# a comment in a law the kernels call")
+    assert kernels_key(SWITCHES) != key
+    after_laws = kernels_key(SWITCHES)
+    solver_copy("kernels.py", "# a comment in the template")
+    assert kernels_key(SWITCHES) != after_laws
+
+
+def test_the_bed_key_follows_the_settling_code(solver_copy):
+    scene = parse_scene((ROOT / "scenes/channel_smooth.toml").read_text(), "channel_smooth.toml", "ci")
+    key = protocol.state_key(scene)
+    solver_copy("checkpoint.py", "def unrelated():\n    return 'a checkpoint helper settling never calls'")
+    assert protocol.state_key(scene) == key
+    solver_copy("neighbours.py", "# a kernel's import")
+    assert protocol.state_key(scene) != key
+    key = protocol.state_key(scene)
+    solver_copy("parameters.py", "# the time step and masses")
+    assert protocol.state_key(scene) != key
+
+
+def test_the_bed_key_follows_the_settling_scene_not_the_text():
+    text = (ROOT / "scenes/hopper_drain.toml").read_text()
+    key = protocol.state_key(parse_scene(text, "a.toml", "ci"))
+    assert "[statistics]" in text and "restitution = 0.97" in text and "restitution = 0.5" in text
+    same = [text + "\n# a comment\n", text.replace("[statistics]", "[statistics]\nstart = 0.123\n#", 1),
+            # the material's e: [settle] sets its own, so the bed is the same
+            text.replace("restitution = 0.97", "restitution = 0.96", 1)]
+    for other in same:
+        assert protocol.state_key(parse_scene(other, "b.toml", "ci")) == key
+    assert parse_scene(same[1], "b.toml", "ci").statistics.start == 0.123
+    differs = [text.replace("rest_speed = 0.01", "rest_speed = 0.011", 1),
+               text.replace("restitution = 0.5", "restitution = 0.4", 1)]
+    for other in differs:
+        assert protocol.state_key(parse_scene(other, "b.toml")) != protocol.state_key(parse_scene(text, "b.toml"))
+    assert protocol.state_key(with_replica(parse_scene(text, "a.toml", "ci"), 2)) != key
