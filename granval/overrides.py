@@ -4,7 +4,7 @@ Three kinds, applied at two moments of the settle-then-open protocol (`protocol.
 - replica (`with_replica`): another random packing of the same scene, an independent replica; applied BEFORE
   settling, like geometry.
 - geometry (`with_angle`): the hopper angle alpha moves the plates, so the bed must settle again. It is applied
-  BEFORE settling and noted in the scene text, which keys the settled bed, so such a run gets its own bed.
+  BEFORE settling, so such a run gets its own bed (keyed by the scene as it settles: `protocol.state_key`).
 - model (`with_model`): tangential model, law variant, mu, e. Settling uses the [settle] values, so every model shares the bed;
   they are applied AFTER opening.
 Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
@@ -33,8 +33,8 @@ def note(scene: Scene, **items) -> Scene:
 
 def with_replica(scene: Scene, replica: int | None) -> Scene:
     """Independent replica `replica` (1, 2, ...) of the scene: the [sample] drawn with seed + replica - 1, so the
-    bed settles from another random packing (replica 1 is the scene as written). Applied before settling, and
-    noted in the text, which keys the bed: each replica has its own."""
+    bed settles from another random packing (replica 1 is the scene as written). Applied before settling
+    (so each replica has its own bed: another packing is another key) and noted in the text."""
     if replica is None or replica == 1:
         return scene
     if not isinstance(replica, int) or replica < 1:
