@@ -48,7 +48,8 @@ def with_replica(scene: Scene, replica: int | None) -> Scene:
 
 
 def with_angle(scene: Scene, angle: float | None) -> Scene:
-    """The hopper plates rebuilt at alpha = `angle` degrees (they are the scene's last two segments)."""
+    """The hopper plates rebuilt at alpha = `angle` degrees over the hopper's own z_range (the plates are the
+    scene's last two segments, granval.scene.build)."""
     if angle is None:
         return scene
     if scene.hopper is None:
@@ -56,10 +57,8 @@ def with_angle(scene: Scene, angle: float | None) -> Scene:
     if not 0.0 < angle < 90.0:
         raise SceneError(f"--angle {angle!r}: alpha must lie in (0, 90) degrees")
     h = scene.hopper
-    old = scene.segments[-2:]
-    z_lo, z_hi = float(old[0].corner[2]), float(old[0].corner[2] + old[0].edge2[2])
     plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
-                   for c, e1, e2 in hopper_segments(h.half_width, h.slit, angle, h.y, z_lo, z_hi))
+                   for c, e1, e2 in hopper_segments(h.half_width, h.slit, angle, h.y, *h.z_range))
     opened = dataclasses.replace(scene, segments=scene.segments[:-2] + plates,
                                  hopper=dataclasses.replace(h, angle=float(angle)))
     return note(opened, angle=f"{angle:g}")
