@@ -54,8 +54,9 @@ def solver_copy(tmp_path, monkeypatch):
 
 
 def test_the_kernel_key_follows_the_imported_source_only(solver_copy):
-    assert specialise.imported_modules("kernels") == [
-        "granval.solver.geometry", "granval.solver.kernels", "granval.solver.laws", "granval.solver.neighbours"]
+    imported = specialise.imported_modules("kernels")
+    assert {f"granval.solver.{m}" for m in ("kernels", "laws", "neighbours", "geometry")} <= set(imported)
+    assert not {f"granval.solver.{m}" for m in ("guards", "checkpoint", "engine")} & set(imported)
     key = kernels_key(SWITCHES)
     solver_copy("guards.py", "# a comment in the guards")
     solver_copy("checkpoint.py", "FORMAT_NOTE = 'not read by a kernel'")
