@@ -1,8 +1,8 @@
 """The paper's protocol (Section 2.4): settle with the slit closed, detect rest, save the bed, open the slit.
 
 The settled bed is computed once, by the Numba engine, and saved as a state file keyed by what it depends on
-(`state_key`: the scene as it settles and the code that settles it); every run that starts from it (Numba or LIGGGHTS) loads the same particles, so both engines start
-from identical states.
+(`state_key`: the scene as it settles and the code that settles it); every run that starts from it (Numba or
+LIGGGHTS) loads the same particles, so both engines start from identical states.
 """
 from __future__ import annotations
 

@@ -50,8 +50,8 @@ def specialised_source(template: str, switches: dict, where: str = "kernels.py")
                                   "specialised")
     names = re.findall(r"(?m)^([A-Z_][A-Z0-9_]*)\s*=", blocks[0])
     if sorted(names) != sorted(switches):
-        raise SpecialisationError(f"{where}: its switches block sets {', '.join(names) or 'nothing'}; "
-                                  f"specialise.py writes {', '.join(switches)} (they must be the same names, once each)")
+        raise SpecialisationError(f"{where}: its switches block sets {', '.join(names) or 'nothing'}; specialise.py "
+                                  f"writes {', '.join(switches)} (they must be the same names, once each)")
     block = "# --- switches (written by specialise.py) ---\n" + "".join(
         f"{k} = {v!r}\n" for k, v in switches.items()) + "# --- end of switches ---"
     return SWITCHES.sub(lambda _: block, template)

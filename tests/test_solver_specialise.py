@@ -25,7 +25,8 @@ def test_the_template_is_specialised_with_every_switch_written_once():
 
 
 @pytest.mark.parametrize("edit,words", [
-    (lambda t: t.replace("# --- switches", "# --- switchez", 1), ["kernels.py", "exactly one switches block", "found 0"]),
+    (lambda t: t.replace("# --- switches", "# --- switchez", 1),
+     ["kernels.py", "exactly one switches block", "found 0"]),
     (lambda t: t.replace("# --- end of switches ---", "# --- end of switches", 1), ["found 0"]),
     (lambda t: t + "\n# --- switches\nDRAG = True\n# --- end of switches ---\n", ["found 2"]),
     (lambda t: t.replace("\nDRAG = True", "\nDRAGS = True", 1), ["DRAGS", "must be the same names"]),
