@@ -100,30 +100,39 @@ MU := 0 0.05 0.15
 E := 0.9 0.95 1
 SWEEP_TAGS := numba-static $(foreach m,$(MU),numba-static-mu$(m)) $(foreach e,$(E),numba-static-e$(e))
 
-# tag -> engine and overrides: <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]
+# tag -> engine and overrides: <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]
+# (kn, N and t: Section 4.3's stiffness, steps per collision and run length, applied after settling)
 words_of = $(subst -, ,$(1))
 engine_of = $(word 1,$(call words_of,$(1)))
-option_of = $(if $(filter liggghtslaw,$(1)),--variant liggghts,$(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(1))))
+option_of = $(if $(filter liggghtslaw,$(1)),--variant liggghts,$(patsubst kn%,--stiffness %,$(patsubst N%,--steps-per-collision %,$(patsubst t%,--duration %,$(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(1)))))))
 options_of = --engine $(call engine_of,$(1)) --tangential $(word 2,$(call words_of,$(1))) \
   $(foreach w,$(wordlist 3,9,$(call words_of,$(1))),$(call option_of,$(w))) $(call ranks_of,$(1))
 # LIGGGHTS runs on LIGGGHTS_NP MPI ranks (started by $$GRANVAL_MPI_LAUNCHER, default mpirun; srun in an allocation)
 LIGGGHTS_NP ?= 1
 ranks_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP)))
 code_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(LIGGGHTS_CODE),$(SOLVER_CODE))
-scene_of = $(SCENES)/$(word 1,$(subst -a, ,$(1))).toml
-angle_of = $(if $(word 2,$(subst -a, ,$(1))),--angle $(word 2,$(subst -a, ,$(1))))
+# case -> scene and geometry: <scene>[-a<ALPHA>][-d<K>] (hopper angle, periodic depth in D: each its own bed)
+scene_of = $(SCENES)/$(word 1,$(call words_of,$(1))).toml
+angle_of = $(patsubst a%,--angle %,$(filter a%,$(wordlist 2,9,$(call words_of,$(1)))))
+geometry_of = $(call angle_of,$(1)) $(patsubst d%,--depth-diameters %,$(filter d%,$(wordlist 2,9,$(call words_of,$(1)))))
+# beds a preset cannot bring fully to rest by its cap (the ci channel at alpha = 60 stops at 0.021 against 0.02 m/s):
+# run from them anyway; every run records its bed's fastest speed and the report shows it
+MOVING_BEDS ?= $(MOVING_BEDS_$(PRESET))
+MOVING_BEDS_ci := channel_smooth-a60
+moving_of = $(if $(filter $(1),$(MOVING_BEDS)),--allow-moving-bed)
 
 # settled beds: one per geometry and replica (alpha changes the plates, so the sweep case settles its own)
 define BED
 $(R)/$(1).r$(2).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
-	$(GRANVAL) settle $$< --preset $(PRESET) $(call angle_of,$(1)) --replica $(2) --out $$@ --quiet
+	$(GRANVAL) settle $$< --preset $(PRESET) $(call geometry_of,$(1)) --replica $(2) $(call moving_of,$(1)) \
+	  --out $$@ --quiet
 endef
 
 # one run: case (scene[-a<alpha>]), replica and tag; every tag of a replica starts from that replica's bed
 define RUN
 $(R)/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) $(R)/$(1).r$(2).settled.h5 $(call code_of,$(3))
-	$(GRANVAL) run $$< --preset $(PRESET) $(call angle_of,$(1)) --replica $(2) $(call options_of,$(3)) \
-	  --settled $(R)/$(1).r$(2).settled.h5 --out $$@ --quiet
+	$(GRANVAL) run $$< --preset $(PRESET) $(call geometry_of,$(1)) --replica $(2) $(call options_of,$(3)) \
+	  $(call moving_of,$(1)) --settled $(R)/$(1).r$(2).settled.h5 --out $$@ --quiet
 endef
 
 CASES := channel_smooth channel_rough $(SWEEP)
@@ -226,27 +235,74 @@ $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
 	@mkdir -p $(@D)
 	$(PIPELINE) figure rose-tanaka $(ANGLE_STATS) --title "Smooth channel: m-dot against alpha (Fig. 2, Eq. 19)" --out $@
 
-# --- Section 4: the particle curtain (Figs. 6-8): one run, its statistics, figures and report -------------------
-#   make curtain [PRESET=ci|quick]   reports/build/curtain-<preset>.html and .pdf from runs/<preset>/curtain.r1.*
-# Incremental like Appendix A: the bed, the run, its statistics JSON (comparison/curtain.py), the figures and the
-# report are file targets redone only when their scene, code or inputs change.
+# --- Section 4: the particle curtain (Figs. 6-11): runs, their statistics, figures and report -----------------
+#   make curtain [PRESET=ci|quick]   reports/build/curtain-<preset>.html and .pdf from runs/<preset>/curtain.r1.*,
+#                                    the k_n study (Fig. 9) and the soft-particle channel (Figs. 10-11)
+#   make kn-study, make soft         the Fig. 9 runs and figure, the Fig. 10 runs, table and figure alone
+# Incremental like Appendix A: the beds, the runs, their statistics JSON (comparison/curtain.py, soft.py), the
+# figures and the report are file targets redone only when their scene, code or inputs change.
 CURTAIN_TAG ?= numba-static
 CURTAIN_RUN := $(R)/curtain.r1.$(CURTAIN_TAG)
 CURTAIN_STATS := $(CURTAIN_RUN).curtain.json
-CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width,$(R)/figures/curtain-$(k).png)
 CURTAIN_REPORT := $(BUILD)/curtain-$(PRESET)
 $(eval $(call BED,curtain,1))
 $(eval $(call RUN,curtain,1,$(CURTAIN_TAG)))
-$(CURTAIN_STATS): $(CURTAIN_RUN).h5 $(STATS_CODE)
+
+# Fig. 9: the curtain at a periodic depth of 3 D (its own bed) at several k_n, all from that bed (k_n applied after
+# settling). ci's short curtain and shallow bed show the widening only for far softer beads than the paper's.
+KN_DEPTH ?= 3
+KN_STUDY_ci := 32 0.5 0.05
+KN_STUDY_quick := 32 10 3.2
+KN_STUDY_paper := 32 10 3.2
+KN_STUDY ?= $(KN_STUDY_$(PRESET))
+KN_CASE := curtain-d$(KN_DEPTH)
+KN_TAGS := $(foreach k,$(KN_STUDY),numba-static-kn$(k))
+KN_STATS := $(foreach t,$(KN_TAGS),$(R)/$(KN_CASE).r1.$(t).curtain.json)
+$(eval $(call BED,$(KN_CASE),1))
+$(foreach t,$(KN_TAGS),$(eval $(call RUN,$(KN_CASE),1,$(t))))
+
+# Figs. 10-11: the smooth channel at alpha = 60 deg (its own bed), the resolved reference and N = 15 runs at
+# decreasing k_n (down to the curtain's regime, docs/soft-particles.md), m-dot, <v> and beta just below the exit.
+# ci and quick shorten the runs (t<DURATION>) and ci lowers the reference's k_n so that it runs in seconds.
+SOFT_CASE := channel_smooth-a60
+SOFT_REFERENCE_ci := numba-static-kn2e3-N50-t0.4
+SOFT_SWEEP_ci := $(foreach k,2e3 500 125,numba-static-kn$(k)-N15-t0.4)
+SOFT_REFERENCE_quick := numba-static-kn1e5-N50-t1.2
+SOFT_SWEEP_quick := $(foreach k,1e5 1e4 2e3,numba-static-kn$(k)-N15-t1.2)
+SOFT_REFERENCE_paper := numba-static-kn1e5-N50
+SOFT_SWEEP_paper := $(foreach k,1e5 3e4 1e4 3e3 1e3,numba-static-kn$(k)-N15)
+SOFT_REFERENCE ?= $(SOFT_REFERENCE_$(PRESET))
+SOFT_SWEEP ?= $(SOFT_SWEEP_$(PRESET))
+SOFT_EXITS := $(foreach t,$(SOFT_SWEEP),$(R)/$(SOFT_CASE).r1.$(t).exit.json)
+SOFT_TABLE := $(R)/soft-errors.csv
+$(if $(filter $(SOFT_CASE),$(ANGLE_CASES)),,$(eval $(call BED,$(SOFT_CASE),1)))
+$(foreach t,$(sort $(SOFT_REFERENCE) $(SOFT_SWEEP)),$(eval $(call RUN,$(SOFT_CASE),1,$(t))))
+
+CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width fig9 fig10 fig11,$(R)/figures/curtain-$(k).png)
+$(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
-$(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)
+$(R)/%.exit.json: $(R)/%.h5 $(STATS_CODE)
+	$(PIPELINE) soft-stats $< --out $@
+$(SOFT_TABLE): $(R)/$(SOFT_CASE).r1.$(SOFT_REFERENCE).exit.json $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) soft-errors --reference $< $(SOFT_EXITS) --out $@
+$(R)/figures/curtain-fig6.png $(R)/figures/curtain-fig7.png $(R)/figures/curtain-fig8.png \
+$(R)/figures/curtain-width.png: $(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) curtain-figure $* $< --out $@
-$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(CURTAIN_FIGURES) $(REPORT_CODE)
-	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< --figures $(CURTAIN_FIGURES) --out $@
+$(R)/figures/curtain-fig9.png: $(KN_STATS) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) section43-figure fig9 $(KN_STATS) --out $@
+$(R)/figures/curtain-fig10.png: $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) section43-figure fig10 $< --out $@
+$(R)/figures/curtain-fig11.png: $(CURTAIN_STATS) $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) section43-figure fig11 $(CURTAIN_STATS) $(SOFT_TABLE) --out $@
+$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_TABLE) $(CURTAIN_FIGURES) $(REPORT_CODE)
+	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< --kn $(KN_STATS) --soft $(SOFT_TABLE) \
+	  --figures $(CURTAIN_FIGURES) --out $@
 $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
-.PHONY: curtain
+.PHONY: curtain kn-study soft
 curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
+kn-study: $(R)/figures/curtain-fig9.png
+soft: $(R)/figures/curtain-fig10.png
 
 # --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
 # (docs/verification-benchmarks.md); the report shows them in its Verification section when made.

@@ -80,9 +80,24 @@ def shape_factor(x: np.ndarray, beta: np.ndarray) -> float:
     return float(full_width_half_maximum(x, beta) / (GAUSSIAN_FWHM * sigma)) if sigma > 0 else np.nan
 
 
+def spread(x: np.ndarray, beta: np.ndarray, beta_err: np.ndarray) -> tuple[float, float]:
+    """(sigma, its standard error): the second moment of beta(x) about its centroid, the error propagated to first
+    order from independent bin errors, d(sigma^2)/d(beta_i) = ((x_i - c)^2 - sigma^2) / sum(beta)."""
+    x, beta, err = (np.nan_to_num(np.asarray(a, float)) for a in (x, beta, beta_err))
+    total = beta.sum()
+    if not total > 0:
+        return np.nan, np.nan
+    centre = (beta * x).sum() / total
+    var = (beta * (x - centre) ** 2).sum() / total
+    if not var > 0:
+        return np.nan, np.nan
+    var_err = np.sqrt(((((x - centre) ** 2 - var) * err) ** 2).sum()) / total
+    return float(np.sqrt(var)), float(var_err / (2.0 * np.sqrt(var)))
+
+
 def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
-    """One line per grid row, top (the slit) first: y, centreline beta, peak beta, FWHM, shape factor, and the
-    sample-weighted mean u', v' over the row's bins (where the fluctuations live: Fig. 8)."""
+    """One line per grid row, top (the slit) first: y, centreline beta, peak beta, FWHM, shape factor, sigma (the
+    second moment, with its error) and the sample-weighted mean u', v' over the row's bins (Fig. 8)."""
     centre = grid.attrs["x_centre"]
     out = []
     for iy, row in sorted(grid.groupby("iy"), key=lambda item: -item[1]["y"].iloc[0]):
@@ -91,10 +106,11 @@ def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
         filled = np.isfinite(row["u_std"]) & np.isfinite(row["v_std"])
         n = row["n"].to_numpy(float)[filled]
         weights = n / n.sum() if n.sum() > 0 else n
+        sigma, sigma_err = spread(x, beta, row["beta_err"].to_numpy(float))
         out.append(dict(iy=int(iy), y=float(row["y"].iloc[0]), y_lo=float(row["y_lo"].iloc[0]),
                         y_hi=float(row["y_hi"].iloc[0]), beta_centre=float(np.interp(centre, x, beta)),
                         beta_max=float(beta.max()), width=full_width_half_maximum(x, beta),
-                        shape=shape_factor(x, beta), samples=int(row["n"].sum()),
+                        shape=shape_factor(x, beta), sigma=sigma, sigma_err=sigma_err, samples=int(row["n"].sum()),
                         u_std=float((weights * row["u_std"][filled]).sum()) if filled.any() else np.nan,
                         v_std=float((weights * row["v_std"][filled]).sum()) if filled.any() else np.nan,
                         v_mean=float((weights * row["v_mean"][filled]).sum()) if filled.any() else np.nan))

@@ -125,3 +125,102 @@ def width_figure(stats: dict, *, out=None, title: str | None = None) -> plt.Figu
     if title:
         fig.suptitle(title, fontsize=10)
     return _save(fig, out)
+
+
+# --- Section 4.3: Fig. 9 (k_n and the curtain's width), Fig. 10 (soft-particle errors and cost), Fig. 11 ---------
+
+PAPER_SOFTEST = dict(mass_flow_rate=100.0, beta=38.0, v_mean=27.0)   # % at the softest k_n (m-dot "nearly double")
+ERROR_LABELS = dict(mass_flow_rate=r"$\dot m$", v_mean=r"$\langle v\rangle$", beta=r"$\beta$")
+
+
+def kn_figure(runs: list[dict], *, out=None, title: str | None = None) -> plt.Figure:
+    """Fig. 9: beta(x) of curtain runs at several k_n, at the row holding y = -38.1 mm (else the lowest row)."""
+    from granval.comparison.soft import kn_row
+    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
+    shades = plt.get_cmap("plasma")
+    ordered = sorted(runs, key=lambda s: s["scale"]["normal_stiffness"])
+    where = ""
+    for k, stats in enumerate(ordered):
+        row, reached = kn_row(stats)
+        grid, centre = _grid(stats), stats["grid_attrs"]["x_centre"]
+        cut = grid[grid["iy"] == row["iy"]].sort_values("x")
+        slit = stats["setting"]["slit_y"]
+        where = "y = -38.1 mm" if reached else f"the lowest row, y = {(row['y'] - slit) * MM:.2f} mm"
+        ax.errorbar((cut["x"] - centre) * MM, 100 * cut["beta"], yerr=100 * cut["beta_err"],
+                    fmt=f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, capsize=2, lw=1.0,
+                    color=shades(0.85 * k / max(1, len(ordered) - 1)),
+                    label=f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel(r"volume fraction $\beta$ (%)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    depth = ordered[0]["scale"]["depth_diameters"] if ordered else float("nan")
+    ax.set_title(title or rf"$\beta$ against x at {where} for several $k_n$ (Fig. 9; depth {depth:.3g} D)",
+                 fontsize=10)
+    return _save(fig, out)
+
+
+def soft_figure(table: pd.DataFrame, *, out=None, title: str | None = None) -> plt.Figure:
+    """Fig. 10 with its cost axis: (a) the percent errors of m-dot, <v>, beta below the exit against k_n (N = 15
+    runs against the resolved reference), the paper's values at its softest k_n marked; (b) each run's warm run
+    time against k_n (compile apart), the reference's starred."""
+    fig, (ax, ax_t) = plt.subplots(1, 2, figsize=(10.5, 4.6), constrained_layout=True)
+    runs = table[~table["reference"]].sort_values("k_n")
+    colours = dict(mass_flow_rate="tab:blue", v_mean="tab:green", beta="tab:red")
+    for k, (q, label) in enumerate(ERROR_LABELS.items()):
+        ax.errorbar(runs["k_n"], runs[f"{q}_error"], yerr=runs[f"{q}_error_se"], fmt=f"-{MARKERS[k]}", mfc="none",
+                    capsize=3, color=colours[q], label=f"{label} (this study)")
+        if len(runs):
+            ax.plot(runs["k_n"].min(), PAPER_SOFTEST[q], marker=MARKERS[k], ls="none", color=colours[q], ms=9,
+                    alpha=0.45, label=f"{label}: the paper at its softest k_n")
+    ax.axhline(0, color="0.5", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel(r"$k_n$ (N/m), N = 15")
+    ax.set_ylabel("error against the resolved reference (%)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title("(a) errors just below the hopper exit", loc="left", fontsize=10)
+    ax_t.plot(runs["k_n"], runs["run_seconds"], "-o", mfc="none", color="k", label="N = 15")
+    ref = table[table["reference"]]
+    ax_t.plot(ref["k_n"], ref["run_seconds"], "*", ms=12, color="tab:orange",
+              label=f"reference (N = {ref['N'].iloc[0]:g})" if len(ref) else "reference")
+    ax_t.set_xscale("log")
+    ax_t.set_yscale("log")
+    ax_t.set_xlabel(r"$k_n$ (N/m)")
+    ax_t.set_ylabel("warm run time (s, one thread; compile apart)")
+    ax_t.grid(alpha=0.3, which="both")
+    ax_t.legend(fontsize=7)
+    ax_t.set_title("(b) what each run costs", loc="left", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, out)
+
+
+def scaled_figure(stats: dict, scaled: dict, *, out=None, title: str | None = None) -> plt.Figure:
+    """Fig. 11: beta(x) at the curtain's heights scaled by the measured exit errors under free fall (solid), the
+    unscaled profiles (Fig. 6) faint, and the experiment's 21 +- 2 % band."""
+    grid, slit_y = _grid(stats), stats["setting"]["slit_y"]
+    centre = stats["grid_attrs"]["x_centre"]
+    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
+    shades = plt.get_cmap("viridis")
+    heights = scaled["heights"]
+    for k, h in enumerate(heights):
+        row = grid[grid["iy"] == h["iy"]].sort_values("x")
+        colour = shades(0.85 * k / max(1, len(heights) - 1))
+        x = (row["x"] - centre) * MM
+        ax.plot(x, 100 * row["beta"], ":", color=colour, lw=0.8)
+        ax.plot(x, 100 * h["factor"] * row["beta"], f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, lw=1.2,
+                color=colour, label=f"{_height_label(h, slit_y)}: x {h['factor']:.2f}")
+    ax.axhspan(100 * (EXPERIMENT_MIDPOINT["beta"] - EXPERIMENT_MIDPOINT["beta_err"]),
+               100 * (EXPERIMENT_MIDPOINT["beta"] + EXPERIMENT_MIDPOINT["beta_err"]), color="0.85", zorder=0,
+               label="Wagner et al. 2012 at the midpoint: 21 +- 2 %")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel(r"volume fraction $\beta$ (%)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title or (rf"$\beta$ scaled for $e_\beta$ = {100 * scaled['e_beta']:+.0f} %, "
+                           rf"$e_v$ = {100 * scaled['e_v']:+.0f} % under free fall (Fig. 11; dotted: unscaled)"),
+                 fontsize=10)
+    return _save(fig, out)

@@ -9,6 +9,10 @@ Each comes as a `blocks.Blocking` over the bins (value, se, dof, block length, n
 sums of `profiles.bin_sums` (one row per 30 fps frame pair, or per frame for beta) and the per-interval mass through
 the slit are cut into blocks of doubling length until the Lee et al. criterion finds the plateau (blocks.py).
 Bins with fewer than MIN_SAMPLES velocity samples carry NaN for the velocity quantities.
+
+`exit_estimates` takes m-dot, <v> and beta the same way in a second window, just below the hopper exit
+(`exit_window`: across the slit, 2 D high unless the scene's [statistics] exit_window says otherwise): Section
+4.3's soft-particle errors (Fig. 10).
 """
 from __future__ import annotations
 
@@ -64,6 +68,38 @@ def channel_estimates(traj: Trajectory, *, y_window: tuple[float, float], t_star
     centre, half = 0.5 * (x_edges[0] + x_edges[-1]), 0.5 * (x_edges[-1] - x_edges[0])
     x_over_w = (0.5 * (x_edges[:-1] + x_edges[1:]) - centre) / half
     return out, x_over_w
+
+
+EXIT_HEIGHT = 2.0           # the exit window's default height below the slit, in mean diameters D
+EXIT_QUANTITIES = ("mass_flow_rate", "v_mean", "beta")
+
+
+def exit_window(scene, slit_y: float, diameter: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(x range, y window) just below the hopper exit: across the slit (|x - centre| < slit / 2) and from the
+    scene's [statistics] exit_window, else EXIT_HEIGHT diameters below the slit plane, up to it."""
+    stats, hopper = scene.statistics, scene.hopper
+    if hopper is None:
+        raise ValueError("the scene has no [hopper]: no exit to take statistics below")
+    y_window = stats.exit_window if stats is not None and stats.exit_window is not None else \
+        (slit_y - EXIT_HEIGHT * diameter, slit_y)
+    return (-0.5 * hopper.slit, 0.5 * hopper.slit), tuple(y_window)
+
+
+def exit_estimates(traj: Trajectory, *, x_range: tuple[float, float], y_window: tuple[float, float], t_start: float,
+                   slit_y: float, depth: float | None = None, frame_rate: float | None = None) -> dict[str, Blocking]:
+    """{quantity: Blocking} in one window below the hopper exit (Section 4.3, Fig. 10): m-dot through the slit
+    plane, <v> of the displacement velocities (every stored frame unless `frame_rate`) of the beads in the window,
+    and their volume fraction beta; the same blocked sums as `channel_estimates`, on a second window."""
+    from granval.comparison.velocities import output_interval
+    rate = frame_rate if frame_rate is not None else 1.0 / output_interval(traj.time)
+    s = bin_sums(traj, np.array(x_range, float), np.array(y_window, float), depth, t_start, rate)
+    out = {"v_mean": _masked(blocking(dict(count=s.count, sv=s.sv), _mean("sv", s.v0)),
+                             s.count.sum(axis=0) < MIN_SAMPLES),
+           "beta": blocking(dict(volume=s.volume, frames=np.ones(len(s.volume))),
+                            lambda t: t["volume"] / t["frames"][:, None] / s.bin_volume)}
+    mass, dt = slit_series(traj, slit_y, t_start)
+    out["mass_flow_rate"] = blocking(dict(mass=mass, time=dt), lambda t: t["mass"] / t["time"])
+    return {q: out[q] for q in EXIT_QUANTITIES}
 
 
 def slit_series(traj: Trajectory, y_plane: float, t_start: float) -> tuple[np.ndarray, np.ndarray]:

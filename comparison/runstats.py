@@ -64,6 +64,9 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
         info["restitution"] = float(overrides["restitution"])
     if "angle" in overrides:
         info["angle"] = float(overrides["angle"])
+    if "stiffness" in overrides:
+        info["normal_stiffness"] = float(overrides["stiffness"])
+    info["steps_per_collision"] = float(overrides.get("steps_per_collision", scene.time.steps_per_collision))
     return dict(run=str(run), info=info, statistics=dict(y_window=list(stats.y_window or ()), slit_y=stats.slit_y,
                                                          start=stats.start, n_blocks=blocks),
                 profile=profile.to_dict(orient="list"), profile_attrs={k: _plain(v) for k, v in profile.attrs.items()},

@@ -63,10 +63,11 @@ def _plan(args) -> int:
 
 
 def _run(args) -> int:
-    from granval.overrides import with_angle, with_model, with_replica
+    from granval.overrides import with_angle, with_depth, with_model, with_replica
     from granval.protocol import bed_attrs, open_settled, prepare
     # replica and geometry come before settling: each settles its own bed
-    scene = with_angle(with_replica(load_scene(args.scene, args.preset), args.replica), args.angle)
+    scene = with_angle(with_depth(with_replica(load_scene(args.scene, args.preset), args.replica),
+                                  args.depth_diameters), args.angle)
     out = Path(args.out)
     _check_writable(out)
     from granval.solver.guards import check_initial_overlaps, impact_warnings
@@ -93,7 +94,8 @@ def _run(args) -> int:
     bed = bed_attrs(info)
     # the model overrides come after opening: settling used the [settle] values, so they share the bed
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
-                       variant=args.variant, settled=info.get("settled_state"))
+                       variant=args.variant, stiffness=args.stiffness, steps_per_collision=args.steps_per_collision,
+                       duration=args.duration, settled=info.get("settled_state"))
     from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
     time_step(scene)               # a refused dt stops both engines before anything is written
@@ -131,9 +133,10 @@ def _run(args) -> int:
 
 def _settle(args) -> int:
     """Settle a scene's bed (Section 2.4) into one state file, for `granval run --settled` (the make pipeline)."""
-    from granval.overrides import with_angle, with_replica
+    from granval.overrides import with_angle, with_depth, with_replica
     from granval.protocol import settle_to
-    scene = with_angle(with_replica(load_scene(args.scene, args.preset), args.replica), args.angle)
+    scene = with_angle(with_depth(with_replica(load_scene(args.scene, args.preset), args.replica),
+                                  args.depth_diameters), args.angle)
     if scene.settle is None:
         raise SceneError(f"{args.scene}: the scene has no [settle] stage")
     out = Path(args.out)
@@ -380,6 +383,13 @@ def main(argv=None) -> int:
     run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
     run.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
     run.add_argument("--variant", choices=["paper", "liggghts"], help="override [contact] variant (the law set)")
+    run.add_argument("--stiffness", type=POSITIVE, metavar="KN",
+                     help="override [contact] normal_stiffness k_n, N/m (after settling: dt = tau/N again)")
+    run.add_argument("--steps-per-collision", type=_number(float, lo=4.0), metavar="N",
+                     help="override [time] steps_per_collision N (dt = tau/N, Eq. 17)")
+    run.add_argument("--duration", type=POSITIVE, metavar="T", help="override [time] duration: seconds after opening")
+    run.add_argument("--depth-diameters", type=POSITIVE, metavar="K",
+                     help="set a periodic depth (z) to K mean diameters; box, plates, sample count scale (own bed)")
     run.add_argument("--replica", type=_number(int, lo=1), metavar="K",
                      help="independent replica K = 1, 2, ...: [sample] seed + K - 1 (own bed)")
     run.add_argument("--allow-moving-bed", action="store_true",
@@ -390,6 +400,8 @@ def main(argv=None) -> int:
     settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
     settle.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees")
+    settle.add_argument("--depth-diameters", type=POSITIVE, metavar="K",
+                        help="set a periodic depth (z) to K mean diameters (box, plates, sample count scale)")
     settle.add_argument("--replica", type=_number(int, lo=1), metavar="K",
                         help="independent replica K = 1, 2, ...: [sample] seed + K - 1")
     settle.add_argument("--quiet", action="store_true", help="no progress bar")

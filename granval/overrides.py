@@ -3,20 +3,26 @@
 Three kinds, applied at two moments of the settle-then-open protocol (`protocol.py`):
 - replica (`with_replica`): another random packing of the same scene, an independent replica; applied BEFORE
   settling, like geometry.
-- geometry (`with_angle`): the hopper angle alpha moves the plates, so the bed must settle again. It is applied
-  BEFORE settling, so such a run gets its own bed (keyed by the scene as it settles: `protocol.state_key`).
-- model (`with_model`): tangential model, law variant, mu, e. Settling uses the [settle] values, so every model shares the bed;
-  they are applied AFTER opening.
+- geometry (`with_angle`, `with_depth`): the hopper angle alpha moves the plates, a periodic depth (in mean
+  diameters) changes the box and the number of beads, so the bed must settle again. They are applied BEFORE
+  settling, so such a run gets its own bed (keyed by the scene as it settles: `protocol.state_key`).
+- model (`with_model`): tangential model, law variant, mu, e, k_n, N and the run's duration. Settling uses the
+  scene's own values (and [settle]'s), so every model shares the bed; they are applied AFTER opening. A k_n or N
+  override recomputes dt = tau/N (Eq. 17) for the new contact (an explicit [time] dt is dropped).
 Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
 trajectory (attrs['scene']), so a run says what it was run with without a change to either engine's writer.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 
-from granval.generators import hopper_segments
-from granval.scene import Scene, SceneError, Segment, parse_scene
+import numpy as np
+
+from granval.generators import GeneratorError, hopper_segments
+from granval.limits import lattice_capacity
+from granval.scene import Scene, SceneError, Sections, Segment, build, parse_scene, parse_sections
 
 TANGENTIAL = ("none", "static", "history")
 VARIANTS = ("paper", "liggghts")
@@ -64,9 +70,70 @@ def with_angle(scene: Scene, angle: float | None) -> Scene:
     return note(opened, angle=f"{angle:g}")
 
 
+def with_depth(scene: Scene, diameters: float | None) -> Scene:
+    """The scene with its periodic depth set to `diameters` mean diameters (Fig. 9 uses 3 D, the curtain 10 D):
+    box, plates, sample region and count, drag zone scale with it (`periodic_depth`). Applied before settling (its
+    own bed), after `with_replica` (whose seed it keeps)."""
+    if diameters is None:
+        return scene
+    replica = int(overrides_of(scene.text).get("replica", 1))
+    return note(_deepened(scene.text, scene.source or "<scene>", scene.preset, diameters, replica - 1),
+                depth_diameters=f"{diameters:g}")
+
+
+def _deepened(text: str, source: str, preset: str, diameters: float, seed_offset: int = 0) -> Scene:
+    try:
+        sections = periodic_depth(parse_sections(text, preset or None, seed_offset), diameters)
+        return build(sections, text, source, preset or "")
+    except (SceneError, GeneratorError) as err:
+        raise SceneError(f"{source}: {err}") from None
+
+
+def periodic_depth(sections: Sections, diameters: float) -> Sections:
+    """The parsed scene with its periodic depth (z) set to `diameters` mean [sample] diameters. Everything spanning
+    the depth scales with it: the box, the plates' z_range, the sample region and the drag zone; the sample count
+    scales too, so the bed keeps its height, capped at what the region's lattice holds (a narrower depth loses
+    whole lattice layers: the bed is then lower, and the run records its count)."""
+    where = "--depth-diameters"
+    if not (isinstance(diameters, (int, float)) and math.isfinite(diameters) and diameters > 0):
+        raise SceneError(f"{where} {diameters!r}: the depth must be a finite number of diameters > 0")
+    box, sample = sections.box, sections.sample
+    if box is None or not box.periodic[2]:
+        raise SceneError(f"{where}: the scene's [box] is not periodic along z, so it has no periodic depth to set")
+    if sample is None or sections.particles or sections.rough_walls:
+        raise SceneError(f"{where}: only a scene whose particles all come from one [sample] can change its depth")
+    if sections.segments or any(abs(p.normal[2]) > 0 for p in sections.planes):
+        raise SceneError(f"{where}: the scene has walls across z; only a wall-free periodic depth can change")
+    z0 = float(box.lo[2])
+    factor = diameters * sample.mean_diameter / (float(box.hi[2]) - z0)
+
+    def along(z):
+        return z0 + (float(z) - z0) * factor
+
+    def scaled(vector):
+        return np.array([vector[0], vector[1], along(vector[2])], float)
+
+    largest = sample.mean_diameter * (1.0 + sample.cutoff_sigma * sample.std_fraction)
+    lo, hi = scaled(sample.region_lo), scaled(sample.region_hi)
+    count = max(1, int(round(sample.count * factor)))
+    if sample.placement == "lattice":
+        count = min(count, int(lattice_capacity(lo + 0.51 * largest, hi - 0.51 * largest, 1.03 * largest)))
+    changed = dict(box=dataclasses.replace(box, hi=scaled(box.hi)),
+                   sample=dataclasses.replace(sample, region_lo=lo, region_hi=hi, count=count))
+    if sections.hopper is not None:
+        changed["hopper"] = dataclasses.replace(sections.hopper,
+                                                z_range=tuple(along(z) for z in sections.hopper.z_range))
+    if sections.drag is not None:
+        changed["drag"] = dataclasses.replace(sections.drag, lo=scaled(sections.drag.lo), hi=scaled(sections.drag.hi))
+    return dataclasses.replace(sections, **changed)
+
+
 def with_model(scene: Scene, *, tangential: str | None = None, friction: float | None = None,
-               restitution: float | None = None, variant: str | None = None, settled: str | None = None) -> Scene:
-    """The scene with another tangential model, mu, e or law variant (and the settled bed it started from noted)."""
+               restitution: float | None = None, variant: str | None = None, settled: str | None = None,
+               stiffness: float | None = None, steps_per_collision: float | None = None,
+               duration: float | None = None) -> Scene:
+    """The scene with another tangential model, mu, e, law variant, normal stiffness k_n, steps per collision N or
+    run duration (and the settled bed it started from noted)."""
     if tangential is not None and tangential not in TANGENTIAL:
         raise SceneError(f"--tangential {tangential!r}: use one of {', '.join(TANGENTIAL)}")
     if variant is not None and variant not in VARIANTS:
@@ -75,15 +142,33 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
         raise SceneError(f"--friction {friction!r}: mu must be >= 0")
     if restitution is not None and not 0.0 < restitution <= 1.0:
         raise SceneError(f"--restitution {restitution!r}: e must lie in (0, 1]")
+    if stiffness is not None and not (math.isfinite(stiffness) and stiffness > 0.0):
+        raise SceneError(f"--stiffness {stiffness!r}: k_n must be a finite number > 0 (N/m)")
+    if steps_per_collision is not None and not (math.isfinite(steps_per_collision) and steps_per_collision >= 4.0):
+        raise SceneError(f"--steps-per-collision {steps_per_collision!r}: N must be a finite number >= 4")
+    if duration is not None and not (math.isfinite(duration) and duration >= scene.time.output_interval):
+        raise SceneError(f"--duration {duration!r}: the run must last at least one output interval "
+                         f"({scene.time.output_interval:g} s)")
     material = dataclasses.replace(
         scene.material,
         friction=scene.material.friction if friction is None else float(friction),
         restitution=scene.material.restitution if restitution is None else float(restitution))
     contact = dataclasses.replace(scene.contact, tangential=tangential or scene.contact.tangential,
-                                  variant=variant or scene.contact.variant)
-    changed = dataclasses.replace(scene, material=material, contact=contact)
+                                  variant=variant or scene.contact.variant,
+                                  normal_stiffness=scene.contact.normal_stiffness if stiffness is None
+                                  else float(stiffness))
+    time = scene.time
+    if stiffness is not None or steps_per_collision is not None:
+        time = dataclasses.replace(time, dt=None, steps_per_collision=time.steps_per_collision
+                                   if steps_per_collision is None else float(steps_per_collision))
+    if duration is not None:
+        time = dataclasses.replace(time, duration=float(duration))
+    changed = dataclasses.replace(scene, material=material, contact=contact, time=time)
     return note(changed, tangential=tangential, variant=variant, friction=None if friction is None else f"{friction:g}",
-                restitution=None if restitution is None else f"{restitution:g}", settled=settled)
+                restitution=None if restitution is None else f"{restitution:g}",
+                stiffness=None if stiffness is None else f"{stiffness:g}",
+                steps_per_collision=None if steps_per_collision is None else f"{steps_per_collision:g}",
+                duration=None if duration is None else f"{duration:g}", settled=settled)
 
 
 def overrides_of(text: str) -> dict:
@@ -95,12 +180,19 @@ def overrides_of(text: str) -> dict:
 
 
 def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
-    """The scene a run was made from: the text and preset stored in it, its geometry override (alpha) applied
-    again, so walls, plates, slit, drag zone and [statistics] are those the engine ran with. None without a scene
-    (synthetic trajectories)."""
+    """The scene a run was made from: the text and preset stored in it, its geometry overrides (periodic depth,
+    alpha) and its k_n, N and duration applied again, so walls, plates, slit, drag zone, [statistics] and the
+    contact are those the engine ran with. None without a scene (synthetic trajectories)."""
     text = attrs.get("scene")
     if not text:
         return None
-    scene = parse_scene(text, attrs.get("scene_path") or "<run>", preset or attrs.get("preset") or None)
-    angle = overrides_of(text).get("angle")
-    return with_angle(scene, float(angle)) if angle is not None else scene
+    done = overrides_of(text)
+    source, preset = attrs.get("scene_path") or "<run>", preset or attrs.get("preset") or None
+    scene = parse_scene(text, source, preset) if done.get("depth_diameters") is None else \
+        _deepened(text, source, preset, float(done["depth_diameters"]))
+    if done.get("angle") is not None:
+        scene = with_angle(scene, float(done["angle"]))
+    ran = {key: float(done[name]) for key, name in (("stiffness", "stiffness"),
+                                                   ("steps_per_collision", "steps_per_collision"),
+                                                   ("duration", "duration")) if name in done}
+    return with_model(scene, **ran) if ran else scene

@@ -30,7 +30,16 @@ CAPTIONS = {
     "curtain-width": "(a) the curtain's width, the full width at half maximum of beta(x), and (b) its centreline beta "
                      "against y, with the paper's and the experiment's values at the curtain's midpoint where the "
                      "domain reaches it.",
+    "curtain-fig9": "Volume fraction beta against x for several k_n at a periodic depth of 3 D (the paper's Fig. 9), at "
+                    "the row holding y = -38.1 mm, else the lowest row of the domain (the title says which).",
+    "curtain-fig10": "(a) Percent errors of m-dot, <v> and beta just below the hopper exit of the smooth channel at "
+                     "alpha = 60 deg, N = 15 runs against the resolved reference (the paper's Fig. 10; bars: one "
+                     "standard error, reference and run propagated); faint markers: the paper's values at its softest "
+                     "k_n. (b) The warm run time of each run (one thread, the JIT compile apart).",
+    "curtain-fig11": "The curtain's beta(x) scaled by the measured errors of the softest N = 15 run under free fall "
+                     "(the paper's Fig. 11; dotted: the unscaled profiles of Fig. 6), and the experiment's band.",
 }
+PAPER_SOFT = dict(mass_flow_rate=1.0, beta=0.38, v_mean=0.27, beta_exit_softest=0.60)   # Section 4.3
 
 
 def _row_at(stats: dict, paper_y: float) -> dict | None:
@@ -147,7 +156,102 @@ def _heights_note(stats: dict) -> str:
             "height below the domain is answered at its lowest row (the table says so).</p>")
 
 
-def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list) -> Path:
+def kn_section(runs: list[dict]) -> str:
+    """Fig. 9's table: per k_n the row it is taken at, centreline and peak beta, FWHM, sigma, m-dot, cost."""
+    from granval.comparison.soft import kn_row
+    if not runs:
+        return "<p class=note>No k_n study in this report (make curtain builds it).</p>"
+    ordered = sorted(runs, key=lambda r: r["scale"]["normal_stiffness"])
+    rows, reached = [], True
+    for r in ordered:
+        row, hit = kn_row(r)
+        reached &= hit
+        rows.append([_num(r["scale"]["normal_stiffness"], "{:g}"), _num(r["scale"]["depth_diameters"], "{:.3g}"),
+                     f"{(row['y'] - r['setting']['slit_y']) * MM:.2f}", _num(100 * row["beta_centre"], "{:.1f}"),
+                     _num(row["width"] * MM, "{:.3f}"),
+                     f"{_num(row['sigma'] * MM, '{:.3f}')} &plusmn; {_num(row['sigma_err'] * MM, '{:.3f}')}",
+                     f"{r['flow']['rate']:.4g} &plusmn; {r['flow']['err']:.2g}",
+                     _num(r["info"].get("run_seconds"), "{:.1f}")])
+    soft, stiff = kn_row(ordered[0])[0], kn_row(ordered[-1])[0]
+    ratio = stiff["sigma"] / soft["sigma"] if soft["sigma"] else np.nan
+    z = (soft["sigma"] - stiff["sigma"]) / np.hypot(soft["sigma_err"], stiff["sigma_err"])
+    where = ("at y = -38.1 mm" if reached else
+             "at the lowest row of this domain (it does not reach y = -38.1 mm)")
+    return ("<p>The paper (Fig. 9, depth 3 D, y = -38.1 mm): <b>as k<sub>n</sub> is increased the curtain becomes "
+            "narrower</b>; with the correct stiffness it might approach the experiment's 2 mm. This study, "
+            f"{where}: the stiffest beads' curtain has {ratio:.3f} of the softest's width &sigma; "
+            f"(the difference is {z:.1f} of its standard error).</p>"
+            + _table(["k<sub>n</sub> (N/m)", "depth (D)", "row y (mm)", "centreline &beta; (%)", "FWHM (mm)",
+                      "&sigma; (mm)", "m-dot (kg/s)", "run time (s)"], rows, left=0))
+
+
+def soft_section(table: pd.DataFrame | None) -> str:
+    """Fig. 10's table and what accuracy costs: errors against the reference, each run's time."""
+    if table is None or not len(table):
+        return "<p class=note>No soft-particle study in this report (make curtain builds it).</p>"
+    ref = table[table["reference"]].iloc[0]
+    runs = table[~table["reference"]].sort_values("k_n", ascending=False)
+
+    def err(r, q):
+        return f"{r[q + '_error']:+.1f} &plusmn; {r[q + '_error_se']:.1f}"
+    rows = [[_num(r["k_n"], "{:g}"), _num(r["N"], "{:g}"), f"{r['mass_flow_rate']:.4g}", f"{r['v_mean']:.4g}",
+             f"{100 * r['beta']:.1f}", err(r, "mass_flow_rate"), err(r, "v_mean"), err(r, "beta"),
+             _num(r["run_seconds"], "{:.1f}"), _num(r["compile_seconds"], "{:.1f}"),
+             _num(ref["run_seconds"] / r["run_seconds"] if r["run_seconds"] else np.nan, "{:.3g}")]
+            for _, r in pd.concat([table[table["reference"]], runs]).iterrows()]
+    softest = runs.iloc[-1] if len(runs) else ref
+    paper = [["the paper, softest k<sub>n</sub>", "15", "&ndash;", "&ndash;",
+              f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} (softest)",
+              f"&asymp; +{100 * PAPER_SOFT['mass_flow_rate']:.0f} (nearly double)",
+              f"+{100 * PAPER_SOFT['v_mean']:.0f}", f"+{100 * PAPER_SOFT['beta']:.0f}", "&ndash;", "&ndash;", "&ndash;"]]
+    head = ["k<sub>n</sub> (N/m)", "N", "m-dot (kg/s)", "&lang;v&rang; (m/s)", "&beta; (%)", "m-dot error (%)",
+            "&lang;v&rang; error (%)", "&beta; error (%)", "run time (s)", "compile (s)", "reference time / run time"]
+    return (f"<p>The smooth channel at &alpha; = {ref['angle']:g} deg ({int(ref['free_particles'])} beads): the "
+            f"reference k<sub>n</sub> = {ref['k_n']:g} N/m, N = {ref['N']:g} (the paper's: 10<sup>5</sup> N/m, N = 50), "
+            f"then N = 15 at decreasing k<sub>n</sub>. Errors are 100 (|q| / |q<sub>ref</sub>| - 1), positive when "
+            "the run's magnitude is larger; &plusmn; one standard error from both runs' Flyvbjerg-Petersen errors. "
+            f"The softest run (k<sub>n</sub> = {softest['k_n']:g} N/m) costs {softest['run_seconds']:.1f} s against the "
+            f"reference's {ref['run_seconds']:.1f} s; its m-dot is off by {softest['mass_flow_rate_error']:+.1f} %, "
+            f"<v> by {softest['v_mean_error']:+.1f} %, beta by {softest['beta_error']:+.1f} % (the paper: m-dot "
+            "nearly double, beta +38 %, <v> +27 %, and beta = 60 % at the exit).</p>"
+            + _table(head, rows + paper, left=0) + _bed_status(table))
+
+
+def _bed_status(table: pd.DataFrame) -> str:
+    moving = table[table["settled_at_rest"].astype(str).str.lower() == "false"]
+    if not len(moving):
+        return ""
+    return (f"<p class=note>The channel's bed was not quite at rest when the slit opened (fastest bead "
+            f"{moving['settled_max_speed'].max():.3g} m/s; the make target accepts it with --allow-moving-bed).</p>")
+
+
+def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
+    """Fig. 11's numbers: the scale factor and the scaled centreline beta at each height; the paper's 43 % scaled
+    the same way with its own errors."""
+    from granval.comparison.soft import free_fall_scale, scaled_curtain
+    if table is None or not len(table[~table["reference"]]):
+        return "<p class=note>No Fig. 11 here: it needs the soft-particle study's errors.</p>"
+    worst = table[~table["reference"]].sort_values("k_n").iloc[0]
+    sc = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
+    slit = stats["setting"]["slit_y"]
+    rows = [[f"{(h['y'] - slit) * MM:.2f}", f"{h['factor']:.3f}", _num(100 * h["beta_centre"], "{:.1f}"),
+             _num(100 * h["scaled_centre"], "{:.1f}")] for h in sc["heights"]]
+    paper_factor = float(free_fall_scale(0.0381, sc["v0"], PAPER_SOFT["beta"], PAPER_SOFT["v_mean"]))
+    return (f"<p>The paper assumes the curtain's beads carry the channel's softest-case errors at the exit "
+            f"(its 38 % for &beta;, 27 % for &lang;v&rang;) and the beads then fall freely: each column keeps "
+            "its flux &beta; v, so below the exit &beta;<sub>c</sub>/&beta; = [1/((1+e<sub>&beta;</sub>)(1+e<sub>v</sub>))] "
+            "(v<sub>0</sub>&sup2; + 2gh)<sup>1/2</sup> / (v<sub>0</sub>&sup2;/(1+e<sub>v</sub>)&sup2; + 2gh)<sup>1/2</sup>, "
+            "h the drop below the exit row. "
+            f"Here with the measured errors of the softest run (k<sub>n</sub> = {worst['k_n']:g} N/m): e<sub>&beta;</sub> = "
+            f"{worst['beta_error']:+.1f} %, e<sub>v</sub> = {worst['v_mean_error']:+.1f} %, v<sub>0</sub> = "
+            f"{sc['v0']:.3g} m/s at the top row. The paper's 43 % at y = -38.1 mm scaled the same way with its own "
+            f"errors (and this v<sub>0</sub>) becomes {100 * 0.43 * paper_factor:.1f} %, near the experiment's "
+            "21 &plusmn; 2 %, which is the paper's point.</p>"
+            + _table(["y (mm)", "scale factor", "centreline &beta; (%)", "scaled centreline &beta; (%)"], rows, left=0))
+
+
+def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, kn_study: list | None = None,
+                         soft: pd.DataFrame | None = None) -> Path:
     figures = [Path(f) for f in figures]
     st, flow = stats["setting"], stats["flow"]
     rate = "the paper's 30 frames/s" if abs(st["frame_rate"] - 30.0) < 1e-6 else \
@@ -185,6 +289,12 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list) 
         "<h2>Mean and fluctuation velocities (Figs. 7 and 8)</h2>",
         *[_figure(f, CAPTIONS[key]) for key in ("curtain-fig7", "curtain-fig8") for f in figures
           if f.stem.startswith(key)],
+        "<h2>Stiffness and the curtain's width (Fig. 9)</h2>", kn_section(kn_study or []),
+        *[_figure(f, CAPTIONS["curtain-fig9"]) for f in figures if f.stem.startswith("curtain-fig9")],
+        "<h2>Soft-particle errors and what accuracy costs (Fig. 10)</h2>", soft_section(soft),
+        *[_figure(f, CAPTIONS["curtain-fig10"]) for f in figures if f.stem.startswith("curtain-fig10")],
+        "<h2>The volume fraction scaled by the errors (Fig. 11)</h2>", scaled_section(stats, soft),
+        *[_figure(f, CAPTIONS["curtain-fig11"]) for f in figures if f.stem.startswith("curtain-fig11")],
         "</body></html>",
     ]
     return write_page(out, parts)

@@ -1,5 +1,6 @@
 """The make pipeline's steps after the runs: `python -m granval.reports.pipeline stats|figure|agreement|report|pdf`,
-and for Section 4's curtain `curtain-stats|curtain-figure|curtain-report`.
+for Section 4's curtain `curtain-stats|curtain-figure|curtain-report`, and for Section 4.3 (Figs. 9-11)
+`soft-stats|soft-errors|section43-figure`.
 
 Each step reads files and writes one file (renamed into place when complete), so make's timestamps decide what is
 redone. Runs are named runs/<preset>/<case>.<tag>.h5 (reports/appendix_a.py).
@@ -192,8 +193,93 @@ def curtain_report(args):
     from granval.comparison.runstats import read_statistics
     from granval.reports.curtain import write_curtain_report
     out = write_curtain_report(Path(args.out), preset=args.preset, stats=read_statistics(args.stats),
-                               figures=args.figures)
+                               figures=args.figures, kn_study=[read_statistics(p) for p in args.kn or []],
+                               soft=read_soft_table(args.soft) if args.soft else None)
     print(f"wrote {out}")
+
+
+def soft_stats(args):
+    from granval.comparison.runstats import write_statistics
+    from granval.comparison.soft import run_exit_statistics
+    write_statistics(run_exit_statistics(args.run), args.out)
+    print(f"wrote {args.out}")
+
+
+SOFT_COLUMNS = ["run", "reference", "k_n", "N", "angle", "free_particles", "steps", "dt", "run_seconds",
+                "compile_seconds", "particle_steps_per_s", "settled_at_rest", "settled_max_speed"]
+
+
+def soft_table(reference: dict, runs: list[dict]) -> pd.DataFrame:
+    """Fig. 10's table: the reference and each run, m-dot, <v>, beta below the exit with their errors, the percent
+    errors against the reference with their propagated errors (comparison/soft.py), and each run's cost."""
+    from granval.comparison.noise import EXIT_QUANTITIES
+    from granval.comparison.soft import percent_errors
+    rows = []
+    for s, is_ref in [(reference, True)] + [(r, False) for r in runs]:
+        i = s["info"]
+        row = dict(run=s["run"], reference=is_ref, k_n=i["normal_stiffness"], N=i["steps_per_collision"],
+                   angle=i["angle"], free_particles=i["free_particles"], steps=i.get("steps"), dt=i.get("dt"),
+                   run_seconds=i.get("run_seconds"), compile_seconds=i.get("compile_seconds"),
+                   particle_steps_per_s=i.get("particle_steps_per_s"), settled_at_rest=i.get("settled_at_rest"),
+                   settled_max_speed=i.get("settled_max_speed"))
+        errors = percent_errors(s, reference)
+        for q in EXIT_QUANTITIES:
+            row[q], row[f"{q}_se"] = s["exit"][q]["value"], s["exit"][q]["se"]
+            row[f"{q}_error"], row[f"{q}_error_se"] = errors[q]
+        rows.append(row)
+    columns = SOFT_COLUMNS + [f"{q}{suffix}" for q in EXIT_QUANTITIES for suffix in ("", "_se", "_error", "_error_se")]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def read_soft_table(path) -> pd.DataFrame:
+    table = pd.read_csv(path)
+    missing = [c for c in ("reference", "k_n", "run_seconds", "beta_error", "v_mean_error") if c not in table]
+    if missing:
+        raise ValueError(f"{path}: not a soft-errors table (no column {missing[0]})")
+    table["reference"] = table["reference"].astype(bool)
+    return table
+
+
+def soft_errors(args):
+    from granval.comparison.runstats import read_statistics
+    table = soft_table(read_statistics(args.reference), [read_statistics(p) for p in args.runs])
+    partial = Path(args.out).with_name(Path(args.out).name + ".partial")
+    table.to_csv(partial, index=False, float_format="%.6g")
+    os.replace(partial, args.out)
+    for r in table.itertuples():
+        print(f"  k_n = {r.k_n:g}, N = {r.N:g}{' (reference)' if r.reference else ''}: m-dot {r.mass_flow_rate_error:+.1f} "
+              f"+- {r.mass_flow_rate_error_se:.1f} %, <v> {r.v_mean_error:+.1f} +- {r.v_mean_error_se:.1f} %, beta "
+              f"{r.beta_error:+.1f} +- {r.beta_error_se:.1f} %; {r.run_seconds:.1f} s")
+    print(f"wrote {args.out}")
+
+
+def softest(table: pd.DataFrame) -> pd.Series:
+    """The N = 15 run with the softest beads: the paper scales Fig. 11 by its errors."""
+    runs = table[~table["reference"]]
+    if not len(runs):
+        raise ValueError("the soft-errors table has no run besides the reference")
+    return runs.sort_values("k_n").iloc[0]
+
+
+def section43_figure(args):
+    """Fig. 9 (k_n study), Fig. 10 (soft-particle errors and cost), Fig. 11 (beta scaled by the errors)."""
+    import matplotlib.pyplot as plt
+
+    from granval.comparison.curtain_figures import kn_figure, scaled_figure, soft_figure
+    from granval.comparison.runstats import read_statistics
+    from granval.comparison.soft import scaled_curtain
+    partial = Path(args.out).with_name("partial-" + Path(args.out).name)
+    if args.kind == "fig9":
+        fig = kn_figure([read_statistics(p) for p in args.inputs], out=partial, title=args.title)
+    elif args.kind == "fig10":
+        fig = soft_figure(read_soft_table(args.inputs[0]), out=partial, title=args.title)
+    else:
+        stats, worst = read_statistics(args.inputs[0]), softest(read_soft_table(args.inputs[1]))
+        scaled = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
+        fig = scaled_figure(stats, scaled, out=partial, title=args.title)
+    plt.close(fig)
+    os.replace(partial, args.out)
+    print(f"wrote {args.out}")
 
 
 CHROMIUM_INSTALL = "apt-get install -y --no-install-recommends chromium poppler-utils"
@@ -272,8 +358,26 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="")
     p.add_argument("--stats", required=True)
     p.add_argument("--figures", nargs="+", default=[])
+    p.add_argument("--kn", nargs="+", help="curtain statistics of the Fig. 9 k_n study")
+    p.add_argument("--soft", help="soft-errors.csv of the Fig. 10 channel (soft-errors)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=curtain_report)
+    p = sub.add_parser("soft-stats", help="m-dot, <v>, beta just below the hopper exit of a run to JSON (Section 4.3)")
+    p.add_argument("run")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=soft_stats)
+    p = sub.add_parser("soft-errors", help="Fig. 10's table: percent errors against the reference, and each run's cost")
+    p.add_argument("--reference", required=True, help="exit statistics JSON of the resolved reference run")
+    p.add_argument("runs", nargs="+", help="exit statistics JSON of the N = 15 runs")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=soft_errors)
+    p = sub.add_parser("section43-figure", help="Fig. 9 (curtain statistics of the k_n study), Fig. 10 (soft-errors.csv), "
+                                                "Fig. 11 (curtain statistics, then soft-errors.csv)")
+    p.add_argument("kind", choices=["fig9", "fig10", "fig11"])
+    p.add_argument("inputs", nargs="+")
+    p.add_argument("--title")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=section43_figure)
     args = parser.parse_args(argv)
     try:
         args.func(args)

@@ -1,5 +1,6 @@
-"""Section 4: `make curtain PRESET=ci` from a clean folder (bed, run, statistics, figures, report), and what the
-curtain's statistics, figures and report say; the width and shape definitions on profiles of known form."""
+"""Section 4: `make curtain PRESET=ci` from a clean folder (beds, runs, statistics, figures, report: Figs. 6-11),
+and what the curtain's statistics, the k_n study, the soft-particle errors and the report say; the width, shape,
+spread, error-propagation and free-fall scaling definitions on inputs of known form."""
 import json
 import re
 import shutil
@@ -14,7 +15,7 @@ import pytest
 from appendix_ci import ROOT, clean_env
 from granval.comparison.curtain import GAUSSIAN_FWHM, full_width_half_maximum, shape_factor
 
-FIGURES = ("fig6", "fig7", "fig8", "width")
+FIGURES = ("fig6", "fig7", "fig8", "width", "fig9", "fig10", "fig11")
 
 
 def make(base, *targets, check=True):
@@ -87,6 +88,74 @@ def test_curtain_report_puts_the_run_next_to_the_paper_and_the_experiment(curtai
         pdf = subprocess.run(["pdftotext", str(curtain / "build/curtain-ci.pdf"), "-"], capture_output=True,
                              text=True, check=True).stdout
         assert "the particle curtain" in pdf and "43 %" in pdf
+
+
+def test_fig9_the_stiffest_curtain_is_narrower_than_the_softest(curtain):
+    from granval.comparison.soft import kn_row
+    runs = sorted((json.loads(p.read_text()) for p in (curtain / "runs/ci").glob("curtain-d3.r1.*.curtain.json")),
+                  key=lambda s: s["scale"]["normal_stiffness"])
+    assert [s["scale"]["normal_stiffness"] for s in runs] == [0.05, 0.5, 32.0]
+    assert all(s["scale"]["depth_diameters"] == pytest.approx(3.0, rel=0.05) for s in runs)   # the paper's 3 D
+    assert all(s["scale"]["free_particles"] == 1250 for s in runs)          # ci's 2500 beads at 6 D, halved
+    (soft, reached), (stiff, _) = kn_row(runs[0]), kn_row(runs[-1])
+    assert not reached and soft["iy"] == pd.DataFrame(runs[0]["rows"])["iy"].iloc[-1]   # -38.1 mm: lowest row
+    assert stiff["sigma"] < soft["sigma"] and stiff["width"] < soft["width"]
+    assert 0 < stiff["sigma_err"] < 0.2 * stiff["sigma"]
+    text = (curtain / "build/curtain-ci.html").read_text()
+    assert "the curtain becomes narrower" in text and f"{soft['width'] * 1e3:.3f}" in text
+
+
+def test_fig10_soft_beads_flow_faster_and_every_error_has_a_finite_uncertainty(curtain):
+    table = pd.read_csv(curtain / "runs/ci/soft-errors.csv")
+    ref = table[table["reference"]]
+    assert len(ref) == 1 and ref["N"].iloc[0] == 50 and (table.loc[~table["reference"], "N"] == 15).all()
+    assert (table["angle"] == 60).all() and sorted(table["k_n"]) == [125, 500, 2000, 2000]
+    errors = [f"{q}_error" for q in ("mass_flow_rate", "v_mean", "beta")]
+    assert (ref[errors].abs() < 1e-9).all().all()                            # the reference against itself
+    runs = table[~table["reference"]]
+    assert np.isfinite(runs[errors]).all().all()
+    assert (runs[[e + "_se" for e in errors]] > 0).all().all() and np.isfinite(runs[[e + "_se" for e in errors]]).all().all()
+    softest = runs.sort_values("k_n").iloc[0]
+    # the paper's sign: the softest beads' m-dot exceeds the reference's, by more than two standard errors
+    assert softest["mass_flow_rate_error"] > 2 * softest["mass_flow_rate_error_se"]
+    assert (table["v_mean"] < 0).all() and ((table["beta"] > 0.05) & (table["beta"] < 0.74)).all()
+    # the cost axis: the resolved reference is the dearest run, the softest the cheapest
+    assert ref["run_seconds"].iloc[0] > runs["run_seconds"].max() and softest["run_seconds"] == runs["run_seconds"].min()
+    text = (curtain / "build/curtain-ci.html").read_text()
+    for paper in ("nearly double", "+38", "+27", "60 (softest)"):
+        assert paper in text, paper
+    assert f"{softest['mass_flow_rate_error']:+.1f} &plusmn; {softest['mass_flow_rate_error_se']:.1f}" in text
+
+
+def test_fig11_scales_beta_by_the_measured_errors(curtain):
+    from granval.comparison.soft import scaled_curtain
+    s = stats_of(curtain)
+    table = pd.read_csv(curtain / "runs/ci/soft-errors.csv")
+    softest = table[~table["reference"]].sort_values("k_n").iloc[0]
+    scaled = scaled_curtain(s, softest["beta_error"] / 100, softest["v_mean_error"] / 100)
+    top = scaled["heights"][0]
+    assert top["factor"] == pytest.approx(1 / (1 + softest["beta_error"] / 100), rel=0.02)
+    text = (curtain / "build/curtain-ci.html").read_text()
+    assert f"{100 * scaled['heights'][-1]['scaled_centre']:.1f}" in text and "21 &plusmn; 2 %" in text
+
+
+def test_spread_error_propagation_and_free_fall_scaling_on_known_inputs():
+    from granval.comparison.curtain import spread
+    from granval.comparison.soft import free_fall_scale, percent_errors
+    x = np.linspace(-5e-3, 5e-3, 201)
+    sigma, err = spread(x, 0.4 * np.exp(-0.5 * (x / 0.8e-3) ** 2), np.full_like(x, 1e-3))
+    assert sigma == pytest.approx(0.8e-3, rel=1e-3) and 0 < err < 0.05 * sigma
+    assert np.isnan(spread(x, 0 * x, 0 * x)).all()
+    run = {"exit": {q: dict(value=v, se=0.1 * abs(v)) for q, v in (("mass_flow_rate", 2.0), ("v_mean", -1.27),
+                                                                      ("beta", 0.69))}}
+    ref = {"exit": {q: dict(value=v, se=0.0) for q, v in (("mass_flow_rate", 1.0), ("v_mean", -1.0), ("beta", 0.5))}}
+    e = percent_errors(run, ref)
+    assert e["mass_flow_rate"] == pytest.approx((100.0, 20.0)) and e["v_mean"][0] == pytest.approx(27.0)
+    assert e["beta"] == pytest.approx((38.0, 13.8))
+    # the paper's 38 % and 27 %: 1/1.38 at the exit, the m-dot error 1/(1.38 * 1.27) far below
+    assert free_fall_scale(0.0, 0.2, 0.38, 0.27) == pytest.approx(1 / 1.38)
+    assert free_fall_scale(1e6, 0.2, 0.38, 0.27) == pytest.approx(1 / (1.38 * 1.27), rel=1e-6)
+    assert 0.43 * free_fall_scale(0.0381, 0.1, 0.38, 0.27) == pytest.approx(0.245, abs=0.01)
 
 
 def test_width_and_shape_of_a_gaussian_and_a_top_hat():

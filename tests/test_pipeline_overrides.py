@@ -52,3 +52,42 @@ def test_a_bed_of_another_geometry_is_refused(tmp_path):
     assert opened.settle is None and info["settled_state"] == str(bed)
     with pytest.raises(SceneError, match="another scene"):
         open_settled(with_angle(scene, 49.4), bed)
+
+
+def test_depth_scales_the_box_plates_sample_and_drag_and_keys_its_own_bed():
+    from granval.overrides import with_depth, with_replica
+    scene = load_scene(SCENES / "curtain.toml", "ci")
+    d = 2.0 * float(scene.particles.radius.mean())
+    narrow = with_depth(with_replica(scene, 2), 3)
+    depth = 3 * 115.5e-6
+    assert narrow.box.hi[2] == pytest.approx(depth) and narrow.drag.hi[2] == pytest.approx(depth)
+    assert narrow.segments[-1].edge2[2] == pytest.approx(depth)          # the plates span the new depth
+    assert narrow.particles.count == round(scene.particles.count * depth / scene.box.hi[2])
+    assert narrow.particles.position[:, 2].max() < depth
+    assert "replica=2" in narrow.text and "depth_diameters=3" in narrow.text
+    assert state_key(narrow) != state_key(with_replica(scene, 2)) and d > 0
+    # the replica's seed is kept: another packing than replica 1 at the same depth
+    assert not np.array_equal(narrow.particles.position, with_depth(scene, 3).particles.position)
+    with pytest.raises(SceneError, match="--depth-diameters.*not periodic along z"):
+        with_depth(load_scene(SCENES / "channel_smooth.toml", "ci"), 3)
+    with pytest.raises(SceneError, match="--depth-diameters"):
+        with_depth(scene, -1.0)
+
+
+def test_stiffness_steps_and_duration_recompute_dt_and_are_read_back_from_the_run():
+    from granval.overrides import scene_of_run, with_depth
+    from granval.solver.parameters import time_step
+    scene = with_depth(load_scene(SCENES / "curtain.toml", "ci"), 3)
+    soft = with_model(scene, stiffness=0.32, steps_per_collision=20, duration=0.01)
+    assert soft.contact.normal_stiffness == 0.32 and soft.time.steps_per_collision == 20
+    assert soft.time.duration == 0.01
+    # dt = tau / N: 100 times softer beads collide 10 times longer
+    ratio = time_step(soft).collision_time / time_step(scene).collision_time
+    assert ratio == pytest.approx(10.0, rel=0.01)
+    again = scene_of_run(dict(scene=soft.text, preset="ci"))
+    assert again.contact.normal_stiffness == 0.32 and again.time.steps_per_collision == 20
+    assert again.box.hi[2] == pytest.approx(scene.box.hi[2]) and again.time.duration == 0.01
+    for bad, field in ((dict(stiffness=0.0), "--stiffness"), (dict(steps_per_collision=2.0), "--steps-per-collision"),
+                       (dict(duration=1e-9), "--duration")):
+        with pytest.raises(SceneError, match=field):
+            with_model(scene, **bad)

@@ -44,7 +44,7 @@ BASE = {
     # a cap long enough for the rest check (scenes/README.md), and a rest speed any bed of this scene meets
     "settle": {"duration": 0.03, "rest_speed": 10.0, "floor_y": 0.0, "restitution": 0.5, "friction": 0.5,
                "tangential": "history"},
-    "statistics": {"y_window": [0.0, 0.01], "slit_y": 0.0, "start": 0.0},
+    "statistics": {"y_window": [0.0, 0.01], "slit_y": 0.0, "start": 0.0, "exit_window": [-0.001, 0.0]},
     "presets": {"ci": {"sample": {"count": 2, "placement": "random"}, "time": {"duration": 5.0e-4}},
                 "quick": {"statistics": {"start": 1.0e-4}, "material": {"friction": 0.0}}},
 }
@@ -303,6 +303,8 @@ def test_liggghts_failing(tmp_path):
 OPTIONS = {  # option: (subcommand, the values it accepts)
     "--np": ("run", "int>=1"), "--checkpoint-seconds": ("run", ">=0"), "--checkpoint-frames": ("run", "int>=0"),
     "--friction": ("run", ">=0"), "--restitution": ("run", "(0,1]"), "--angle": ("run", "(0,90)"),
+    "--stiffness": ("run", ">0"), "--steps-per-collision": ("run", ">=4"), "--duration": ("run", ">0"),
+    "--depth-diameters": ("run", ">0"),
     "--slit-y": ("stats", "finite"), "--bin-width-diameters": ("stats", ">0"), "--depth": ("stats", ">0"),
     "--t-start": ("stats", ">=0"), "--blocks": ("stats", "int>=2"), "--window": ("drain", ">0"),
     "--tolerance": ("drain", "(0,1)"), "--steps": ("bench", "int>=1"), "--repeats": ("bench", "int>=1"),
@@ -318,7 +320,7 @@ def accepted(rule: str, text: str) -> bool:
         return False
     if not math.isfinite(value):
         return False
-    return {"int>=1": value >= 1, "int>=0": value >= 0, "int>=2": value >= 2, ">=0": value >= 0, ">0": value > 0,
+    return {"int>=1": value >= 1, "int>=0": value >= 0, "int>=2": value >= 2, ">=0": value >= 0, ">0": value > 0, ">=4": value >= 4,
             "(0,1]": 0 < value <= 1, "(0,1)": 0 < value < 1, "(0,90)": 0 < value < 90, "finite": True}[rule]
 
 
