@@ -15,6 +15,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.ticker  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -149,7 +150,8 @@ def kn_figure(runs: list[dict], *, out=None, title: str | None = None) -> plt.Fi
         ax.errorbar((cut["x"] - centre) * MM, 100 * cut["beta"], yerr=100 * cut["beta_err"],
                     fmt=f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, capsize=2, lw=1.0,
                     color=shades(0.85 * k / max(1, len(ordered) - 1)),
-                    label=f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm")
+                    label=f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm, "
+                          f"sigma {row['sigma'] * MM:.3f} +- {row['sigma_err'] * MM:.3f} mm")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel(r"volume fraction $\beta$ (%)")
     ax.set_ylim(bottom=0)
@@ -192,6 +194,8 @@ def soft_figure(table: pd.DataFrame, *, out=None, title: str | None = None) -> p
     ax_t.grid(alpha=0.3, which="both")
     ax_t.legend(fontsize=7)
     ax_t.set_title("(b) what each run costs", loc="left", fontsize=10)
+    for axis in (ax.xaxis, ax_t.xaxis, ax_t.yaxis):
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     if title:
         fig.suptitle(title, fontsize=10)
     return _save(fig, out)

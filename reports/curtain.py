@@ -180,7 +180,7 @@ def kn_section(runs: list[dict]) -> str:
     return ("<p>The paper (Fig. 9, depth 3 D, y = -38.1 mm): <b>as k<sub>n</sub> is increased the curtain becomes "
             "narrower</b>; with the correct stiffness it might approach the experiment's 2 mm. This study, "
             f"{where}: the stiffest beads' curtain has {ratio:.3f} of the softest's width &sigma; "
-            f"(the difference is {z:.1f} of its standard error).</p>"
+            f"(the difference is {z:.1f} standard errors).</p>"
             + _table(["k<sub>n</sub> (N/m)", "depth (D)", "row y (mm)", "centreline &beta; (%)", "FWHM (mm)",
                       "&sigma; (mm)", "m-dot (kg/s)", "run time (s)"], rows, left=0))
 
@@ -212,8 +212,8 @@ def soft_section(table: pd.DataFrame | None) -> str:
             "the run's magnitude is larger; &plusmn; one standard error from both runs' Flyvbjerg-Petersen errors. "
             f"The softest run (k<sub>n</sub> = {softest['k_n']:g} N/m) costs {softest['run_seconds']:.1f} s against the "
             f"reference's {ref['run_seconds']:.1f} s; its m-dot is off by {softest['mass_flow_rate_error']:+.1f} %, "
-            f"<v> by {softest['v_mean_error']:+.1f} %, beta by {softest['beta_error']:+.1f} % (the paper: m-dot "
-            "nearly double, beta +38 %, <v> +27 %, and beta = 60 % at the exit).</p>"
+            f"&lang;v&rang; by {softest['v_mean_error']:+.1f} %, &beta; by {softest['beta_error']:+.1f} % (the paper: "
+            "m-dot nearly double, &beta; +38 %, &lang;v&rang; +27 %, and &beta; = 60 % at the exit).</p>"
             + _table(head, rows + paper, left=0) + _bed_status(table))
 
 

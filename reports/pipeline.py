@@ -224,8 +224,10 @@ def soft_table(reference: dict, runs: list[dict]) -> pd.DataFrame:
                    settled_max_speed=i.get("settled_max_speed"))
         errors = percent_errors(s, reference)
         for q in EXIT_QUANTITIES:
-            row[q], row[f"{q}_se"] = s["exit"][q]["value"], s["exit"][q]["se"]
-            row[f"{q}_error"], row[f"{q}_error_se"] = errors[q]
+            value, se = s["exit"][q]["value"], s["exit"][q]["se"]
+            row[q], row[f"{q}_se"] = value, se
+            # the reference against itself: no error, and its own relative uncertainty
+            row[f"{q}_error"], row[f"{q}_error_se"] = (0.0, 100.0 * se / abs(value)) if is_ref else errors[q]
         rows.append(row)
     columns = SOFT_COLUMNS + [f"{q}{suffix}" for q in EXIT_QUANTITIES for suffix in ("", "_se", "_error", "_error_se")]
     return pd.DataFrame(rows, columns=columns)
