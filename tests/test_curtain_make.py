@@ -19,7 +19,8 @@ FIGURES = ("fig6", "fig7", "fig8", "width", "fig9", "fig10", "fig11")
 
 
 def make(base, *targets, check=True):
-    cmd = ["make", "-C", str(ROOT), f"RUNS={base / 'runs'}", f"BUILD={base / 'build'}", "PRESET=ci",
+    # -j2: the curtain, the k_n study and the channel are independent runs, one thread each (CI has two cores)
+    cmd = ["make", "-j2", "-C", str(ROOT), f"RUNS={base / 'runs'}", f"BUILD={base / 'build'}", "PRESET=ci",
            f"VENV_PYTHON={sys.executable}", f"GRANVAL={sys.executable} -m granval.cli", *targets]
     done = subprocess.run(cmd, capture_output=True, text=True, env=clean_env(), timeout=900)
     if check:
@@ -96,7 +97,8 @@ def test_fig9_the_stiffest_curtain_is_narrower_than_the_softest(curtain):
                   key=lambda s: s["scale"]["normal_stiffness"])
     assert [s["scale"]["normal_stiffness"] for s in runs] == [0.05, 0.5, 32.0]
     assert all(s["scale"]["depth_diameters"] == pytest.approx(3.0, rel=0.05) for s in runs)   # the paper's 3 D
-    assert all(s["scale"]["free_particles"] == 1250 for s in runs)          # ci's 2500 beads at 6 D, halved
+    # ci's 2500 beads in 0.69 mm of depth, scaled to 3 D = 0.3465 mm: the bed keeps its height
+    assert all(s["scale"]["free_particles"] == round(2500 * 3 * 115.5e-6 / 0.00069) for s in runs)
     (soft, reached), (stiff, _) = kn_row(runs[0]), kn_row(runs[-1])
     assert not reached and soft["iy"] == pd.DataFrame(runs[0]["rows"])["iy"].iloc[-1]   # -38.1 mm: lowest row
     assert stiff["sigma"] < soft["sigma"] and stiff["width"] < soft["width"]
