@@ -117,22 +117,24 @@ angle_of = $(patsubst a%,--angle %,$(filter a%,$(wordlist 2,9,$(call words_of,$(
 geometry_of = $(call angle_of,$(1)) $(patsubst d%,--depth-diameters %,$(filter d%,$(wordlist 2,9,$(call words_of,$(1)))))
 # beds a preset cannot bring fully to rest by its cap (the ci channel at alpha = 60 stops at 0.021 against 0.02 m/s):
 # run from them anyway; every run records its bed's fastest speed and the report shows it
-MOVING_BEDS ?= $(MOVING_BEDS_$(PRESET))
 MOVING_BEDS_ci := channel_smooth-a60
-moving_of = $(if $(filter $(1),$(MOVING_BEDS)),--allow-moving-bed)
+moving_of = $(if $(filter $(1),$(MOVING_BEDS_$(2))),--allow-moving-bed)
 
-# settled beds: one per geometry and replica (alpha changes the plates, so the sweep case settles its own)
+# settled beds: one per geometry and replica (alpha changes the plates, so the sweep case settles its own);
+# an optional third argument names another preset than PRESET (its runs live in $(RUNS)/<that preset>)
 define BED
-$(R)/$(1).r$(2).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
-	$(GRANVAL) settle $$< --preset $(PRESET) $(call geometry_of,$(1)) --replica $(2) $(call moving_of,$(1)) \
-	  --out $$@ --quiet
+$(RUNS)/$(or $(3),$(PRESET))/$(1).r$(2).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
+	$(GRANVAL) settle $$< --preset $(or $(3),$(PRESET)) $(call geometry_of,$(1)) --replica $(2) \
+	  $(call moving_of,$(1),$(or $(3),$(PRESET))) --out $$@ --quiet
 endef
 
-# one run: case (scene[-a<alpha>]), replica and tag; every tag of a replica starts from that replica's bed
+# one run: case (scene[-a<alpha>][-d<K>]), replica and tag; every tag of a replica starts from that replica's bed
 define RUN
-$(R)/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) $(R)/$(1).r$(2).settled.h5 $(call code_of,$(3))
-	$(GRANVAL) run $$< --preset $(PRESET) $(call geometry_of,$(1)) --replica $(2) $(call options_of,$(3)) \
-	  $(call moving_of,$(1)) --settled $(R)/$(1).r$(2).settled.h5 --out $$@ --quiet
+$(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) \
+  $(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).settled.h5 $(call code_of,$(3))
+	$(GRANVAL) run $$< --preset $(or $(4),$(PRESET)) $(call geometry_of,$(1)) --replica $(2) $(call options_of,$(3)) \
+	  $(call moving_of,$(1),$(or $(4),$(PRESET))) --settled $(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).settled.h5 \
+	  --out $$@ --quiet
 endef
 
 CASES := channel_smooth channel_rough $(SWEEP)
@@ -263,27 +265,35 @@ $(foreach t,$(KN_TAGS),$(eval $(call RUN,$(KN_CASE),1,$(t))))
 
 # Figs. 10-11: the smooth channel at alpha = 60 deg (its own bed), the resolved reference and N = 15 runs at
 # decreasing k_n (down to the curtain's regime, docs/soft-particles.md), m-dot, <v> and beta just below the exit.
-# ci and quick shorten the runs (t<DURATION>) and ci lowers the reference's k_n so that it runs in seconds.
+# ci shortens the runs (t<DURATION>) and lowers the reference's k_n so that it runs in seconds. quick runs the
+# paper's k_n values on the ci channel's bed (SOFT_PRESET = ci: the quick channel's bed at 60 deg would start inside
+# the steeper plates), so its runs live in runs/ci/ beside ci's and share their bed.
 SOFT_CASE := channel_smooth-a60
 SOFT_REFERENCE_ci := numba-static-kn2e3-N50-t0.4
 SOFT_SWEEP_ci := $(foreach k,2e3 500 125,numba-static-kn$(k)-N15-t0.4)
-SOFT_REFERENCE_quick := numba-static-kn1e5-N50-t1.2
-SOFT_SWEEP_quick := $(foreach k,1e5 1e4 2e3,numba-static-kn$(k)-N15-t1.2)
+SOFT_PRESET_quick := ci
+SOFT_REFERENCE_quick := numba-static-kn1e5-N50
+SOFT_SWEEP_quick := $(foreach k,1e5 1e4 2e3 500,numba-static-kn$(k)-N15)
 SOFT_REFERENCE_paper := numba-static-kn1e5-N50
 SOFT_SWEEP_paper := $(foreach k,1e5 3e4 1e4 3e3 1e3,numba-static-kn$(k)-N15)
+SOFT_PRESET ?= $(or $(SOFT_PRESET_$(PRESET)),$(PRESET))
 SOFT_REFERENCE ?= $(SOFT_REFERENCE_$(PRESET))
 SOFT_SWEEP ?= $(SOFT_SWEEP_$(PRESET))
-SOFT_EXITS := $(foreach t,$(SOFT_SWEEP),$(R)/$(SOFT_CASE).r1.$(t).exit.json)
+SOFT_R := $(RUNS)/$(SOFT_PRESET)
+SOFT_EXITS := $(foreach t,$(SOFT_SWEEP),$(SOFT_R)/$(SOFT_CASE).r1.$(t).exit.json)
 SOFT_TABLE := $(R)/soft-errors.csv
-$(if $(filter $(SOFT_CASE),$(ANGLE_CASES)),,$(eval $(call BED,$(SOFT_CASE),1)))
-$(foreach t,$(sort $(SOFT_REFERENCE) $(SOFT_SWEEP)),$(eval $(call RUN,$(SOFT_CASE),1,$(t))))
+$(if $(filter $(SOFT_CASE),$(ANGLE_CASES)),,$(eval $(call BED,$(SOFT_CASE),1,$(SOFT_PRESET))))
+$(foreach t,$(sort $(SOFT_REFERENCE) $(SOFT_SWEEP)),$(eval $(call RUN,$(SOFT_CASE),1,$(t),$(SOFT_PRESET))))
 
-CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width fig9 fig10 fig11,$(R)/figures/curtain-$(k).png)
+# a preset without a k_n study or a soft-particle sweep (none defined for it) leaves their figures out
+CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width $(if $(KN_STUDY),fig9) $(if $(SOFT_REFERENCE),fig10 fig11),\
+  $(R)/figures/curtain-$(k).png)
+SOFT_INPUTS := $(if $(SOFT_REFERENCE),$(SOFT_TABLE))
 $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
-$(R)/%.exit.json: $(R)/%.h5 $(STATS_CODE)
+$(SOFT_R)/%.exit.json: $(SOFT_R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) soft-stats $< --out $@
-$(SOFT_TABLE): $(R)/$(SOFT_CASE).r1.$(SOFT_REFERENCE).exit.json $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
+$(SOFT_TABLE): $(SOFT_R)/$(SOFT_CASE).r1.$(SOFT_REFERENCE).exit.json $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) soft-errors --reference $< $(SOFT_EXITS) --out $@
 $(R)/figures/curtain-fig6.png $(R)/figures/curtain-fig7.png $(R)/figures/curtain-fig8.png \
 $(R)/figures/curtain-width.png: $(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)
@@ -294,9 +304,9 @@ $(R)/figures/curtain-fig10.png: $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig10 $< --out $@
 $(R)/figures/curtain-fig11.png: $(CURTAIN_STATS) $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig11 $(CURTAIN_STATS) $(SOFT_TABLE) --out $@
-$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_TABLE) $(CURTAIN_FIGURES) $(REPORT_CODE)
-	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< --kn $(KN_STATS) --soft $(SOFT_TABLE) \
-	  --figures $(CURTAIN_FIGURES) --out $@
+$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(CURTAIN_FIGURES) $(REPORT_CODE)
+	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< $(if $(KN_STATS),--kn $(KN_STATS)) \
+	  $(if $(SOFT_INPUTS),--soft $(SOFT_INPUTS)) --figures $(CURTAIN_FIGURES) --out $@
 $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
 .PHONY: curtain kn-study soft
