@@ -11,8 +11,8 @@ the slit are cut into blocks of doubling length until the Lee et al. criterion f
 Bins with fewer than MIN_SAMPLES velocity samples carry NaN for the velocity quantities.
 
 `exit_estimates` takes m-dot, <v> and beta the same way in a second window, just below the hopper exit
-(`exit_window`: across the slit, 2 D high unless the scene's [statistics] exit_window says otherwise): Section
-4.3's soft-particle errors (Fig. 10).
+(`exit_window`: across the slit, 2 D high below the [statistics] slit plane): Section 4.3's soft-particle errors
+(Fig. 10).
 """
 from __future__ import annotations
 
@@ -75,14 +75,11 @@ EXIT_QUANTITIES = ("mass_flow_rate", "v_mean", "beta")
 
 
 def exit_window(scene, slit_y: float, diameter: float) -> tuple[tuple[float, float], tuple[float, float]]:
-    """(x range, y window) just below the hopper exit: across the slit (|x - centre| < slit / 2) and from the
-    scene's [statistics] exit_window, else EXIT_HEIGHT diameters below the slit plane, up to it."""
-    stats, hopper = scene.statistics, scene.hopper
-    if hopper is None:
+    """(x range, y window) just below the hopper exit: across the slit (|x| < slit / 2, the plates are centred
+    on x = 0) and from EXIT_HEIGHT diameters below the slit plane ([statistics] slit_y) up to it."""
+    if scene.hopper is None:
         raise ValueError("the scene has no [hopper]: no exit to take statistics below")
-    y_window = stats.exit_window if stats is not None and stats.exit_window is not None else \
-        (slit_y - EXIT_HEIGHT * diameter, slit_y)
-    return (-0.5 * hopper.slit, 0.5 * hopper.slit), tuple(y_window)
+    return (-0.5 * scene.hopper.slit, 0.5 * scene.hopper.slit), (slit_y - EXIT_HEIGHT * diameter, slit_y)
 
 
 def exit_estimates(traj: Trajectory, *, x_range: tuple[float, float], y_window: tuple[float, float], t_start: float,

@@ -44,7 +44,7 @@ BASE = {
     # a cap long enough for the rest check (scenes/README.md), and a rest speed any bed of this scene meets
     "settle": {"duration": 0.03, "rest_speed": 10.0, "floor_y": 0.0, "restitution": 0.5, "friction": 0.5,
                "tangential": "history"},
-    "statistics": {"y_window": [0.0, 0.01], "slit_y": 0.0, "start": 0.0, "exit_window": [-0.001, 0.0]},
+    "statistics": {"y_window": [0.0, 0.01], "slit_y": 0.0, "start": 0.0},
     "presets": {"ci": {"sample": {"count": 2, "placement": "random"}, "time": {"duration": 5.0e-4}},
                 "quick": {"statistics": {"start": 1.0e-4}, "material": {"friction": 0.0}}},
 }
