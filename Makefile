@@ -266,8 +266,8 @@ $(foreach t,$(KN_TAGS),$(eval $(call RUN,$(KN_CASE),1,$(t))))
 # Figs. 10-11: the smooth channel at alpha = 60 deg (its own bed), the resolved reference and N = 15 runs at
 # decreasing k_n (down to the curtain's regime, docs/soft-particles.md), m-dot, <v> and beta just below the exit.
 # ci shortens the runs (t<DURATION>) and lowers the reference's k_n so that it runs in seconds. quick runs the
-# paper's k_n values on the ci channel's bed (SOFT_PRESET = ci: the quick channel's bed at 60 deg would start inside
-# the steeper plates), so its runs live in runs/ci/ beside ci's and share their bed.
+# paper's k_n values on the ci channel's bed (SOFT_PRESET = ci: about 8 min, where the quick channel's 9000 beads
+# at k_n = 1e5, N = 50 would take about an hour), so its runs live in runs/ci/ beside ci's and share their bed.
 SOFT_CASE := channel_smooth-a60
 SOFT_REFERENCE_ci := numba-static-kn2e3-N50-t0.4
 SOFT_SWEEP_ci := $(foreach k,2e3 500 125,numba-static-kn$(k)-N15-t0.4)
