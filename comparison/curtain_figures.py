@@ -47,25 +47,37 @@ def _height_label(h: dict, slit_y: float) -> str:
 
 def beta_figure(stats: dict, *, out=None, title: str | None = None) -> plt.Figure:
     """Fig. 6: beta(x) at the result's heights, lighter to darker downwards."""
-    grid, slit_y = _grid(stats), stats["setting"]["slit_y"]
-    centre = stats["grid_attrs"]["x_centre"]
-    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
-    shades = plt.get_cmap("viridis")
+    grid, slit_y, centre = _grid(stats), stats["setting"]["slit_y"], stats["grid_attrs"]["x_centre"]
+    fig, ax, shades = _profile_axes("viridis")
     heights = stats["heights"]
     for k, h in enumerate(heights):
-        row = grid[grid["iy"] == h["iy"]].sort_values("x")
-        ax.errorbar((row["x"] - centre) * MM, 100 * row["beta"], yerr=100 * row["beta_err"],
-                    fmt=f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, capsize=2, lw=1.0,
-                    color=shades(0.85 * k / max(1, len(heights) - 1)), label=_height_label(h, slit_y))
+        _beta_line(ax, grid[grid["iy"] == h["iy"]], centre, k, len(heights), shades, _height_label(h, slit_y))
     ax.axhline(60, color="0.6", ls=":", lw=1)
     ax.text(ax.get_xlim()[0], 61, " paper: ~60 % just below the slit", fontsize=7, color="0.4")
+    _beta_axes(ax, title or r"$\beta$ against x below the slit (Fig. 6)")
+    return _save(fig, out)
+
+
+def _profile_axes(colours: str):
+    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
+    return fig, ax, plt.get_cmap(colours)
+
+
+def _beta_line(ax, cut: pd.DataFrame, centre: float, k: int, n: int, shades, label: str):
+    """One beta(x) profile of a grid row with its block errors, the k-th of n (marker and shade by k)."""
+    cut = cut.sort_values("x")
+    ax.errorbar((cut["x"] - centre) * MM, 100 * cut["beta"], yerr=100 * cut["beta_err"],
+                fmt=f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, capsize=2, lw=1.0,
+                color=shades(0.85 * k / max(1, n - 1)), label=label)
+
+
+def _beta_axes(ax, title: str):
     ax.set_xlabel("x (mm)")
     ax.set_ylabel(r"volume fraction $\beta$ (%)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(title or r"$\beta$ against x below the slit (Fig. 6)", fontsize=10)
-    return _save(fig, out)
+    ax.set_title(title, fontsize=10)
 
 
 def field_figure(stats: dict, quantities: tuple[str, ...], *, out=None, title: str | None = None) -> plt.Figure:
@@ -137,29 +149,19 @@ ERROR_LABELS = dict(mass_flow_rate=r"$\dot m$", v_mean=r"$\langle v\rangle$", be
 def kn_figure(runs: list[dict], *, out=None, title: str | None = None) -> plt.Figure:
     """Fig. 9: beta(x) of curtain runs at several k_n, at the row holding y = -38.1 mm (else the lowest row)."""
     from granval.comparison.soft import kn_row
-    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
-    shades = plt.get_cmap("plasma")
+    fig, ax, shades = _profile_axes("plasma")
     ordered = sorted(runs, key=lambda s: s["scale"]["normal_stiffness"])
     where = ""
     for k, stats in enumerate(ordered):
         row, reached = kn_row(stats)
-        grid, centre = _grid(stats), stats["grid_attrs"]["x_centre"]
-        cut = grid[grid["iy"] == row["iy"]].sort_values("x")
+        grid = _grid(stats)
         slit = stats["setting"]["slit_y"]
         where = "y = -38.1 mm" if reached else f"the lowest row, y = {(row['y'] - slit) * MM:.2f} mm"
-        ax.errorbar((cut["x"] - centre) * MM, 100 * cut["beta"], yerr=100 * cut["beta_err"],
-                    fmt=f"-{MARKERS[k % len(MARKERS)]}", mfc="none", ms=5, capsize=2, lw=1.0,
-                    color=shades(0.85 * k / max(1, len(ordered) - 1)),
-                    label=f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm, "
-                          f"sigma {row['sigma'] * MM:.3f} +- {row['sigma_err'] * MM:.3f} mm")
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel(r"volume fraction $\beta$ (%)")
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+        _beta_line(ax, grid[grid["iy"] == row["iy"]], stats["grid_attrs"]["x_centre"], k, len(ordered), shades,
+                   f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm, "
+                   f"sigma {row['sigma'] * MM:.3f} +- {row['sigma_err'] * MM:.3f} mm")
     depth = ordered[0]["scale"]["depth_diameters"] if ordered else float("nan")
-    ax.set_title(title or rf"$\beta$ against x at {where} for several $k_n$ (Fig. 9; depth {depth:.3g} D)",
-                 fontsize=10)
+    _beta_axes(ax, title or rf"$\beta$ against x at {where} for several $k_n$ (Fig. 9; depth {depth:.3g} D)")
     return _save(fig, out)
 
 
@@ -204,10 +206,8 @@ def soft_figure(table: pd.DataFrame, *, out=None, title: str | None = None) -> p
 def scaled_figure(stats: dict, scaled: dict, *, out=None, title: str | None = None) -> plt.Figure:
     """Fig. 11: beta(x) at the curtain's heights scaled by the measured exit errors under free fall (solid), the
     unscaled profiles (Fig. 6) faint, and the experiment's 21 +- 2 % band."""
-    grid, slit_y = _grid(stats), stats["setting"]["slit_y"]
-    centre = stats["grid_attrs"]["x_centre"]
-    fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
-    shades = plt.get_cmap("viridis")
+    grid, slit_y, centre = _grid(stats), stats["setting"]["slit_y"], stats["grid_attrs"]["x_centre"]
+    fig, ax, shades = _profile_axes("viridis")
     heights = scaled["heights"]
     for k, h in enumerate(heights):
         row = grid[grid["iy"] == h["iy"]].sort_values("x")
@@ -219,12 +219,6 @@ def scaled_figure(stats: dict, scaled: dict, *, out=None, title: str | None = No
     ax.axhspan(100 * (EXPERIMENT_MIDPOINT["beta"] - EXPERIMENT_MIDPOINT["beta_err"]),
                100 * (EXPERIMENT_MIDPOINT["beta"] + EXPERIMENT_MIDPOINT["beta_err"]), color="0.85", zorder=0,
                label="Wagner et al. 2012 at the midpoint: 21 +- 2 %")
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel(r"volume fraction $\beta$ (%)")
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(title or (rf"$\beta$ scaled for $e_\beta$ = {100 * scaled['e_beta']:+.0f} %, "
-                           rf"$e_v$ = {100 * scaled['e_v']:+.0f} % under free fall (Fig. 11; dotted: unscaled)"),
-                 fontsize=10)
+    _beta_axes(ax, title or (rf"$\beta$ scaled for $e_\beta$ = {100 * scaled['e_beta']:+.0f} %, "
+                             rf"$e_v$ = {100 * scaled['e_v']:+.0f} % under free fall (Fig. 11; dotted: unscaled)"))
     return _save(fig, out)
