@@ -118,8 +118,9 @@ def test_fig10_soft_beads_flow_faster_and_every_error_has_a_finite_uncertainty(c
     assert np.isfinite(runs[errors]).all().all()
     assert (runs[[e + "_se" for e in errors]] > 0).all().all() and np.isfinite(runs[[e + "_se" for e in errors]]).all().all()
     softest = runs.sort_values("k_n").iloc[0]
-    # the paper's sign: the softest beads' m-dot exceeds the reference's, by more than two standard errors
+    # the paper's sign: the softest beads' m-dot and <v> exceed the reference's, by more than two standard errors
     assert softest["mass_flow_rate_error"] > 2 * softest["mass_flow_rate_error_se"]
+    assert softest["v_mean_error"] > 2 * softest["v_mean_error_se"]
     assert (table["v_mean"] < 0).all() and ((table["beta"] > 0.05) & (table["beta"] < 0.74)).all()
     # the cost axis: the resolved reference is the dearest run, the softest the cheapest
     assert ref["run_seconds"].iloc[0] > runs["run_seconds"].max() and softest["run_seconds"] == runs["run_seconds"].min()
