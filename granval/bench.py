@@ -221,52 +221,47 @@ def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[f
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
-    """Seconds per step of the parts of a Verlet step, measured separately (the force kernel and its two passes,
-    the neighbour rebuild, the per-particle Verlet passes, the wall candidates) and the per-call Python overhead
-    of `engine.advance`."""
+    """Seconds per step of the parts of a Verlet step, measured separately (the force kernel, its pair work and
+    its body-and-wall work, the neighbour rebuild, the per-particle Verlet passes, the wall candidates), the
+    per-call Python overhead of `engine.advance`, and the pair work per listed pair and per contact
+    (`pair_ns_per_entry`, `pair_ns_per_contact`, in seconds like the rest)."""
     import numba
+    from granval.solver.data import Contacts, Springs
     from granval.solver.engine import advance, build_model, initial_state
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     m = build_model(scene)
     s = initial_state(m)
-    k = __import__(m.advance.__module__)  # the specialised kernels module
+    k = m.kernels
     advance(m, s, 2)
-    pair = m.pair_buffer(len(s.nbr[1]))
     n = max(1, steps // 4)
     out = {}
-    count, index = k.wall_candidates(s.x_built, m.radius, m.fixed, m.planes, m.segments, m.skin)
-    start, entries, shear, tstart, tentry = s.nbr
-    no_slip, no_wall_slip = np.zeros((0, 3)), np.zeros((0, 0, 3))
+    start, entries, shear = s.nbr
+    contacts = Contacts(start, entries)
+    walls = m.walls(s.x_built)
+    springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)))
     energy = np.zeros((len(s.x), 3))
 
-    def passes(which, times):
-        k.repeat_pass(times, which, s.x, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, tstart, tentry, pair,
-                      shear, m.planes, m.segments, s.wall_shear, m.box_len, m.gravity, m.drag_box,
-                      m.drag_coefficient, m.params, s.force, s.torque, count, index)
-    for which, name in ((0, "pair_pass_s"), (1, "particle_pass_s")):
-        passes(which, 1)  # compiled (or loaded) outside the measurement
+    def forces(parts, times):
+        k.repeat_forces(times, parts, s.x, s.v, s.w, m.bodies, contacts, walls, springs, m.law, m.field, s.force,
+                        s.torque, energy)
+    for parts, name in ((k.PAIRS, "pairs_s"), (k.BODY_AND_WALLS, "body_and_walls_s"), (k.ALL, "force_kernel_s")):
+        forces(parts, 1)  # compiled (or loaded) outside the measurement
         t0 = wallclock.perf_counter()
-        passes(which, n)
+        forces(parts, n)
         out[name] = (wallclock.perf_counter() - t0) / n
-    t0 = wallclock.perf_counter()
-    for _ in range(n):
-        k.compute_forces_listed(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, entries, tstart, tentry,
-                                pair, shear, shear, no_slip, m.planes, m.segments, s.wall_shear, s.wall_shear,
-                                no_wall_slip, m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0,
-                                s.force, s.torque, count, index, energy)
-    out["force_kernel_s"] = (wallclock.perf_counter() - t0) / n
+    out["pair_ns_per_entry_s"] = out["pairs_s"] / max(1, len(entries))
+    out["pair_ns_per_contact_s"] = out["pairs_s"] / max(1, k.touching(s.x, m.bodies, contacts, m.field))
     reps = 5
     t0 = wallclock.perf_counter()
     for _ in range(reps):
-        nbr = k.rebuild(s.x, m.radius, m.fixed, m.box_lo, m.box_len, m.skin, s.nbr, s.x_built)
+        nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
     out["rebuild_s"] = (wallclock.perf_counter() - t0) / reps
     s.nbr = nbr
     v_eval, w_eval = np.empty_like(s.v), np.empty_like(s.w)
     t0 = wallclock.perf_counter()
     for _ in range(n):  # dt = 0: the passes' cost without moving anything
-        k.kick_drift(0.0, s.x, s.v, s.w, s.image, s.force, s.torque, m.inv_mass, m.inv_inertia, m.fixed, s.x_built,
-                     m.box_lo, m.box_len, v_eval, w_eval)
-        k.half_kick(s.v, s.w, s.force, s.torque, m.inv_mass, m.inv_inertia, m.fixed, 0.0)
+        k.kick_drift(0.0, s.x, s.v, s.w, s.image, s.force, s.torque, m.bodies, m.field, s.x_built, v_eval, w_eval)
+        k.half_kick(s.v, s.w, s.force, s.torque, m.bodies, 0.0)
     out["verlet_passes_s"] = (wallclock.perf_counter() - t0) / n
     t0 = wallclock.perf_counter()
     for _ in range(n):
@@ -435,10 +430,12 @@ def format_tables(rows: list[dict]) -> str:
             lines.append(f"  {name:22} {base / r:5.2f}{extra}")
     profiled = [r for r in rows if r["scene"].startswith("profile:")]
     if profiled:
-        lines += ["", "where a step goes (Numba, 1 thread; ms per step; force = pair pass + particle pass)"]
+        lines += ["", "where a step goes (Numba, 1 thread; ms per step; force kernel = pairs + body and walls;"
+                      " the pair work in ns per listed pair and per contact)"]
         for scene in dict.fromkeys(r["scene"].split(":")[1] for r in profiled):
             parts = {r["scene"].split(":")[2]: r["wall_s"] for r in profiled if r["scene"].split(":")[1] == scene}
-            lines.append(f"  {scene:18} " + "  ".join(f"{k} {v * 1e3:.3f}" for k, v in parts.items()))
+            lines.append(f"  {scene:18} " + "  ".join(
+                f"{k} {v * 1e9:.1f}" if k.startswith("pair_ns") else f"{k} {v * 1e3:.3f}" for k, v in parts.items()))
     for r in rows:
         if r["scene"].startswith("compile"):
             lines.append(f"{r['scene']}: start-up {r['wall_s']:.2f} s ({r['note']})")

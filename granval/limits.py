@@ -40,22 +40,21 @@ def random_capacity(lo, hi, smallest_diameter: float) -> float:
 
 
 def neighbour_entries(skin: float) -> float:
-    """Half-list entries per particle at the densest packing: spheres within a cut-off d (1 + skin), halved."""
-    return 0.5 * DENSE_FRACTION * 8.0 * (1.0 + skin) ** 3
+    """Full-list entries per particle at the densest packing: spheres within a cut-off d (1 + skin)."""
+    return DENSE_FRACTION * 8.0 * (1.0 + skin) ** 3
 
 
 def bytes_per_particle(*, rotation: bool, history: bool, walls: int, skin: float, rk2: bool = False) -> float:
     """Peak bytes per particle of a Numba run: scene, model, State and its per-frame copy, neighbour list (old
-    and new at a rebuild, cells, transpose, pair buffer), wall candidates and springs, one frame record, and the
+    and new at a rebuild, cells), wall candidates and springs, one frame record, and the
     trajectory's bounded blocks (`checkpoint.FrameLog.blocks`, the writer's queue: counted as 2 frames)."""
     vec = 24.0
     per = 81.0 + 33.0                                  # scene particles; model radius, masses, inertia, fixed
     state = 4 * vec + 12 + (2 * vec if rotation else 0) + (walls * vec if history else 0) + 8
     per += 2 * state                                   # State and the frame's good copy (guards)
     per += vec + (vec if rotation else 0)              # scratch velocities
-    columns = 3 if not rotation else 7
-    entry = 8 + 8 + 8 * columns + (3 * vec if history else 0)   # index, tentry, pair buffer, springs (+copies)
-    per += 2 * (neighbour_entries(skin) * entry + 16)  # old and new list at a rebuild (start, tstart)
+    entry = 8 + (3 * vec if history else 0)           # index, springs (+ copies)
+    per += 2 * (neighbour_entries(skin) * entry + 8)   # old and new list at a rebuild (start)
     per += 8 * 3 + 8 * 9                               # rebuild: cell ids, order, counts; cell starts (<= 8 n)
     per += 8 + 8 * max(1, walls)                       # wall candidates
     frame = 3 * 3 * 8 + 12                             # position, image, velocity, spin of one frame

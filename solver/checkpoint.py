@@ -31,10 +31,10 @@ from granval.integrity import DamagedFile, digest
 from granval.trajectory import OBSERVABLES
 
 # 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32; 4: the energy
-# budget (State.budget) and the energy observables in the frame log
-FORMAT = 4
+# budget (State.budget) and the energy observables in the frame log; 5: the full neighbour list (start, index, shear)
+FORMAT = 5
 STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear", "budget")
-NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear", "nbr_tstart", "nbr_tentry")
+NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear")
 
 
 def checkpoint_path(out: Path) -> Path:

@@ -1,8 +1,9 @@
 """The Numba engine: a scene in, an H5MD trajectory out.
 
-`prepare(scene)` lowers the scene into a `State` of plain arrays plus the `Model` (compiled kernels and constant
-arrays); `run_scene(scene, out)` advances it frame by frame, guarded against instabilities (`guards.EnergyGuard`), logging
-frames crash-safely and checkpointing the State (`checkpoint`), and finally writes the H5MD trajectory atomically.
+`build_model(scene)` lowers the scene into the `Model` (compiled kernels and constant arrays, grouped as the
+kernels take them: `data`), `initial_state(model)` into a `State` of plain arrays; `run_scene(scene, out)` advances
+it frame by frame, guarded against instabilities (`guards.EnergyGuard`), logging frames crash-safely and
+checkpointing the State (`checkpoint`), and finally writes the H5MD trajectory atomically.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
+from .data import Bodies, Contacts, Field, Springs
 from .effects import Effects, effects_of
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
@@ -47,7 +49,7 @@ class State:
     image: np.ndarray
     force: np.ndarray
     torque: np.ndarray
-    nbr: tuple             # (start, index, shear, tstart, tentry) of the half neighbour list
+    nbr: tuple             # (start, index, shear) of the full neighbour list (solver/neighbours.py)
     x_built: np.ndarray
     wall_shear: np.ndarray
     budget: np.ndarray     # (3,): dissipated energy so far, dissipation rate and elastic energy at the last forces
@@ -71,11 +73,21 @@ class Model:
     gravity: np.ndarray
     drag_box: np.ndarray
     drag_coefficient: float
-    params: np.ndarray
+    law: tuple              # data.Law: the contact parameters
     skin: float             # absolute, m
-    advance: object
-    compute_forces: object
-    pair_buffer: object
+    kernels: object         # the kernels module specialised on `effects` (specialise.kernels_for)
+
+    @property
+    def bodies(self):
+        return Bodies(self.radius, self.mass, self.inv_mass, self.inv_inertia, self.fixed)
+
+    @property
+    def field(self):
+        return Field(self.box_lo, self.box_len, self.gravity, self.drag_box, self.drag_coefficient)
+
+    def walls(self, x_built):
+        """The walls with each particle's candidates for the list built at x_built (kernels.walls_for)."""
+        return self.kernels.walls_for(x_built, self.bodies, self.planes, self.segments, self.skin)
 
 
 def build_model(scene: Scene) -> Model:
@@ -98,9 +110,8 @@ def build_model(scene: Scene) -> Model:
                  inv_mass=inv_mass, inv_inertia=inv_inertia, fixed=fixed,
                  planes=plane_rows(scene.planes), segments=segment_rows(scene.segments),
                  box_lo=box_lo, box_len=box_len, gravity=scene.gravity.copy(), drag_box=drag_box,
-                 drag_coefficient=drag_coefficient, params=contact_parameters(scene).as_array(),
-                 skin=scene.skin * 2.0 * float(p.radius.max()), advance=kernels.advance,
-                 compute_forces=kernels.compute_forces, pair_buffer=kernels.pair_buffer)
+                 drag_coefficient=drag_coefficient, law=contact_parameters(scene).as_law(),
+                 skin=scene.skin * 2.0 * float(p.radius.max()), kernels=kernels)
 
 
 def initial_state(model: Model) -> State:
@@ -134,21 +145,23 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts), into the
     State's force and torque or the arrays given; returns the per-particle energy terms (kernels.compute_forces)."""
     m = model
-    start, index, shear, tstart, tentry = state.nbr
-    return m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, start, index,
-                            tstart, tentry, m.pair_buffer(len(index)), shear, shear.copy(), np.zeros((0, 3)),
-                            m.planes, m.segments, state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)),
-                            m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0,
-                            state.force if force is None else force, state.torque if torque is None else torque)
+    start, index, shear = state.nbr
+    springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
+                      np.zeros((0, 0, 3)))
+    energy = np.zeros((len(state.x), 3))
+    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, Contacts(start, index),
+                             m.walls(state.x), springs, m.law, m.field, 0.0,
+                             state.force if force is None else force, state.torque if torque is None else torque,
+                             energy)
+    return energy
 
 
 def advance(model: Model, state: State, n_steps: int):
     m = model
     scratch = (np.empty_like(state.v), np.empty_like(state.w))
-    nbr, rebuilds = m.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image, state.force,
-                              state.torque, m.radius, m.mass, m.inv_mass, m.inv_inertia, m.fixed, state.nbr,
-                              state.x_built, state.wall_shear, m.planes, m.segments, m.box_lo, m.box_len,
-                              m.gravity, m.drag_box, m.drag_coefficient, m.params, m.skin, scratch, state.budget)
+    nbr, rebuilds = m.kernels.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image, state.force,
+                                      state.torque, m.bodies, state.nbr, state.x_built, state.wall_shear, m.planes,
+                                      m.segments, m.field, m.law, m.skin, scratch, state.budget)
     state.nbr = nbr
     state.rebuilds += rebuilds
     state.step += n_steps

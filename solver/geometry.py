@@ -87,7 +87,7 @@ def plane_contact(px, py, pz, radius, row):
     return radius - dist, row[3], row[4], row[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def minimum_image(d, length):
     """Shortest periodic separation along one axis (length 0 means not periodic)."""
     # Wrapped coordinates differ by less than one length: a compare and a subtraction, no division (hot loop).

@@ -55,7 +55,8 @@ def _wall_overlaps(x, radius, planes, segments):
 def initial_overlaps(scene: Scene) -> list[tuple[int, str, float, float]]:
     """Every overlapping contact at the start: (particle id i, partner label, overlap d in m, d / smaller radius).
 
-    Pairs come from the solver's own cell list with zero skin (each pair once, i < j, or i free and j fixed).
+    Pairs come from the solver's own cell list with zero skin (a full list: each pair kept once, i < j, or i free
+    and j fixed).
     """
     from .geometry import plane_rows, segment_rows
     from .neighbours import build_neighbours
@@ -65,7 +66,8 @@ def initial_overlaps(scene: Scene) -> list[tuple[int, str, float, float]]:
     start, index = build_neighbours(x, r, fixed, box_lo, box_len, 0.0, False, np.zeros(1, np.int64),
                                     np.zeros(0, np.int64), np.zeros((0, 3)))[:2]
     i = np.repeat(np.arange(p.count), np.diff(start))
-    j = index
+    once = (i < index) | fixed[index]
+    i, j = i[once], index[once]
     d = x[i] - x[j]
     periodic = box_len > 0.0
     d[:, periodic] -= box_len[periodic] * np.rint(d[:, periodic] / box_len[periodic])

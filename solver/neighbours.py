@@ -1,11 +1,11 @@
 """Linked cells (Section 2.3) feeding a Verlet neighbour list with a skin.
 
-The list is a "half" list: each pair within R_i + R_j + skin is listed once, on the side of its free particle
-with the lower index (a free particle lists every fixed partner; fixed-fixed pairs are never listed). The force
-kernel evaluates each contact once per entry and then sums, per particle, its own entries and, through the
-transposed list (`tstart`, `tentry`: the entries naming it as partner), the opposite of its partners' ones. Each
-particle's sum is made by one thread in list order: no atomics, and the same bits for any thread count.
-Contact history lives beside the list, one spring per entry, and is carried over when the list is rebuilt.
+The list is a "full" list: every free particle lists every partner (free or fixed) within R_i + R_j + skin, so
+a pair of free particles is listed twice, once on each side; fixed particles list nothing. The force kernel
+(`kernels.compute_forces`) sums each particle's own row in list order on one thread: no atomics, no buffer
+between passes, and the same bits for any thread count. Contact history lives beside the list, one spring per
+entry (a free pair's two copies are exact negatives of each other, `kernels.pair_row`), and is carried over when
+the list is rebuilt.
 """
 from __future__ import annotations
 
@@ -81,8 +81,7 @@ def _offsets(count, periodic):
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
           index, first, write):
-    """Count (and with `write`, store from `first`) the listed partners of particle i within R_i + R_j + skin:
-    fixed ones and free ones of higher index (each pair once)."""
+    """Count (and with `write`, store from `first`) the partners of free particle i within R_i + R_j + skin."""
     if fixed[i]:
         return 0
     ci = _cell_of(x, i, lo, count, size, box_len)
@@ -108,7 +107,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                 cid = (a * count[1] + b) * count[2] + c
                 for p in range(cell_start[cid], cell_start[cid + 1]):
                     j = order[p]
-                    if j <= i and not fixed[j]:
+                    if j == i:
                         continue
                     dx = minimum_image(x[i, 0] - x[j, 0], box_len[0])
                     dy = minimum_image(x[i, 1] - x[j, 1], box_len[1])
@@ -123,7 +122,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
 
 @njit(cache=True, parallel=True)
 def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start, old_index, old_shear):
-    """Rebuild the half neighbour list; returns (start, index, shear, tstart, tentry), shear carried over."""
+    """Rebuild the full neighbour list; returns (start, index, shear), the springs carried over by partner."""
     n = x.shape[0]
     cell = 2.0 * radius.max() + skin
     lo, count, size = _grid(x, box_lo, box_len, cell)
@@ -167,28 +166,7 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
                         shear[k, 1] = old_shear[m, 1]
                         shear[k, 2] = old_shear[m, 2]
                         break
-    tstart, tentry = transpose(counts, index, fixed)
-    return counts, index, shear, tstart, tentry
-
-
-@njit(cache=True)
-def transpose(start, index, fixed):
-    """Per free particle j, the entries k that name j as partner, in increasing k (a stable counting sort)."""
-    n = start.shape[0] - 1
-    tstart = np.zeros(n + 1, np.int64)
-    for k in range(index.shape[0]):
-        if not fixed[index[k]]:
-            tstart[index[k] + 1] += 1
-    for j in range(n):
-        tstart[j + 1] += tstart[j]
-    fill = tstart[:-1].copy()
-    tentry = np.empty(tstart[n], np.int64)
-    for k in range(index.shape[0]):
-        j = index[k]
-        if not fixed[j]:
-            tentry[fill[j]] = k
-            fill[j] += 1
-    return tstart, tentry
+    return counts, index, shear
 
 
 @njit(cache=True)

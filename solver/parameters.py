@@ -179,8 +179,11 @@ class ContactParameters:
     damping_n: np.ndarray
     damping_t: np.ndarray
 
-    def as_array(self) -> np.ndarray:
-        return np.array([self.k_n, self.k_t, self.friction, *self.damping_n, *self.damping_t])
+    def as_law(self):
+        """The kernels' named scalars (`data.Law`)."""
+        from .data import Law
+        return Law(float(self.k_n), float(self.k_t), float(self.friction), float(self.damping_n[0]),
+                   float(self.damping_n[1]), float(self.damping_t[0]), float(self.damping_t[1]))
 
 
 def contact_parameters(scene: Scene) -> ContactParameters:

@@ -13,7 +13,8 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
         assert column in rows[0]
     assert {r["engine"] for r in rows} == {"numba", "liggghts"}
     assert {"bed-static", "bed-frictionless", "channel-history", "size-1k", "compile-warm",
-            "profile:bed-static:pair_pass", "profile:bed-static:particle_pass"} <= {r["scene"] for r in rows}
+            "profile:bed-static:pairs", "profile:bed-static:body_and_walls", "profile:bed-static:pair_ns_per_entry",
+            "profile:bed-static:pair_ns_per_contact"} <= {r["scene"] for r in rows}
     for r in rows:
         assert int(r["particles"]) > 0 and int(r["steps"]) > 0 and int(r["workers"]) >= 1
         assert float(r["wall_s"]) > 0 and float(r["particle_steps_per_s"]) > 0

@@ -94,7 +94,8 @@ def test_plan_prints_the_estimate():
 
 def test_the_estimate_covers_the_solver_arrays():
     """The per-particle figure is at least what a built model and its State hold (bench's solver arrays), and
-    not wildly more: within 6 x of the arrays alone (it also counts copies, rebuild scratch and frame buffers).
+    not wildly more: within 8 x of the arrays alone (it also counts copies, rebuild scratch and frame buffers, and
+    the neighbour list of the densest packing, where this loose sample lists fewer partners).
     The State is laid out as engine.initial_state does, without compiling a force kernel."""
     from granval.solver.engine import build_model
     from granval.solver.neighbours import build_neighbours
@@ -107,10 +108,9 @@ def test_the_estimate_covers_the_solver_arrays():
                            np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
     # x, v, w, force, torque, x_built, a scratch velocity; image; wall springs
     state = [np.zeros((n, 3))] * 7 + [np.zeros((n, 3), np.int32), np.zeros((n, walls, 3))]
-    arrays = state + list(nbr) + [model.radius, model.mass, model.inv_mass, model.inv_inertia, model.fixed,
-                                  model.pair_buffer(len(nbr[1]))]
+    arrays = state + list(nbr) + [model.radius, model.mass, model.inv_mass, model.inv_inertia, model.fixed]
     held = sum(a.nbytes for a in arrays)
-    assert held <= run_bytes(scene) <= 6 * held, (held, run_bytes(scene))
+    assert held <= run_bytes(scene) <= 8 * held, (held, run_bytes(scene))
 
 
 def test_capacities():

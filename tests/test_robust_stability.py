@@ -428,8 +428,7 @@ def test_particles_exactly_on_cell_and_periodic_boundaries_find_all_neighbours()
                                     np.full(3, side), r, False, np.zeros(1, np.int64), np.zeros(0, np.int64),
                                     np.zeros((0, 3)))[:2]
     listed = {(i, int(j)) for i in range(n) for j in index[start[i]:start[i + 1]]}
-    assert all(i < j for i, j in listed)  # the half list names each pair once
-    listed |= {(j, i) for i, j in listed}
+    assert all((j, i) in listed for i, j in listed)  # the full list names each pair from both sides
     d = x[:, None] - x[None]
     d -= side * np.rint(d / side)
     dist = np.linalg.norm(d, axis=2)

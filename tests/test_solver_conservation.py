@@ -6,7 +6,7 @@ import pytest
 
 from granval.scene import parse_scene
 from granval.solver.engine import build_model, initial_state
-from granval.solver.neighbours import transpose
+from granval.solver.data import Contacts, Springs
 from granval.solver.parameters import collision_time
 from scene_text import scene_toml
 
@@ -83,18 +83,16 @@ def test_cell_list_forces_equal_brute_force(periodic):
     model = build_model(scene)
     state = initial_state(model)
     n = scene.particles.count
-    assert state.nbr[1].size < n * (n - 1) / 8  # the cell list really prunes (a half list: n(n-1)/2 at most)
-    brute_start = np.concatenate([[0], np.cumsum(np.arange(n - 1, -1, -1))]).astype(np.int64)
-    brute_index = np.array([j for i in range(n) for j in range(i + 1, n)], np.int64)  # every pair once
-    brute_tstart, brute_tentry = transpose(brute_start, brute_index, model.fixed)
+    assert state.nbr[1].size < n * (n - 1) / 4  # the cell list really prunes (a full list: n(n-1) at most)
+    brute_start = (np.arange(n + 1) * (n - 1)).astype(np.int64)
+    brute_index = np.array([j for i in range(n) for j in range(n) if j != i], np.int64)  # every pair, both sides
     force, torque = np.zeros((n, 3)), np.zeros((n, 3))
     m = model
-    m.compute_forces(state.x, state.v, state.w, state.v, state.w, m.radius, m.mass, m.fixed, brute_start,
-                     brute_index, brute_tstart, brute_tentry, m.pair_buffer(len(brute_index)),
-                     np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)),
-                     np.zeros((0, 3)), m.planes, m.segments, state.wall_shear, state.wall_shear.copy(),
-                     np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box, m.drag_coefficient, m.params, 0.0,
-                     force, torque)
+    springs = Springs(np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)), np.zeros((0, 3)),
+                      state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)))
+    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies,
+                             Contacts(brute_start, brute_index), m.walls(state.x), springs, m.law, m.field, 0.0,
+                             force, torque, np.zeros((n, 3)))
     in_contact = np.abs(force).sum(axis=1) > 0
     assert in_contact.sum() > n / 4
     np.testing.assert_allclose(state.force, force, rtol=0, atol=1e-12 * np.abs(force).max())

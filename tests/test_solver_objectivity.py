@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from granval.scene import parse_scene
+from granval.solver.data import Contacts, Springs
 from granval.solver.engine import build_model, initial_state
 from scene_text import scene_toml
 
@@ -27,11 +28,10 @@ def test_rigidly_rotated_sticking_pair(variant):
                       variant=variant, normal_stiffness=1e5)
     m = build_model(parse_scene(text))
     s = initial_state(m)
-    start, index, shear, tstart, tentry = s.nbr
-    owner = int(np.flatnonzero(np.diff(start))[0])
-    sign = 1.0 if owner == 0 else -1.0
-    spring0 = sign * np.array([3e-7, 0.0, 2e-7])  # in the tangent plane (n = +-y), loaded, below the cap
-    shear[0] = spring0
+    start, index, shear = s.nbr
+    assert list(np.diff(start)) == [1, 1]  # the full list: the pair on both sides, entry k on particle k
+    spring0 = np.array([3e-7, 0.0, 2e-7])  # in the tangent plane (n = +-y), loaded, below the cap
+    shear[0], shear[1] = spring0, -spring0  # the two copies of one spring (kernels.pair_row)
     dt = m.timestep.dt
     steps = int(round(0.5 * math.pi / OMEGA / dt))  # a quarter turn
     omega = np.array([0.0, 0.0, OMEGA])
@@ -41,10 +41,10 @@ def test_rigidly_rotated_sticking_pair(variant):
         s.x[:] = x0 @ q.T
         s.v[:] = np.cross(omega, s.x)
         s.w[:] = omega
-        m.compute_forces(s.x, s.v, s.w, s.v, s.w, m.radius, m.mass, m.fixed, start, index, tstart, tentry,
-                         m.pair_buffer(len(index)), shear, shear, np.zeros((0, 3)), m.planes, m.segments,
-                         s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)), m.box_len, m.gravity, m.drag_box,
-                         m.drag_coefficient, m.params, dt if k else 0.0, s.force, s.torque)
+        springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)))
+        m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, Contacts(start, index), m.walls(s.x),
+                                 springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
+                                 np.zeros((2, 3)))
         n = (s.x[0] - s.x[1]) / np.linalg.norm(s.x[0] - s.x[1])
         f = s.force[0]
         tangential.append((q, f - (f @ n) * n, np.array(shear[0])))

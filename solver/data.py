@@ -1,0 +1,25 @@
+"""The named groups of data the kernels take, so a reader sees what a kernel touches (struct of arrays, grouped).
+
+Plain namedtuples: Numba passes them into compiled code as tuples with named fields (no Python objects in the hot
+loops). The arrays are the engine's own (`engine.Model`, `engine.State`); nothing here copies them.
+
+  Bodies    per particle, constant during a run: radius, mass, inverse mass and moment of inertia, fixed flag
+  Field     the box and the body forces: periodic origin and lengths (0 = not periodic), gravity, the drag zone
+  Law       the contact parameters of Eqs. 5-16 (scalars): stiffnesses, friction, the dampings for a free partner
+            and for an infinite-mass one (a fixed particle or a wall)
+  Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index
+  Walls     plane and segment rows (`geometry`), and per particle the walls it can reach before the next rebuild
+  Springs   the tangential springs read (in), written (out) and their rates (slip, RK2 only; empty = not wanted),
+            per list entry (pair) and per particle and wall (wall)
+"""
+from __future__ import annotations
+
+from collections import namedtuple
+
+Bodies = namedtuple("Bodies", "radius mass inv_mass inv_inertia fixed")
+Field = namedtuple("Field", "box_lo box_len gravity drag_box drag_coefficient")
+Law = namedtuple("Law", "normal_stiffness tangential_stiffness friction normal_damping normal_damping_fixed "
+                        "tangential_damping tangential_damping_fixed")
+Contacts = namedtuple("Contacts", "start index")
+Walls = namedtuple("Walls", "planes segments count index")
+Springs = namedtuple("Springs", "pair_in pair_out pair_slip wall_in wall_out wall_slip")
