@@ -69,7 +69,7 @@ def head_on_impact(c: dict, *, e: float = 0.97, radius: float = 0.0015, speed: f
     """(rebound / approach speed, largest spin after) of two equal spheres meeting head on along `direction`,
     the contact beginning at a generic phase of the step (a gap of 0.37 step before touching), as in a flow."""
     from granval.solver.engine import advance, build_model, initial_state
-    from granval.solver.parameters import collision_time
+    from granval.physics import collision_time
     n = np.asarray(direction, float) / np.linalg.norm(direction)
     mass = 2600.0 * 4.0 / 3.0 * math.pi * radius ** 3
     tau = collision_time(e, 0.5 * mass, c["k_n"])

@@ -182,7 +182,7 @@ def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, S
 
 def timed(scene: Scene, steps: int) -> Scene:
     """The scene with one frame of exactly `steps` steps of its tau/N (both engines run the same steps)."""
-    from granval.solver.parameters import time_step
+    from granval.physics import time_step
     dt = time_step(scene).dt
     t = dataclasses.replace(scene.time, dt=dt, output_interval=steps * dt, duration=steps * dt)
     return dataclasses.replace(scene, time=t)

@@ -13,8 +13,8 @@ from granval.scene import SceneError, load_scene
 
 
 def _plan(args) -> int:
-    from granval.solver.effects import effects_of
-    from granval.solver.parameters import time_step
+    from granval.effects import effects_of
+    from granval.physics import time_step
     scene = load_scene(args.scene, args.preset)
     ts = time_step(scene)
     from granval.cost import plan_lines
@@ -45,7 +45,7 @@ def _plan(args) -> int:
     if scene.settle is not None:
         import numpy as np
 
-        from granval.protocol import rest_frames
+        from granval.physics import rest_frames
         st = scene.settle
         scale = np.sqrt(np.linalg.norm(scene.gravity) * 2.0 * scene.particles.radius[~scene.particles.fixed].mean())
         relative = f" ({st.rest_speed / scale:.2f} sqrt(g D))" if scale > 0 else ""
@@ -71,7 +71,7 @@ def _run(args) -> int:
     out = Path(args.out)
     _check_writable(out)
     from granval.solver.guards import check_initial_overlaps, impact_warnings
-    from granval.solver.parameters import time_step
+    from granval.physics import time_step
     time_step(scene)               # an unusable dt is refused before the bed settles
     if args.engine == "liggghts":
         from granval.liggghts_inputs.runner import find_liggghts, launcher_command

@@ -51,14 +51,14 @@ class Estimate:
 
 
 def _tangential(scene: Scene) -> str:
-    from granval.solver.effects import effects_of
+    from granval.effects import effects_of
     return {0: "frictionless", 1: "static", 2: "history"}[effects_of(scene).tangential]
 
 
 def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1) -> list[Stage]:
     """The settling (when the scene has a [settle] stage) and the run, with the steps their engine takes."""
     from granval.protocol import settling_scene
-    from granval.solver.parameters import time_step
+    from granval.physics import time_step
     out = []
     if scene.settle is not None:
         bed = settling_scene(scene)

@@ -107,7 +107,7 @@ def check_memory(needed: float, what: str):
 
 def run_bytes(scene) -> float:
     """Peak bytes of a Numba run of `scene` (its effects decide which arrays exist)."""
-    from granval.solver.effects import effects_of
+    from granval.effects import effects_of
     fx = effects_of(scene)
     per = bytes_per_particle(rotation=fx.rotation, history=fx.history, walls=len(scene.planes) + len(scene.segments),
                              skin=scene.skin, rk2=scene.time.integrator == "rk2")

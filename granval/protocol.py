@@ -10,7 +10,6 @@ import dataclasses
 import hashlib
 import inspect
 import io
-import math
 import os
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import h5py
 import numpy as np
 
 from granval.integrity import DamagedFile, digest, set_aside
+from granval.physics import rest_frames
 from granval.scene import Material, Particles, Plane, Scene, SceneError
 from granval.trajectory import hdf5_reason
 
@@ -51,12 +51,13 @@ def state_key(scene: Scene) -> str:
 
 
 def settling_code() -> str:
-    """What a bed's numbers depend on in code: the kernels and the modules they import, the solver modules the
-    engine imports (not the checkpoint module: settling writes no checkpoint; what the engine imports from the
-    rest of granval reads and writes files, and the scene is hashed as data) and the settling functions here."""
-    from granval.solver.specialise import source_digest
+    """What a bed's numbers depend on in code: the kernels and the modules they import, the solver modules and the
+    ground floor's physics (`GROUND_PHYSICS`: dt, masses, dampings, effects) the engine imports (not the checkpoint
+    module: settling writes no checkpoint; what else the engine imports from granval reads and writes files, and
+    the scene is hashed as data) and the settling functions here."""
+    from granval.solver.specialise import GROUND_PHYSICS, source_digest
     h = hashlib.sha256(source_digest("kernels").encode())
-    h.update(source_digest("engine", within="granval.solver", skip=("checkpoint",)).encode())
+    h.update(source_digest("engine", within=("granval.solver", *GROUND_PHYSICS), skip=("checkpoint",)).encode())
     for function in (settling_scene, rest_frames, settle):
         h.update(inspect.getsource(function).encode())
     return h.hexdigest()[:16]
@@ -83,17 +84,6 @@ def _feed(h, value):
 
 class MovingBed(SceneError):
     """The settled bed is not at rest by the [settle] cap (and moving beds were not allowed)."""
-
-
-def rest_frames(scene: Scene) -> int:
-    """Consecutive frames the fastest free bead must stay below rest_speed: spanning at least sqrt(2 D / g), the
-    time a bead starting to fall (off an edge, into a gap) needs to drop one diameter, by when it moves at
-    sqrt(2 g D) (0.24 m/s for 3 mm beads), far above rest_speed. So no bead that is on its way is missed."""
-    g = float(np.linalg.norm(scene.gravity))
-    free = ~scene.particles.fixed
-    diameter = 2.0 * float(scene.particles.radius[free].mean())
-    hold = math.sqrt(2.0 * diameter / g) if g > 0 else 0.0
-    return 1 + max(1, math.ceil(hold / scene.time.output_interval - 1e-9))
 
 
 def settle(scene: Scene, *, progress: bool = False) -> dict:

@@ -9,6 +9,7 @@ naming the key, the value and the allowed range.
 """
 from __future__ import annotations
 
+import hashlib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ from granval.generators import (GeneratorError, hcp_layer, hcp_layer_count, hopp
                                 random_positions, truncated_gaussian_diameters)
 from granval.limits import (MemoryLimitError, bytes_per_particle, check_memory, lattice_capacity,
                             random_capacity)
+from granval.physics import rest_frames
 from granval.schema import (INTEGRATORS, SECTIONS, TANGENTIAL_MODELS, VARIANTS, SceneError, check_keys, fail,
                             list_of_tables, read)
 
@@ -435,7 +437,6 @@ def _check_consistency(scene: Scene):
                     raise SceneError(f"[[particles]] #{k + 1}: position[{axis}] = {p.position[k, axis]!r} is "
                                      f"outside the periodic box [{box.lo[axis]}, {box.hi[axis]})")
     if scene.settle is not None:
-        from granval.protocol import rest_frames   # (protocol imports this module)
         frames = rest_frames(scene)
         shortest = frames * scene.time.output_interval
         if scene.settle.duration < shortest * (1.0 - 1e-9):
@@ -459,3 +460,14 @@ def load_scene(path: str | Path, preset: str | None = None) -> Scene:
     except (OSError, UnicodeDecodeError) as err:
         raise SceneError(f"{path}: cannot read the scene file ({err})") from None
     return parse_scene(text, str(path), preset)
+
+
+def scene_hash(scene) -> str:
+    """SHA-256 of what the run depends on: the scene text, its preset and the particles it starts from (a
+    settled bed loaded by granval.protocol changes the particles, not the text)."""
+    h = hashlib.sha256(scene.text.encode())
+    h.update(getattr(scene, "preset", "").encode())
+    p = scene.particles
+    for a in (p.position, p.velocity, p.angular_velocity, p.radius, p.fixed):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()

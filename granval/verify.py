@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from granval.scene import parse_scene
-from granval.solver.parameters import INERTIA_FACTOR, collision_time
+from granval.physics import INERTIA_FACTOR, collision_time
 
 KAPPA = 2.0 / 7.0
 K = 1.0 / INERTIA_FACTOR            # m R^2 / I

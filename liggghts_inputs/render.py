@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.physics import STATIC_GAMMAT, liggghts_gammas, time_step
 from granval.scene import Scene, SceneError
-from granval.solver.parameters import STATIC_GAMMAT, liggghts_gammas, time_step
 
 DECK = "explicit.in"
 DUMP_FILE = "frames.dump"

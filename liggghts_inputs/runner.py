@@ -30,11 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.effects import effects_of
 from granval.integrity import DamagedFileWarning, check_room
-from granval.scene import Scene
-from granval.solver.checkpoint import scene_hash
-from granval.solver.effects import effects_of
-from granval.solver.parameters import INERTIA_FACTOR, particle_masses, time_step
+from granval.physics import INERTIA_FACTOR, particle_masses, time_step
+from granval.scene import Scene, scene_hash
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from .render import DUMP_FILE, LiggghtsError, render_scene

@@ -18,7 +18,6 @@ and an atomic rename); a reader therefore sees a complete trajectory or none.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import zlib
@@ -28,6 +27,7 @@ import numpy as np
 
 from granval import __version__
 from granval.integrity import DamagedFile, digest
+from granval.scene import scene_hash  # noqa: F401  (what a checkpoint belongs to; the engine asks here)
 from granval.trajectory import OBSERVABLES
 
 # 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32; 4: the energy
@@ -48,17 +48,6 @@ def frames_path(out: Path) -> Path:
 def failed_path(out: Path) -> Path:
     """RUN.h5 -> RUN.failed.h5: where a run stopped by a SimulationError keeps its frames."""
     return out.with_name(out.stem + ".failed" + out.suffix)
-
-
-def scene_hash(scene) -> str:
-    """SHA-256 of what the run depends on: the scene text, its preset and the particles it starts from (a
-    settled bed loaded by granval.protocol changes the particles, not the text)."""
-    h = hashlib.sha256(scene.text.encode())
-    h.update(getattr(scene, "preset", "").encode())
-    p = scene.particles
-    for a in (p.position, p.velocity, p.angular_velocity, p.radius, p.fixed):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
 
 
 def solver_digest() -> str:

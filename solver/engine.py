@@ -18,16 +18,17 @@ from pathlib import Path
 import numpy as np
 
 from granval import __version__
+from granval.effects import Effects, effects_of
 from granval.integrity import DamagedFile, DamagedFileWarning, check_room, set_aside
+from granval.physics import INERTIA_FACTOR, TimeStep, particle_masses, time_step
 from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
 from .data import Bodies, Contacts, Field, Springs
-from .effects import Effects, effects_of
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
-from .parameters import INERTIA_FACTOR, TimeStep, contact_parameters, particle_masses, time_step
+from .parameters import contact_parameters
 from .specialise import PARALLEL_FROM, kernels_for
 
 

@@ -17,10 +17,10 @@ import math
 import numpy as np
 from numba import njit
 
+from granval.physics import particle_masses
 from granval.scene import Scene, SceneError
 
 from .geometry import plane_contact, segment_contact
-from .parameters import particle_masses
 
 DEEP_OVERLAP = 0.1      # refuse initial overlaps deeper than this fraction of the smaller radius
 FAST_OVERLAP = 0.1      # warn when a particle's speed gives a peak overlap above this fraction of its radius

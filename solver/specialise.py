@@ -17,7 +17,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-from .effects import Effects
+from granval.effects import Effects
 
 HERE = Path(__file__).parent
 PACKAGE = "granval.solver"
@@ -70,10 +70,12 @@ def _module_file(name: str) -> Path | None:
     return Path(spec.origin) if spec is not None and spec.origin and spec.origin.endswith(".py") else None
 
 
-def imported_modules(root: str, within: str = "granval", skip: tuple[str, ...] = ()) -> list[str]:
+def imported_modules(root: str, within: str | tuple[str, ...] = "granval",
+                     skip: tuple[str, ...] = ()) -> list[str]:
     """`root` (a solver module's name, e.g. "kernels") and every module under the package `within` it imports,
     directly or through others, at the top or inside functions (read from the sources, nothing is imported);
-    modules in `skip` are neither listed nor followed. Sorted names."""
+    `within` may name several packages or modules; modules in `skip` are neither listed nor followed. Sorted names."""
+    within = (within,) if isinstance(within, str) else within
     start = f"{PACKAGE}.{root}"
     seen, todo = set(), [start]
     while todo:
@@ -93,11 +95,11 @@ def imported_modules(root: str, within: str = "granval", skip: tuple[str, ...] =
                 found = [base] + [f"{base}.{a.name}" for a in node.names]   # `from pkg import module` too
             else:
                 continue
-            todo += [m for m in found if m == within or m.startswith(within + ".")]
+            todo += [m for m in found if any(m == w or m.startswith(w + ".") for w in within)]
     return sorted(seen)
 
 
-def source_digest(root: str, within: str = "granval", skip: tuple[str, ...] = ()) -> str:
+def source_digest(root: str, within: str | tuple[str, ...] = "granval", skip: tuple[str, ...] = ()) -> str:
     """SHA-256 (12 hex digits) of the sources of `imported_modules(root, within, skip)`, each with its name."""
     h = hashlib.sha256()
     for name in imported_modules(root, within, skip):
@@ -113,12 +115,20 @@ def kernels_key(switches: dict) -> str:
     return h.hexdigest()[:12]
 
 
+# The engine-neutral modules of the ground floor whose numbers the Numba engine steps with (dt, masses, dampings,
+# which effects): their source belongs to the engine's code as much as solver/'s own.
+GROUND_PHYSICS = ("granval.physics", "granval.effects")
+
+
 def _solver_digest() -> str:
-    """Every solver source file: what a checkpoint resumes under (solver/checkpoint.py)."""
+    """Every solver source file and the ground floor's physics: what a checkpoint resumes under (checkpoint.py)."""
     h = hashlib.sha256()
     for path in sorted(HERE.glob("*.py")):
         h.update(path.name.encode())
         h.update(path.read_bytes())
+    for name in GROUND_PHYSICS:
+        h.update(name.encode())
+        h.update(_module_file(name).read_bytes())
     return h.hexdigest()[:12]
 
 

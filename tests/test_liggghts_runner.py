@@ -12,7 +12,7 @@ from granval.liggghts_inputs.render import LiggghtsError, render_scene
 from granval.liggghts_inputs.runner import run_liggghts
 from granval.scene import SceneError, parse_scene
 from granval.solver.engine import run_scene
-from granval.solver.parameters import time_step
+from granval.physics import time_step
 from granval.trajectory import read_trajectory
 
 BASE = """

@@ -76,7 +76,7 @@ def test_depth_scales_the_box_plates_sample_and_drag_and_keys_its_own_bed():
 
 def test_stiffness_steps_and_duration_recompute_dt_and_are_read_back_from_the_run():
     from granval.overrides import scene_of_run, with_depth
-    from granval.solver.parameters import time_step
+    from granval.physics import time_step
     scene = with_depth(load_scene(SCENES / "curtain.toml", "ci"), 3)
     soft = with_model(scene, stiffness=0.32, steps_per_collision=20, duration=0.01)
     assert soft.contact.normal_stiffness == 0.32 and soft.time.steps_per_collision == 20

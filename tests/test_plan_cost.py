@@ -6,7 +6,7 @@ from granval.bench import write_csv
 from granval.cost import estimate, read_bench, stages
 from granval.protocol import settling_scene
 from granval.scene import load_scene
-from granval.solver.parameters import time_step
+from granval.physics import time_step
 from granval.trajectory import read_trajectory
 from test_pipeline_make import ROOT, TINY
 

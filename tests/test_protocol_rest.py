@@ -15,7 +15,7 @@ from appendix_ci import appendix_ci, clean_env  # noqa: F401  (the session fixtu
 from test_pipeline_make import TINY
 from granval.cli import main
 from granval.comparison.runstats import run_statistics
-from granval.protocol import rest_frames
+from granval.physics import rest_frames
 from granval.scene import load_scene
 from granval.trajectory import read_trajectory
 

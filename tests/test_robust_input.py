@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from granval.protocol import settling_scene
 from granval.scene import SceneError, parse_scene
 from granval.solver.guards import check_initial_overlaps, impact_warnings
-from granval.solver.parameters import time_step
+from granval.physics import time_step
 
 # A valid scene touching every section of the schema (scenes/README.md).
 BASE = {

@@ -15,7 +15,7 @@ from granval.solver import engine
 from granval.solver.engine import SimulationError, build_model, initial_state, run_scene
 from granval.solver.guards import ContactWarning, check_initial_overlaps, initial_overlaps
 from granval.solver.neighbours import build_neighbours
-from granval.solver.parameters import collision_time, time_step
+from granval.physics import collision_time, time_step
 from granval.trajectory import read_trajectory
 from scene_text import scene_toml
 

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
+from granval.physics import collision_time
 from granval.scene import parse_scene
 from granval.solver.engine import build_model, initial_state
 from granval.solver.data import Contacts, Springs
-from granval.solver.parameters import collision_time
 from scene_text import scene_toml
 
 R = 0.0015

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from granval.solver.parameters import collision_time
+from granval.physics import collision_time
 from scene_text import scene_toml
 
 R = 0.0015
@@ -79,7 +79,7 @@ def test_restitution_and_contact_time_between_two_spheres(run_numba, e, radii):
 
 def test_time_step_comes_from_the_smallest_pair():
     from granval.scene import parse_scene
-    from granval.solver.parameters import time_step
+    from granval.physics import time_step
     text = scene_toml(particles=[dict(position=(0, 0.01, 0), radius=R), dict(position=(0.01, 0.01, 0), radius=R / 2),
                                  dict(position=(0.02, 0.01, 0), radius=R / 2)],
                       planes=[((0, 0, 0), (0, 1, 0))], output_interval=1e-6, duration=1e-5)

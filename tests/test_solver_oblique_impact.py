@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from granval.solver.parameters import collision_time
+from granval.physics import collision_time
 from scene_text import scene_toml
 
 R = 0.0015

@@ -1,4 +1,4 @@
-"""The automatic RK2 time step against RK2's bound (solver/parameters.rk2_bound, docs/verification-benchmarks.md).
+"""The automatic RK2 time step against RK2's bound (granval/physics.rk2_bound, docs/verification-benchmarks.md).
 
 Heun has no stable dt for an undamped spring: each step multiplies its energy by 1 + (w dt)^4 / 4, so the bound is
 one of energy gain: at dt = rk2_bound(w) one undamped contact gains RK2_GAIN_PER_CONTACT (5 %). Checked here on a
@@ -10,7 +10,7 @@ import math
 import pytest
 
 from granval.scene import parse_scene
-from granval.solver.parameters import RK2_GAIN_PER_CONTACT, rk2_bound, stability_limit, time_step
+from granval.physics import RK2_GAIN_PER_CONTACT, rk2_bound, stability_limit, time_step
 from scene_text import scene_toml
 
 R, K_N, V = 0.0015, 1.0e4, 0.3

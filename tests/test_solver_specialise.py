@@ -10,7 +10,7 @@ from granval import protocol
 from granval.overrides import with_replica
 from granval.scene import parse_scene
 from granval.solver import specialise
-from granval.solver.effects import effects_of
+from granval.effects import effects_of
 from granval.solver.specialise import SpecialisationError, kernels_key, specialised_source, switches_of
 
 ROOT = Path(__file__).parent.parent
@@ -78,8 +78,22 @@ def test_the_bed_key_follows_the_settling_code(solver_copy):
     solver_copy("neighbours.py", "# a kernel's import")
     assert protocol.state_key(scene) != key
     key = protocol.state_key(scene)
-    solver_copy("parameters.py", "# the time step and masses")
+    solver_copy("parameters.py", "# the kernels' contact parameters")
     assert protocol.state_key(scene) != key
+
+
+def test_the_bed_and_resume_keys_follow_the_ground_floors_physics(tmp_path, monkeypatch):
+    """dt, masses and effects live in granval/physics.py and granval/effects.py, outside solver/, and still count."""
+    scene = parse_scene((ROOT / "scenes/channel_smooth.toml").read_text(), "channel_smooth.toml", "ci")
+    bed, resume = protocol.state_key(scene), specialise._solver_digest()
+    module_file = specialise._module_file
+    for name in ("physics", "effects"):
+        copy = tmp_path / f"{name}.py"
+        copy.write_text(module_file(f"granval.{name}").read_text() + f"\n# an edit of {name}\n")
+        monkeypatch.setattr(specialise, "_module_file",
+                            lambda m, f=specialise._module_file, n=name, c=copy: c if m == f"granval.{n}" else f(m))
+        assert protocol.state_key(scene) != bed and specialise._solver_digest() != resume
+        bed, resume = protocol.state_key(scene), specialise._solver_digest()
 
 
 def test_the_bed_key_follows_the_settling_scene_not_the_text():

@@ -1,9 +1,12 @@
-"""Which physics a scene switches on: the engine compiles kernels for exactly these effects and nothing else."""
+"""Which physics a scene switches on (engine-neutral): the Numba engine compiles kernels for exactly these effects
+and nothing else, `granval plan` and the LIGGGHTS run's attributes describe them."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from granval.scene import Scene
+if TYPE_CHECKING:
+    from granval.scene import Scene
 
 TANGENTIAL_CODE = {"none": 0, "static": 1, "history": 2}
 VARIANT_CODE = {"paper": 0, "liggghts": 1}
