@@ -1,4 +1,8 @@
-"""granval: one granular scene, two DEM engines (a Numba solver and LIGGGHTS), compared."""
+"""granval: one granular scene, two DEM engines (a Numba solver and LIGGGHTS), compared.
+
+This folder holds the ground floor (the scene and its schema, the engine-neutral physics, trajectories, file
+integrity) and, above the engines, the protocol (settle, open), the studies (bench, accuracy, verify, cost) and the
+command line; ARCHITECTURE.md draws the floors and tests/test_architecture_floors.py keeps them."""
 import os
 
 __version__ = "0.1.0"
