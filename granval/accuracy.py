@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from granval.scene import load_scene, parse_scene
+from granval.scenes import scene_path
 
-HERE = Path(__file__).resolve().parent
-CHANNEL = HERE.parent / "scenes" / "channel_smooth.toml"
+CHANNEL = scene_path("channel_smooth.toml")
 REFERENCE = dict(k_n=1.0e5, N=50, integrator="verlet", tangential="static")
 COLUMNS = ("case", "k_n", "N", "integrator", "tangential", "particles", "steps", "wall_s", "cpu_s", "reference",
            "particle_steps_per_s",

@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from granval.scene import Particles, Plane, Scene, load_scene
+from granval.scenes import scene_path
 
-HERE = Path(__file__).resolve().parent
-BENCH_SCENE = HERE.parent / "scenes" / "bench_bed.toml"
+BENCH_SCENE = scene_path("bench_bed.toml")
 COLUMNS = ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s", "repeats",
            "note")
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.scenes import scene_path
+
 # kinds of value
 NUMBER = "number"     # a finite number (booleans refused), returned as float
 WHOLE = "whole"       # a finite whole number, returned as int
@@ -336,7 +338,7 @@ def _value(key: Key, value, values: dict, where: str):
 # --- the README's tables -----------------------------------------------------------------------
 
 # scenes/README.md: the tables between each pair of markers, and the sections each holds
-README = Path(__file__).parent.parent / "scenes" / "README.md"
+README = scene_path("README.md")
 GROUPS = {"base": ("material", "contact", "time", "gravity", "neighbours", "walls.plane", "walls.segment", "box",
                    "drag", "particles"),
           "generated": ("sample", "rough_wall", "hopper", "settle", "statistics")}

@@ -13,7 +13,7 @@ ROOT = Path(__file__).parent.parent
 FLOORS = {
     "ground": ["granval", "granval.schema", "granval.scene", "granval.physics", "granval.effects",
                "granval.generators", "granval.limits", "granval.overrides", "granval.integrity",
-               "granval.trajectory", "granval.xdmf", "granval.readers"],
+               "granval.trajectory", "granval.xdmf", "granval.readers", "granval.scenes"],
     "engines": ["granval.solver.", "granval.liggghts_inputs."],
     "above": ["granval.protocol", "granval.bench", "granval.accuracy", "granval.verify", "granval.cost",
               "granval.snapshot", "granval.comparison."],
