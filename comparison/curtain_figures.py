@@ -31,7 +31,7 @@ EXPERIMENT_MIDPOINT = dict(y=-38.1, beta=0.21, beta_err=0.02, width=2.0)   # Wag
 def _save(fig, out):
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        with written_whole(out) as partial:
+        with written_whole(out, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=140, format="png")
     return fig
 

@@ -164,7 +164,7 @@ def _finish(fig, ax, title: str, out, legend: str = "best"):
         import matplotlib.pyplot as plt
 
         from granval.integrity import written_whole
-        with written_whole(out) as partial:
+        with written_whole(out, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=130)
         plt.close(fig)
     return fig

@@ -125,7 +125,7 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         from granval.integrity import written_whole
-        with written_whole(out) as partial:
+        with written_whole(out, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=150)
     return fig
 

@@ -11,7 +11,6 @@ scene's [settle] rest_speed and cap. Where the [statistics] come from: the scene
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +20,7 @@ from granval.comparison.flow import FlowRate, mass_flow_rate
 from granval.comparison.noise import channel_estimates, to_json
 from granval.comparison.profiles import channel_profile
 from granval.comparison.regime import hopper_top
+from granval.integrity import written_whole
 from granval.overrides import overrides_of
 from granval.scene import parse_scene
 from granval.trajectory import read_trajectory
@@ -79,9 +79,8 @@ def write_statistics(stats: dict, out: str | Path) -> Path:
     """JSON, written to a temporary name and renamed: a make target is complete or absent."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".partial")
-    partial.write_text(json.dumps(stats, indent=1, allow_nan=True))
-    os.replace(partial, out)
+    with written_whole(out) as partial:
+        partial.write_text(json.dumps(stats, indent=1, allow_nan=True))
     return out
 
 

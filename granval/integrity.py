@@ -49,13 +49,25 @@ def set_aside(path: Path, reason: str, redo: str):
                   stacklevel=3)
 
 
-@contextmanager
-def written_whole(path):
-    """Yield a partial name next to `path` (NAME.partial.EXT: the suffix keeps tools' format detection) that is
-    renamed onto `path` when the block ends, and removed if it fails: a full disk or a file-size limit leaves
-    no half-written file and the earlier `path` untouched."""
+def partial_name(path, *, keep_suffix: bool = False, per_process: bool = False) -> Path:
+    """Where `path` is written before it is renamed into place: NAME.partial; NAME.partial.EXT with `keep_suffix`
+    (for writers that pick the format from the suffix: savefig, a browser's PDF); NAME.PID.partial with
+    `per_process` (for files several processes may write at once: each renames a whole file of its own)."""
     path = Path(path)
-    partial = path.with_name(f"{path.stem}.partial{path.suffix}")
+    if per_process:
+        return path.with_name(f"{path.name}.{os.getpid()}.partial")
+    if keep_suffix:
+        return path.with_name(f"{path.stem}.partial{path.suffix}")
+    return path.with_name(path.name + ".partial")
+
+
+@contextmanager
+def written_whole(path, *, keep_suffix: bool = False, per_process: bool = False):
+    """Yield a partial name next to `path` (`partial_name`) that is renamed onto `path` when the block ends, and
+    removed if it fails: a full disk or a file-size limit leaves no half-written file and the earlier `path`
+    untouched. The one write-then-rename of the project (the rename is atomic on POSIX)."""
+    path = Path(path)
+    partial = partial_name(path, keep_suffix=keep_suffix, per_process=per_process)
     try:
         yield partial
         os.replace(partial, path)

@@ -10,13 +10,12 @@ import dataclasses
 import hashlib
 import inspect
 import io
-import os
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from granval.integrity import DamagedFile, digest, set_aside
+from granval.integrity import DamagedFile, digest, set_aside, written_whole
 from granval.physics import rest_frames
 from granval.scene import Material, Particles, Plane, Scene, SceneError
 from granval.trajectory import hdf5_reason
@@ -151,7 +150,6 @@ def save_state(path: Path, state: dict, attrs: dict):
     """The bed to `path` (via .partial and a rename), with the SHA-256 of its arrays and facts. The HDF5 file is
     built in memory and written with plain file I/O, so a full disk is a clean OSError (HDF5 failing a write
     mid-file leaves its library in a state that crashes the interpreter at exit)."""
-    partial = path.with_name(path.name + ".partial")
     path.parent.mkdir(parents=True, exist_ok=True)
     image = io.BytesIO()
     with h5py.File(image, "w") as f:
@@ -163,15 +161,10 @@ def save_state(path: Path, state: dict, attrs: dict):
             f.attrs[key] = value
         f.attrs["sha256"] = _bed_digest(state)
     try:
-        with open(partial, "wb") as out:
-            out.write(image.getbuffer())
-        os.replace(partial, path)
+        with written_whole(path) as partial:
+            partial.write_bytes(image.getbuffer())
     except OSError as err:
-        partial.unlink(missing_ok=True)
         raise OSError(err.errno, err.strerror, str(path)) from None
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
 
 
 def load_state(path: Path) -> dict:

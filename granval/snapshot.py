@@ -9,10 +9,11 @@ next to each other to show the flow.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
+
+from granval.integrity import written_whole
 
 # (title, horizontal axis, vertical axis, axis the view looks along, nearer = larger or smaller coordinate)
 SIDE = ("side view (x-y)", 0, 1, 2, "smaller")   # the viewer stands in front of the z = 0 glass
@@ -215,8 +216,9 @@ def _save(fig, out, dpi) -> Path:
     import matplotlib.pyplot as plt
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name("partial-" + out.name)
-    fig.savefig(partial, dpi=dpi)
-    plt.close(fig)
-    os.replace(partial, out)
+    try:
+        with written_whole(out, keep_suffix=True) as partial:
+            fig.savefig(partial, dpi=dpi)
+    finally:
+        plt.close(fig)
     return out

@@ -33,6 +33,7 @@ import h5py
 import numpy as np
 
 from granval import __version__
+from granval.integrity import partial_name
 from granval.limits import check_memory
 from granval.xdmf import write_views
 
@@ -60,7 +61,7 @@ class TrajectoryWriter:
                  observables=("kinetic_energy",)):
         """`observables`: the per-frame scalars under /observables, each given to every `append`."""
         self.out = Path(out)
-        self.partial = self.out.with_name(self.out.name + ".partial")
+        self.partial = partial_name(self.out)
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self.file = h5py.File(self.partial, "w")
         n = len(radius)
@@ -155,7 +156,7 @@ class TrajectoryWriter:
         self.flush()
         self.file.attrs["complete"] = True
         xdmf = xdmf_path(self.out)
-        xdmf_partial = xdmf.with_name(xdmf.name + ".partial")
+        xdmf_partial = partial_name(xdmf)
         xdmf_partial.write_text(write_views(self.file, self.out.name))
         self.file.close()
         os.replace(self.partial, self.out)

@@ -14,6 +14,7 @@ import pandas as pd
 
 from granval import __version__
 from granval.comparison.equivalence import VERDICTS
+from granval.integrity import written_whole
 from granval.reports.appendix_a import CASES, LABELS, PAPER_FINDINGS
 
 STYLE = """
@@ -450,7 +451,6 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
 def write_page(out: Path, parts: list[str]) -> Path:
     """The report's parts joined into one HTML file, written to a partial name and renamed: complete or absent."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".partial")
-    partial.write_text("\n".join(parts))
-    os.replace(partial, out)
+    with written_whole(out) as partial:
+        partial.write_text("\n".join(parts))
     return out

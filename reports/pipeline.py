@@ -8,7 +8,6 @@ redone. Runs are named runs/<preset>/<case>.<tag>.h5 (reports/appendix_a.py).
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from granval.integrity import written_whole
 from granval.reports.appendix_a import (LABELS, PAIRS, pair_name, parse_name, replica_pairs, sweep_label,
                                         sweep_pairs)
 
@@ -46,25 +46,24 @@ def figure(args):
 
     from granval.comparison.agreement import pooled_profile
     from granval.comparison.figures import profile_figure, sweep_figure, verdict_figure
-    partial = Path(args.out).with_name("partial-" + Path(args.out).name)   # keeps the .png suffix for savefig
-    if args.kind == "verdicts":
-        table = pd.read_csv(args.stats[0])
-        if args.case:
-            table = table[table["case"] == args.case]
-        fig = verdict_figure(table, out=partial, title=args.title)
-    else:
-        runs = _load(args.stats)
-        tags = by_tag(runs)
-        if args.kind == "matrix":
-            profiles = {f"{LABELS.get(tag, tag)} ({len(r)} repl.)": pooled_profile(r) for tag, r in tags.items()}
-            fig = profile_figure(profiles, experiment=args.experiment, out=partial, title=args.title, dodge=0.02)
-        elif args.kind == "sweep":
-            profiles = {sweep_label(tag, r[0]["info"]): pooled_profile(r) for tag, r in tags.items()}
-            fig = sweep_figure(profiles, experiment=args.experiment, out=partial, title=args.title)
+    with written_whole(args.out, keep_suffix=True) as partial:
+        if args.kind == "verdicts":
+            table = pd.read_csv(args.stats[0])
+            if args.case:
+                table = table[table["case"] == args.case]
+            fig = verdict_figure(table, out=partial, title=args.title)
         else:
-            fig = rose_tanaka(runs, out=partial, title=args.title)
-    plt.close(fig)
-    os.replace(partial, args.out)
+            runs = _load(args.stats)
+            tags = by_tag(runs)
+            if args.kind == "matrix":
+                profiles = {f"{LABELS.get(tag, tag)} ({len(r)} repl.)": pooled_profile(r) for tag, r in tags.items()}
+                fig = profile_figure(profiles, experiment=args.experiment, out=partial, title=args.title, dodge=0.02)
+            elif args.kind == "sweep":
+                profiles = {sweep_label(tag, r[0]["info"]): pooled_profile(r) for tag, r in tags.items()}
+                fig = sweep_figure(profiles, experiment=args.experiment, out=partial, title=args.title)
+            else:
+                fig = rose_tanaka(runs, out=partial, title=args.title)
+        plt.close(fig)
     print(f"wrote {args.out}")
 
 
@@ -126,9 +125,8 @@ def agreement_table(stats_by_run: list) -> pd.DataFrame:
 
 def agreement(args):
     table = agreement_table(_load(args.stats))
-    partial = Path(args.out).with_name(Path(args.out).name + ".partial")
-    table.to_csv(partial, index=False, float_format="%.4g")
-    os.replace(partial, args.out)
+    with written_whole(args.out) as partial:
+        table.to_csv(partial, index=False, float_format="%.4g")
     print(f"wrote {args.out}")
 
 
@@ -176,16 +174,15 @@ def curtain_figure(args):
     from granval.comparison.curtain_figures import beta_figure, field_figure, width_figure
     from granval.comparison.runstats import read_statistics
     stats = read_statistics(args.stats)
-    partial = Path(args.out).with_name("partial-" + Path(args.out).name)
     kind, quantities = CURTAIN_FIGURES[args.kind]
-    if kind == "beta":
-        fig = beta_figure(stats, out=partial, title=args.title)
-    elif kind == "field":
-        fig = field_figure(stats, quantities, out=partial, title=args.title)
-    else:
-        fig = width_figure(stats, out=partial, title=args.title)
-    plt.close(fig)
-    os.replace(partial, args.out)
+    with written_whole(args.out, keep_suffix=True) as partial:
+        if kind == "beta":
+            fig = beta_figure(stats, out=partial, title=args.title)
+        elif kind == "field":
+            fig = field_figure(stats, quantities, out=partial, title=args.title)
+        else:
+            fig = width_figure(stats, out=partial, title=args.title)
+        plt.close(fig)
     print(f"wrote {args.out}")
 
 
@@ -245,9 +242,8 @@ def read_soft_table(path) -> pd.DataFrame:
 def soft_errors(args):
     from granval.comparison.runstats import read_statistics
     table = soft_table(read_statistics(args.reference), [read_statistics(p) for p in args.runs])
-    partial = Path(args.out).with_name(Path(args.out).name + ".partial")
-    table.to_csv(partial, index=False, float_format="%.6g")
-    os.replace(partial, args.out)
+    with written_whole(args.out) as partial:
+        table.to_csv(partial, index=False, float_format="%.6g")
     for r in table.itertuples():
         print(f"  k_n = {r.k_n:g}, N = {r.N:g}{' (reference)' if r.reference else ''}: m-dot {r.mass_flow_rate_error:+.1f} "
               f"+- {r.mass_flow_rate_error_se:.1f} %, <v> {r.v_mean_error:+.1f} +- {r.v_mean_error_se:.1f} %, beta "
@@ -270,17 +266,16 @@ def section43_figure(args):
     from granval.comparison.curtain_figures import kn_figure, scaled_figure, soft_figure
     from granval.comparison.runstats import read_statistics
     from granval.comparison.soft import scaled_curtain
-    partial = Path(args.out).with_name("partial-" + Path(args.out).name)
-    if args.kind == "fig9":
-        fig = kn_figure([read_statistics(p) for p in args.inputs], out=partial, title=args.title)
-    elif args.kind == "fig10":
-        fig = soft_figure(read_soft_table(args.inputs[0]), out=partial, title=args.title)
-    else:
-        stats, worst = read_statistics(args.inputs[0]), softest(read_soft_table(args.inputs[1]))
-        scaled = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
-        fig = scaled_figure(stats, scaled, out=partial, title=args.title)
-    plt.close(fig)
-    os.replace(partial, args.out)
+    with written_whole(args.out, keep_suffix=True) as partial:
+        if args.kind == "fig9":
+            fig = kn_figure([read_statistics(p) for p in args.inputs], out=partial, title=args.title)
+        elif args.kind == "fig10":
+            fig = soft_figure(read_soft_table(args.inputs[0]), out=partial, title=args.title)
+        else:
+            stats, worst = read_statistics(args.inputs[0]), softest(read_soft_table(args.inputs[1]))
+            scaled = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
+            fig = scaled_figure(stats, scaled, out=partial, title=args.title)
+        plt.close(fig)
     print(f"wrote {args.out}")
 
 
@@ -297,12 +292,11 @@ def chromium() -> str:
 def pdf(args):
     """The HTML printed by headless Chromium: the same page, paginated (A4, the report's print styles)."""
     html, out = Path(args.html).resolve(), Path(args.out)
-    partial = out.with_name("partial-" + out.name)
-    with tempfile.TemporaryDirectory() as profile:   # a private profile: two prints may run at once (make -j2)
+    # a private profile: two prints may run at once (make -j2)
+    with tempfile.TemporaryDirectory() as profile, written_whole(out, keep_suffix=True) as partial:
         subprocess.run([chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--no-pdf-header-footer",
                         f"--user-data-dir={profile}", f"--print-to-pdf={partial}", html.as_uri()],
                        check=True, capture_output=True, timeout=300)
-    os.replace(partial, out)
     print(f"wrote {out}")
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from granval import __version__
-from granval.integrity import DamagedFile, digest
+from granval.integrity import DamagedFile, digest, written_whole
 from granval.scene import scene_hash  # noqa: F401  (what a checkpoint belongs to; the engine asks here)
 from granval.trajectory import OBSERVABLES
 
@@ -76,16 +76,11 @@ def save_checkpoint(path: Path, meta: dict, state):
         arrays[name] = array
     meta = dict(meta, format=FORMAT, step=int(state.step), rebuilds=int(state.rebuilds))
     text = json.dumps(meta, sort_keys=True)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, meta=np.array(text), sha256=np.array(_checksum(text, arrays)), **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # (a full disk: the previous checkpoint stays as it was)
-        raise
+    # (a full disk: the previous checkpoint stays as it was)
+    with written_whole(path, per_process=True) as partial, open(partial, "wb") as f:
+        np.savez(f, meta=np.array(text), sha256=np.array(_checksum(text, arrays)), **arrays)
+        f.flush()
+        os.fsync(f.fileno())
     _fsync_folder(path.parent)
 
 

@@ -18,6 +18,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from granval.effects import Effects
+from granval.integrity import written_whole
 
 HERE = Path(__file__).parent
 PACKAGE = "granval.solver"
@@ -147,9 +148,8 @@ def kernels_for(effects: Effects, parallel: bool = True):
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.py"
     if not path.exists() or path.read_text() != source:
-        partial = path.with_suffix(f".{os.getpid()}.tmp")
-        partial.write_text(source)
-        os.replace(partial, path)  # atomic, so parallel runs never import half a file
+        with written_whole(path, per_process=True) as partial:   # parallel runs never import half a file
+            partial.write_text(source)
     if name in sys.modules:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, path)
