@@ -20,7 +20,6 @@ Output: accuracy.csv (one row per case) and accuracy.png (error against wall tim
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import tempfile
 import time as wallclock
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.overrides import with_case, with_time
 from granval.scene import load_scene, parse_scene
 from granval.scenes import scene_path
 
@@ -114,14 +114,7 @@ def channel_bed(cache: Path, quick: bool):
     scene = load_scene(CHANNEL, "ci")
     opened, _ = prepare(scene, cache, progress=False, log=print)
     duration = 0.15 if quick else 0.25
-    return dataclasses.replace(opened, time=dataclasses.replace(opened.time, duration=duration,
-                                                                output_interval=1.0 / 120.0))
-
-
-def with_case(scene, c: dict):
-    contact = dataclasses.replace(scene.contact, normal_stiffness=c["k_n"], tangential=c["tangential"])
-    time = dataclasses.replace(scene.time, steps_per_collision=float(c["N"]), integrator=c["integrator"], dt=None)
-    return dataclasses.replace(scene, contact=contact, time=time)
+    return with_time(opened, duration=duration, output_interval=1.0 / 120.0)
 
 
 def exit_statistics(traj, slit: float, t_start: float) -> tuple[float, float]:

@@ -17,7 +17,6 @@ scene text alone: the bench needs a dense packing, not a bed bitwise tied to the
 from __future__ import annotations
 
 import csv
-import dataclasses
 import hashlib
 import json
 import os
@@ -31,7 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from granval.scene import Particles, Plane, Scene, load_scene
+from granval.overrides import (closed, deeper, lowest, timed, with_bed, with_contact, with_drag_everywhere,
+                               with_fixed_bottom, with_friction, with_settle, with_time, without_walls)
+from granval.scene import Scene, load_scene
 from granval.scenes import scene_path
 
 BENCH_SCENE = scene_path("bench_bed.toml")
@@ -41,12 +42,9 @@ COLUMNS = ("scene", "engine", "workers", "particles", "steps", "wall_s", "partic
 
 # --- the scenes ------------------------------------------------------------------------------------------------
 
-def _with_contact(scene: Scene, **changes) -> Scene:
-    return dataclasses.replace(scene, contact=dataclasses.replace(scene.contact, **changes))
-
-
-def _with_friction(scene: Scene, mu: float) -> Scene:
-    return dataclasses.replace(scene, material=dataclasses.replace(scene.material, friction=mu))
+def _soft(scene: Scene) -> Scene:
+    """As the bench bed settles and starts to flow: k_n = 1e4, N = 20 (soft and coarse; the measurement is not)."""
+    return with_time(with_contact(scene, normal_stiffness=1.0e4), steps_per_collision=20.0)
 
 
 def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:
@@ -59,19 +57,16 @@ def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:
     key = hashlib.sha256(f"{scene.text}{count}".encode()).hexdigest()[:16]
     path = Path(cache) / f"bench_bed{'' if count is None else f'-{count}'}-{key}.settled.h5"
     if not path.exists():
-        soft = _with_contact(scene, normal_stiffness=1.0e4)
-        soft = dataclasses.replace(soft, time=dataclasses.replace(soft.time, steps_per_collision=20.0))
+        soft = _soft(scene)
         if count is not None:
-            soft = dataclasses.replace(soft, settle=dataclasses.replace(soft.settle, duration=0.1))
+            soft = with_settle(soft, duration=0.1)
         log(f"bench: settling the bench bed ({scene.particles.count} particles, once; a few minutes) ...")
         t0 = wallclock.perf_counter()
         state = settle(soft)
         save_state(path, state, dict(scene=scene.text))
         log(f"bench: settled in {wallclock.perf_counter() - t0:.0f} s, saved to {path}")
     state = load_state(path)
-    return dataclasses.replace(scene, settle=None, particles=Particles(
-        position=state["position"], velocity=np.zeros_like(state["velocity"]),
-        angular_velocity=np.zeros_like(state["angular_velocity"]), radius=state["radius"], fixed=state["fixed"]))
+    return with_bed(scene, state, still=True)
 
 
 def flowing(bed: Scene, cache: Path, *, duration: float = 0.25, log=print) -> Scene:
@@ -83,8 +78,7 @@ def flowing(bed: Scene, cache: Path, *, duration: float = 0.25, log=print) -> Sc
     key = hashlib.sha256(f"{bed.text}{bed.particles.count}{duration}".encode()).hexdigest()[:16]
     path = Path(cache) / f"bench_flowing-{bed.particles.count}-{key}.h5"
     if not path.exists():
-        soft = _with_contact(bed, normal_stiffness=1.0e4)
-        soft = dataclasses.replace(soft, time=dataclasses.replace(soft.time, steps_per_collision=20.0))
+        soft = _soft(bed)
         log(f"bench: opening the bench bed and letting it flow for {duration:g} s (once; a minute or two) ...")
         t0 = wallclock.perf_counter()
         model = build_model(soft)
@@ -97,66 +91,10 @@ def flowing(bed: Scene, cache: Path, *, duration: float = 0.25, log=print) -> Sc
                    dict(scene=bed.text))
         log(f"bench: flowing state after {wallclock.perf_counter() - t0:.0f} s, saved to {path}")
     state = load_state(path)
-    return dataclasses.replace(bed, particles=Particles(
-        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
-        radius=state["radius"], fixed=state["fixed"]))
+    return with_bed(bed, state)
 
 
-def closed(scene: Scene) -> Scene:
-    """The bed at rest: the settling floor closes the slit, no drag zone."""
-    floor = Plane(point=np.array([0.0, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
-    return dataclasses.replace(scene, planes=scene.planes + (floor,), drag=None)
 
-
-def subset(scene: Scene, keep: np.ndarray) -> Scene:
-    p = scene.particles
-    return dataclasses.replace(scene, particles=Particles(
-        position=p.position[keep], velocity=p.velocity[keep], angular_velocity=p.angular_velocity[keep],
-        radius=p.radius[keep], fixed=p.fixed[keep]))
-
-
-def lowest(scene: Scene, count: int) -> Scene:
-    """The `count` lowest particles of the bed (a shallower bed of the same packing)."""
-    return subset(scene, np.sort(np.argsort(scene.particles.position[:, 1], kind="stable")[:count]))
-
-
-def deeper(scene: Scene, copies: int) -> Scene:
-    """`copies` beds side by side in z (the channel made `copies` times deeper): same packing, more particles."""
-    p = scene.particles
-    depth = max(pl.point[2] for pl in scene.planes if pl.normal[2] < 0)
-    shift = np.arange(copies)[:, None, None] * np.array([0.0, 0.0, depth])
-    planes = tuple(dataclasses.replace(pl, point=pl.point * np.array([1, 1, copies])) if pl.normal[2] < 0 else pl
-                   for pl in scene.planes)
-    segments = tuple(dataclasses.replace(s, edge2=s.edge2 * copies) if abs(s.edge2[2]) > 0 else
-                     dataclasses.replace(s, edge1=s.edge1 * copies) for s in scene.segments)
-    box = scene.box
-    if box is not None:
-        hi = box.hi.copy()
-        hi[2] = box.lo[2] + copies * (box.hi[2] - box.lo[2])
-        box = dataclasses.replace(box, hi=hi)
-    rep = lambda a: np.concatenate([a] * copies)
-    return dataclasses.replace(scene, planes=planes, segments=segments, box=box, particles=Particles(
-        position=(p.position[None] + shift).reshape(-1, 3), velocity=rep(p.velocity),
-        angular_velocity=rep(p.angular_velocity), radius=rep(p.radius), fixed=rep(p.fixed)))
-
-
-def with_fixed_bottom(scene: Scene, fraction: float = 0.05) -> Scene:
-    """The lowest `fraction` of the particles fixed (a rough floor made of particles)."""
-    p = scene.particles
-    fixed = p.fixed.copy()
-    fixed[np.argsort(p.position[:, 1], kind="stable")[:int(fraction * p.count)]] = True
-    return dataclasses.replace(scene, particles=dataclasses.replace(p, fixed=fixed))
-
-
-def with_drag_everywhere(scene: Scene) -> Scene:
-    """The drag zone of Eq. 18 over the whole bed: every particle pays for it (LIGGGHTS' worst case)."""
-    box = scene.box
-    drag = dataclasses.replace(load_scene(BENCH_SCENE).drag, lo=box.lo.copy(), hi=box.hi.copy())
-    return dataclasses.replace(scene, drag=drag)
-
-
-def without_walls(scene: Scene) -> Scene:
-    return dataclasses.replace(scene, planes=(), segments=())
 
 
 def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, Scene]:
@@ -166,12 +104,12 @@ def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, S
     flow = bed if flow is None else flow
     scenes = {
         "bed-static": static,
-        "bed-history": _with_contact(static, tangential="history"),
-        "bed-frictionless": _with_friction(static, 0.0),
+        "bed-history": with_contact(static, tangential="history"),
+        "bed-frictionless": with_friction(static, 0.0),
         "channel-static": flow,
-        "channel-history": _with_contact(flow, tangential="history"),
-        "channel-frictionless": _with_friction(flow, 0.0),
-        "bed-static-drag": with_drag_everywhere(static),
+        "channel-history": with_contact(flow, tangential="history"),
+        "channel-frictionless": with_friction(flow, 0.0),
+        "bed-static-drag": with_drag_everywhere(static, load_scene(BENCH_SCENE).drag),
         "bed-static-nowalls": without_walls(static),
         "bed-static-fixed": with_fixed_bottom(static),
     }
@@ -180,12 +118,7 @@ def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, S
     return scenes
 
 
-def timed(scene: Scene, steps: int) -> Scene:
-    """The scene with one frame of exactly `steps` steps of its tau/N (both engines run the same steps)."""
-    from granval.physics import time_step
-    dt = time_step(scene).dt
-    t = dataclasses.replace(scene.time, dt=dt, output_interval=steps * dt, duration=steps * dt)
-    return dataclasses.replace(scene, time=t)
+
 
 
 # --- measurements ----------------------------------------------------------------------------------------------
@@ -284,7 +217,8 @@ _START_SCRIPT = """
 import json, resource, sys, time
 t0 = time.perf_counter()
 import numpy as np
-from granval.bench import lowest, settled_bed, closed
+from granval.bench import settled_bed
+from granval.overrides import closed, lowest
 from granval.solver.engine import advance, build_model, initial_state
 bed = settled_bed(sys.argv[1], count=1000 if sys.argv[4] == "1" else None, log=lambda *a: None)
 scene = closed(lowest(bed, int(sys.argv[2])))

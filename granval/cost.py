@@ -57,7 +57,7 @@ def _tangential(scene: Scene) -> str:
 
 def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1) -> list[Stage]:
     """The settling (when the scene has a [settle] stage) and the run, with the steps their engine takes."""
-    from granval.protocol import settling_scene
+    from granval.overrides import settling_scene
     from granval.physics import time_step
     out = []
     if scene.settle is not None:

@@ -1,6 +1,7 @@
-"""Command-line overrides of a loaded scene (Appendix A: the friction-model and parameter comparisons).
+"""Every Scene -> Scene edit, in one place: the command line's overrides, the scene as it settles, the studies' cases.
 
-Three kinds, applied at two moments of the settle-then-open protocol (`protocol.py`):
+The command line's overrides (Appendix A: the friction-model and parameter comparisons), three kinds, applied at
+two moments of the settle-then-open protocol (`protocol.py`):
 - replica (`with_replica`): another random packing of the same scene, an independent replica; applied BEFORE
   settling, like geometry.
 - geometry (`with_angle`, `with_depth`): the hopper angle alpha moves the plates, a periodic depth (in mean
@@ -11,6 +12,10 @@ Three kinds, applied at two moments of the settle-then-open protocol (`protocol.
   override recomputes dt = tau/N (Eq. 17) for the new contact (an explicit [time] dt is dropped).
 Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
 trajectory (attrs['scene']), so a run says what it was run with without a change to either engine's writer.
+
+The scene as it settles (`settling_scene`, Section 2.4), and the cases of the studies (`granval bench`: a closed
+bed, a shallower or deeper one, other contacts, drag everywhere, no walls, a fixed floor, one timed frame;
+`granval accuracy`: `with_case`). The studies record their case themselves, so these edits note nothing.
 """
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ import numpy as np
 
 from granval.generators import GeneratorError, hopper_segments
 from granval.limits import lattice_capacity
-from granval.scene import Scene, SceneError, Sections, Segment, build, parse_scene, parse_sections
+from granval.scene import (DragZone, Material, Particles, Plane, Scene, SceneError, Sections, Segment, build,
+                           parse_scene, parse_sections)
 
 TANGENTIAL = ("none", "static", "history")
 VARIANTS = ("paper", "liggghts")
@@ -196,3 +202,121 @@ def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
                                                    ("steps_per_collision", "steps_per_collision"),
                                                    ("duration", "duration")) if name in done}
     return with_model(scene, **ran) if ran else scene
+
+
+# --- the scene as it settles (Section 2.4) ----------------------------------------------------------------------
+
+def settling_scene(scene: Scene) -> Scene:
+    """The scene as it settles: a temporary floor closes the slit, e, mu and the tangential model as [settle] asks,
+    no drag zone, at most [settle] duration."""
+    s = scene.settle
+    floor = Plane(point=np.array([0.0, s.floor_y, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
+    material = Material(density=scene.material.density,
+                        restitution=s.restitution if s.restitution is not None else scene.material.restitution,
+                        friction=s.friction if s.friction is not None else scene.material.friction)
+    contact = dataclasses.replace(scene.contact, tangential=s.tangential or scene.contact.tangential)
+    frames = max(1, round(s.duration / scene.time.output_interval))
+    time = dataclasses.replace(scene.time, duration=frames * scene.time.output_interval)
+    return dataclasses.replace(scene, material=material, contact=contact, time=time, planes=scene.planes + (floor,),
+                               drag=None, settle=None)
+
+
+# --- the studies' cases (granval bench, granval accuracy) -----------------------------------------------------
+
+def with_contact(scene: Scene, **changes) -> Scene:
+    """The scene with `changes` to its [contact] (as given: dt is not recomputed unless the scene derives it)."""
+    return dataclasses.replace(scene, contact=dataclasses.replace(scene.contact, **changes))
+
+
+def with_time(scene: Scene, **changes) -> Scene:
+    """The scene with `changes` to its [time] (steps_per_collision, dt, duration, output_interval, integrator)."""
+    return dataclasses.replace(scene, time=dataclasses.replace(scene.time, **changes))
+
+
+def with_settle(scene: Scene, **changes) -> Scene:
+    """The scene with `changes` to its [settle] stage."""
+    return dataclasses.replace(scene, settle=dataclasses.replace(scene.settle, **changes))
+
+
+def with_bed(scene: Scene, state: dict, *, still: bool = False) -> Scene:
+    """The scene with its particles replaced by a bed as `protocol.save_state` keeps it (no [settle] stage left);
+    `still` starts it at rest (velocities and spins zero)."""
+    v, w = state["velocity"], state["angular_velocity"]
+    if still:
+        v, w = np.zeros_like(v), np.zeros_like(w)
+    return dataclasses.replace(scene, settle=None, particles=Particles(
+        position=state["position"], velocity=v, angular_velocity=w, radius=state["radius"], fixed=state["fixed"]))
+
+
+def with_friction(scene: Scene, mu: float) -> Scene:
+    return dataclasses.replace(scene, material=dataclasses.replace(scene.material, friction=mu))
+
+
+def with_case(scene: Scene, c: dict) -> Scene:
+    """An accuracy case `c` (granval accuracy): its k_n, tangential model, N and integrator; dt from tau/N."""
+    scene = with_contact(scene, normal_stiffness=c["k_n"], tangential=c["tangential"])
+    return with_time(scene, steps_per_collision=float(c["N"]), integrator=c["integrator"], dt=None)
+
+
+def timed(scene: Scene, steps: int) -> Scene:
+    """The scene with one frame of exactly `steps` steps of its tau/N (both engines run the same steps)."""
+    from granval.physics import time_step
+    dt = time_step(scene).dt
+    return with_time(scene, dt=dt, output_interval=steps * dt, duration=steps * dt)
+
+
+def closed(scene: Scene) -> Scene:
+    """The bed at rest: the settling floor closes the slit, no drag zone."""
+    floor = Plane(point=np.array([0.0, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
+    return dataclasses.replace(scene, planes=scene.planes + (floor,), drag=None)
+
+
+def subset(scene: Scene, keep: np.ndarray) -> Scene:
+    p = scene.particles
+    return dataclasses.replace(scene, particles=Particles(
+        position=p.position[keep], velocity=p.velocity[keep], angular_velocity=p.angular_velocity[keep],
+        radius=p.radius[keep], fixed=p.fixed[keep]))
+
+
+def lowest(scene: Scene, count: int) -> Scene:
+    """The `count` lowest particles of the bed (a shallower bed of the same packing)."""
+    return subset(scene, np.sort(np.argsort(scene.particles.position[:, 1], kind="stable")[:count]))
+
+
+def deeper(scene: Scene, copies: int) -> Scene:
+    """`copies` beds side by side in z (the channel made `copies` times deeper): same packing, more particles."""
+    p = scene.particles
+    depth = max(pl.point[2] for pl in scene.planes if pl.normal[2] < 0)
+    shift = np.arange(copies)[:, None, None] * np.array([0.0, 0.0, depth])
+    planes = tuple(dataclasses.replace(pl, point=pl.point * np.array([1, 1, copies])) if pl.normal[2] < 0 else pl
+                   for pl in scene.planes)
+    segments = tuple(dataclasses.replace(s, edge2=s.edge2 * copies) if abs(s.edge2[2]) > 0 else
+                     dataclasses.replace(s, edge1=s.edge1 * copies) for s in scene.segments)
+    box = scene.box
+    if box is not None:
+        hi = box.hi.copy()
+        hi[2] = box.lo[2] + copies * (box.hi[2] - box.lo[2])
+        box = dataclasses.replace(box, hi=hi)
+    rep = lambda a: np.concatenate([a] * copies)
+    return dataclasses.replace(scene, planes=planes, segments=segments, box=box, particles=Particles(
+        position=(p.position[None] + shift).reshape(-1, 3), velocity=rep(p.velocity),
+        angular_velocity=rep(p.angular_velocity), radius=rep(p.radius), fixed=rep(p.fixed)))
+
+
+def with_fixed_bottom(scene: Scene, fraction: float = 0.05) -> Scene:
+    """The lowest `fraction` of the particles fixed (a rough floor made of particles)."""
+    p = scene.particles
+    fixed = p.fixed.copy()
+    fixed[np.argsort(p.position[:, 1], kind="stable")[:int(fraction * p.count)]] = True
+    return dataclasses.replace(scene, particles=dataclasses.replace(p, fixed=fixed))
+
+
+def with_drag_everywhere(scene: Scene, drag: DragZone) -> Scene:
+    """The drag zone of Eq. 18 (`drag`'s coefficients) over the whole box: every particle pays for it (LIGGGHTS'
+    worst case)."""
+    box = scene.box
+    return dataclasses.replace(scene, drag=dataclasses.replace(drag, lo=box.lo.copy(), hi=box.hi.copy()))
+
+
+def without_walls(scene: Scene) -> Scene:
+    return dataclasses.replace(scene, planes=(), segments=())

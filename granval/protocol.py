@@ -17,23 +17,9 @@ import numpy as np
 
 from granval.integrity import DamagedFile, digest, set_aside, written_whole
 from granval.physics import rest_frames
-from granval.scene import Material, Particles, Plane, Scene, SceneError
+from granval.overrides import settling_scene, with_bed
+from granval.scene import Scene, SceneError
 from granval.trajectory import hdf5_reason
-
-
-def settling_scene(scene: Scene) -> Scene:
-    """The scene as it settles: a temporary floor closes the slit, e, mu and the tangential model as [settle] asks,
-    no drag zone, at most [settle] duration."""
-    s = scene.settle
-    floor = Plane(point=np.array([0.0, s.floor_y, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
-    material = Material(density=scene.material.density,
-                        restitution=s.restitution if s.restitution is not None else scene.material.restitution,
-                        friction=s.friction if s.friction is not None else scene.material.friction)
-    contact = dataclasses.replace(scene.contact, tangential=s.tangential or scene.contact.tangential)
-    frames = max(1, round(s.duration / scene.time.output_interval))
-    time = dataclasses.replace(scene.time, duration=frames * scene.time.output_interval)
-    return dataclasses.replace(scene, material=material, contact=contact, time=time, planes=scene.planes + (floor,),
-                               drag=None, settle=None)
 
 
 def state_key(scene: Scene) -> str:
@@ -238,9 +224,7 @@ def _opened(scene: Scene, path: Path, allow_moving: bool) -> tuple[Scene, dict]:
     refused (MovingBed) if that bed is not at rest, unless `allow_moving`."""
     state = load_state(path)
     check_at_rest(scene, state, allow_moving=allow_moving, where=str(path))
-    opened = dataclasses.replace(scene, particles=Particles(
-        position=state["position"], velocity=state["velocity"], angular_velocity=state["angular_velocity"],
-        radius=state["radius"], fixed=state["fixed"]), settle=None)
+    opened = with_bed(scene, state)
     return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
                         settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]),
                         allow_moving_bed=bool(allow_moving))

@@ -94,3 +94,27 @@ def test_a_look_up_is_named(module, source, words):
     """The check itself can fail: a lazy import, a relative import, `import a.b` each count."""
     found = offences(module, imports_of(source, module, modules()))
     assert found and all(any(w in line for line in found) for w in words), found
+
+
+# A scene's own parts: a `dataclasses.replace` that sets one of them is a Scene -> Scene edit. (The settled bed's
+# key hashes a view of the scene with text, preset, [statistics] and [hopper] blanked: not an edit, not listed.)
+SCENE_PARTS = {"material", "contact", "time", "gravity", "planes", "segments", "box", "drag", "particles", "skin",
+               "settle"}
+EDITS = {"granval.overrides", "granval.scene"}   # the one module of edits, and the loader that builds a Scene
+
+
+def scene_edits(source: str) -> list[int]:
+    """Lines of `source` with a dataclasses.replace(...) (or replace(...)) that sets a part of a Scene."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "replace" \
+                and {k.arg for k in node.keywords} & SCENE_PARTS:
+            lines.append(node.lineno)
+    return lines
+
+
+def test_every_scene_edit_lives_in_one_module():
+    """Presets merge in the loader; overrides, the settling scene and the studies' cases are all granval.overrides."""
+    assert scene_edits("import dataclasses\ns = dataclasses.replace(s, time=t)\n") == [2]
+    found = {name: scene_edits(path.read_text()) for name, path in modules().items() if name not in EDITS}
+    assert not {name: lines for name, lines in found.items() if lines}, "Scene -> Scene edits outside overrides.py"

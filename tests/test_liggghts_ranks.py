@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from granval import cli
-from granval.bench import lowest
 from granval.liggghts_inputs.render import processor_grid, rank_counts, render_scene
 from granval.liggghts_inputs.runner import run_liggghts
+from granval.overrides import lowest
 from granval.scene import load_scene, parse_scene
 from granval.trajectory import read_trajectory
 from test_liggghts_runner import BASE, FLOOR, like_for_like

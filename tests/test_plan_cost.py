@@ -4,7 +4,7 @@ import pytest
 from granval import cli
 from granval.bench import write_csv
 from granval.cost import estimate, read_bench, stages
-from granval.protocol import settling_scene
+from granval.overrides import settling_scene
 from granval.scene import load_scene
 from granval.physics import time_step
 from granval.trajectory import read_trajectory

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from granval.protocol import settling_scene
+from granval.overrides import settling_scene
 from granval.scene import SceneError, parse_scene
 from granval.solver.guards import check_initial_overlaps, impact_warnings
 from granval.physics import time_step
