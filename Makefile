@@ -76,7 +76,7 @@ SCENES ?= scenes
 R := $(RUNS)/$(PRESET)
 BUILD ?= reports/build
 REPORT := $(BUILD)/appendix-a-$(PRESET)
-PIPELINE := $(VENV_PYTHON) -m granval.reports.pipeline
+PIPELINE := $(GRANVAL)
 # numba's default TBB threading layer can spin forever in its exit handler once a run is done (seen here with
 # Debian's libtbb 2021): the OpenMP layer exits cleanly, and make needs its commands to exit
 export NUMBA_THREADING_LAYER ?= omp
@@ -158,7 +158,7 @@ EXP := $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
 
 # the statistics a run gives (profile, flow rate, the six quantities with their errors, run facts)
 $(R)/%.stats.json: $(R)/%.h5 $(STATS_CODE)
-	$(PIPELINE) stats $< --preset $(PRESET) --out $@
+	$(GRANVAL) stats $< --preset $(PRESET) --json $@
 
 $(R)/figures/scene-%.png: $(R)/%.r1.numba-static.h5 granval/snapshot.py
 	$(GRANVAL) snapshot $< --out $@
@@ -309,8 +309,13 @@ $(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(CURTAIN_FI
 	  $(if $(SOFT_INPUTS),--soft $(SOFT_INPUTS)) --figures $(CURTAIN_FIGURES) --out $@
 $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
-.PHONY: curtain kn-study soft
+.PHONY: curtain kn-study soft publish-curtain
 curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
+# the published Section 4 report (make publish-curtain PRESET=quick: about an hour and a half on 2 cores)
+publish-curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
+	@mkdir -p $(PUBLISHED)
+	cp $(CURTAIN_REPORT).html $(PUBLISHED)/curtain-$(PRESET).html
+	cp $(CURTAIN_REPORT).pdf $(PUBLISHED)/curtain-$(PRESET).pdf
 kn-study: $(R)/figures/curtain-fig9.png
 soft: $(R)/figures/curtain-fig10.png
 

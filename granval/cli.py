@@ -1,4 +1,5 @@
-"""The `granval` command line: plan, run, settle, stats, drain, snapshot, bench, accuracy."""
+"""The `granval` command line: plan, run, settle, stats, drain, snapshot, bench, accuracy, verify, and the make
+pipeline's steps after the runs (figure, verdicts, agreement, report, pdf, curtain-*, soft-*, section43-figure)."""
 from __future__ import annotations
 
 import argparse
@@ -157,6 +158,9 @@ def _stats(args) -> int:
     from granval.comparison.profiles import channel_profile, curtain_profile, profile_path, write_profile
     from granval.overrides import scene_of_run
     from granval.trajectory import read_trajectory
+    if args.json:
+        from granval.reports.pipeline import _step, stats
+        return _step(stats)(argparse.Namespace(run=args.run, preset=args.preset, out=args.json))
     try:
         traj = read_trajectory(args.run)
         s = settings_of(traj, scene_of_run(traj.attrs), y_window=args.y_window, slit_y=args.slit_y,
@@ -421,6 +425,10 @@ def main(argv=None) -> int:
                        help="skip the start-up transient before this time, s (default: the scene's [statistics] start)")
     stats.add_argument("--blocks", type=_number(int, lo=2),
                        help="blocks for the block-averaging uncertainty (default 10, fewer for short runs)")
+    stats.add_argument("--json", metavar="STATS.json",
+                       help="instead: the statistics the pipeline compares (profile, flow rate, the six quantities "
+                            "with their errors, run facts) to JSON, as `make appendix-a` takes them")
+    stats.add_argument("--preset", default="", help="with --json: the preset the run used (recorded)")
     stats.set_defaults(func=_stats)
     drain = sub.add_parser("drain", help="draining hopper: mass flow rate against bed height, critical height")
     drain.add_argument("run", help="trajectory of a hopper_drain run (H5MD)")
@@ -457,6 +465,9 @@ def main(argv=None) -> int:
     verify.add_argument("--points", type=int, default=9, help="impacts per sweep (default 9)")
     verify.add_argument("--numba-only", action="store_true", help="skip the LIGGGHTS points")
     verify.set_defaults(func=_verify)
+    # the make pipeline's steps after the runs (figures, verdicts, reports; reports/pipeline.py): one command line
+    from granval.reports.pipeline import add_steps
+    add_steps(sub, skip=("stats",))
     args = parser.parse_args(argv)
     # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"

@@ -1,6 +1,7 @@
-"""The make pipeline's steps after the runs: `python -m granval.reports.pipeline stats|figure|agreement|report|pdf`,
-for Section 4's curtain `curtain-stats|curtain-figure|curtain-report`, and for Section 4.3 (Figs. 9-11)
-`soft-stats|soft-errors|section43-figure`.
+"""The make pipeline's steps after the runs, `granval` subcommands (granval/cli.py mounts `add_steps`): `granval
+stats --json` (this module's `stats`), `figure|verdicts|agreement|report|pdf`, for Section 4's curtain
+`curtain-stats|curtain-figure|curtain-report`, and for Section 4.3 (Figs. 9-11) `soft-stats|soft-errors|
+section43-figure`. `python -m granval.reports.pipeline STEP` runs the same steps on their own.
 
 Each step reads files and writes one file (renamed into place when complete), so make's timestamps decide what is
 redone. Runs are named runs/<preset>/<case>.<tag>.h5 (reports/appendix_a.py).
@@ -300,15 +301,32 @@ def pdf(args):
     print(f"wrote {out}")
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m granval.reports.pipeline", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("stats", help="a run's profile, flow rate and facts to JSON")
+def _step(fn):
+    """A step as a `granval` subcommand: 0 when done, 2 with one line naming the file and why when an input is
+    unreadable (a run, a statistics file, a CSV)."""
+    def run(args) -> int:
+        try:
+            fn(args)
+        except (OSError, ValueError) as err:
+            print(f"granval: error: {err}", file=sys.stderr)
+            return 2
+        return 0
+    run.__doc__ = fn.__doc__
+    return run
+
+
+def add_steps(sub, *, skip=()) -> None:
+    """The steps as subcommands of `sub` (granval/cli.py mounts them on `granval`; `stats` is `granval stats
+    --json` there, so it is skipped)."""
+    def add_parser(name, **kw):
+        # a skipped step gets a parser nobody reads: its options are declared once, here
+        return argparse.ArgumentParser(prog=name, add_help=False) if name in skip else sub.add_parser(name, **kw)
+    p = add_parser("stats", help="a run's profile, flow rate and facts to JSON")
     p.add_argument("run")
     p.add_argument("--preset", default="")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=stats)
-    p = sub.add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), Fig. 2 (rose-tanaka) from stats; the "
+    p.set_defaults(func=_step(stats))
+    p = add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), Fig. 2 (rose-tanaka) from stats; the "
                                       "verdicts' intervals (verdicts) from agreement.csv")
     p.add_argument("kind", choices=["matrix", "sweep", "verdicts", "rose-tanaka"])
     p.add_argument("stats", nargs="+")
@@ -316,15 +334,15 @@ def main(argv=None) -> int:
     p.add_argument("--title")
     p.add_argument("--case", help="verdicts: only this case's rows")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=figure)
-    p = sub.add_parser("verdicts", help="print agreement.csv's verdicts and the replica pairs' false-alarm rate")
+    p.set_defaults(func=_step(figure))
+    p = add_parser("verdicts", help="print agreement.csv's verdicts and the replica pairs' false-alarm rate")
     p.add_argument("agreement")
-    p.set_defaults(func=verdicts)
-    p = sub.add_parser("agreement", help="agreement.csv: differences, intervals, margins and verdicts of every pair")
+    p.set_defaults(func=_step(verdicts))
+    p = add_parser("agreement", help="agreement.csv: differences, intervals, margins and verdicts of every pair")
     p.add_argument("stats", nargs="+")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=agreement)
-    p = sub.add_parser("report", help="the self-contained HTML report")
+    p.set_defaults(func=_step(agreement))
+    p = add_parser("report", help="the self-contained HTML report")
     p.add_argument("--preset", default="")
     p.add_argument("--stats", nargs="+", required=True)
     p.add_argument("--figures", nargs="+", default=[])
@@ -335,52 +353,54 @@ def main(argv=None) -> int:
     p.add_argument("--accuracy", help="optional accuracy.csv of granval accuracy (its .png beside it)")
     p.add_argument("--verification", help="optional folder of granval verify (its CSVs and figures)")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=report)
-    p = sub.add_parser("pdf", help="print the HTML report to PDF with headless Chromium")
+    p.set_defaults(func=_step(report))
+    p = add_parser("pdf", help="print the HTML report to PDF with headless Chromium")
     p.add_argument("html")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=pdf)
-    p = sub.add_parser("curtain-stats", help="Section 4 statistics of a curtain run to JSON (comparison/curtain.py)")
+    p.set_defaults(func=_step(pdf))
+    p = add_parser("curtain-stats", help="Section 4 statistics of a curtain run to JSON (comparison/curtain.py)")
     p.add_argument("run")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=curtain_stats)
-    p = sub.add_parser("curtain-figure", help="the curtain's Fig. 6, 7, 8 or width/centreline beta from its JSON")
+    p.set_defaults(func=_step(curtain_stats))
+    p = add_parser("curtain-figure", help="the curtain's Fig. 6, 7, 8 or width/centreline beta from its JSON")
     p.add_argument("kind", choices=sorted(CURTAIN_FIGURES))
     p.add_argument("stats")
     p.add_argument("--title")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=curtain_figure)
-    p = sub.add_parser("curtain-report", help="the self-contained Section 4 HTML report")
+    p.set_defaults(func=_step(curtain_figure))
+    p = add_parser("curtain-report", help="the self-contained Section 4 HTML report")
     p.add_argument("--preset", default="")
     p.add_argument("--stats", required=True)
     p.add_argument("--figures", nargs="+", default=[])
     p.add_argument("--kn", nargs="+", help="curtain statistics of the Fig. 9 k_n study")
     p.add_argument("--soft", help="soft-errors.csv of the Fig. 10 channel (soft-errors)")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=curtain_report)
-    p = sub.add_parser("soft-stats", help="m-dot, <v>, beta just below the hopper exit of a run to JSON (Section 4.3)")
+    p.set_defaults(func=_step(curtain_report))
+    p = add_parser("soft-stats", help="m-dot, <v>, beta just below the hopper exit of a run to JSON (Section 4.3)")
     p.add_argument("run")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=soft_stats)
-    p = sub.add_parser("soft-errors", help="Fig. 10's table: percent errors against the reference, and each run's cost")
+    p.set_defaults(func=_step(soft_stats))
+    p = add_parser("soft-errors", help="Fig. 10's table: percent errors against the reference, and each run's cost")
     p.add_argument("--reference", required=True, help="exit statistics JSON of the resolved reference run")
     p.add_argument("runs", nargs="+", help="exit statistics JSON of the N = 15 runs")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=soft_errors)
-    p = sub.add_parser("section43-figure", help="Fig. 9 (curtain statistics of the k_n study), Fig. 10 (soft-errors.csv), "
+    p.set_defaults(func=_step(soft_errors))
+    p = add_parser("section43-figure", help="Fig. 9 (curtain statistics of the k_n study), Fig. 10 (soft-errors.csv), "
                                                 "Fig. 11 (curtain statistics, then soft-errors.csv)")
     p.add_argument("kind", choices=["fig9", "fig10", "fig11"])
     p.add_argument("inputs", nargs="+")
     p.add_argument("--title")
     p.add_argument("--out", required=True)
-    p.set_defaults(func=section43_figure)
+    p.set_defaults(func=_step(section43_figure))
+
+
+def main(argv=None) -> int:
+    """The steps on their own (`python -m granval.reports.pipeline STEP ...`); the Makefile calls them as
+    `granval STEP ...`, the same code."""
+    parser = argparse.ArgumentParser(prog="python -m granval.reports.pipeline", description=__doc__)
+    add_steps(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    try:
-        args.func(args)
-    except (OSError, ValueError) as err:   # an unreadable run, statistics file or CSV: its name and why, one line
-        print(f"granval: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return args.func(args)
 
 
 if __name__ == "__main__":

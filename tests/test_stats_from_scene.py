@@ -121,3 +121,28 @@ def test_unreadable_runs_beds_and_csvs_are_named_in_one_line(hopper, tmp_path):
     done = subprocess.run([sys.executable, "-m", "granval.reports.pipeline", "stats", text, "--out",
                            tmp_path / "s.json"], capture_output=True, text=True)
     one_line_error(done, str(text), "not an HDF5 file")
+
+
+def test_one_command_line_the_pipeline_steps_are_granval_subcommands(appendix_ci, hopper, tmp_path):  # noqa: F811
+    """`granval stats --json` is the pipeline's statistics step (the same file), every other step is a `granval`
+    subcommand, and the Makefile calls them through `granval`, not through a second command line."""
+    import json
+
+    from granval.cli import main
+    run = appendix_ci("channel_smooth.r1.numba-static.h5") / "channel_smooth.r1.numba-static.h5"
+    granval("stats", run, "--preset", "ci", "--json", tmp_path / "a.json", check=True)
+    subprocess.run([sys.executable, "-m", "granval.reports.pipeline", "stats", run, "--preset", "ci", "--out",
+                    tmp_path / "b.json"], check=True, capture_output=True)
+    a, b = (json.loads((tmp_path / f"{k}.json").read_text()) for k in "ab")
+    assert a == b and a["estimates"]
+    steps = ("figure", "verdicts", "agreement", "report", "pdf", "curtain-stats", "curtain-figure", "curtain-report",
+             "soft-stats", "soft-errors", "section43-figure")
+    for step in steps:
+        with pytest.raises(SystemExit) as done:
+            main([step, "--help"])
+        assert done.value.code == 0, step
+    makefile = (ROOT / "Makefile").read_text()
+    assert "granval.reports.pipeline" not in makefile and "PIPELINE := $(GRANVAL)" in makefile
+    one_line_error(granval("figure", "matrix", tmp_path / "missing.json", "--out", tmp_path / "f.png"),
+                   "missing.json")
+    one_line_error(granval("stats", hopper[2], "--json", tmp_path / "c.json"), "no box along z")
