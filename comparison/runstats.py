@@ -6,7 +6,8 @@ what the report says about the run: engine, version, tangential model, mu, e, al
 time (`run_seconds`) and the JIT compile and set-up before it (`compile_seconds`), apart; the settled bed's fastest
 speed when the slit opened, whether it was at rest (and if not, that --allow-moving-bed let it run) against the
 scene's [settle] rest_speed and cap. Where the [statistics] come from: the scene text stored in the run itself
-(attrs['scene'], with the preset), so a statistic depends on the run and on comparison/*.py only.
+(attrs['scene'], with the preset) and the overrides it ran with (attrs['overrides'], `overrides.overrides_of`), so a
+statistic depends on the run and on comparison/*.py only.
 """
 from __future__ import annotations
 
@@ -51,9 +52,9 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
                 normal_stiffness=scene.contact.normal_stiffness, duration=scene.time.duration,
                 angle=scene.hopper.angle if scene.hopper else None, preset=preset or "",
                 hopper_top=hopper_top(scene.hopper.y, scene.hopper.half_width, scene.hopper.slit,
-                                      float(overrides_of(text).get("angle", scene.hopper.angle)))
+                                      float(overrides_of(attrs).get("angle", scene.hopper.angle)))
                 if scene.hopper else None,
-                scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(text),
+                scene_path=str(attrs.get("scene_path", "")), overrides=overrides_of(attrs),
                 settle_rest_speed=scene.settle.rest_speed if scene.settle else None,
                 settle_cap=scene.settle.duration if scene.settle else None)
     overrides = info["overrides"]

@@ -64,7 +64,7 @@ def _plan(args) -> int:
 
 
 def _run(args) -> int:
-    from granval.overrides import with_angle, with_depth, with_model, with_replica
+    from granval.overrides import run_attributes, with_angle, with_depth, with_model, with_replica
     from granval.protocol import bed_attrs, open_settled, prepare
     # replica and geometry come before settling: each settles its own bed
     scene = with_angle(with_depth(with_replica(load_scene(args.scene, args.preset), args.replica),
@@ -97,6 +97,8 @@ def _run(args) -> int:
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
                        variant=args.variant, stiffness=args.stiffness, steps_per_collision=args.steps_per_collision,
                        duration=args.duration, settled=info.get("settled_state"))
+    # the run's attributes: the bed's facts and the overrides (one structured attribute), in either engine
+    attrs = dict(bed, **run_attributes(scene))
     from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
     time_step(scene)               # a refused dt stops both engines before anything is written
@@ -112,7 +114,7 @@ def _run(args) -> int:
         try:
             meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene),
                              checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                             resume=not args.fresh, attrs=bed)
+                             resume=not args.fresh, attrs=attrs)
         except SimulationError as err:
             print(f"granval: the simulation failed: {err}", file=sys.stderr)
             return 3
@@ -123,7 +125,7 @@ def _run(args) -> int:
         try:
             meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
                                 checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                                resume=not args.fresh, attrs=bed, launcher=args.launcher)
+                                resume=not args.fresh, attrs=attrs, launcher=args.launcher)
         except OSError as err:
             return _write_failed(out, err, restart_folder(out))
     print(f"wrote {out}: {meta['steps']} steps in {meta['run_seconds']:.2f} s "

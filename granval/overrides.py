@@ -10,8 +10,10 @@ two moments of the settle-then-open protocol (`protocol.py`):
 - model (`with_model`): tangential model, law variant, mu, e, k_n, N and the run's duration. Settling uses the
   scene's own values (and [settle]'s), so every model shares the bed; they are applied AFTER opening. A k_n or N
   override recomputes dt = tau/N (Eq. 17) for the new contact (an explicit [time] dt is dropped).
-Each override appends a TOML comment line `# overrides: ...` to scene.text; the text is stored with every
-trajectory (attrs['scene']), so a run says what it was run with without a change to either engine's writer.
+Each override is noted in `scene.overrides` ((name, value) pairs); a run stores them as one structured attribute,
+attrs['overrides'] (JSON, `run_attributes`), beside the scene text as written (attrs['scene']), so a run says what
+it was run with. Runs written before that carry them as `# overrides: ...` comment lines in their scene text, which
+`overrides_of` still reads.
 
 The scene as it settles (`settling_scene`, Section 2.4), and the cases of the studies (`granval bench`: a closed
 bed, a shallower or deeper one, other contacts, drag everywhere, no walls, a fixed floor, one timed frame;
@@ -20,6 +22,7 @@ bed, a shallower or deeper one, other contacts, drag everywhere, no walls, a fix
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 
@@ -35,12 +38,15 @@ VARIANTS = ("paper", "liggghts")
 
 
 def note(scene: Scene, **items) -> Scene:
-    """The scene with `# overrides: key=value ...` appended to its text (None values left out)."""
-    words = " ".join(f"{key}={value}" for key, value in items.items() if value is not None)
-    if not words:
-        return scene
-    text = scene.text if scene.text.endswith("\n") or not scene.text else scene.text + "\n"
-    return dataclasses.replace(scene, text=text + f"# overrides: {words}\n")
+    """The scene with `items` noted among its overrides (None values left out; a later value of a name wins)."""
+    done = dict(scene.overrides)
+    done.update((key, str(value)) for key, value in items.items() if value is not None)
+    return dataclasses.replace(scene, overrides=tuple(done.items()))
+
+
+def run_attributes(scene: Scene) -> dict:
+    """What a run stores of its overrides: attrs['overrides'], a JSON object of name -> value (strings)."""
+    return dict(overrides=json.dumps(dict(scene.overrides), sort_keys=True))
 
 
 def with_replica(scene: Scene, replica: int | None) -> Scene:
@@ -55,7 +61,7 @@ def with_replica(scene: Scene, replica: int | None) -> Scene:
         raise SceneError("--replica: the scene has no [sample] generator whose seed could change")
     from granval.scene import parse_scene
     again = parse_scene(scene.text, scene.source or "<scene>", scene.preset or None, seed_offset=replica - 1)
-    again = dataclasses.replace(again, source=scene.source)
+    again = dataclasses.replace(again, source=scene.source, overrides=scene.overrides)
     return note(again, replica=replica)
 
 
@@ -82,9 +88,9 @@ def with_depth(scene: Scene, diameters: float | None) -> Scene:
     own bed), after `with_replica` (whose seed it keeps)."""
     if diameters is None:
         return scene
-    replica = int(overrides_of(scene.text).get("replica", 1))
-    return note(_deepened(scene.text, scene.source or "<scene>", scene.preset, diameters, replica - 1),
-                depth_diameters=f"{diameters:g}")
+    replica = int(dict(scene.overrides).get("replica", 1))
+    deep = _deepened(scene.text, scene.source or "<scene>", scene.preset, diameters, replica - 1)
+    return note(dataclasses.replace(deep, overrides=scene.overrides), depth_diameters=f"{diameters:g}")
 
 
 def _deepened(text: str, source: str, preset: str, diameters: float, seed_offset: int = 0) -> Scene:
@@ -177,10 +183,13 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
                 duration=None if duration is None else f"{duration:g}", settled=settled)
 
 
-def overrides_of(text: str) -> dict:
-    """The `# overrides: key=value ...` lines a run's scene text carries, merged."""
+def overrides_of(attrs: dict) -> dict:
+    """The overrides a run was made with, name -> value: its attrs['overrides'] (JSON), or, in a run written
+    before overrides were an attribute, the `# overrides: key=value ...` lines of its scene text, merged."""
+    if "overrides" in attrs:
+        return dict(json.loads(attrs["overrides"]))
     found = {}
-    for line in re.findall(r"^# overrides: (.*)$", text, flags=re.M):
+    for line in re.findall(r"^# overrides: (.*)$", attrs.get("scene") or "", flags=re.M):
         found.update(word.split("=", 1) for word in line.split() if "=" in word)
     return found
 
@@ -192,7 +201,7 @@ def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
     text = attrs.get("scene")
     if not text:
         return None
-    done = overrides_of(text)
+    done = overrides_of(attrs)
     source, preset = attrs.get("scene_path") or "<run>", preset or attrs.get("preset") or None
     scene = parse_scene(text, source, preset) if done.get("depth_diameters") is None else \
         _deepened(text, source, preset, float(done["depth_diameters"]))

@@ -172,6 +172,8 @@ class Scene:
     preset: str = ""
     text: str = field(default="", compare=False)  # the file as written, stored with every run
     source: str = field(default="<string>", compare=False)
+    # the command line's overrides applied to it, (name, value) in order (granval.overrides; a run stores them)
+    overrides: tuple[tuple[str, str], ...] = field(default=(), compare=False)
 
 
 # --- parsing: the file's tables, each read against its schema (granval/schema.py) ------------------
@@ -467,6 +469,8 @@ def scene_hash(scene) -> str:
     settled bed loaded by granval.protocol changes the particles, not the text)."""
     h = hashlib.sha256(scene.text.encode())
     h.update(getattr(scene, "preset", "").encode())
+    if scene.overrides:    # (a run without overrides keeps the hash it always had)
+        h.update(repr(scene.overrides).encode())
     p = scene.particles
     for a in (p.position, p.velocity, p.angular_velocity, p.radius, p.fixed):
         h.update(np.ascontiguousarray(a).tobytes())
