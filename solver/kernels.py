@@ -55,7 +55,7 @@ PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 @njit(cache=True, parallel=PARALLEL)
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
                    energy, parts=ALL):
-    """Force and torque on every free particle (Eqs. 3-18), springs into springs.pair_out / wall_out.
+    """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
 
     One thread per particle: body forces, then its row of the full neighbour list (every pair is evaluated from
     both sides, bitwise antisymmetric: `pair_row`), then (a second loop) its candidate walls (`wall_row`). Each
@@ -65,6 +65,9 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
     free partner, all of a contact with an infinite-mass one.
     """
+    # the springs go to the rows as plain arrays: written through a namedtuple inside the threaded (prange) loop,
+    # Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
+    pair_in, pair_out, pair_slip, wall_in, wall_out, wall_slip = springs
     for i in prange(x.shape[0]):
         if bodies.fixed[i]:
             force[i, 0] = force[i, 1] = force[i, 2] = 0.0
@@ -75,7 +78,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         if parts & BODY_AND_WALLS:
             fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
         if parts & PAIRS:
-            f = pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, dt_shear)
+            f = pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, pair_in, pair_out, pair_slip, law, field,
+                         dt_shear)
             fx += f[0]
             fy += f[1]
             fz += f[2]
@@ -96,7 +100,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         for i in prange(x.shape[0]):
             if bodies.fixed[i] or walls.count[i] == 0:
                 continue
-            f = wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, springs, law, dt_shear)
+            f = wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear)
             force[i, 0] += f[0]
             force[i, 1] += f[1]
             force[i, 2] += f[2]
@@ -131,7 +135,7 @@ def body_force(i, x, v_dash, bodies, field):
 
 
 @njit(cache=True, inline="always")
-def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, dt_shear):
+def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, pair_in, pair_out, pair_slip, law, field, dt_shear):
     """Particle i's contacts with its listed partners: (force (3), torque (3), elastic energy, power, cap loss).
 
     Evaluated from i's side: separation x_i - x_j, n from j to i. From j's side every input is the exact negative
@@ -162,7 +166,7 @@ def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, 
         share = 1.0 if fixed[j] else 0.5
         if r2 >= rsum * rsum:
             if HISTORY:
-                sx, sy, sz = springs.pair_in[k, 0], springs.pair_in[k, 1], springs.pair_in[k, 2]
+                sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
                 if sx != 0.0 or sy != 0.0 or sz != 0.0:  # the contact just ended: what its spring held is lost
                     r = math.sqrt(r2)
                     ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
@@ -170,9 +174,9 @@ def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, 
                         k_t, sx, sy, sz, dx / r, dy / r, dz / r, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1],
                         v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0], ci * w[i, 1] + cj * w[j, 1],
                         ci * w[i, 2] + cj * w[j, 2], dt_shear)
-                springs.pair_out[k, 0] = springs.pair_out[k, 1] = springs.pair_out[k, 2] = 0.0
-            if TRACK_SLIP and springs.pair_slip.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero it
-                springs.pair_slip[k, 0] = springs.pair_slip[k, 1] = springs.pair_slip[k, 2] = 0.0
+                pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
+            if TRACK_SLIP and pair_slip.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero it
+                pair_slip[k, 0] = pair_slip[k, 1] = pair_slip[k, 2] = 0.0
             continue
         r = math.sqrt(r2)
         inv_r = 1.0 / r  # one division for the three components of n
@@ -198,7 +202,7 @@ def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, 
             dwz = ci * wd[i, 2] + cj * wd[j, 2]
         sx = sy = sz = 0.0
         if HISTORY:
-            sx, sy, sz = springs.pair_in[k, 0], springs.pair_in[k, 1], springs.pair_in[k, 2]
+            sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
         res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap,
                       v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
                       vd[i, 0] - vd[j, 0], vd[i, 1] - vd[j, 1], vd[i, 2] - vd[j, 2],
@@ -211,9 +215,9 @@ def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, springs, law, field, 
             ty -= ci * res[4]
             tz -= ci * res[5]
         if HISTORY:
-            springs.pair_out[k, 0], springs.pair_out[k, 1], springs.pair_out[k, 2] = res[6], res[7], res[8]
-        if TRACK_SLIP and springs.pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
-            springs.pair_slip[k, 0], springs.pair_slip[k, 1], springs.pair_slip[k, 2] = res[9], res[10], res[11]
+            pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = res[6], res[7], res[8]
+        if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
+            pair_slip[k, 0], pair_slip[k, 1], pair_slip[k, 2] = res[9], res[10], res[11]
         elastic += share * res[12]
         power += share * res[13]
         loss += share * res[14]
@@ -230,7 +234,7 @@ def wall_contact(i, x, radius, walls, wall):
 
 
 @njit(cache=True, inline="always")
-def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, springs, law, dt_shear):
+def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear):
     """Particle i's contacts with its candidate walls, each an infinite-mass partner at the closest wall point
     (Section 2.2), through the same `contact` as the pairs: (force (3), torque (3), elastic, power, cap loss)."""
     k_t, mu = law.tangential_stiffness, law.friction
@@ -244,14 +248,14 @@ def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, springs, law, dt_shear):
         overlap, nx, ny, nz = wall_contact(i, x, ri, walls, wall)
         if overlap <= 0.0:
             if HISTORY:
-                sx, sy, sz = springs.wall_in[i, wall, 0], springs.wall_in[i, wall, 1], springs.wall_in[i, wall, 2]
+                sx, sy, sz = wall_in[i, wall, 0], wall_in[i, wall, 1], wall_in[i, wall, 2]
                 if sx != 0.0 or sy != 0.0 or sz != 0.0:  # the contact just ended
                     ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
                     loss += released_spring(k_t, sx, sy, sz, nx, ny, nz, v[i, 0], v[i, 1], v[i, 2],
                                             ci * w[i, 0], ci * w[i, 1], ci * w[i, 2], dt_shear)
-                springs.wall_out[i, wall, 0] = springs.wall_out[i, wall, 1] = springs.wall_out[i, wall, 2] = 0.0
-            if TRACK_SLIP and springs.wall_slip.shape[0] > 0:
-                springs.wall_slip[i, wall, 0] = springs.wall_slip[i, wall, 1] = springs.wall_slip[i, wall, 2] = 0.0
+                wall_out[i, wall, 0] = wall_out[i, wall, 1] = wall_out[i, wall, 2] = 0.0
+            if TRACK_SLIP and wall_slip.shape[0] > 0:
+                wall_slip[i, wall, 0] = wall_slip[i, wall, 1] = wall_slip[i, wall, 2] = 0.0
             continue
         wx = wy = wz = dwx = dwy = dwz = 0.0
         ci = 0.0
@@ -261,7 +265,7 @@ def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, springs, law, dt_shear):
             dwx, dwy, dwz = ci * wd[i, 0], ci * wd[i, 1], ci * wd[i, 2]
         sx = sy = sz = 0.0
         if HISTORY:
-            sx, sy, sz = springs.wall_in[i, wall, 0], springs.wall_in[i, wall, 1], springs.wall_in[i, wall, 2]
+            sx, sy, sz = wall_in[i, wall, 0], wall_in[i, wall, 1], wall_in[i, wall, 2]
         res = contact(TANGENTIAL, VARIANT, nx, ny, nz, overlap, v[i, 0], v[i, 1], v[i, 2], wx, wy, wz,
                       vd[i, 0], vd[i, 1], vd[i, 2], dwx, dwy, dwz, mi, law.normal_stiffness,
                       law.normal_damping_fixed, k_t, law.tangential_damping_fixed, mu, sx, sy, sz, dt_shear)
@@ -273,10 +277,10 @@ def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, springs, law, dt_shear):
             ty -= ci * res[4]
             tz -= ci * res[5]
         if HISTORY:
-            springs.wall_out[i, wall, 0], springs.wall_out[i, wall, 1], springs.wall_out[i, wall, 2] = (
+            wall_out[i, wall, 0], wall_out[i, wall, 1], wall_out[i, wall, 2] = (
                 res[6], res[7], res[8])
-        if TRACK_SLIP and springs.wall_slip.shape[0] > 0:
-            springs.wall_slip[i, wall, 0], springs.wall_slip[i, wall, 1], springs.wall_slip[i, wall, 2] = (
+        if TRACK_SLIP and wall_slip.shape[0] > 0:
+            wall_slip[i, wall, 0], wall_slip[i, wall, 1], wall_slip[i, wall, 2] = (
                 res[9], res[10], res[11])
         elastic += res[12]
         power += res[13]
