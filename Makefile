@@ -45,7 +45,7 @@ test: install install-liggghts install-report-tools
 clean:
 	rm -rf $(RUNS) reports/build
 
-# --- granval bench and the accuracy-vs-cost study (granval/bench.py, granval/accuracy.py) ---------------------
+# --- granval bench and the accuracy-vs-cost study (studies/bench.py, studies/accuracy.py) ---------------------
 # Two threads for the bench (it measures 1 and 2 itself); the sweep runs one thread per run.
 .PHONY: bench bench-quick accuracy accuracy-quick
 bench:
@@ -84,7 +84,7 @@ export NUMBA_THREADING_LAYER ?= omp
 # from spinning at each other's parallel barriers
 export NUMBA_NUM_THREADS ?= 1
 
-SOLVER_CODE := $(wildcard solver/*.py) granval/protocol.py granval/scene.py granval/generators.py granval/overrides.py
+SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) granval/scene.py granval/generators.py granval/overrides.py
 LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) granval/scene.py granval/overrides.py
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
@@ -160,9 +160,9 @@ EXP := $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
 $(R)/%.stats.json: $(R)/%.h5 $(STATS_CODE)
 	$(GRANVAL) stats $< --preset $(PRESET) --json $@
 
-$(R)/figures/scene-%.png: $(R)/%.r1.numba-static.h5 granval/snapshot.py
+$(R)/figures/scene-%.png: $(R)/%.r1.numba-static.h5 reports/snapshot.py
 	$(GRANVAL) snapshot $< --out $@
-$(R)/figures/frames-%.png: $(R)/%.r1.numba-static.h5 granval/snapshot.py
+$(R)/figures/frames-%.png: $(R)/%.r1.numba-static.h5 reports/snapshot.py
 	$(GRANVAL) snapshot $< --strip 6 --out $@
 $(R)/figures/fig13-channel_smooth.png: $(SMOOTH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
 	$(PIPELINE) figure matrix $(SMOOTH_STATS) $(EXP) --title "Smooth-walled channel (Fig. 13)" --out $@

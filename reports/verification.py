@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from granval.verify import check, normal_tolerance, tolerance
+from granval.studies.verify import check, normal_tolerance, tolerance
 
 
 def _figure(path: Path, caption: str) -> str:

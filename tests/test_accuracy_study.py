@@ -3,7 +3,7 @@ import csv
 
 import pytest
 
-from granval.accuracy import REFERENCE, from_csv, name_of
+from granval.studies.accuracy import REFERENCE, from_csv, name_of
 
 
 def row(tangential, N, integrator="verlet", flow=0.06, cpu=10.0):

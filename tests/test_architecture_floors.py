@@ -1,6 +1,8 @@
-"""The floors of the house only look down (ARCHITECTURE.md): every import of every module, read from the sources
-with `ast` (nothing is imported, lazy imports inside functions count too), goes to its own floor or one below;
-the two engines never import each other; the statistics are engine-blind."""
+"""The floors of the house only look down (ARCHITECTURE.md), and so do its folders: every import of every module,
+read from the sources with `ast` (nothing is imported, lazy imports inside functions count too), goes to its own
+floor or one below; the two engines never import each other; the statistics are engine-blind. A floor is made of
+whole top-level folders (each a subpackage of granval through pyproject's package-dir), so a folder's modules all
+lie on its floor, and the folders import each other without a loop."""
 import ast
 import tomllib
 from pathlib import Path
@@ -9,41 +11,48 @@ import pytest
 
 ROOT = Path(__file__).parent.parent
 
-# The floors, lowest first. A module is placed by its full name or by its package (a name ending in ".").
+# The floors, lowest first, as the top-level folders that make them (pyproject's package-dir: granval/ is the
+# package granval itself, solver/ is granval.solver, ...). A module's floor is its folder's.
 FLOORS = {
-    "ground": ["granval", "granval.schema", "granval.scene", "granval.physics", "granval.effects",
-               "granval.generators", "granval.limits", "granval.overrides", "granval.integrity",
-               "granval.trajectory", "granval.xdmf", "granval.readers", "granval.scenes"],
-    "engines": ["granval.solver.", "granval.liggghts_inputs."],
-    "above": ["granval.protocol", "granval.bench", "granval.accuracy", "granval.verify", "granval.cost",
-              "granval.snapshot", "granval.comparison."],
-    "top": ["granval.reports.", "granval.cli"],
+    "ground": ["granval", "scenes"],
+    "engines": ["solver", "liggghts_inputs"],
+    "above": ["protocol", "studies", "comparison"],
+    "top": ["reports", "cli"],
 }
 ENGINES = ("granval.solver", "granval.liggghts_inputs")
 
 
-def modules() -> dict[str, Path]:
-    """Every module of the installed packages, by name, from pyproject's package-dir mapping."""
+def layout() -> dict[str, tuple[Path, str]]:
+    """Every module of the installed packages, by name: its file and its top-level folder (pyproject's
+    package-dir mapping)."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     found = {}
     for package, folder in config["package-dir"].items():
         for path in sorted((ROOT / folder).glob("*.py")):
-            found[package if path.stem == "__init__" else f"{package}.{path.stem}"] = path
+            if path.stem != "__main__":   # `python -m granval.cli`'s two lines, never imported
+                found[package if path.stem == "__init__" else f"{package}.{path.stem}"] = (path, folder)
     return found
 
 
+def modules() -> dict[str, Path]:
+    return {name: path for name, (path, _) in layout().items()}
+
+
+def folder_of(name: str) -> str:
+    return layout()[name][1]
+
+
 def floor_of(name: str) -> int:
-    for level, members in enumerate(FLOORS.values()):
-        for member in members:
-            if name == member or (member.endswith(".") and (name + ".").startswith(member)):
-                return level
-    raise LookupError(name)
+    folder = folder_of(name)
+    for level, folders in enumerate(FLOORS.values()):
+        if folder in folders:
+            return level
+    raise LookupError(f"{name}: its folder {folder}/ is on no floor")
 
 
 def imports_of(source: str, name: str, known) -> set[str]:
     """The granval modules `source` (the module `name`) imports, anywhere in it."""
-    package = name if name in ("granval", *ENGINES, "granval.comparison", "granval.reports") else \
-        name.rpartition(".")[0]
+    package = name if name in known and known[name].name == "__init__.py" else name.rpartition(".")[0]
     found = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -70,16 +79,65 @@ def offences(name: str, imported: set[str]) -> list[str]:
     return bad
 
 
+def folder_graph(known: dict[str, Path]) -> dict[str, set[str]]:
+    """Which top-level folders each folder's modules import (a folder's imports of itself left out)."""
+    graph = {}
+    for name, path in known.items():
+        here = folder_of(name)
+        graph.setdefault(here, set()).update(
+            folder_of(m) for m in imports_of(path.read_text(), name, known) if folder_of(m) != here)
+    return graph
+
+
+def a_loop(graph: dict[str, set[str]]) -> list[str]:
+    """One cycle of `graph` as the folders around it (first repeated at the end), or [] when it has none."""
+    state, path = {}, []
+
+    def visit(node):
+        state[node] = "open"
+        path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == "open":
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        state[node] = "done"
+        path.pop()
+        return []
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return []
+
+
 def test_every_module_has_a_floor():
     assert len(modules()) > 40
     for name in modules():
-        floor_of(name)   # LookupError names a module nobody placed: add it to FLOORS (and ARCHITECTURE.md)
+        floor_of(name)   # LookupError names a folder nobody placed: add it to FLOORS (and ARCHITECTURE.md)
 
 
 def test_the_floors_only_look_down():
     known = modules()
     bad = [line for name, path in known.items() for line in offences(name, imports_of(path.read_text(), name, known))]
     assert not bad, "\n".join(bad)
+
+
+def test_the_folders_only_look_down():
+    """No folder loop: a folder imports only folders on its floor or below, and no two folders import each other,
+    directly or around a ring (granval/ is the ground floor alone: it imports scenes/ at most)."""
+    graph = folder_graph(modules())
+    assert not a_loop(graph), " -> ".join(a_loop(graph))
+    level = {folder: n for n, folders in enumerate(FLOORS.values()) for folder in folders}
+    upward = [f"{a}/ ({list(FLOORS)[level[a]]}) imports {b}/ ({list(FLOORS)[level[b]]})"
+              for a in sorted(graph) for b in sorted(graph[a]) if level[b] > level[a]]
+    assert not upward, upward
+    assert graph["granval"] <= set(FLOORS["ground"]), graph["granval"]
+
+
+def test_a_loop_is_found():
+    assert a_loop({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert a_loop({"a": {"b"}, "b": {"c"}, "c": set(), "d": {"a", "c"}}) == []
 
 
 @pytest.mark.parametrize("module,source,words", [

@@ -25,7 +25,7 @@ def test_the_channel_scenes_start_from_a_discharging_bed(tmp_path):
     """channel-* measure a flowing channel (particles moving, rebuilds, drag zone busy), not the bed at rest."""
     import numpy as np
 
-    from granval.bench import flowing, settled_bed
+    from granval.studies.bench import flowing, settled_bed
     bed = settled_bed(tmp_path, count=1000, log=lambda *a: None)
     flow = flowing(bed, tmp_path, duration=0.05, log=lambda *a: None)
     speed = np.linalg.norm(flow.particles.velocity, axis=1)

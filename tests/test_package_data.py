@@ -5,7 +5,8 @@ import re
 import tomllib
 from pathlib import Path
 
-from granval import accuracy, bench, schema
+from granval import schema
+from granval.studies import accuracy, bench
 from granval.scenes import scene_path
 
 ROOT = Path(__file__).parent.parent

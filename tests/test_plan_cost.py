@@ -2,8 +2,8 @@
 import pytest
 
 from granval import cli
-from granval.bench import write_csv
-from granval.cost import estimate, read_bench, stages
+from granval.studies.bench import write_csv
+from granval.studies.cost import estimate, read_bench, stages
 from granval.overrides import settling_scene
 from granval.scene import load_scene
 from granval.physics import time_step

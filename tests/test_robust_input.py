@@ -334,7 +334,8 @@ option_values = st.one_of(st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1",
 def test_fuzzed_numeric_options_give_one_line_and_exit_2(option, value, tmp_path_factory, capsys, monkeypatch):
     """Every value either is refused naming the option, or passes to a command that then stops at its missing
     input file: exit 2 and one line on stderr either way, never a traceback (nothing is run: bench is stubbed)."""
-    from granval import bench, cli
+    from granval import cli
+    from granval.studies import bench
     monkeypatch.setattr(bench, "run_bench", lambda **kw: pytest.fail("bench ran with a refused option"))
     command, rule = OPTIONS[option]
     missing = str(tmp_path_factory.getbasetemp() / "missing.h5")

@@ -11,7 +11,7 @@ from matplotlib import colormaps
 
 from appendix_ci import appendix_ci  # noqa: F401  (the session fixture)
 from granval.reports.html import _scene_pictures
-from granval.snapshot import COLOURS, FIXED_GREY
+from granval.reports.snapshot import COLOURS, FIXED_GREY
 from granval.trajectory import TrajectoryWriter
 
 

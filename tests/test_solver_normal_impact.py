@@ -95,7 +95,7 @@ def test_time_step_comes_from_the_smallest_pair():
 def test_head_on_impact_with_static_friction_along_any_axis_keeps_e(direction):
     """Eq. 16 is discontinuous at v_t = 0: a head-on impact whose normal carries round-off must see no friction
     (a sliding speed of 1e-16 m/s once gave the full mu |F_n| along the normal: e = 0.94 instead of 0.97)."""
-    from granval.accuracy import head_on_impact
+    from granval.studies.accuracy import head_on_impact
     case = dict(k_n=1e4, N=50, integrator="verlet", tangential="static")
     rebound, spin = head_on_impact(case, e=0.97, friction=0.3, direction=direction)
     assert rebound == pytest.approx(0.97, rel=3e-3)
@@ -105,7 +105,7 @@ def test_head_on_impact_with_static_friction_along_any_axis_keeps_e(direction):
 def test_rk2_history_does_not_read_stale_memory():
     """RK2 adds dt x rate to every spring, so every rate must be written (zero where there is no contact): the
     same impact, run after the heap was filled with junk of the arrays' sizes, gives the same bits."""
-    from granval.accuracy import head_on_impact
+    from granval.studies.accuracy import head_on_impact
     case = dict(k_n=1e4, N=15, integrator="rk2", tangential="history")
     first = head_on_impact(case, direction=(1.0, 0.4, 0.0))
     for _ in range(50):

@@ -114,7 +114,7 @@ def test_unreadable_runs_beds_and_csvs_are_named_in_one_line(hopper, tmp_path):
     csv = tmp_path / "accuracy.csv"
     csv.write_text("case,k_n\na,1\n")
     one_line_error(granval("accuracy", "--from-csv", csv, "--out-dir", tmp_path), str(csv), "no column 'N'")
-    from granval.accuracy import RAW_COLUMNS
+    from granval.studies.accuracy import RAW_COLUMNS
     csv.write_text(",".join(RAW_COLUMNS) + "\n" + ",".join(["a"] * len(RAW_COLUMNS)) + "\n")
     one_line_error(granval("accuracy", "--from-csv", csv, "--out-dir", tmp_path), str(csv), "line 2",
                    "is not a number")

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from granval import verify as v
+from granval.studies import verify as v
 
 
 def test_closed_forms_are_those_derived():

@@ -217,7 +217,7 @@ _START_SCRIPT = """
 import json, resource, sys, time
 t0 = time.perf_counter()
 import numpy as np
-from granval.bench import settled_bed
+from granval.studies.bench import settled_bed
 from granval.overrides import closed, lowest
 from granval.solver.engine import advance, build_model, initial_state
 bed = settled_bed(sys.argv[1], count=1000 if sys.argv[4] == "1" else None, log=lambda *a: None)

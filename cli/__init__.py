@@ -1,5 +1,6 @@
-"""The `granval` command line: plan, run, settle, stats, drain, snapshot, bench, accuracy, verify, and the make
-pipeline's steps after the runs (figure, verdicts, agreement, report, pdf, curtain-*, soft-*, section43-figure)."""
+"""The `granval` command line (granval.cli), the top floor: plan, run, settle, stats, drain, snapshot, bench,
+accuracy, verify, and the make pipeline's steps after the runs (figure, verdicts, agreement, report, pdf, curtain-*,
+soft-*, section43-figure), mounted from `granval.reports.pipeline`. It calls every floor below and none calls it."""
 from __future__ import annotations
 
 import argparse
@@ -18,7 +19,7 @@ def _plan(args) -> int:
     from granval.physics import time_step
     scene = load_scene(args.scene, args.preset)
     ts = time_step(scene)
-    from granval.cost import plan_lines
+    from granval.studies.cost import plan_lines
     threads = args.threads
     if threads is None:
         import numba
@@ -238,8 +239,8 @@ def _drain(args) -> int:
 
 def _snapshot(args) -> int:
     """Side and top view of one frame (or with --strip N, side views of N frames): particles to scale coloured by
-    speed, the scene's walls, plates, slit, drag zone and statistics window outlined (granval.snapshot)."""
-    from granval.snapshot import frame_strip, snapshot
+    speed, the scene's walls, plates, slit, drag zone and statistics window outlined (granval.reports.snapshot)."""
+    from granval.reports.snapshot import frame_strip, snapshot
     try:
         if args.strip:
             out = frame_strip(args.run, args.out, count=args.strip, y_range=args.y_range)
@@ -253,16 +254,16 @@ def _snapshot(args) -> int:
 
 
 def _bench(args) -> int:
-    """Throughput of both engines on the bench scenes, effect costs, compile time, memory (granval.bench)."""
-    from granval.bench import run_bench
+    """Throughput of both engines on the bench scenes, effect costs, compile time, memory (granval.studies.bench)."""
+    from granval.studies.bench import run_bench
     run_bench(quick=args.quick, out=Path(args.out) if args.out else None, cache=Path(args.states),
               steps=args.steps, repeats=args.repeats, liggghts=not args.numba_only)
     return 0
 
 
 def _accuracy(args) -> int:
-    """Error against wall time over N, k_n, integrator and friction model (granval.accuracy, Fig. 10 + cost)."""
-    from granval.accuracy import from_csv, run_study
+    """Error against wall time over N, k_n, integrator and friction model (granval.studies.accuracy, Fig. 10 + cost)."""
+    from granval.studies.accuracy import from_csv, run_study
     if args.from_csv:
         try:
             from_csv(Path(args.from_csv), quick=args.quick, out_dir=Path(args.out_dir))
@@ -290,8 +291,8 @@ def _write_failed(out: Path, err: OSError, kept: Path) -> int:
 
 
 def _verify(args) -> int:
-    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.verify)."""
-    from granval.verify import run_verify
+    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.studies.verify)."""
+    from granval.studies.verify import run_verify
     bad = run_verify(Path(args.out_dir), n=args.n, psi_count=args.points, liggghts=not args.numba_only)
     for line in bad:
         print(f"granval: off the closed form: {line}", file=sys.stderr)
@@ -487,6 +488,3 @@ def main(argv=None) -> int:
         print(f"granval: interrupted{': ' + str(err) if str(err) else ''}", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())
