@@ -1,7 +1,7 @@
 """Every Scene -> Scene edit, in one place: the command line's overrides, the scene as it settles, the studies' cases.
 
 The command line's overrides (Appendix A: the friction-model and parameter comparisons), three kinds, applied at
-two moments of the settle-then-open protocol (`protocol.py`):
+two moments of the settle-then-open protocol (`granval.protocol`):
 - replica (`with_replica`): another random packing of the same scene, an independent replica; applied BEFORE
   settling, like geometry.
 - geometry (`with_angle`, `with_depth`): the hopper angle alpha moves the plates, a periodic depth (in mean

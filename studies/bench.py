@@ -50,7 +50,8 @@ def _soft(scene: Scene) -> Scene:
 def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:
     """scenes/bench_bed.toml opened from its settled bed (settled once with k_n = 1e4, N = 20, then cached);
     with `count`, a bed of the lowest `count` particles of the sample, settled for a fifth of the time (quick)."""
-    from granval.protocol import load_state, save_state, settle
+    from granval.protocol.bed import load_state, save_state
+    from granval.protocol.settling import settle
     scene = load_scene(BENCH_SCENE)
     if count is not None:
         scene = lowest(scene, count)
@@ -73,7 +74,7 @@ def flowing(bed: Scene, cache: Path, *, duration: float = 0.25, log=print) -> Sc
     """The bed discharging: the slit opened and run (softly and coarsely, as it was settled) for `duration` s with
     recycling and the drag zone, then cached; the channel-* scenes start from this flowing state, so their
     measurement has moving particles, neighbour rebuilds and a busy drag zone, not a bed at rest."""
-    from granval.protocol import load_state, save_state
+    from granval.protocol.bed import load_state, save_state
     from granval.solver.engine import advance, angular_velocity, build_model, initial_state
     key = hashlib.sha256(f"{bed.text}{bed.particles.count}{duration}".encode()).hexdigest()[:16]
     path = Path(cache) / f"bench_flowing-{bed.particles.count}-{key}.h5"

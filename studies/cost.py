@@ -5,7 +5,7 @@ rest, so its steps are an upper bound, the [settle] cap) and the run itself in t
 particles x steps particle-steps, the steps being those the engine takes: `time_step` (dt = tau/N lowered to fit
 the output interval) of the scene as it settles (`settling_scene`) and as it runs.
 
-Its time is particle-steps / rate, the rate measured by `granval bench` (a bench CSV, columns of granval.studies.bench) in
+Its time is particle-steps / rate, the rate measured by `granval bench` (a bench CSV, the columns of `bench`) in
 the row of the same engine and worker count (threads or ranks) whose scene is closest: the settling bed is a bed at
 rest (`bed-<tangential>`), the run a discharging channel (`channel-<tangential>`), the tangential model being
 static, history or frictionless (mu = 0); failing that the same kind with another tangential model, then the other

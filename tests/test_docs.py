@@ -3,8 +3,8 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).parent.parent
-FOLDERS = ("granval", "scenes", "solver", "liggghts_inputs", "protocol", "studies", "comparison", "reports", "cli", "tests",
-           "docs", ".ci")
+FOLDERS = ("granval", "scenes", "solver", "liggghts_inputs", "protocol", "studies", "comparison", "reports", "cli",
+           "tests", "docs", ".ci")
 OUTSIDE = re.compile(r"(\.\./|/work/)" + "shared")   # spelled in two parts so this file does not match itself
 
 

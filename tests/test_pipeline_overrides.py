@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from granval.overrides import overrides_of, run_attributes, with_angle, with_model
-from granval.protocol import open_settled, settled_state_path, state_key
+from granval.protocol import open_settled
+from granval.protocol.bed import settled_state_path
+from granval.protocol.key import state_key
 from granval.scene import SceneError, load_scene
 
 SCENES = Path(__file__).parent.parent / "scenes"
@@ -46,7 +48,7 @@ def test_model_overrides_share_the_bed_and_are_noted_as_a_run_attribute():
 
 
 def test_a_bed_of_another_geometry_is_refused(tmp_path):
-    from granval.protocol import save_state
+    from granval.protocol.bed import save_state
     scene = load_scene(SCENES / "channel_rough.toml", "ci")
     bed = tmp_path / "bed.h5"
     p = scene.particles

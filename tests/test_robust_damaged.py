@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from granval.integrity import DamagedFile
-from granval.protocol import check_bed, load_state, prepare, save_state, settled_state_path
+from granval.protocol import prepare
+from granval.protocol.bed import check_bed, load_state, save_state, settled_state_path
 from granval.scene import SceneError, parse_scene
 from scene_text import scene_toml
 

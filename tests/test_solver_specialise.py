@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from granval import protocol
+from granval.protocol.key import state_key
 from granval.overrides import with_replica
 from granval.scene import parse_scene
 from granval.solver import specialise
@@ -72,42 +72,42 @@ def test_the_kernel_key_follows_the_imported_source_only(solver_copy):
 
 def test_the_bed_key_follows_the_settling_code(solver_copy):
     scene = parse_scene((ROOT / "scenes/channel_smooth.toml").read_text(), "channel_smooth.toml", "ci")
-    key = protocol.state_key(scene)
+    key = state_key(scene)
     solver_copy("checkpoint.py", "def unrelated():\n    return 'a checkpoint helper settling never calls'")
-    assert protocol.state_key(scene) == key
+    assert state_key(scene) == key
     solver_copy("neighbours.py", "# a kernel's import")
-    assert protocol.state_key(scene) != key
-    key = protocol.state_key(scene)
+    assert state_key(scene) != key
+    key = state_key(scene)
     solver_copy("parameters.py", "# the kernels' contact parameters")
-    assert protocol.state_key(scene) != key
+    assert state_key(scene) != key
 
 
 def test_the_bed_and_resume_keys_follow_the_ground_floors_physics(tmp_path, monkeypatch):
     """dt, masses and effects live in granval/physics.py and granval/effects.py, outside solver/, and still count."""
     scene = parse_scene((ROOT / "scenes/channel_smooth.toml").read_text(), "channel_smooth.toml", "ci")
-    bed, resume = protocol.state_key(scene), specialise._solver_digest()
+    bed, resume = state_key(scene), specialise._solver_digest()
     module_file = specialise._module_file
     for name in ("physics", "effects"):
         copy = tmp_path / f"{name}.py"
         copy.write_text(module_file(f"granval.{name}").read_text() + f"\n# an edit of {name}\n")
         monkeypatch.setattr(specialise, "_module_file",
                             lambda m, f=specialise._module_file, n=name, c=copy: c if m == f"granval.{n}" else f(m))
-        assert protocol.state_key(scene) != bed and specialise._solver_digest() != resume
-        bed, resume = protocol.state_key(scene), specialise._solver_digest()
+        assert state_key(scene) != bed and specialise._solver_digest() != resume
+        bed, resume = state_key(scene), specialise._solver_digest()
 
 
 def test_the_bed_key_follows_the_settling_scene_not_the_text():
     text = (ROOT / "scenes/hopper_drain.toml").read_text()
-    key = protocol.state_key(parse_scene(text, "a.toml", "ci"))
+    key = state_key(parse_scene(text, "a.toml", "ci"))
     assert "[statistics]" in text and "restitution = 0.97" in text and "restitution = 0.5" in text
     same = [text + "\n# a comment\n", text.replace("[statistics]", "[statistics]\nstart = 0.123\n#", 1),
             # the material's e: [settle] sets its own, so the bed is the same
             text.replace("restitution = 0.97", "restitution = 0.96", 1)]
     for other in same:
-        assert protocol.state_key(parse_scene(other, "b.toml", "ci")) == key
+        assert state_key(parse_scene(other, "b.toml", "ci")) == key
     assert parse_scene(same[1], "b.toml", "ci").statistics.start == 0.123
     differs = [text.replace("rest_speed = 0.01", "rest_speed = 0.011", 1),
                text.replace("restitution = 0.5", "restitution = 0.4", 1)]
     for other in differs:
-        assert protocol.state_key(parse_scene(other, "b.toml")) != protocol.state_key(parse_scene(text, "b.toml"))
-    assert protocol.state_key(with_replica(parse_scene(text, "a.toml", "ci"), 2)) != key
+        assert state_key(parse_scene(other, "b.toml")) != state_key(parse_scene(text, "b.toml"))
+    assert state_key(with_replica(parse_scene(text, "a.toml", "ci"), 2)) != key

@@ -1,0 +1,60 @@
+"""Settling to rest (Section 2.4): the bed runs in the Numba engine with the slit closed by a temporary floor (the
+scene as `settling_scene` makes it) until its fastest bead stays slower than [settle] rest_speed for as long as a
+bead takes to fall one diameter, at most [settle] duration; a bed still moving at the cap is refused."""
+from __future__ import annotations
+
+import numpy as np
+
+from granval.overrides import settling_scene
+from granval.physics import rest_frames
+from granval.scene import Scene, SceneError
+
+
+class MovingBed(SceneError):
+    """The settled bed is not at rest by the [settle] cap (and moving beds were not allowed)."""
+
+
+def settle(scene: Scene, *, progress: bool = False) -> dict:
+    """Run the settling stage with the Numba engine until the bed is at rest, at most [settle] duration (the cap).
+
+    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames.
+    """
+    from granval.solver.engine import advance, build_model, check_finite, initial_state
+    model = build_model(settling_scene(scene))
+    state = initial_state(model)
+    ts = model.timestep
+    free = ~model.fixed
+    needed, quiet = rest_frames(scene), 0
+    max_speed = float("inf")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=ts.frames, unit="frame", desc="settling", leave=False, disable=None)
+    for _ in range(ts.frames):
+        advance(model, state, ts.steps_per_frame)
+        check_finite(model, state)
+        if bar is not None:
+            bar.update(1)
+        max_speed = float(np.sqrt((state.v[free] ** 2).sum(axis=1)).max())
+        quiet = quiet + 1 if max_speed < scene.settle.rest_speed else 0
+        if quiet >= needed:
+            break
+    if bar is not None:
+        bar.close()
+    w = state.w if model.effects.rotation else np.zeros_like(state.v)
+    return dict(position=state.x.copy(), velocity=state.v.copy(), angular_velocity=w.copy(),
+                radius=model.radius.copy(), fixed=model.fixed.copy(), time=state.step * ts.dt,
+                max_speed=max_speed, rested=bool(quiet >= needed))
+
+
+def check_at_rest(scene: Scene, state: dict, *, allow_moving: bool = False, where: str = ""):
+    """Refuse a bed that did not come to rest (MovingBed, one line naming its fastest speed and the cap)."""
+    if state["rested"] or allow_moving:
+        return
+    name = where or (scene.source or "the scene")
+    preset = f" (preset {scene.preset})" if scene.preset else ""
+    raise MovingBed(f"{name}{preset}: the bed is not at rest after {float(state['time']):.3g} s of settling "
+                    f"(the cap, [settle] duration = {scene.settle.duration:g} s): its fastest particle moves at "
+                    f"{float(state['max_speed']):.3g} m/s, at rest means below [settle] rest_speed = "
+                    f"{scene.settle.rest_speed:g} m/s for {rest_frames(scene)} frames; raise settle.duration, or "
+                    "run with --allow-moving-bed to accept it")
