@@ -1,4 +1,4 @@
-"""The make pipeline's steps after the runs, `granval` subcommands (granval/cli.py mounts `add_steps`): `granval
+"""The make pipeline's steps after the runs, `granval` subcommands (granval.cli mounts `add_steps`): `granval
 stats --json` (this module's `stats`), `figure|verdicts|agreement|report|pdf`, for Section 4's curtain
 `curtain-stats|curtain-figure|curtain-report`, and for Section 4.3 (Figs. 9-11) `soft-stats|soft-errors|
 section43-figure`. `python -m granval.reports.pipeline STEP` runs the same steps on their own.
@@ -316,7 +316,7 @@ def _step(fn):
 
 
 def add_steps(sub, *, skip=()) -> None:
-    """The steps as subcommands of `sub` (granval/cli.py mounts them on `granval`; `stats` is `granval stats
+    """The steps as subcommands of `sub` (granval.cli mounts them on `granval`; `stats` is `granval stats
     --json` there, so it is skipped)."""
     def add_parser(name, **kw):
         # a skipped step gets a parser nobody reads: its options are declared once, here
