@@ -1,6 +1,7 @@
-"""The `granval` command line (granval.cli), the top floor: plan, run, settle, stats, drain, snapshot, bench,
-accuracy, verify, and the make pipeline's steps after the runs (figure, verdicts, agreement, report, pdf, curtain-*,
-soft-*, section43-figure), mounted from `granval.reports.pipeline`. It calls every floor below and none calls it."""
+"""The `granval` command line: plan, run, settle, stats, drain, snapshot, bench, accuracy, verify, and the make
+pipeline's steps after the runs (figure, verdicts, agreement, report, pdf, curtain-*, soft-*, section43-figure)."""
+# granval.cli (cli/), the top floor: it calls every floor below and nothing imports it; the pipeline's steps are
+# mounted from granval.reports.pipeline. The docstring above is `granval --help`'s description.
 from __future__ import annotations
 
 import argparse
