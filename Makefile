@@ -84,8 +84,12 @@ export NUMBA_THREADING_LAYER ?= omp
 # from spinning at each other's parallel barriers
 export NUMBA_NUM_THREADS ?= 1
 
-SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) granval/scene.py granval/generators.py granval/overrides.py
-LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) granval/scene.py granval/overrides.py
+# A run's code: its engine's folder (and the protocol that settles every bed), the scene as data and the ground
+# floor's physics both engines step with (dt, masses, dampings, effects: solver/specialise.py's GROUND_PHYSICS);
+# tests/test_architecture_floors.py holds these lists to the modules the bed key hashes
+SCENE_CODE := granval/scene.py granval/generators.py granval/overrides.py granval/physics.py granval/effects.py
+SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) $(SCENE_CODE)
+LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) $(SCENE_CODE)
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
 

@@ -2,6 +2,7 @@
 kernels' cache key follows the source they import and nothing else, and a settled bed's key follows what the
 settling depends on (the settling scene, its rest test, the kernels and the engine), not the file's text."""
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -111,3 +112,28 @@ def test_the_bed_key_follows_the_settling_scene_not_the_text():
     for other in differs:
         assert state_key(parse_scene(other, "b.toml")) != state_key(parse_scene(text, "b.toml"))
     assert state_key(with_replica(parse_scene(text, "a.toml", "ci"), 2)) != key
+
+
+def make_lists(*names: str) -> dict[str, set[str]]:
+    """The Makefile's file lists as make expands them (`make -pn`: the database printed, nothing run)."""
+    out = subprocess.run(["make", "-pn", "clean"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    found = {line.split(" := ", 1)[0]: set(line.split(" := ", 1)[1].split()) for line in out.splitlines()
+             if " := " in line and line.split(" := ", 1)[0] in names}
+    assert set(found) == set(names), found
+    return found
+
+
+def test_a_runs_make_target_depends_on_the_code_its_bed_key_hashes():
+    """A moved module must not drop out of a make dependency: a bed's and a Numba run's target depends on every
+    module the bed key hashes (the kernels, the engine and what they import of solver/ and the ground floor's
+    physics) and on the protocol that settles it; a LIGGGHTS run's on its folder and the same ground physics."""
+    code = make_lists("SOLVER_CODE", "LIGGGHTS_CODE")
+    hashed = specialise.imported_modules("kernels") + specialise.imported_modules(
+        "engine", within=("granval.solver", *specialise.GROUND_PHYSICS), skip=("checkpoint",))
+    numba = {str(specialise._module_file(m).relative_to(ROOT)) for m in hashed}
+    numba |= {f"protocol/{p.name}" for p in (ROOT / "protocol").glob("*.py")}
+    assert {"solver/kernels.py", "granval/physics.py", "protocol/key.py"} <= numba
+    assert numba <= code["SOLVER_CODE"], numba - code["SOLVER_CODE"]
+    ground = {str(specialise._module_file(m).relative_to(ROOT)) for m in specialise.GROUND_PHYSICS}
+    liggghts = {f"liggghts_inputs/{p.name}" for p in (ROOT / "liggghts_inputs").iterdir() if p.suffix in (".py", ".in")}
+    assert ground | liggghts | {"granval/scene.py"} <= code["LIGGGHTS_CODE"], code["LIGGGHTS_CODE"]
