@@ -147,6 +147,8 @@ def test_a_loop_is_found():
     ("granval.solver.engine", "from granval import protocol\n", ["engines", "above"]),
     ("granval.comparison.flow", "import granval.solver.checkpoint\n", ["engine-blind"]),
     ("granval.scene", "from .protocol import settle\n", ["ground", "above"]),
+    ("granval.studies.bench", "from granval.cli import main\n", ["above", "top"]),
+    ("granval.protocol", "from ..reports import html\n", ["above", "top"]),   # a package's own __init__
 ])
 def test_a_look_up_is_named(module, source, words):
     """The check itself can fail: a lazy import, a relative import, `import a.b` each count."""
