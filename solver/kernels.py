@@ -52,47 +52,77 @@ DISSIPATED, RATE, ELASTIC = 0, 1, 2
 PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 
 
+# the pair pass works on blocks of particles, so its per-contact buffers stay in cache
+BLOCK = 128
+# what the contact pass leaves per touching entry, summed by the particle pass: force (3), torque (3), the
+# energy terms (elastic, power, cap loss), the updated spring (3) and its rate (3, RK2)
+TORQUE, ENERGY, SPRING, SLIP = 3, 6, 9, 12
+RESULTS = 15 if TRACK_SLIP else (12 if HISTORY else 9)
+
+
 @njit(cache=True, parallel=PARALLEL)
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
                    energy, parts=ALL):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
 
-    One thread per particle: body forces, then its row of the full neighbour list (every pair is evaluated from
-    both sides, bitwise antisymmetric: `pair_row`), then (a second loop) its candidate walls (`wall_row`). Each
-    particle's sums are its own, in a fixed order: no atomics, no buffers, the same bits for any thread count.
+    The particles go in blocks of BLOCK (one thread per block), each through three passes over its rows of the
+    full neighbour list: `overlap_test` keeps the entries that touch (in list order; the springs of contacts that
+    just ended are released), `pair_contact` evaluates each kept entry with no branch on the overlap, so the
+    compiler vectorises it, and `particle_sums` adds, per particle, its body forces and its contacts in list
+    order. Every pair is evaluated from both sides, bitwise antisymmetric (`pair_contact`). A second loop adds
+    the candidate walls (`wall_row`). Each particle's sums are its own, in a fixed order: no atomics, the same
+    bits for any thread count and any block size.
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same
     arrays (for the "liggghts" laws they must be: `SAME_DASH`; drag alone still reads v_dash). energy[i] (elastic
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
     free partner, all of a contact with an infinite-mass one.
     """
-    # the springs go to the rows as plain arrays: written through a namedtuple inside the threaded (prange) loop,
-    # Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
+    # the springs go to the passes as plain arrays: written through a namedtuple inside the threaded (prange)
+    # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
     pair_in, pair_out, pair_slip, wall_in, wall_out, wall_slip = springs
-    for i in prange(x.shape[0]):
-        if bodies.fixed[i]:
-            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
-            energy[i, 0] = energy[i, 1] = energy[i, 2] = 0.0
-            continue
-        fx = fy = fz = tx = ty = tz = 0.0
-        elastic = power = loss = 0.0
-        if parts & BODY_AND_WALLS:
-            fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
+    radius, mass, index, box_len = bodies.radius, bodies.mass, contacts.index, field.box_len
+    # a fixed partner is told by its zero inverse mass: loading the boolean `fixed` keeps the loop scalar
+    inv_mass = bodies.inv_mass
+    vd, wd = (v, w) if SAME_DASH else (v_dash, w_dash)
+    n = x.shape[0]
+    for b in prange((n + BLOCK - 1) // BLOCK):
+        i0 = b * BLOCK
+        i1 = min(n, i0 + BLOCK)
+        k0 = contacts.start[i0]
+        size = contacts.start[i1] - k0 if parts & PAIRS else 0
+        kept = np.empty((2, size), np.int64)  # entry, its particle
+        ends = np.zeros(i1 - i0 + 1, np.int64)
+        released = np.zeros(i1 - i0)
+        count = 0
         if parts & PAIRS:
-            f = pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, pair_in, pair_out, pair_slip, law, field,
-                         dt_shear)
-            fx += f[0]
-            fy += f[1]
-            fz += f[2]
-            tx += f[3]
-            ty += f[4]
-            tz += f[5]
-            elastic += f[6]
-            power += f[7]
-            loss += f[8]
-        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
-        if ROTATION:
-            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
-        energy[i, 0], energy[i, 1], energy[i, 2] = elastic, power, loss
+            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_slip, law, field,
+                                 dt_shear, kept, ends, released)
+        results = np.empty((RESULTS, count))
+        # vectorised: only scalars inside (an array handed to a function in here is reference-counted on every
+        # pass, and the loop would stay scalar)
+        for q in range(count):
+            k, i = kept[0, q], kept[1, q]
+            j = index[k]
+            sx = sy = sz = 0.0
+            if HISTORY:
+                sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
+            res = pair_contact(
+                (x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]), (box_len[0], box_len[1], box_len[2]),
+                radius[i], radius[j], mass[i], mass[j], inv_mass[j] == 0.0,
+                (v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2]),
+                (w[i, 0], w[i, 1], w[i, 2]), (w[j, 0], w[j, 1], w[j, 2]),
+                (vd[i, 0] - vd[j, 0], vd[i, 1] - vd[j, 1], vd[i, 2] - vd[j, 2]),
+                (wd[i, 0], wd[i, 1], wd[i, 2]), (wd[j, 0], wd[j, 1], wd[j, 2]), (sx, sy, sz), law, dt_shear)
+            results[0, q], results[1, q], results[2, q] = res[0], res[1], res[2]
+            if ROTATION:
+                results[TORQUE, q], results[TORQUE + 1, q], results[TORQUE + 2, q] = res[3], res[4], res[5]
+            results[ENERGY, q], results[ENERGY + 1, q], results[ENERGY + 2, q] = res[6], res[7], res[8]
+            if HISTORY:
+                results[SPRING, q], results[SPRING + 1, q], results[SPRING + 2, q] = res[9], res[10], res[11]
+            if TRACK_SLIP:
+                results[SLIP, q], results[SLIP + 1, q], results[SLIP + 2, q] = res[12], res[13], res[14]
+        particle_sums(i0, i1, x, v_dash, bodies, field, kept, ends, released, results, pair_out, pair_slip, force,
+                      torque, energy, parts)
     # the walls in a loop of their own: the few particles near a wall (a third in a bed) do not make the pair loop
     # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
     # walls, so the bits are those of one loop
@@ -135,93 +165,156 @@ def body_force(i, x, v_dash, bodies, field):
 
 
 @njit(cache=True, inline="always")
-def pair_row(i, x, v, w, v_dash, w_dash, bodies, contacts, pair_in, pair_out, pair_slip, law, field, dt_shear):
-    """Particle i's contacts with its listed partners: (force (3), torque (3), elastic energy, power, cap loss).
+def separation(i, j, x, box_len):
+    """x_i - x_j, the minimum image where the box is periodic."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    if PERIODIC:
+        dx = minimum_image(dx, box_len[0])
+        dy = minimum_image(dy, box_len[1])
+        dz = minimum_image(dz, box_len[2])
+    return dx, dy, dz
+
+
+# overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
+# kept the compiler from vectorising it
+@njit(cache=True)
+def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_slip, law, field, dt_shear, kept, ends,
+                 released):
+    """The touching entries of the rows of particles i0..i1-1, in list order, into kept (entry, particle) with
+    each row's end in `ends`; returns their number. An entry that does not touch has no force: its spring is
+    zeroed, and one that still held something (the contact just ended) is released, its energy into `released`.
+    The entry is written whether it touches or not, and the count advances by the test's outcome: no branch that
+    a contact pattern could mispredict."""
+    radius, fixed = bodies.radius, bodies.fixed
+    count = 0
+    for i in range(i0, i1):
+        ends[i - i0] = count
+        if fixed[i]:
+            continue
+        ri = radius[i]
+        for k in range(contacts.start[i], contacts.start[i + 1]):
+            j = contacts.index[k]
+            dx, dy, dz = separation(i, j, x, field.box_len)
+            r2 = dx * dx + dy * dy + dz * dz
+            rj = radius[j]
+            rsum = ri + rj
+            touches = r2 < rsum * rsum
+            kept[0, count] = k
+            kept[1, count] = i
+            count += 1 if touches else 0
+            if HISTORY:
+                sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
+                if not touches and ((sx != 0.0) | (sy != 0.0) | (sz != 0.0)):  # the contact just ended: what
+                    r = math.sqrt(r2)                                           # its spring held is lost
+                    ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
+                    share = 1.0 if fixed[j] else 0.5
+                    released[i - i0] += share * released_spring(
+                        law.tangential_stiffness, sx, sy, sz, dx / r, dy / r, dz / r, v[i, 0] - v[j, 0],
+                        v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0],
+                        ci * w[i, 1] + cj * w[j, 1], ci * w[i, 2] + cj * w[j, 2], dt_shear)
+                # in place (pair_out may be pair_in): a touching entry keeps its spring for `pair_contact`
+                pair_out[k, 0] = pair_out[k, 0] if touches else 0.0
+                pair_out[k, 1] = pair_out[k, 1] if touches else 0.0
+                pair_out[k, 2] = pair_out[k, 2] if touches else 0.0
+            if TRACK_SLIP and pair_slip.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero it
+                pair_slip[k, 0] = pair_slip[k, 0] if touches else 0.0
+                pair_slip[k, 1] = pair_slip[k, 1] if touches else 0.0
+                pair_slip[k, 2] = pair_slip[k, 2] if touches else 0.0
+    ends[i1 - i0] = count
+    return count
+
+
+@njit(cache=True, inline="always")
+def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, spring, law, dt_shear):
+    """The contact of a touching list entry, particle i and its partner j, from scalars and tuples of them (x_i -
+    x_j before the minimum image, the box lengths, radii, masses, v_i - v_j, both spins, the same for the dashpots'
+    state, the spring): force on i (3), torque on i (3), i's share of the energy terms (3), the updated spring (3) and
+    its rate (3, RK2).
 
     Evaluated from i's side: separation x_i - x_j, n from j to i. From j's side every input is the exact negative
     (or the same value: m*, |F_n|, the lever sum c_i w_i + c_j w_j), and IEEE arithmetic rounds -a as -(a), so j's
-    row gives bitwise the opposite force and its own torque, and its spring copy stays bitwise -s: the two copies
-    of a pair never drift apart.
+    entry gives bitwise the opposite force and its own torque, and its spring copy stays bitwise -s: the two copies
+    of a pair never drift apart. Written without branches (the partner's kind is a select), so the loop over the
+    kept entries is vectorised; vector arithmetic rounds as scalar arithmetic does, so the bits are the same.
     """
-    radius, mass, fixed = bodies.radius, bodies.mass, bodies.fixed
-    k_n, k_t, mu = law.normal_stiffness, law.tangential_stiffness, law.friction
-    vd, wd = (v, w) if SAME_DASH else (v_dash, w_dash)
-    mi = mass[i]
-    ri = radius[i]
-    fx = fy = fz = tx = ty = tz = 0.0
-    elastic = power = loss = 0.0
-    for k in range(contacts.start[i], contacts.start[i + 1]):
-        j = contacts.index[k]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        if PERIODIC:
-            dx = minimum_image(dx, field.box_len[0])
-            dy = minimum_image(dy, field.box_len[1])
-            dz = minimum_image(dz, field.box_len[2])
-        r2 = dx * dx + dy * dy + dz * dz
-        rj = radius[j]
-        rsum = ri + rj
-        # a pair with a free partner is counted by both: each side books half its energy
-        share = 1.0 if fixed[j] else 0.5
-        if r2 >= rsum * rsum:
-            if HISTORY:
-                sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
-                if sx != 0.0 or sy != 0.0 or sz != 0.0:  # the contact just ended: what its spring held is lost
-                    r = math.sqrt(r2)
-                    ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
-                    loss += share * released_spring(
-                        k_t, sx, sy, sz, dx / r, dy / r, dz / r, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1],
-                        v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0], ci * w[i, 1] + cj * w[j, 1],
-                        ci * w[i, 2] + cj * w[j, 2], dt_shear)
-                pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
-            if TRACK_SLIP and pair_slip.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero it
-                pair_slip[k, 0] = pair_slip[k, 1] = pair_slip[k, 2] = 0.0
-            continue
-        r = math.sqrt(r2)
-        inv_r = 1.0 / r  # one division for the three components of n
-        overlap = rsum - r
-        if fixed[j]:  # a fixed particle has infinite mass
-            m_eff = mi
-            damping_n, damping_t = law.normal_damping_fixed, law.tangential_damping_fixed
+    dx, dy, dz = d
+    if PERIODIC:
+        dx = minimum_image(dx, box[0])
+        dy = minimum_image(dy, box[1])
+        dz = minimum_image(dz, box[2])
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv_r = 1.0 / r  # one division for the three components of n
+    overlap = (ri + rj) - r
+    # a fixed particle has infinite mass; a pair with a free partner is counted by both: each side books half.
+    # The partner's kind picks its values by weights of exactly 0 and 1 (a*1 + b*0 is a, bit for bit): a branch
+    # or a select on it keeps the compiler from vectorising the loop
+    fixed_weight = 1.0 * partner_fixed
+    free_weight = 1.0 - fixed_weight
+    m_eff = free_weight * (mi * mj / (mi + mj)) + fixed_weight * mi
+    damping_n = free_weight * law.normal_damping + fixed_weight * law.normal_damping_fixed
+    damping_t = free_weight * law.tangential_damping + fixed_weight * law.tangential_damping_fixed
+    share = free_weight * 0.5 + fixed_weight
+    wx = wy = wz = dwx = dwy = dwz = 0.0
+    ci = cj = 0.0
+    if ROTATION:
+        if VARIANT == PAPER:
+            ci, cj = ri, rj
         else:
-            m_eff = mi * mass[j] / (mi + mass[j])
-            damping_n, damping_t = law.normal_damping, law.tangential_damping
-        wx = wy = wz = dwx = dwy = dwz = 0.0
-        ci = cj = 0.0
+            ci, cj = ri - 0.5 * overlap, rj - 0.5 * overlap
+        wx, wy, wz = ci * wi[0] + cj * wj[0], ci * wi[1] + cj * wj[1], ci * wi[2] + cj * wj[2]
+        if SAME_DASH:
+            dwx, dwy, dwz = wx, wy, wz
+        else:
+            dwx, dwy, dwz = ci * di[0] + cj * dj[0], ci * di[1] + cj * dj[1], ci * di[2] + cj * dj[2]
+    res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap, vr[0], vr[1], vr[2], wx, wy, wz,
+                  dr[0], dr[1], dr[2], dwx, dwy, dwz, m_eff, law.normal_stiffness, damping_n,
+                  law.tangential_stiffness, damping_t, law.friction, spring[0], spring[1], spring[2], dt_shear)
+    # Eq. 4: -c_i n x F_t on i (the sign is the particle pass's)
+    return (res[0], res[1], res[2], ci * res[3], ci * res[4], ci * res[5], share * res[12], share * res[13],
+            share * res[14], res[6], res[7], res[8], res[9], res[10], res[11])
+
+
+@njit(cache=True)
+def particle_sums(i0, i1, x, v_dash, bodies, field, kept, ends, released, results, pair_out, pair_slip, force,
+                  torque, energy, parts):
+    """Per particle of the block: its body forces, then its kept contacts in list order; the springs back to
+    their entries."""
+    for i in range(i0, i1):
+        if bodies.fixed[i]:
+            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+            energy[i, 0] = energy[i, 1] = energy[i, 2] = 0.0
+            continue
+        fx = fy = fz = tx = ty = tz = 0.0
+        elastic = power = 0.0
+        loss = released[i - i0]
+        if parts & BODY_AND_WALLS:
+            fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
+        for q in range(ends[i - i0], ends[i - i0 + 1]):
+            fx += results[0, q]
+            fy += results[1, q]
+            fz += results[2, q]
+            if ROTATION:
+                tx -= results[TORQUE, q]
+                ty -= results[TORQUE + 1, q]
+                tz -= results[TORQUE + 2, q]
+            elastic += results[ENERGY, q]
+            power += results[ENERGY + 1, q]
+            loss += results[ENERGY + 2, q]
+            k = kept[0, q]
+            if HISTORY:
+                pair_out[k, 0] = results[SPRING, q]
+                pair_out[k, 1] = results[SPRING + 1, q]
+                pair_out[k, 2] = results[SPRING + 2, q]
+            if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
+                pair_slip[k, 0] = results[SLIP, q]
+                pair_slip[k, 1] = results[SLIP + 1, q]
+                pair_slip[k, 2] = results[SLIP + 2, q]
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
         if ROTATION:
-            if VARIANT == PAPER:
-                ci, cj = ri, rj
-            else:
-                ci, cj = ri - 0.5 * overlap, rj - 0.5 * overlap
-            wx = ci * w[i, 0] + cj * w[j, 0]
-            wy = ci * w[i, 1] + cj * w[j, 1]
-            wz = ci * w[i, 2] + cj * w[j, 2]
-            dwx = ci * wd[i, 0] + cj * wd[j, 0]
-            dwy = ci * wd[i, 1] + cj * wd[j, 1]
-            dwz = ci * wd[i, 2] + cj * wd[j, 2]
-        sx = sy = sz = 0.0
-        if HISTORY:
-            sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
-        res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap,
-                      v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], wx, wy, wz,
-                      vd[i, 0] - vd[j, 0], vd[i, 1] - vd[j, 1], vd[i, 2] - vd[j, 2],
-                      dwx, dwy, dwz, m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear)
-        fx += res[0]
-        fy += res[1]
-        fz += res[2]
-        if ROTATION:  # Eq. 4: -c_i n x F_t on i
-            tx -= ci * res[3]
-            ty -= ci * res[4]
-            tz -= ci * res[5]
-        if HISTORY:
-            pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = res[6], res[7], res[8]
-        if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
-            pair_slip[k, 0], pair_slip[k, 1], pair_slip[k, 2] = res[9], res[10], res[11]
-        elastic += share * res[12]
-        power += share * res[13]
-        loss += share * res[14]
-    return fx, fy, fz, tx, ty, tz, elastic, power, loss
+            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
+        energy[i, 0], energy[i, 1], energy[i, 2] = elastic, power, loss
 
 
 @njit(cache=True, inline="always")

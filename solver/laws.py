@@ -30,7 +30,9 @@ def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
     so the rebound restitution is exactly e in continuous time.
     """
     if variant == PAPER:
-        eta_n = damping_n * math.sqrt(m_eff * k_n)
+        # abs() changes no bit of a positive product, but tells the compiler the root is real: the sqrt needs no
+        # libm call (errno), and the kernels' contact loop vectorises
+        eta_n = damping_n * math.sqrt(abs(m_eff * k_n))
     else:
         eta_n = m_eff * damping_n
     return k_n * overlap - eta_n * vn, eta_n
@@ -43,16 +45,20 @@ def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff)
     Eq. 16 is discontinuous at v_t = 0: a sliding speed at the round-off level of the relative velocity
     (`roundoff`) has no direction, and is taken as no sliding (else a head-on impact whose normal is off by one ulp
     would get the full mu |F_n| along an arbitrary direction, about the normal).
+    Written with selects, not branches, so that the kernels' contact loop vectorises; a sliding contact goes
+    through the very same operations either way.
     """
     speed = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
-    if speed <= roundoff:
-        return 0.0, 0.0, 0.0
+    sliding = speed > roundoff
+    divisor = speed if sliding else 1.0
     if variant == PAPER:
-        g = mu * fn_abs / speed
+        g = mu * fn_abs / divisor
     else:
         g = m_eff * gammat
-        if mu * fn_abs < g * speed:
-            g = mu * fn_abs / speed
+        cap = mu * fn_abs
+        g = cap / divisor if cap < g * speed else g
+    if not sliding:
+        g = 0.0
     return -g * vtx, -g * vty, -g * vtz
 
 
