@@ -626,7 +626,7 @@ def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls,
     if HISTORY:
         # stage 2 saw the increment dt * slip1 already in its springs: the slider's work over it is
         # `laws.spring_loss` with that increment, which differs from what the kernel counted by this much. Each
-        # pair's spring is held twice (once per side, `pair_row`), so its share is half.
+        # pair's spring is held twice (once per side, `pair_contact`), so its share is half.
         loss2 -= 0.5 * law.tangential_stiffness * dt * (0.5 * pair_increment_work(trial, stage_shear, slip1,
                                                                                    nbr, fixed)
                                                          + increment_work(wall_trial, wall_stage, wall_slip1))

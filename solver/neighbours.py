@@ -4,7 +4,7 @@ The list is a "full" list: every free particle lists every partner (free or fixe
 a pair of free particles is listed twice, once on each side; fixed particles list nothing. The force kernel
 (`kernels.compute_forces`) sums each particle's own row in list order on one thread: no atomics, no buffer
 between passes, and the same bits for any thread count. Contact history lives beside the list, one spring per
-entry (a free pair's two copies are exact negatives of each other, `kernels.pair_row`), and is carried over when
+entry (a free pair's two copies are exact negatives of each other, `kernels.pair_contact`), and is carried over when
 the list is rebuilt.
 """
 from __future__ import annotations

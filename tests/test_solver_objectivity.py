@@ -31,7 +31,7 @@ def test_rigidly_rotated_sticking_pair(variant):
     start, index, shear = s.nbr
     assert list(np.diff(start)) == [1, 1]  # the full list: the pair on both sides, entry k on particle k
     spring0 = np.array([3e-7, 0.0, 2e-7])  # in the tangent plane (n = +-y), loaded, below the cap
-    shear[0], shear[1] = spring0, -spring0  # the two copies of one spring (kernels.pair_row)
+    shear[0], shear[1] = spring0, -spring0  # the two copies of one spring (kernels.pair_contact)
     dt = m.timestep.dt
     steps = int(round(0.5 * math.pi / OMEGA / dt))  # a quarter turn
     omega = np.array([0.0, 0.0, OMEGA])
