@@ -78,42 +78,56 @@ def _offsets(count, periodic):
     return out, n
 
 
+@njit(cache=True, inline="always")
+def _wrap(k, count):
+    """A cell index one step outside [0, count) back in (the offsets are -1, 0, 1): no integer division."""
+    if k < 0:
+        return k + count
+    if k >= count:
+        return k - count
+    return k
+
+
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
           index, first, write):
-    """Count (and with `write`, store from `first`) the partners of free particle i within R_i + R_j + skin."""
+    """Count (and with `write`, store from `first`) the partners of free particle i within R_i + R_j + skin.
+    Cells are visited in offset order; along the last axis the neighbouring cells are consecutive in memory, so
+    unless that axis wraps here they are read as one run of particles (the same order as cell by cell)."""
     if fixed[i]:
         return 0
     ci = _cell_of(x, i, lo, count, size, box_len)
+    xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], radius[i]
+    c = ci[2]
+    run = not periodic[2] or (count[2] >= 3 and 1 <= c <= count[2] - 2)
+    c_lo, c_hi = max(c - 1, 0), min(c + 1, count[2] - 1)
     found = 0
     for oa in range(n_off[0]):
+        a = ci[0] + offsets[0, oa]
+        if periodic[0]:
+            a = _wrap(a, count[0])
+        elif a < 0 or a >= count[0]:
+            continue
         for ob in range(n_off[1]):
-            for oc in range(n_off[2]):
-                a = ci[0] + offsets[0, oa]
-                b = ci[1] + offsets[1, ob]
-                c = ci[2] + offsets[2, oc]
-                if periodic[0]:
-                    a %= count[0]
-                elif a < 0 or a >= count[0]:
-                    continue
-                if periodic[1]:
-                    b %= count[1]
-                elif b < 0 or b >= count[1]:
-                    continue
-                if periodic[2]:
-                    c %= count[2]
-                elif c < 0 or c >= count[2]:
-                    continue
-                cid = (a * count[1] + b) * count[2] + c
-                for p in range(cell_start[cid], cell_start[cid + 1]):
+            b = ci[1] + offsets[1, ob]
+            if periodic[1]:
+                b = _wrap(b, count[1])
+            elif b < 0 or b >= count[1]:
+                continue
+            base = (a * count[1] + b) * count[2]
+            for oc in range(1 if run else n_off[2]):
+                if run:
+                    p0, p1 = cell_start[base + c_lo], cell_start[base + c_hi + 1]
+                else:
+                    cc = _wrap(c + offsets[2, oc], count[2])
+                    p0, p1 = cell_start[base + cc], cell_start[base + cc + 1]
+                for p in range(p0, p1):
                     j = order[p]
-                    if j == i:
-                        continue
-                    dx = minimum_image(x[i, 0] - x[j, 0], box_len[0])
-                    dy = minimum_image(x[i, 1] - x[j, 1], box_len[1])
-                    dz = minimum_image(x[i, 2] - x[j, 2], box_len[2])
-                    cut = radius[i] + radius[j] + skin
-                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                    dx = minimum_image(xi0 - x[j, 0], box_len[0])
+                    dy = minimum_image(xi1 - x[j, 1], box_len[1])
+                    dz = minimum_image(xi2 - x[j, 2], box_len[2])
+                    cut = ri + radius[j] + skin
+                    if dx * dx + dy * dy + dz * dz < cut * cut and j != i:
                         if write:
                             index[first + found] = j
                         found += 1

@@ -1,0 +1,47 @@
+"""The linked-cell Verlet list (solver/neighbours.py) against brute force: every free particle lists exactly the
+partners within R_i + R_j + skin (minimum image on the periodic axes), in boxes periodic along none, some or all
+axes, with grids of one, two and many cells per axis (the cases where neighbouring cells wrap or coincide)."""
+import numpy as np
+import pytest
+
+from granval.solver.geometry import minimum_image
+from granval.solver.neighbours import build_neighbours
+
+
+def brute_force(x, radius, fixed, box_len, skin):
+    rows = []
+    for i in range(len(x)):
+        row = set()
+        if not fixed[i]:
+            for j in range(len(x)):
+                if j == i:
+                    continue
+                d = [minimum_image(x[i, a] - x[j, a], box_len[a]) for a in range(3)]
+                if d[0] ** 2 + d[1] ** 2 + d[2] ** 2 < (radius[i] + radius[j] + skin) ** 2:
+                    row.add(j)
+        rows.append(row)
+    return rows
+
+
+# box lengths (0: not periodic) in units of the cell size 2 R_max + skin: 1 and 2 cells wrap onto themselves,
+# 3 and more are the usual grid; the particles fill [0, L) on periodic axes and a cube of 4 cells otherwise
+@pytest.mark.parametrize("cells", [(0, 0, 0), (5, 0, 0), (0, 7, 0), (0, 0, 4), (3, 4, 5), (1, 0, 2), (2, 2, 2),
+                                   (0, 6, 1), (4, 0, 3)])
+def test_the_list_is_every_pair_within_the_cutoff(cells):
+    rng = np.random.default_rng(sum(c * 10 ** k for k, c in enumerate(cells)))
+    n = 300
+    radius = rng.uniform(0.8e-3, 1.0e-3, n)
+    skin = 0.3 * 2 * radius.max()
+    cell = 2 * radius.max() + skin
+    box_len = np.array([c * cell for c in cells], float)
+    extent = np.where(box_len > 0, box_len, 4 * cell)
+    x = rng.uniform(0, 1, (n, 3)) * extent
+    fixed = rng.uniform(size=n) < 0.1
+    start, index, _ = build_neighbours(x, radius, fixed, np.zeros(3), box_len, skin, False,
+                                       np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+    expected = brute_force(x, radius, fixed, box_len, skin)
+    got = [index[start[i]:start[i + 1]] for i in range(n)]
+    for i in range(n):
+        assert len(set(got[i])) == len(got[i]), f"particle {i} lists a partner twice"
+        assert set(got[i]) == expected[i], f"particle {i}: {sorted(set(got[i]) ^ expected[i])}"
+    assert sum(len(r) for r in expected) > n  # dense enough that the test has pairs to find
