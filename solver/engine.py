@@ -360,7 +360,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     else:
         if not resume and ckpt_path.exists():
             say(f"starting over: removing the checkpoint {ckpt_path}")
-        ckpt_path.unlink(missing_ok=True)
+        ckpt.remove_checkpoint(ckpt_path)
         state = initial_state(model)
         guard = EnergyGuard.for_scene(scene, kinetic_energy(model, state))
         log = ckpt.FrameLog(log_path, scene.particles.count)
@@ -434,7 +434,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
         if finished or failed or not checkpointing:
             # a finished run needs neither; a failed one would fail again; without checkpoints nothing resumes
             log_path.unlink(missing_ok=True)
-            ckpt_path.unlink(missing_ok=True)
+            ckpt.remove_checkpoint(ckpt_path)
     return meta
 
 
