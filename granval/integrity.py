@@ -61,6 +61,29 @@ def partial_name(path, *, keep_suffix: bool = False, per_process: bool = False) 
     return path.with_name(path.name + ".partial")
 
 
+def remove_with_partials(path):
+    """Remove `path` and the per-process partials of it (`partial_name`) left by writers that no longer run: a
+    process killed while writing never renames its NAME.PID.partial into place. A live writer's is kept."""
+    path = Path(path)
+    path.unlink(missing_ok=True)
+    for partial in path.parent.glob(path.name + ".*.partial"):
+        pid = partial.name[len(path.name) + 1:-len(".partial")]
+        if pid.isdigit() and not _running(int(pid)):
+            partial.unlink(missing_ok=True)
+
+
+def _running(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it runs, as another user
+        return True
+    return True
+
+
 @contextmanager
 def written_whole(path, *, keep_suffix: bool = False, per_process: bool = False):
     """Yield a partial name next to `path` (`partial_name`) that is renamed onto `path` when the block ends, and

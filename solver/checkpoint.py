@@ -41,28 +41,6 @@ def checkpoint_path(out: Path) -> Path:
     return out.with_name(out.name + ".checkpoint")
 
 
-def remove_checkpoint(path: Path):
-    """Remove a checkpoint and what writers killed while saving it left behind (their NAME.PID.partial files,
-    `integrity.partial_name`): a process that no longer runs will never rename its partial into place."""
-    path.unlink(missing_ok=True)
-    for partial in path.parent.glob(path.name + ".*.partial"):
-        pid = partial.name[len(path.name) + 1:-len(".partial")]
-        if pid.isdigit() and not _running(int(pid)):
-            partial.unlink(missing_ok=True)
-
-
-def _running(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # it runs, as another user
-        return True
-    return True
-
-
 def frames_path(out: Path) -> Path:
     return out.with_name(out.name + ".frames")
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from granval import __version__
 from granval.effects import Effects, effects_of
-from granval.integrity import DamagedFile, DamagedFileWarning, check_room, set_aside
+from granval.integrity import DamagedFile, DamagedFileWarning, check_room, remove_with_partials, set_aside
 from granval.physics import INERTIA_FACTOR, TimeStep, particle_masses, time_step
 from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
@@ -360,7 +360,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     else:
         if not resume and ckpt_path.exists():
             say(f"starting over: removing the checkpoint {ckpt_path}")
-        ckpt.remove_checkpoint(ckpt_path)
+        remove_with_partials(ckpt_path)  # and what a killed save left
         state = initial_state(model)
         guard = EnergyGuard.for_scene(scene, kinetic_energy(model, state))
         log = ckpt.FrameLog(log_path, scene.particles.count)
@@ -434,7 +434,7 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
         if finished or failed or not checkpointing:
             # a finished run needs neither; a failed one would fail again; without checkpoints nothing resumes
             log_path.unlink(missing_ok=True)
-            ckpt.remove_checkpoint(ckpt_path)
+            remove_with_partials(ckpt_path)  # and what a killed save left
     return meta
 
 

@@ -283,10 +283,12 @@ def test_a_full_disk_ends_with_one_line_and_keeps_the_earlier_output_and_the_che
 
 def test_a_finished_run_removes_what_a_killed_checkpoint_writer_left(tmp_path):
     """A run killed while saving its checkpoint leaves NAME.PID.partial behind (a race the SIGKILL test can hit);
-    the checkpoint's removal takes those of processes that no longer run, and only those."""
+    the checkpoint's removal (`integrity.remove_with_partials`, as run_scene does it) takes those of processes that no
+    longer run, and only those."""
     import os
     import sys
-    from granval.solver.checkpoint import checkpoint_path, remove_checkpoint
+    from granval.integrity import remove_with_partials
+    from granval.solver.checkpoint import checkpoint_path
     ckpt = checkpoint_path(tmp_path / "bed.h5")
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead_pid = int(dead.stdout)
@@ -296,6 +298,6 @@ def test_a_finished_run_removes_what_a_killed_checkpoint_writer_left(tmp_path):
     other = tmp_path / "other.h5.checkpoint.123.partial"            # another run's
     for path in (stale, live, other):
         path.write_bytes(b"half")
-    remove_checkpoint(ckpt)
+    remove_with_partials(ckpt)
     assert not ckpt.exists() and not stale.exists()
     assert live.exists() and other.exists()
