@@ -397,9 +397,7 @@ def touching(x, bodies, contacts, field):
     for i in range(x.shape[0]):
         for k in range(contacts.start[i], contacts.start[i + 1]):
             j = contacts.index[k]
-            dx = minimum_image(x[i, 0] - x[j, 0], field.box_len[0])
-            dy = minimum_image(x[i, 1] - x[j, 1], field.box_len[1])
-            dz = minimum_image(x[i, 2] - x[j, 2], field.box_len[2])
+            dx, dy, dz = separation(i, j, x, field.box_len)
             rsum = bodies.radius[i] + bodies.radius[j]
             if dx * dx + dy * dy + dz * dz < rsum * rsum:
                 count += 1
