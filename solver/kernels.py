@@ -76,6 +76,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     arrays (for the "liggghts" laws they must be: `SAME_DASH`; drag alone still reads v_dash). energy[i] (elastic
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
     free partner, all of a contact with an infinite-mass one.
+    pair_out and pair_slip get the entries that touch and those whose contact just ended, nothing else: where
+    pair_in is zero they must hold zeros on entry (pair_out is pair_in, a copy of it, or zeros).
     """
     # the springs go to the passes as plain arrays: written through a namedtuple inside the threaded (prange)
     # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
@@ -95,8 +97,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         released = np.zeros(i1 - i0)
         count = 0
         if parts & PAIRS:
-            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_slip, law, field,
-                                 dt_shear, kept, ends, released)
+            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, kept,
+                                 ends, released)
         results = np.empty((RESULTS, count))
         # vectorised: only scalars inside (an array handed to a function in here is reference-counted on every
         # pass, and the loop would stay scalar)
@@ -180,15 +182,18 @@ def separation(i, j, x, box_len):
 # overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
 # kept the compiler from vectorising it
 @njit(cache=True)
-def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_slip, law, field, dt_shear, kept, ends,
-                 released):
+def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, kept, ends, released):
     """The touching entries of the rows of particles i0..i1-1, in list order, into kept (entry, particle) with
-    each row's end in `ends`; returns their number. An entry that does not touch has no force: its spring is
-    zeroed, and one that still held something (the contact just ended) is released, its energy into `released`.
-    The entry is written whether it touches or not, and the count advances by the test's outcome: no branch that
-    a contact pattern could mispredict."""
+    each row's end in `ends`; returns their number. An entry that does not touch has no force; one whose spring
+    still held something (the contact just ended) is released (`release_ended`). The entry is written whether it
+    touches or not, and the count advances by the test's outcome: no branch that a contact pattern could
+    mispredict. Only those two writes per entry: the springs of entries that neither touch nor just ended are zero
+    already in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here
+    and releasing in the same loop cost a third of the history law's pair work."""
     radius, fixed = bodies.radius, bodies.fixed
     count = 0
+    n_ended = 0
+    ended = np.empty(contacts.start[i1] - contacts.start[i0] if HISTORY else 0, np.int64)
     for i in range(i0, i1):
         ends[i - i0] = count
         if fixed[i]:
@@ -204,26 +209,41 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_slip
             kept[0, count] = k
             kept[1, count] = i
             count += 1 if touches else 0
-            if HISTORY:
-                sx, sy, sz = pair_in[k, 0], pair_in[k, 1], pair_in[k, 2]
-                if not touches and ((sx != 0.0) | (sy != 0.0) | (sz != 0.0)):  # the contact just ended: what
-                    r = math.sqrt(r2)                                           # its spring held is lost
-                    ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
-                    share = 1.0 if fixed[j] else 0.5
-                    released[i - i0] += share * released_spring(
-                        law.tangential_stiffness, sx, sy, sz, dx / r, dy / r, dz / r, v[i, 0] - v[j, 0],
-                        v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0],
-                        ci * w[i, 1] + cj * w[j, 1], ci * w[i, 2] + cj * w[j, 2], dt_shear)
-                # in place (pair_out may be pair_in): a touching entry keeps its spring for `pair_contact`
-                pair_out[k, 0] = pair_out[k, 0] if touches else 0.0
-                pair_out[k, 1] = pair_out[k, 1] if touches else 0.0
-                pair_out[k, 2] = pair_out[k, 2] if touches else 0.0
-            if TRACK_SLIP and pair_slip.shape[0] > 0:  # RK2 adds dt * rate to every spring: zero it
-                pair_slip[k, 0] = pair_slip[k, 0] if touches else 0.0
-                pair_slip[k, 1] = pair_slip[k, 1] if touches else 0.0
-                pair_slip[k, 2] = pair_slip[k, 2] if touches else 0.0
+            if HISTORY:  # a spring that still holds something on an entry that no longer touches: it just ended
+                held = (pair_in[k, 0] != 0.0) | (pair_in[k, 1] != 0.0) | (pair_in[k, 2] != 0.0)
+                ended[n_ended] = k
+                n_ended += 1 if held and not touches else 0
     ends[i1 - i0] = count
+    if HISTORY:
+        release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
+                      released)
     return count
+
+
+@njit(cache=True, inline="always")
+def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
+                  released):
+    """The contacts of the block that ended since the last evaluation (list entries, in list order): what each
+    spring held is lost (`laws.released_spring`, half of it booked on each side of a free pair) and the spring
+    zeroed. Apart from the test's loop, so that its rare work does not weigh on every entry."""
+    radius, fixed = bodies.radius, bodies.fixed
+    e = 0
+    for i in range(i0, i1):
+        ri = radius[i]
+        while e < n_ended and ended[e] < contacts.start[i + 1]:
+            k = ended[e]
+            e += 1
+            j = contacts.index[k]
+            dx, dy, dz = separation(i, j, x, field.box_len)
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            rj = radius[j]
+            ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
+            share = 1.0 if fixed[j] else 0.5
+            released[i - i0] += share * released_spring(
+                law.tangential_stiffness, pair_in[k, 0], pair_in[k, 1], pair_in[k, 2], dx / r, dy / r, dz / r,
+                v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0],
+                ci * w[i, 1] + cj * w[j, 1], ci * w[i, 2] + cj * w[j, 2], dt_shear)
+            pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -595,7 +615,8 @@ def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls,
     contacts = Contacts(nbr[0], nbr[1])
     x0, v0, w0 = x.copy(), v.copy(), w.copy()
     shear = nbr[2]
-    stage_shear, slip1, slip2 = np.empty_like(shear), np.empty_like(shear), np.empty_like(shear)
+    # zeros: the kernel writes a spring (and its rate) only where a contact is or has just ended
+    stage_shear, slip1, slip2 = np.zeros_like(shear), np.zeros_like(shear), np.zeros_like(shear)
     # zeros, not empty: the kernel writes only the candidate walls' entries (the others are zero springs)
     wall_stage, wall_slip1, wall_slip2 = (np.zeros_like(wall_shear), np.zeros_like(wall_shear),
                                           np.zeros_like(wall_shear))
