@@ -446,9 +446,14 @@ def wrap_periodic(x, image, fixed, box_lo, box_len):
 
 @njit(cache=True)
 def rebuild(x, bodies, field, skin, nbr, x_built):
-    nbr = build_neighbours(x, bodies.radius, bodies.fixed, field.box_lo, field.box_len, skin, HISTORY, nbr[0],
-                           nbr[1], nbr[2])
-    x_built[:] = x
+    """The neighbour list built anew at x (its springs carried over), x_built set to x."""
+    # np.bool_: HISTORY as such is typed Literal[bool], and build_neighbours would compile a second time (seconds)
+    # beside the version the engine's first build and the overlap guard share
+    nbr = build_neighbours(x, bodies.radius, bodies.fixed, field.box_lo, field.box_len, skin, np.bool_(HISTORY),
+                           nbr[0], nbr[1], nbr[2])
+    for i in range(x.shape[0]):  # not x_built[:] = x: the broadcasting copy compiles for 2-3 s
+        for a in range(3):
+            x_built[i, a] = x[i, a]
     return nbr
 
 
