@@ -90,8 +90,9 @@ def _wrap(k, count):
 
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
-          index, first, write):
-    """Count (and with `write`, store from `first`) the partners of free particle i within R_i + R_j + skin.
+          rows, first, capacity):
+    """Count the partners of free particle i within R_i + R_j + skin, storing the first `capacity` of them from
+    rows[first].
     Cells are visited in offset order; along the last axis the neighbouring cells are consecutive in memory, so
     unless that axis wraps here they are read as one run of particles (the same order as cell by cell)."""
     if fixed[i]:
@@ -128,10 +129,13 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                     dz = minimum_image(xi2 - x[j, 2], box_len[2])
                     cut = ri + radius[j] + skin
                     if dx * dx + dy * dy + dz * dz < cut * cut and j != i:
-                        if write:
-                            index[first + found] = j
+                        if found < capacity:
+                            rows[first + found] = j
                         found += 1
     return found
+
+
+ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before
 
 
 @njit(cache=True, parallel=True)
@@ -158,17 +162,30 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
         fill[cell_id[i]] += 1
     offsets, n_off = _offsets(count, periodic)
 
+    # One scan per particle into a row of fixed capacity (the longest old row and some room), then the rows packed
+    # into the list: half the distance tests of counting first and scanning again to write. A row that did not
+    # fit makes the scan run again with room for the longest row found (rare: the packing got denser).
+    capacity = ROW_ROOM
+    for i in range(old_start.shape[0] - 1):
+        capacity = max(capacity, old_start[i + 1] - old_start[i] + ROW_ROOM)
+    found = np.zeros(n, np.int64)
+    rows = np.empty(0, np.int64)
+    while True:
+        rows = np.empty(n * capacity, np.int64)
+        for i in prange(n):
+            found[i] = _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
+                             cell_start, order, rows, i * capacity, capacity)
+        longest = found.max() if n > 0 else 0
+        if longest <= capacity:
+            break
+        capacity = longest
     counts = np.zeros(n + 1, np.int64)
-    index = np.empty(0, np.int64)
-    for i in prange(n):
-        counts[i + 1] = _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
-                              cell_start, order, index, 0, False)
     for i in range(n):
-        counts[i + 1] += counts[i]
+        counts[i + 1] = counts[i] + found[i]
     index = np.empty(counts[n], np.int64)
     for i in prange(n):
-        _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
-              cell_start, order, index, counts[i], True)
+        for q in range(found[i]):
+            index[counts[i] + q] = rows[i * capacity + q]
     shear = np.zeros((counts[n] if history else 0, 3))
     if history and old_shear.shape[0] > 0:
         for i in prange(n):

@@ -45,3 +45,25 @@ def test_the_list_is_every_pair_within_the_cutoff(cells):
         assert len(set(got[i])) == len(got[i]), f"particle {i} lists a partner twice"
         assert set(got[i]) == expected[i], f"particle {i}: {sorted(set(got[i]) ^ expected[i])}"
     assert sum(len(r) for r in expected) > n  # dense enough that the test has pairs to find
+
+
+def test_rows_longer_than_their_room_are_listed_whole():
+    """The list is scanned once into rows of fixed room (the longest old row + ROW_ROOM); a packing that got
+    denser than the old list allowed is scanned again with more room, not cut short."""
+    from granval.solver.neighbours import ROW_ROOM
+    rng = np.random.default_rng(7)
+    n = 400
+    radius = np.full(n, 1.0e-3)
+    skin = 0.6e-3
+    box_len = np.zeros(3)
+    sparse = rng.uniform(0, 1, (n, 3)) * 0.2  # about one partner each
+    empty = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+    old = build_neighbours(sparse, radius, np.zeros(n, bool), np.zeros(3), box_len, skin, False, *empty)
+    dense = rng.uniform(0, 1, (n, 3)) * 0.012  # tens of partners each
+    for before in (empty, old):
+        start, index, _ = build_neighbours(dense, radius, np.zeros(n, bool), np.zeros(3), box_len, skin, False,
+                                           *before)
+        expected = brute_force(dense, radius, np.zeros(n, bool), box_len, skin)
+        assert max(len(r) for r in expected) > np.diff(before[0]).max(initial=0) + ROW_ROOM
+        for i in range(n):
+            assert sorted(index[start[i]:start[i + 1]]) == sorted(expected[i]), f"particle {i}"
