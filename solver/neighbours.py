@@ -88,9 +88,19 @@ def _wrap(k, count):
     return k
 
 
+@njit(cache=True, inline="always")
+def _image_shift(k, count, length):
+    """What i's coordinate gains for the neighbouring cell k (before wrapping): +L below the box, -L above it."""
+    if k < 0:
+        return length
+    if k >= count:
+        return -length
+    return 0.0
+
+
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
-          rows, first, capacity):
+          x_sorted, radius_sorted, rows, first, capacity):
     """Count the partners of free particle i within R_i + R_j + skin, storing the first `capacity` of them from
     rows[first].
     Cells are visited in offset order; along the last axis the neighbouring cells are consecutive in memory, so
@@ -99,39 +109,61 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
         return 0
     ci = _cell_of(x, i, lo, count, size, box_len)
     xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], radius[i]
+    # A periodic axis of 3 cells or more: a neighbouring cell across the boundary is one image away, so i is
+    # shifted by a box length for that cell (no minimum image per candidate). With fewer cells a cell is its own
+    # neighbour on both sides, and the minimum image decides per candidate.
+    image0 = periodic[0] and count[0] < 3
+    image1 = periodic[1] and count[1] < 3
+    image2 = periodic[2] and count[2] < 3
     c = ci[2]
     run = not periodic[2] or (count[2] >= 3 and 1 <= c <= count[2] - 2)
     c_lo, c_hi = max(c - 1, 0), min(c + 1, count[2] - 1)
     found = 0
     for oa in range(n_off[0]):
         a = ci[0] + offsets[0, oa]
+        x0 = xi0
         if periodic[0]:
+            if not image0:
+                x0 = xi0 + _image_shift(a, count[0], box_len[0])
             a = _wrap(a, count[0])
         elif a < 0 or a >= count[0]:
             continue
         for ob in range(n_off[1]):
             b = ci[1] + offsets[1, ob]
+            x1 = xi1
             if periodic[1]:
+                if not image1:
+                    x1 = xi1 + _image_shift(b, count[1], box_len[1])
                 b = _wrap(b, count[1])
             elif b < 0 or b >= count[1]:
                 continue
             base = (a * count[1] + b) * count[2]
             for oc in range(1 if run else n_off[2]):
+                x2 = xi2
                 if run:
                     p0, p1 = cell_start[base + c_lo], cell_start[base + c_hi + 1]
                 else:
-                    cc = _wrap(c + offsets[2, oc], count[2])
+                    cc = c + offsets[2, oc]
+                    if not image2:
+                        x2 = xi2 + _image_shift(cc, count[2], box_len[2])
+                    cc = _wrap(cc, count[2])
                     p0, p1 = cell_start[base + cc], cell_start[base + cc + 1]
                 for p in range(p0, p1):
                     j = order[p]
-                    dx = minimum_image(xi0 - x[j, 0], box_len[0])
-                    dy = minimum_image(xi1 - x[j, 1], box_len[1])
-                    dz = minimum_image(xi2 - x[j, 2], box_len[2])
-                    cut = ri + radius[j] + skin
-                    if dx * dx + dy * dy + dz * dz < cut * cut and j != i:
-                        if found < capacity:
-                            rows[first + found] = j
-                        found += 1
+                    dx = x0 - x_sorted[p, 0]
+                    dy = x1 - x_sorted[p, 1]
+                    dz = x2 - x_sorted[p, 2]
+                    if image0:
+                        dx = minimum_image(dx, box_len[0])
+                    if image1:
+                        dy = minimum_image(dy, box_len[1])
+                    if image2:
+                        dz = minimum_image(dz, box_len[2])
+                    cut = ri + radius_sorted[p] + skin
+                    # every candidate is written, and the count moves on by the test: no branch to mispredict
+                    # (a write past the room stays in its last slot; the caller then scans again with more room)
+                    rows[first + min(found, capacity - 1)] = j
+                    found += 1 if (dx * dx + dy * dy + dz * dz < cut * cut) & (j != i) else 0
     return found
 
 
@@ -161,6 +193,13 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
         order[fill[cell_id[i]]] = i
         fill[cell_id[i]] += 1
     offsets, n_off = _offsets(count, periodic)
+    # the particles' positions and radii in cell order: a cell's run is read from consecutive memory
+    x_sorted = np.empty((n, 3))
+    radius_sorted = np.empty(n)
+    for p in range(n):
+        j = order[p]
+        x_sorted[p, 0], x_sorted[p, 1], x_sorted[p, 2] = x[j, 0], x[j, 1], x[j, 2]
+        radius_sorted[p] = radius[j]
 
     # One scan per particle into a row of fixed capacity (the longest old row and some room), then the rows packed
     # into the list: half the distance tests of counting first and scanning again to write. A row that did not
@@ -174,11 +213,11 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
         rows = np.empty(n * capacity, np.int64)
         for i in prange(n):
             found[i] = _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
-                             cell_start, order, rows, i * capacity, capacity)
+                             cell_start, order, x_sorted, radius_sorted, rows, i * capacity, capacity)
         longest = found.max() if n > 0 else 0
-        if longest <= capacity:
+        if longest < capacity:  # a full row may have had its last entry overwritten: scan it again
             break
-        capacity = longest
+        capacity = longest + 1
     counts = np.zeros(n + 1, np.int64)
     for i in range(n):
         counts[i + 1] = counts[i] + found[i]
@@ -189,14 +228,22 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     shear = np.zeros((counts[n] if history else 0, 3))
     if history and old_shear.shape[0] > 0:
         for i in prange(n):
+            m0, m1 = old_start[i], old_start[i + 1]
+            # the old row is searched from just past the last partner found: both rows are in cell-scan order,
+            # and between two rebuilds few partners change places, so the search mostly ends at its first step
+            m = m0
             for k in range(counts[i], counts[i + 1]):
                 j = index[k]
-                for m in range(old_start[i], old_start[i + 1]):
+                for _ in range(m1 - m0):
+                    if m >= m1:
+                        m = m0
                     if old_index[m] == j:
                         shear[k, 0] = old_shear[m, 0]
                         shear[k, 1] = old_shear[m, 1]
                         shear[k, 2] = old_shear[m, 2]
+                        m += 1
                         break
+                    m += 1
     return counts, index, shear
 
 
