@@ -56,6 +56,8 @@ def bytes_per_particle(*, rotation: bool, history: bool, walls: int, skin: float
     entry = 8 + (3 * vec if history else 0)           # index, springs (+ copies)
     per += 2 * (neighbour_entries(skin) * entry + 8)   # old and new list at a rebuild (start)
     per += 8 * 3 + 8 * 9                               # rebuild: cell ids, order, counts; cell starts (<= 8 n)
+    per += 4 * 8 + 8 * (neighbour_entries(skin) + 16)  # the scan: positions and radii in cell order, rows
+                                                       # with neighbours.ROW_ROOM = 16 entries to spare
     per += 8 + 8 * max(1, walls)                       # wall candidates
     frame = 3 * 3 * 8 + 12                             # position, image, velocity, spin of one frame
     per += 3 * frame                                   # the frame being logged, two frames of trajectory blocks

@@ -94,8 +94,9 @@ def test_plan_prints_the_estimate():
 
 def test_the_estimate_covers_the_solver_arrays():
     """The per-particle figure is at least what a built model and its State hold (bench's solver arrays), and
-    not wildly more: within 8 x of the arrays alone (it also counts copies, rebuild scratch and frame buffers, and
-    the neighbour list of the densest packing, where this loose sample lists fewer partners).
+    not wildly more: within 6 x of the arrays alone (it also counts the State's guard copy, the old and the new
+    list at a rebuild, rebuild scratch and frame buffers). The list is that of the densest packing, face-centred
+    cubic at contact (12 partners inside, fewer on its faces), which is what the estimate is sized for.
     The State is laid out as engine.initial_state does, without compiling a force kernel."""
     from granval.solver.engine import build_model
     from granval.solver.neighbours import build_neighbours
@@ -103,14 +104,18 @@ def test_the_estimate_covers_the_solver_arrays():
     scene = parse_scene(text, "c.toml", "ci")
     model = build_model(scene)
     n, walls = scene.particles.count, len(model.planes) + len(model.segments)
-    x = scene.particles.position.copy()
-    nbr = build_neighbours(x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin, True,
+    cells = int(np.ceil((n / 4) ** (1 / 3)))
+    corner = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    grid = np.array([[i, j, k] for i in range(cells) for j in range(cells) for k in range(cells)], float)
+    x = ((grid[:, None, :] + corner[None]).reshape(-1, 3) * 2 * model.radius.max() * np.sqrt(2.0))[:n]
+    nbr = build_neighbours(x, model.radius, model.fixed, model.box_lo, np.zeros(3), model.skin, True,
                            np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+    assert len(nbr[1]) > 9 * n  # dense: the packing the estimate is for
     # x, v, w, force, torque, x_built, a scratch velocity; image; wall springs
     state = [np.zeros((n, 3))] * 7 + [np.zeros((n, 3), np.int32), np.zeros((n, walls, 3))]
     arrays = state + list(nbr) + [model.radius, model.mass, model.inv_mass, model.inv_inertia, model.fixed]
     held = sum(a.nbytes for a in arrays)
-    assert held <= run_bytes(scene) <= 8 * held, (held, run_bytes(scene))
+    assert held <= run_bytes(scene) <= 6 * held, (held, run_bytes(scene))
 
 
 def test_capacities():
