@@ -185,11 +185,15 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
         out[name] = (wallclock.perf_counter() - t0) / n
     out["pair_ns_per_entry_s"] = out["pairs_s"] / max(1, len(entries))
     out["pair_ns_per_contact_s"] = out["pairs_s"] / max(1, k.touching(s.x, m.bodies, contacts, m.field))
-    reps = 5
-    t0 = wallclock.perf_counter()
-    for _ in range(reps):
+    # a run rebuilds again and again: the first call, which also pays the first touch of the list's fresh memory
+    # (three times a later one here), is left out, and the median of the others taken
+    nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
+    times = []
+    for _ in range(7):
+        t0 = wallclock.perf_counter()
         nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
-    out["rebuild_s"] = (wallclock.perf_counter() - t0) / reps
+        times.append(wallclock.perf_counter() - t0)
+    out["rebuild_s"] = statistics.median(times)
     s.nbr = nbr
     v_eval, w_eval = np.empty_like(s.v), np.empty_like(s.w)
     t0 = wallclock.perf_counter()
