@@ -44,7 +44,9 @@ def cases(quick: bool) -> list[dict]:
     if quick:
         ref = dict(REFERENCE, k_n=1.0e4)
         out = [dict(ref, N=n) for n in (10, 15, 50)]
-        out += [dict(ref, N=15, integrator="rk2"), dict(ref, N=15, tangential="history")]
+        # each friction model is judged against its own resolved run (`finish`): the history model's too
+        out += [dict(ref, N=15, integrator="rk2"), dict(ref, N=15, tangential="history"),
+                dict(ref, N=50, tangential="history")]
         return out
     out = [dict(REFERENCE, N=n) for n in (10, 15, 20, 30, 50, 100)]
     for integrator, tangential in (("rk2", "static"), ("verlet", "history"), ("rk2", "history")):

@@ -3,7 +3,7 @@ import csv
 
 import pytest
 
-from granval.studies.accuracy import REFERENCE, from_csv, name_of
+from granval.studies.accuracy import REFERENCE, cases, from_csv, name_of
 
 
 def row(tangential, N, integrator="verlet", flow=0.06, cpu=10.0):
@@ -43,3 +43,13 @@ def test_a_sweep_without_a_models_reference_is_refused(tmp_path):
         w.writerows(rows)
     with pytest.raises(ValueError, match="kn1e5-N50-verlet-history"):
         from_csv(path, out_dir=tmp_path)
+
+
+@pytest.mark.parametrize("quick", [True, False])
+def test_every_model_of_the_sweep_has_its_reference_run(quick):
+    """`finish` measures each friction model against its own resolved run: the sweep must contain it (the quick
+    sweep once ran its history case without one, and `make main` stopped at the end of the study)."""
+    ref = dict(REFERENCE, k_n=1.0e4) if quick else REFERENCE
+    names = {name_of(c) for c in cases(quick)}
+    for tangential in {c["tangential"] for c in cases(quick)}:
+        assert name_of(dict(ref, tangential=tangential)) in names, tangential
