@@ -39,6 +39,11 @@ def random_capacity(lo, hi, smallest_diameter: float) -> float:
     return math.inf if sphere == 0.0 else float(np.floor(RANDOM_JAMMING * volume / sphere))
 
 
+# neighbours.ROW_ROOM, the free entries a row of the list's scan gets (not imported: the solver's code is part of
+# every run's key, this module is not; tests/test_robust_limits.py checks the two agree)
+ROW_ROOM = 16
+
+
 def neighbour_entries(skin: float) -> float:
     """Full-list entries per particle at the densest packing: spheres within a cut-off d (1 + skin)."""
     return DENSE_FRACTION * 8.0 * (1.0 + skin) ** 3
@@ -56,8 +61,8 @@ def bytes_per_particle(*, rotation: bool, history: bool, walls: int, skin: float
     entry = 8 + (3 * vec if history else 0)           # index, springs (+ copies)
     per += 2 * (neighbour_entries(skin) * entry + 8)   # old and new list at a rebuild (start)
     per += 8 * 3 + 8 * 9                               # rebuild: cell ids, order, counts; cell starts (<= 8 n)
-    per += 4 * 8 + 8 * (neighbour_entries(skin) + 16)  # the scan: positions and radii in cell order, rows
-                                                       # with neighbours.ROW_ROOM = 16 entries to spare
+    per += 4 * 8 + 8 * (neighbour_entries(skin) + ROW_ROOM)  # the scan: positions and radii in cell order,
+                                                             # rows with ROW_ROOM entries to spare
     per += 8 + 8 * max(1, walls)                       # wall candidates
     frame = 3 * 3 * 8 + 12                             # position, image, velocity, spin of one frame
     per += 3 * frame                                   # the frame being logged, two frames of trajectory blocks

@@ -98,6 +98,16 @@ def _image_shift(k, count, length):
     return 0.0
 
 
+@njit(cache=True, inline="always")
+def _neighbour_cell(k, count, periodic, image, length):
+    """The neighbouring cell k (before wrapping) along one axis: (its index, what i's coordinate gains for it,
+    whether it exists). A periodic axis wraps it (and shifts i by a box length unless `image`: the minimum image
+    then decides per candidate); on another axis a cell outside the grid does not exist."""
+    if periodic:
+        return _wrap(k, count), 0.0 if image else _image_shift(k, count, length), True
+    return k, 0.0, 0 <= k < count
+
+
 @njit(cache=True)
 def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off, cell_start, order,
           x_sorted, radius_sorted, rows, first, capacity):
@@ -120,33 +130,23 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
     c_lo, c_hi = max(c - 1, 0), min(c + 1, count[2] - 1)
     found = 0
     for oa in range(n_off[0]):
-        a = ci[0] + offsets[0, oa]
-        x0 = xi0
-        if periodic[0]:
-            if not image0:
-                x0 = xi0 + _image_shift(a, count[0], box_len[0])
-            a = _wrap(a, count[0])
-        elif a < 0 or a >= count[0]:
+        a, shift0, inside = _neighbour_cell(ci[0] + offsets[0, oa], count[0], periodic[0], image0, box_len[0])
+        if not inside:
             continue
+        x0 = xi0 + shift0
         for ob in range(n_off[1]):
-            b = ci[1] + offsets[1, ob]
-            x1 = xi1
-            if periodic[1]:
-                if not image1:
-                    x1 = xi1 + _image_shift(b, count[1], box_len[1])
-                b = _wrap(b, count[1])
-            elif b < 0 or b >= count[1]:
+            b, shift1, inside = _neighbour_cell(ci[1] + offsets[1, ob], count[1], periodic[1], image1, box_len[1])
+            if not inside:
                 continue
+            x1 = xi1 + shift1
             base = (a * count[1] + b) * count[2]
             for oc in range(1 if run else n_off[2]):
                 x2 = xi2
                 if run:
                     p0, p1 = cell_start[base + c_lo], cell_start[base + c_hi + 1]
-                else:
-                    cc = c + offsets[2, oc]
-                    if not image2:
-                        x2 = xi2 + _image_shift(cc, count[2], box_len[2])
-                    cc = _wrap(cc, count[2])
+                else:  # periodic along this axis (else the cells are one run)
+                    cc, shift2, _ = _neighbour_cell(c + offsets[2, oc], count[2], True, image2, box_len[2])
+                    x2 = xi2 + shift2
                     p0, p1 = cell_start[base + cc], cell_start[base + cc + 1]
                 for p in range(p0, p1):
                     j = order[p]
@@ -167,7 +167,9 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
     return found
 
 
-ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before
+
+
+ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before (granval.limits counts them)
 
 
 @njit(cache=True, parallel=True)
