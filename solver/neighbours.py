@@ -206,7 +206,7 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     # One scan per particle into a row of fixed capacity (the longest old row and some room), then the rows packed
     # into the list: half the distance tests of counting first and scanning again to write. A row that did not
     # fit makes the scan run again with room for the longest row found (rare: the packing got denser).
-    capacity = ROW_ROOM
+    capacity = np.int64(ROW_ROOM)  # int64, not Literal[int](16): one signature of _scan
     for i in range(old_start.shape[0] - 1):
         capacity = max(capacity, old_start[i + 1] - old_start[i] + ROW_ROOM)
     found = np.zeros(n, np.int64)
@@ -214,7 +214,8 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     while True:
         rows = np.empty(n * capacity, np.int64)
         for i in prange(n):
-            found[i] = _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
+            # i as int64: the parallel loop's own index is uint64, and _scan would compile a second time for it
+            found[i] = _scan(np.int64(i), x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
                              cell_start, order, x_sorted, radius_sorted, rows, i * capacity, capacity)
         longest = found.max() if n > 0 else 0
         if longest < capacity:  # a full row may have had its last entry overwritten: scan it again

@@ -134,12 +134,24 @@ def numba_rate(scene: Scene, steps: int, threads: int, repeats: int) -> tuple[fl
     for _ in range(repeats):
         state = initial_state(model)
         advance(model, state, 2)  # compiled and warm
+        first = contacts_now(model, state)
         t0 = wallclock.perf_counter()
         advance(model, state, steps)
         walls.append(wallclock.perf_counter() - t0)
     wall = statistics.median(walls)
-    info = dict(rebuilds=state.rebuilds, neighbours_per_particle=len(state.nbr[1]) / scene.particles.count)
-    return wall, steps * scene.particles.count / wall, info
+    count = scene.particles.count
+    info = dict(rebuilds=state.rebuilds, neighbours_per_particle=len(state.nbr[1]) / count,
+                contacts_first=first / count, contacts_last=contacts_now(model, state) / count)
+    return wall, steps * count / wall, info
+
+
+def contacts_now(model, state) -> int:
+    """Touching list entries (each free pair twice) in the state: what a scene's pair work is made of. Shown
+    beside each rate, because a scene can lose its contacts while it is timed: the bed without walls falls
+    apart within a few hundred steps (48,812 -> 630 touching entries in its first 500), so its rate measures the
+    list and the integration, not the contact law."""
+    from granval.solver.data import Contacts
+    return int(model.kernels.touching(state.x, model.bodies, Contacts(state.nbr[0], state.nbr[1]), model.field))
 
 
 def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[float, float, dict]:
@@ -281,7 +293,8 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
         for t in threads:
             wall, rate, info = numba_rate(scene, steps, t, repeats)
             add(name, "numba", t, scene, wall, rate,
-                f"{info['neighbours_per_particle']:.1f} listed partners/particle, {info['rebuilds']} rebuilds")
+                f"{info['neighbours_per_particle']:.1f} listed partners/particle, {info['rebuilds']} rebuilds, "
+                f"contacts/particle {info['contacts_first']:.2f} -> {info['contacts_last']:.2f}")
         if liggghts:
             # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
             for ranks in ([1] if quick or name.startswith("bed-static-") else [1, 2]):

@@ -18,6 +18,10 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
     for r in rows:
         assert int(r["particles"]) > 0 and int(r["steps"]) > 0 and int(r["workers"]) >= 1
         assert float(r["wall_s"]) > 0 and float(r["particle_steps_per_s"]) > 0
+    # each Numba rate says how many contacts it was made of, at the start and the end of the timed steps
+    bed = next(r for r in rows if r["scene"] == "bed-static" and r["engine"] == "numba")
+    first, last = (float(c) for c in bed["note"].split("contacts/particle ")[1].split(" -> "))
+    assert 1.0 < first < 8.0 and 0.0 < last < 8.0  # a bed at rest (the quick one: 1,000 beads, 1.7 each)
 
 
 

@@ -67,3 +67,36 @@ def test_rows_longer_than_their_room_are_listed_whole():
         assert max(len(r) for r in expected) > np.diff(before[0]).max(initial=0) + ROW_ROOM
         for i in range(n):
             assert sorted(index[start[i]:start[i + 1]]) == sorted(expected[i]), f"particle {i}"
+
+
+def test_a_first_build_compiles_each_function_once(tmp_path):
+    """Start-up: a cold compile of the list builder types each of its functions for one signature. A literal
+    (`capacity = ROW_ROOM` is Literal[int](16)) or the parallel loop's uint64 index compiled `_scan` three times
+    over (2.7 s of a new user's first run); run in a fresh process with an empty cache, so nothing is loaded."""
+    import os
+    import subprocess
+    import sys
+    probe = """
+from collections import Counter
+import numpy as np
+from numba.core import event
+compiled = Counter()
+class Count(event.Listener):
+    def on_start(self, e):
+        f = e.data["dispatcher"].py_func
+        if f.__module__ == "granval.solver.neighbours":
+            compiled[f.__name__] += 1
+    def on_end(self, e):
+        pass
+event.register("numba:compile", Count())
+from granval.solver.neighbours import build_neighbours
+x = np.random.default_rng(1).uniform(0, 0.01, (200, 3))
+build_neighbours(x, np.full(200, 5e-4), np.zeros(200, bool), np.zeros(3), np.array([0.01, 0.0, 0.0]), 2e-4,
+                 True, np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+print(dict(compiled))
+"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    compiled = eval(out.stdout.strip().splitlines()[-1])
+    assert compiled.get("build_neighbours") == 1 and compiled.get("_scan") == 1, compiled
+    assert all(times == 1 for times in compiled.values()), compiled
