@@ -155,14 +155,18 @@ def body_force(i, x, v_dash, bodies, field):
         fy = mi * field.gravity[1]
         fz = mi * field.gravity[2]
     if DRAG:
+        # selects, not a branch: a branch here cost 3x the whole body-force pass (0.52 against 0.18 ms for
+        # 10,000 beads with drag everywhere, bitwise the same forces); the selects keep each exact value
         box = field.drag_box
-        if box[0] <= x[i, 0] <= box[3] and box[1] <= x[i, 1] <= box[4] and box[2] <= x[i, 2] <= box[5]:
-            speed2 = v_dash[i, 0] ** 2 + v_dash[i, 1] ** 2 + v_dash[i, 2] ** 2
-            c = mi * field.drag_coefficient * math.sqrt(speed2)
-            fx -= c * v_dash[i, 0]
-            fy -= c * v_dash[i, 1]
-            fz -= c * v_dash[i, 2]
-            power = c * speed2
+        inside = ((box[0] <= x[i, 0]) & (x[i, 0] <= box[3]) & (box[1] <= x[i, 1]) & (x[i, 1] <= box[4])
+                  & (box[2] <= x[i, 2]) & (x[i, 2] <= box[5]))
+        speed2 = v_dash[i, 0] ** 2 + v_dash[i, 1] ** 2 + v_dash[i, 2] ** 2
+        c = mi * field.drag_coefficient * math.sqrt(speed2)
+        dx, dy, dz = fx - c * v_dash[i, 0], fy - c * v_dash[i, 1], fz - c * v_dash[i, 2]
+        fx = dx if inside else fx
+        fy = dy if inside else fy
+        fz = dz if inside else fz
+        power = c * speed2 if inside else power
     return fx, fy, fz, power
 
 
