@@ -36,12 +36,13 @@ def bins_of(runs: list[dict]) -> np.ndarray:
 def compare_cases(a: list[dict], b: list[dict], quantities=QUANTITIES) -> list[Judgement]:
     """One Judgement per quantity between case a (its replicas' statistics) and the reference case b."""
     x = bins_of(a + b)
+    plug = case_estimate(b, "v_mean")  # the reference's <v>: its plug speed scales the <u> margin too
     out = []
     for quantity in quantities:
         ea, eb = case_estimate(a, quantity), case_estimate(b, quantity)
         if ea is None or eb is None:
             continue
-        out.append(judge(quantity, ea, eb, None if quantity == "mass_flow_rate" else x))
+        out.append(judge(quantity, ea, eb, None if quantity == "mass_flow_rate" else x, v_mean=plug))
     return out
 
 

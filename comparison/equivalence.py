@@ -123,12 +123,18 @@ def more_data(d: float, lo: float, hi: float, margin: float) -> float:
     return float((half / room) ** 2) if room > 0 else float("inf")
 
 
-def margin_of(quantity: str, reference: Estimate) -> np.ndarray:
-    """The margin (absolute, per bin) of `quantity` against the reference case's values."""
+def margin_of(quantity: str, reference: Estimate, v_mean: Estimate | None = None) -> np.ndarray:
+    """The margin (absolute, per bin) of `quantity` against the reference case: a fraction of its value per bin, or
+    of its plug speed, mean |<v>| over the bins of `v_mean`, the reference's <v> (for `v_mean` itself, `reference`).
+    <u> has no plug speed of its own (it is about zero in a plug), so its margin needs the reference's <v>."""
     m = MARGINS[quantity]
     value = np.abs(np.asarray(reference.value, float))
     if m.scale == "plug_speed":
-        return np.full(value.shape, m.fraction * np.nanmean(value))
+        if v_mean is None and quantity != "v_mean":
+            raise ValueError(f"the {quantity} margin is {m.fraction:g} of the reference's plug speed: pass its "
+                             "v_mean estimate")
+        speed = np.abs(np.asarray((reference if v_mean is None else v_mean).value, float))
+        return np.full(value.shape, m.fraction * np.nanmean(speed))
     return m.fraction * value
 
 
@@ -147,9 +153,11 @@ class Judgement:
     more_data: float
 
 
-def judge(quantity: str, a: Estimate, b: Estimate, x_over_w=None, margin=None) -> Judgement:
-    """The equivalence verdict of `quantity` between cases a and b (b the reference that scales the margin)."""
-    margin = margin_of(quantity, b) if margin is None else np.broadcast_to(margin, np.shape(b.value))
+def judge(quantity: str, a: Estimate, b: Estimate, x_over_w=None, margin=None, v_mean: Estimate | None = None
+          ) -> Judgement:
+    """The equivalence verdict of `quantity` between cases a and b (b the reference that scales the margin; its
+    `v_mean` estimate gives the plug speed of the u_mean margin)."""
+    margin = margin_of(quantity, b, v_mean) if margin is None else np.broadcast_to(margin, np.shape(b.value))
     d, lo, hi, dof = (np.atleast_1d(x) for x in difference(a, b))
     margin = np.atleast_1d(margin)
     x = np.atleast_1d(np.nan if x_over_w is None else np.asarray(x_over_w, float))

@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 from granval.comparison.blocks import blocking
-from granval.comparison.equivalence import MARGINS, Estimate, judge, more_data, pooled, verdict_of
+from granval.comparison.equivalence import MARGINS, Estimate, judge, margin_of, more_data, pooled, verdict_of
 
 
 def ar1(rng, n, phi, mean=0.0):
@@ -96,3 +96,25 @@ def test_scalar_flow_rate_margin_is_relative_to_the_reference():
     verdict = judge("mass_flow_rate", Estimate(1.02, 0.002, 30), Estimate(1.0, 0.002, 30))
     assert verdict.verdict == "equivalent" and verdict.margin == pytest.approx(0.05)
     assert judge("mass_flow_rate", Estimate(1.2, 0.002, 30), Estimate(1.0, 0.002, 30)).verdict == "different"
+
+
+def test_the_u_mean_margin_is_a_share_of_the_plug_speed_not_of_u_itself():
+    """In a plug <u> is about zero, so a margin relative to <u> would be about zero too and any difference would
+    read `different` (the flow report's first rows had <u> margins of 1e-6 m/s in a 0.03 m/s plug). The margin is
+    5 % of the reference's plug speed, mean |<v>|, as docs/appendix-a-verdicts.md states."""
+    from granval.comparison.agreement import compare_cases
+    rng = np.random.default_rng(3)
+    bins = 12
+    x = np.linspace(-0.9, 0.9, bins)
+
+    def run(u_shift):
+        estimate = lambda value, se: dict(value=list(value), se=[se] * bins, dof=[15] * bins, plateau=[True] * bins)
+        return {"estimates": {"x_over_W": list(x), "v_mean": estimate(-0.1 + 0.001 * rng.normal(size=bins), 0.001),
+                              "u_mean": estimate(u_shift + 1e-5 * rng.normal(size=bins), 1e-4)}}
+    same = {j.quantity: j for j in compare_cases([run(0.0) for _ in range(3)], [run(0.0) for _ in range(3)])}
+    assert same["u_mean"].margin == pytest.approx(0.05 * 0.1, rel=0.05)
+    assert same["u_mean"].verdict == "equivalent"
+    apart = {j.quantity: j for j in compare_cases([run(0.02) for _ in range(3)], [run(0.0) for _ in range(3)])}
+    assert apart["u_mean"].verdict == "different"  # 0.02 m/s of cross flow: 4 margins
+    with pytest.raises(ValueError, match="plug speed"):
+        margin_of("u_mean", Estimate(np.zeros(bins), np.ones(bins), np.full(bins, 15.0)))
