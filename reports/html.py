@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from granval import __version__
-from granval.comparison.equivalence import VERDICTS
+from granval.comparison.equivalence import FAMILY_ALPHA, VERDICTS
 from granval.reports.appendix_a import CASES, LABELS, PAPER_FINDINGS
 
 STYLE = """
@@ -175,11 +175,22 @@ def _false_alarms(table: pd.DataFrame) -> str:
         return "<p class=note>No case has two replicas here: the false-alarm rate was not measured.</p>"
     counts = rows["verdict"].value_counts()
     wrong = int(counts.get("different", 0))
-    return (f"<p>Sensitivity and false alarms: {len(rows)} replica-pair rows (two independent replicas of one "
-            f"case, so no real difference): {int(counts.get('equivalent', 0))} equivalent, "
-            f"{int(counts.get('inconclusive', 0))} inconclusive, <b>{wrong} different</b> "
-            f"({100 * wrong / len(rows):.1f} %; the verdict rules allow at most 10 %, the familywise error of a "
-            "`different` call).</p>")
+    out = (f"<p>Sensitivity and false alarms: {len(rows)} replica-pair rows (two independent replicas of one "
+           f"case, so no real difference): {int(counts.get('equivalent', 0))} equivalent, "
+           f"{int(counts.get('inconclusive', 0))} inconclusive, <b>{wrong} different</b> "
+           f"({100 * wrong / len(rows):.1f} %; the verdict rules allow at most 10 %, the familywise error of a "
+           "`different` call).")
+    by_case = [(case, int((group["verdict"] == "different").sum()), len(group))
+               for case, group in rows.groupby("case", sort=False)]
+    out += " By case: " + ", ".join(f"{_esc(case)} {k} of {n} ({100 * k / n:.0f} %)" for case, k, n in by_case) + "."
+    over = [case for case, k, n in by_case if k > FAMILY_ALPHA * n]
+    if over:
+        out += (f" <b>Beyond the bound: {_esc(', '.join(over))}.</b> There, independent beds differ by more than one "
+                "run's blocks can see (a bed-to-bed variation the within-run noise misses), so an interval from "
+                "within-run noise is too narrow: a pair of such cases is judged on the scatter between its replicas "
+                "only where the replicas visibly disagree, and with two replicas that check has little power. Read "
+                "those cases' <i>equivalent</i> and <i>different</i> as provisional until more replicas are run.")
+    return out + "</p>"
 
 
 def _answer(table: pd.DataFrame) -> str:

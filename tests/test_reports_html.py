@@ -82,3 +82,18 @@ def test_pdf_has_the_same_content(report, tmp_path):
     if shutil.which("pdftotext"):
         text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
         assert "Verdicts" in text and "What the paper reports" in text
+
+
+def test_false_alarms_are_counted_per_case_and_a_case_beyond_the_bound_is_named():
+    """Replica pairs of one case have no real difference: a case whose replicas come out `different` more often
+    than the familywise 10 % has bed-to-bed variation its within-run intervals miss, and the report says which."""
+    from granval.reports.html import _false_alarms
+    rows = [dict(kind="replica", case="calm", verdict="different" if k < 1 else "equivalent") for k in range(12)]
+    rows += [dict(kind="replica", case="rough", verdict="different" if k < 3 else "inconclusive") for k in range(12)]
+    rows += [dict(kind="model", case="rough", verdict="different")]
+    text = _false_alarms(pd.DataFrame(rows))
+    assert "24 replica-pair rows" in text and "4 different" in text
+    assert "calm 1 of 12 (8 %)" in text and "rough 3 of 12 (25 %)" in text
+    assert "Beyond the bound: rough." in text and "provisional" in text
+    calm_only = _false_alarms(pd.DataFrame([r for r in rows if r["case"] == "calm"]))
+    assert "Beyond the bound" not in calm_only
