@@ -404,7 +404,10 @@ def provenance(stats) -> str:
     return (f"commit {_esc(commit)}; machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
             f"{_esc(platform.python_implementation())} {_esc(platform.python_version())}); engines "
             f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all (warm time "
-            f"stepping; {compiling / 3600:.2f} h more of JIT compile and set-up)")
+            f"stepping; {compiling / 3600:.2f} h more of JIT compile and set-up). Each run time is the wall clock "
+            "of its stepping: it includes any time the run shared the cores (make -j2 runs two at a time, beside "
+            "other work) or was stopped, so it bounds the run's cost from above; the engines' rates on an idle "
+            "machine are the benchmark's")
 
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
