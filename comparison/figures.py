@@ -126,7 +126,7 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         from granval.integrity import written_whole
         with written_whole(out) as partial:
-            fig.savefig(partial, dpi=150)
+            fig.savefig(partial, dpi=150, bbox_inches="tight")  # the legends below the panels, whole
     return fig
 
 
