@@ -71,8 +71,15 @@ def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path 
             x = x + dodge * (k - 0.5 * (len(profiles) - 1))
             component, kind = quantity.split("_")
             panels[kind].errorbar(x, value, yerr=err, fmt=marker, mfc="none", ms=6, capsize=2,
-                                  color=COLOURS[component], label=f"{LABELS[quantity]} {label}")
-    return _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out)
+                                  color=COLOURS[component], label="_nolegend_")
+    # one legend for both panels: a marker per run, a colour per component (a label per run and quantity made
+    # four columns of twelve that ran into each other below the panels)
+    from matplotlib.lines import Line2D
+    keys = [Line2D([], [], ls="none", marker=MARKERS[k % len(MARKERS)], mfc="none", ms=6, color="0.3", label=label)
+            for k, label in enumerate(profiles)]
+    keys += [Line2D([], [], ls="none", marker="s", ms=6, color=COLOURS[c], label=f"{LABELS[f'{c}_mean']}, "
+                    f"{LABELS[f'{c}_std']}") for c in ("u", "v")]
+    return _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out, keys=keys)
 
 
 def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | None = None,
@@ -99,8 +106,9 @@ def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | 
     return _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out)
 
 
-def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
-    """Experimental overlay, labels, legends and saving, shared by the profile and sweep figures."""
+def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out, keys=None):
+    """Experimental overlay, labels, legends and saving, shared by the profile and sweep figures; `keys`: one
+    legend for the whole figure (with the experiment's entries) instead of one below each panel."""
     if experiment is not None:
         data = read_experiment(experiment)
         for quantity, rows in data.groupby("quantity"):
@@ -119,7 +127,16 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out):
         ax.set_title(f"({name})", loc="left")
         ax.grid(alpha=0.3)
         # below the panel: inside it the legend would hide points near the walls, where the profiles differ most
-        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+        if keys is None:
+            ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    if keys is not None:
+        handles, labels = [], []
+        for ax in (ax_mean, ax_fluct):  # the experiment's points, if any
+            for h, text in zip(*ax.get_legend_handles_labels()):
+                if text not in labels:
+                    handles.append(h)
+                    labels.append(text)
+        fig.legend(handles=keys + handles, loc="outside lower center", ncol=4, fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
     if out is not None:

@@ -33,8 +33,9 @@ def test_profile_figure_has_both_panels_one_series_per_run_and_component(tmp_pat
     mean_ax, fluct_ax = fig.axes[:2]
     assert mean_ax.get_xlabel() == "x / W" and "(m/s)" in mean_ax.get_ylabel() and "(m/s)" in fluct_ax.get_ylabel()
     assert count_errorbars(mean_ax) == 4 and count_errorbars(fluct_ax) == 4       # 2 runs x (u, v)
-    labels = [t.get_text() for t in fluct_ax.get_legend().get_texts()]
-    assert any("LIGGGHTS" in s for s in labels) and any("numba" in s for s in labels)
+    [legend] = fig.legends   # one for both panels: a marker per run, a colour per component
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels[:2] == ["numba", "LIGGGHTS"] and len(labels) == 4
     plt.close(fig)
 
 
@@ -56,7 +57,7 @@ def test_half_channel_experiment_is_mirrored_with_the_papers_error_bars(tmp_path
     [v_std_exp] = [c for c in fluct_ax.containers if "v'" in c.get_label() and "Natarajan" in c.get_label()]
     x = v_std_exp.lines[0].get_xdata()
     np.testing.assert_allclose(sorted(x), [-0.9, -0.5, -0.1, 0.1, 0.5, 0.9])      # mirrored about x/W = 0
-    assert any("Natarajan" in t.get_text() for t in fluct_ax.get_legend().get_texts())
+    assert any("Natarajan" in t.get_text() for t in fig.legends[0].get_texts())
     plt.close(fig)
 
 
