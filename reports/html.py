@@ -335,20 +335,68 @@ def _cost(stats, bench: str | None) -> str:
                 rows.append([_esc(case), engine, _num(static, "{:.1f}"), _num(history, "{:.1f}"),
                              _num(history / static, "{:.2f}")])
     out = ""
+    if bench and Path(bench).exists():
+        out += _model_cost(pd.read_csv(bench))
     if rows:
-        out += ("<p>The full linear model carries a spring per contact; its cost against the static model in these "
-                "runs (same bed, same steps; warm run times, the JIT compile excluded, of single runs on a shared "
-                "machine, so read the ratios as rough):</p>"
+        out += ("<p>The same ratio from these runs' own times (same bed, same steps; warm run times, the JIT compile "
+                "excluded, of single runs on a shared machine that may also have been stopped: see the provenance "
+                "line; they bound each run's cost, they do not measure the model's):</p>"
                 + _table(["case", "engine", "static run (s)", "history run (s)", "history / static"], rows, left=2))
     if bench and Path(bench).exists():
-        table = pd.read_csv(bench)
-        cols = [c for c in ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s")
-                if c in table]
-        body = [[_esc(r[c]) if c in ("scene", "engine") else _num(r[c]) for c in cols] for _, r in table.iterrows()]
-        out += f"<h3>Benchmark ({_esc(Path(bench).name)})</h3>" + _table(cols, body, left=2)
+        out += f"<h3>Benchmark ({_esc(Path(bench).name)})</h3>" + _bench(pd.read_csv(bench))
     else:
         out += ('<p class=note>No benchmark CSV given (e.g. reports/build/bench.csv with columns scene, engine, '
                 "workers, particles, steps, wall_s, particle_steps_per_s): only the runs' own times are shown.</p>")
+    return out
+
+
+def _model_cost(table: pd.DataFrame) -> str:
+    """What the full linear model costs against the static one, from the idle bench: the ratio of their times per
+    particle-step, one core each, on the bed at rest and on the discharging channel."""
+    if not {"scene", "engine", "workers", "particle_steps_per_s"} <= set(table.columns):
+        return ""
+    one = table[table["workers"] == 1]
+    rate = {(r.scene, r.engine): r.particle_steps_per_s for r in one.itertuples()}
+    parts = []
+    for engine, name in (("numba", "Numba"), ("liggghts", "LIGGGHTS")):
+        ratios = [f"{rate[(f'{where}-static', engine)] / rate[(f'{where}-history', engine)]:.2f} ({label})"
+                  for where, label in (("bed", "bed at rest"), ("channel", "discharging channel"))
+                  if (f"{where}-static", engine) in rate and (f"{where}-history", engine) in rate]
+        if ratios:
+            parts.append(f"{name} {', '.join(ratios)}")
+    if not parts:
+        return ""
+    return ("<p>The full linear model carries a spring per contact. On an idle machine (the benchmark below, one "
+            "core) it takes this many times the static model's time per particle-step: " + "; ".join(parts) + ".</p>")
+
+
+def _bench(table: pd.DataFrame) -> str:
+    """A bench CSV (granval bench) as a reader wants it: per scene the rates of both engines on 1 and 2 workers in
+    M particle-steps/s, the ratios that matter (Numba over LIGGGHTS on one core, Numba's 2 threads over 1), the
+    start-up rows beneath; a CSV without the rates or their engines is shown as it is."""
+    needed = {"scene", "engine", "workers", "particles", "particle_steps_per_s"}
+    if not needed <= set(table.columns):
+        cols = [c for c in table.columns if c != "note"]
+        return _table(cols, [[_esc(r[c]) if isinstance(r[c], str) else _num(r[c]) for c in cols]
+                             for _, r in table.iterrows()], left=2)
+    rate = table[table["engine"].isin(["numba", "liggghts"]) & ~table["scene"].str.contains(":")
+                 & ~table["scene"].str.startswith("compile")]
+    by = {(r.scene, r.engine, int(r.workers)): r.particle_steps_per_s / 1e6 for r in rate.itertuples()}
+    rows = []
+    for scene in dict.fromkeys(rate["scene"]):
+        n1, n2 = by.get((scene, "numba", 1)), by.get((scene, "numba", 2))
+        l1, l2 = by.get((scene, "liggghts", 1)), by.get((scene, "liggghts", 2))
+        particles = int(rate.loc[rate["scene"] == scene, "particles"].iloc[0])
+        rows.append([_esc(scene), f"{particles:,}", _num(n1, "{:.2f}"), _num(n2, "{:.2f}"), _num(l1, "{:.2f}"),
+                     _num(l2, "{:.2f}"), _num(n1 / l1 if n1 and l1 else None, "{:.2f}"),
+                     _num(n2 / n1 if n1 and n2 else None, "{:.2f}")])
+    out = ("<p>M particle-steps per second on an idle machine (medians of repeated runs; LIGGGHTS: its own loop "
+           "time).</p>" + _table(["scene", "particles", "Numba 1", "Numba 2", "LIGGGHTS 1", "LIGGGHTS 2",
+                                   "Numba 1 / LIGGGHTS 1", "Numba 2 / Numba 1"], rows, left=1))
+    start = table[table["scene"].str.startswith("compile")]
+    if len(start):
+        out += "<p>" + "; ".join(f"{_esc(r.scene)}: {r.wall_s:.1f} s" for r in start.itertuples()) + \
+               " (a scene's kernels compiled, or loaded from the cache, before its first step).</p>"
     return out
 
 

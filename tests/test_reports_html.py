@@ -34,7 +34,9 @@ def report(appendix_ci, tmp_path_factory):
                  "--out", str(verdicts)]) == 0
     bench = out / "bench.csv"
     bench.write_text("scene,engine,workers,particles,steps,wall_s,particle_steps_per_s\n"
-                     "channel_smooth,numba,2,1500,1000,10.0,150000\n")
+                     "channel-static,numba,1,1500,1000,10.0,150000\n"
+                     "channel-static,numba,2,1500,1000,6.0,250000\n"
+                     "channel-static,liggghts,1,1500,1000,20.0,75000\n")
     accuracy = out / "accuracy.csv"   # as granval accuracy writes it (two cases of the sweep)
     accuracy.write_text("case,k_n,N,integrator,tangential,wall_s,cpu_s,e_error,flow_error,v_exit_error,"
                         "beta_exit_error,reference_flow_uncertainty\n"
@@ -61,7 +63,8 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
         assert pair in text
     assert "Does the static friction model change channel-flow statistics?" in text
     assert "What the paper reports" in text and "roughly equivalent" in text
-    assert "Benchmark" in text and ("150000" in text or "1.5e+05" in text)
+    # the bench as rates per engine and worker count with their ratios: 0.15 / 0.075 = 2.00, 0.25 / 0.15 = 1.67
+    assert "Benchmark" in text and "0.15" in text and "2.00" in text and "1.67" in text
     assert "run (s)" in text and "compile (s)" in text                           # warm run times, compile apart
     assert "history / static" in text and "warm run times" in text
     assert "fastest particle at opening (m/s)" in text                          # each bed, at rest (ci)
@@ -97,3 +100,23 @@ def test_false_alarms_are_counted_per_case_and_a_case_beyond_the_bound_is_named(
     assert "Beyond the bound: rough." in text and "provisional" in text
     calm_only = _false_alarms(pd.DataFrame([r for r in rows if r["case"] == "calm"]))
     assert "Beyond the bound" not in calm_only
+
+
+def test_the_bench_reads_as_rates_and_ratios_and_gives_the_models_cost():
+    """granval bench's CSV in the report: per scene both engines' rates (M particle-steps/s) and the ratios, the
+    start-up rows beneath, and the history model's cost against static from the idle rates (not the runs' times)."""
+    from granval.reports.html import _bench, _model_cost
+    rows = [("bed-static", "numba", 1, 6.0e6), ("bed-static", "numba", 2, 10.8e6), ("bed-static", "liggghts", 1, 5.0e6),
+            ("bed-history", "numba", 1, 4.0e6), ("bed-history", "liggghts", 1, 4.0e6),
+            ("profile:bed-static:pairs", "numba", 1, 1.0), ("compile-cold", "numba", 2, 1.0)]
+    table = pd.DataFrame([dict(scene=s, engine=e, workers=w, particles=10000, steps=2000,
+                               wall_s=23.5 if s == "compile-cold" else 1.0, particle_steps_per_s=r)
+                          for s, e, w, r in rows])
+    html = _bench(table)
+    assert "10,000" in html and "6.00" in html and "1.20" in html and "1.80" in html  # 6/5 and 10.8/6
+    assert "profile:" not in html and "compile-cold: 23.5 s" in html
+    cost = _model_cost(table)
+    assert "Numba 1.50 (bed at rest)" in cost and "LIGGGHTS 1.25 (bed at rest)" in cost
+    assert _model_cost(table[table["scene"] != "bed-history"]) == ""
+    odd = _bench(pd.DataFrame(dict(scene=["x"], rate=[1.0])))  # not granval bench's columns: shown as it is
+    assert "<table>" in odd and "rate" in odd
