@@ -100,7 +100,7 @@ def test_scalar_flow_rate_margin_is_relative_to_the_reference():
 
 def test_the_u_mean_margin_is_a_share_of_the_plug_speed_not_of_u_itself():
     """In a plug <u> is about zero, so a margin relative to <u> would be about zero too and any difference would
-    read `different` (the flow report's first rows had <u> margins of 1e-6 m/s in a 0.03 m/s plug). The margin is
+    read `different` (the flow report's first rows had <u> margins of 1e-6 m/s in a 0.09 m/s plug). The margin is
     5 % of the reference's plug speed, mean |<v>|, as docs/appendix-a-verdicts.md states."""
     from granval.comparison.agreement import compare_cases
     rng = np.random.default_rng(3)
