@@ -335,29 +335,38 @@ def _cost(stats, bench: str | None) -> str:
             if static and history:
                 rows.append([_esc(case), engine, _num(static, "{:.1f}"), _num(history, "{:.1f}"),
                              _num(history / static, "{:.2f}")])
-    out = ""
-    if bench and Path(bench).exists():
-        out += _model_cost(pd.read_csv(bench))
+    table = pd.read_csv(bench) if bench and Path(bench).exists() else None
+    out = "" if table is None else _model_cost(table)
     if rows:
         out += ("<p>The same ratio from these runs' own times (same bed, same steps; warm run times, the JIT compile "
                 "excluded, of single runs on a shared machine that may also have been stopped: see the provenance "
                 "line; they bound each run's cost, they do not measure the model's):</p>"
                 + _table(["case", "engine", "static run (s)", "history run (s)", "history / static"], rows, left=2))
-    if bench and Path(bench).exists():
-        out += f"<h3>Benchmark ({_esc(Path(bench).name)})</h3>" + _bench(pd.read_csv(bench))
+    if table is not None:
+        out += f"<h3>Benchmark ({_esc(Path(bench).name)})</h3>" + _bench(table)
     else:
         out += ('<p class=note>No benchmark CSV given (e.g. reports/build/bench.csv with columns scene, engine, '
                 "workers, particles, steps, wall_s, particle_steps_per_s): only the runs' own times are shown.</p>")
     return out
 
 
+BENCH_COLUMNS = {"scene", "engine", "workers", "particles", "particle_steps_per_s"}
+
+
+def _bench_rates(table: pd.DataFrame) -> dict:
+    """(scene, engine, workers) -> M particle-steps/s of a granval bench CSV's throughput rows (not its profile
+    or start-up rows)."""
+    rate = table[table["engine"].isin(["numba", "liggghts"]) & ~table["scene"].str.contains(":")
+                 & ~table["scene"].str.startswith("compile")]
+    return {(r.scene, r.engine, int(r.workers)): r.particle_steps_per_s / 1e6 for r in rate.itertuples()}
+
+
 def _model_cost(table: pd.DataFrame) -> str:
     """What the full linear model costs against the static one, from the idle bench: the ratio of their times per
     particle-step, one core each, on the bed at rest and on the discharging channel."""
-    if not {"scene", "engine", "workers", "particle_steps_per_s"} <= set(table.columns):
+    if not BENCH_COLUMNS <= set(table.columns):
         return ""
-    one = table[table["workers"] == 1]
-    rate = {(r.scene, r.engine): r.particle_steps_per_s for r in one.itertuples()}
+    rate = {(scene, engine): r for (scene, engine, workers), r in _bench_rates(table).items() if workers == 1}
     parts = []
     for engine, name in (("numba", "Numba"), ("liggghts", "LIGGGHTS")):
         ratios = [f"{rate[(f'{where}-static', engine)] / rate[(f'{where}-history', engine)]:.2f} ({label})"
@@ -375,20 +384,17 @@ def _bench(table: pd.DataFrame) -> str:
     """A bench CSV (granval bench) as a reader wants it: per scene the rates of both engines on 1 and 2 workers in
     M particle-steps/s, the ratios that matter (Numba over LIGGGHTS on one core, Numba's 2 threads over 1), the
     start-up rows beneath; a CSV without the rates or their engines is shown as it is."""
-    needed = {"scene", "engine", "workers", "particles", "particle_steps_per_s"}
-    if not needed <= set(table.columns):
+    if not BENCH_COLUMNS <= set(table.columns):
         cols = [c for c in table.columns if c != "note"]
         return _table(cols, [[_esc(r[c]) if isinstance(r[c], str) else _num(r[c]) for c in cols]
                              for _, r in table.iterrows()], left=2)
-    rate = table[table["engine"].isin(["numba", "liggghts"]) & ~table["scene"].str.contains(":")
-                 & ~table["scene"].str.startswith("compile")]
-    by = {(r.scene, r.engine, int(r.workers)): r.particle_steps_per_s / 1e6 for r in rate.itertuples()}
+    by = _bench_rates(table)
+    particles = dict(zip(table["scene"], table["particles"]))
     rows = []
-    for scene in dict.fromkeys(rate["scene"]):
+    for scene in dict.fromkeys(scene for scene, _, _ in by):
         n1, n2 = by.get((scene, "numba", 1)), by.get((scene, "numba", 2))
         l1, l2 = by.get((scene, "liggghts", 1)), by.get((scene, "liggghts", 2))
-        particles = int(rate.loc[rate["scene"] == scene, "particles"].iloc[0])
-        rows.append([_esc(scene), f"{particles:,}", _num(n1, "{:.2f}"), _num(n2, "{:.2f}"), _num(l1, "{:.2f}"),
+        rows.append([_esc(scene), f"{int(particles[scene]):,}", _num(n1, "{:.2f}"), _num(n2, "{:.2f}"), _num(l1, "{:.2f}"),
                      _num(l2, "{:.2f}"), _num(n1 / l1 if n1 and l1 else None, "{:.2f}"),
                      _num(n2 / n1 if n1 and n2 else None, "{:.2f}")])
     out = ("<p>M particle-steps per second on an idle machine (medians of repeated runs; LIGGGHTS: its own loop "

@@ -178,8 +178,6 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
     return found
 
 
-
-
 ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before (granval.limits counts them)
 
 
