@@ -10,7 +10,9 @@ loops). The arrays are the engine's own (`engine.Model`, `engine.State`); nothin
   Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index
   Walls     plane and segment rows (`geometry`), and per particle the walls it can reach before the next rebuild
   Springs   the tangential springs read (in), written (out) and their rates (slip, RK2 only; empty = not wanted),
-            per list entry (pair) and per particle and wall (wall)
+            per list entry (pair) and per particle and wall (wall); `pair_held` (one byte per list entry, empty = not
+            kept) marks the entries whose spring may hold something: kept by Verlet's steps (`kernels.advance`), so
+            the overlap test reads a byte per entry, not its spring's three doubles
 """
 from __future__ import annotations
 
@@ -22,4 +24,4 @@ Law = namedtuple("Law", "normal_stiffness tangential_stiffness friction normal_d
                         "tangential_damping tangential_damping_fixed")
 Contacts = namedtuple("Contacts", "start index")
 Walls = namedtuple("Walls", "planes segments count index")
-Springs = namedtuple("Springs", "pair_in pair_out pair_slip wall_in wall_out wall_slip")
+Springs = namedtuple("Springs", "pair_in pair_out pair_slip wall_in wall_out wall_slip pair_held")

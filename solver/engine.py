@@ -148,7 +148,7 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     m = model
     start, index, shear = state.nbr
     springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
-                      np.zeros((0, 0, 3)))
+                      np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
     energy = np.zeros((len(state.x), 3))
     m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, Contacts(start, index),
                              m.walls(state.x), springs, m.law, m.field, 0.0,

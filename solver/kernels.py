@@ -24,6 +24,7 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, plane_contact, segment_contact
 from granval.solver.laws import PAPER, contact, released_spring
 from granval.solver.neighbours import build_neighbours, max_displacement_squared
+from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
 PARALLEL = True     # threads over particles in the force kernel
@@ -60,7 +61,7 @@ TORQUE, ENERGY, SPRING, SLIP = 3, 6, 9, 12
 RESULTS = 15 if TRACK_SLIP else (12 if HISTORY else 9)
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True, parallel=prange_only(PARALLEL))
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
                    energy, parts=ALL):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
@@ -81,7 +82,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     """
     # the springs go to the passes as plain arrays: written through a namedtuple inside the threaded (prange)
     # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
-    pair_in, pair_out, pair_slip, wall_in, wall_out, wall_slip = springs
+    pair_in, pair_out, pair_slip, wall_in, wall_out, wall_slip, pair_held = springs
     radius, mass, index, box_len = bodies.radius, bodies.mass, contacts.index, field.box_len
     # a fixed partner is told by its zero inverse mass: loading the boolean `fixed` keeps the loop scalar
     inv_mass = bodies.inv_mass
@@ -97,8 +98,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         released = np.zeros(i1 - i0)
         count = 0
         if parts & PAIRS:
-            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, kept,
-                                 ends, released)
+            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
+                                 dt_shear, kept, ends, released)
         results = np.empty((RESULTS, count))
         # vectorised: only scalars inside (an array handed to a function in here is reference-counted on every
         # pass, and the loop would stay scalar)
@@ -186,18 +187,24 @@ def separation(i, j, x, box_len):
 # overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
 # kept the compiler from vectorising it
 @njit(cache=True)
-def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, kept, ends, released):
+def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept, ends,
+                 released):
     """The touching entries of the rows of particles i0..i1-1, in list order, into kept (entry, particle) with
     each row's end in `ends`; returns their number. An entry that does not touch has no force; one whose spring
     still held something (the contact just ended) is released (`release_ended`). The entry is written whether it
     touches or not, and the count advances by the test's outcome: no branch that a contact pattern could
     mispredict. Only those two writes per entry: the springs of entries that neither touch nor just ended are zero
     already in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here
-    and releasing in the same loop cost a third of the history law's pair work."""
+    and releasing in the same loop cost a third of the history law's pair work.
+    A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
+    byte per entry, set here to the test's outcome), an entry is a candidate where it held and no longer touches,
+    and `release_ended` skips the candidates whose spring is zero, so the released set is the same as from reading
+    every spring (the bits too), for a byte read per entry instead of 24."""
     radius, fixed = bodies.radius, bodies.fixed
     count = 0
     n_ended = 0
     ended = np.empty(contacts.start[i1] - contacts.start[i0] if HISTORY else 0, np.int64)
+    flagged = pair_held.shape[0] > 0
     for i in range(i0, i1):
         ends[i - i0] = count
         if fixed[i]:
@@ -214,7 +221,11 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fiel
             kept[1, count] = i
             count += 1 if touches else 0
             if HISTORY:  # a spring that still holds something on an entry that no longer touches: it just ended
-                held = (pair_in[k, 0] != 0.0) | (pair_in[k, 1] != 0.0) | (pair_in[k, 2] != 0.0)
+                if flagged:
+                    held = pair_held[k] != 0
+                    pair_held[k] = touches
+                else:
+                    held = (pair_in[k, 0] != 0.0) | (pair_in[k, 1] != 0.0) | (pair_in[k, 2] != 0.0)
                 ended[n_ended] = k
                 n_ended += 1 if held and not touches else 0
     ends[i1 - i0] = count
@@ -237,6 +248,8 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
         while e < n_ended and ended[e] < contacts.start[i + 1]:
             k = ended[e]
             e += 1
+            if pair_in[k, 0] == 0.0 and pair_in[k, 1] == 0.0 and pair_in[k, 2] == 0.0:
+                continue  # it touched, but its spring held nothing (`pair_held` marks the touching entries)
             j = contacts.index[k]
             dx, dy, dz = separation(i, j, x, field.box_len)
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -461,7 +474,7 @@ def rebuild(x, bodies, field, skin, nbr, x_built):
     return nbr
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True, parallel=prange_only(PARALLEL))
 def half_kick(v, w, force, torque, bodies, h):
     for i in prange(v.shape[0]):
         if bodies.fixed[i]:
@@ -475,7 +488,7 @@ def half_kick(v, w, force, torque, bodies, h):
 CHUNKS = 64  # blocks of the fused pass; each keeps its own largest displacement (a max: order-free)
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True, parallel=prange_only(PARALLEL))
 def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval):
     """The first half of a Verlet step in one pass over the particles (one thread per block of particles):
     half kick, drift, periodic wrap, the predicted full-step velocity of the "paper" dashpots, and the largest
@@ -515,7 +528,7 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
     return worst.max()
 
 
-@njit(cache=True, parallel=PARALLEL)
+@njit(cache=True, parallel=prange_only(PARALLEL))
 def wall_candidates(x, radius, fixed, planes, segments, skin):
     """Per particle, the walls closer than R + skin (in wall order): the only walls it can touch before the
     next rebuild, which comes before any particle has moved 0.45 skin. A wall left out has a zero spring (the
@@ -532,7 +545,13 @@ def wall_candidates(x, radius, fixed, planes, segments, skin):
             if wall < n_planes:
                 overlap, _, _, _ = plane_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], planes[wall])
             else:
-                overlap, _, _, _ = segment_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], segments[wall - n_planes])
+                row = segments[wall - n_planes]
+                # a segment is no nearer than its plane: a bead well off that plane (most of them) skips the
+                # closest-point search; the margin of one more skin keeps the exact test for every bead near the cut
+                ahead = (x[i, 0] - row[0]) * row[9] + (x[i, 1] - row[1]) * row[10] + (x[i, 2] - row[2]) * row[11]
+                if abs(ahead) > radius[i] + 2.0 * skin:
+                    continue
+                overlap, _, _, _ = segment_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], row)
             if overlap > -skin:
                 index[i, count[i]] = wall
                 count[i] += 1
@@ -563,18 +582,20 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     no_wall_slip = np.zeros((0, 0, 3))
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.zeros((x.shape[0], 3))
+    held = held_springs(nbr[2])
     for _ in range(n_steps):
         if not RK2:
             worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval)
             if worst > trigger:
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
+                held = held_springs(nbr[2])
                 rebuilds += 1
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
                 vv, ww = v, w
-            springs = Springs(nbr[2], nbr[2], no_slip, wall_shear, wall_shear, no_wall_slip)
+            springs = Springs(nbr[2], nbr[2], no_slip, wall_shear, wall_shear, no_wall_slip, held)
             compute_forces(x, v, w, vv, ww, bodies, Contacts(nbr[0], nbr[1]), walls, springs, law, field, dt,
                            force, torque, energy)
             elastic, power, loss = energy_sums(energy)
@@ -593,6 +614,16 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls, field, law, energy,
                       budget)
     return nbr, rebuilds
+
+
+@njit(cache=True)
+def held_springs(shear):
+    """`Springs.pair_held` for springs as they are: 1 where an entry's spring holds something (none without
+    history). Built at every rebuild and when `advance` starts, so a resumed run keeps the same marks."""
+    held = np.zeros(shear.shape[0] if HISTORY else 0, np.uint8)
+    for k in range(held.shape[0]):
+        held[k] = (shear[k, 0] != 0.0) | (shear[k, 1] != 0.0) | (shear[k, 2] != 0.0)
+    return held
 
 
 @njit(cache=True)
@@ -624,6 +655,8 @@ def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls,
     contacts = Contacts(nbr[0], nbr[1])
     x0, v0, w0 = x.copy(), v.copy(), w.copy()
     shear = nbr[2]
+    # the stages read the springs themselves: a flag kept from stage 1 would not cover stage 2's springs
+    no_held = np.zeros(0, np.uint8)
     # zeros: the kernel writes a spring (and its rate) only where a contact is or has just ended
     stage_shear, slip1, slip2 = np.zeros_like(shear), np.zeros_like(shear), np.zeros_like(shear)
     # zeros, not empty: the kernel writes only the candidate walls' entries (the others are zero springs)
@@ -631,7 +664,7 @@ def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls,
                                           np.zeros_like(wall_shear))
     # stage 1 at y_n: the stored springs, projected and capped, without increment
     compute_forces(x0, v0, w0, v0, w0, bodies, contacts, walls,
-                   Springs(shear, stage_shear, slip1, wall_shear, wall_stage, wall_slip1), law, field, 0.0,
+                   Springs(shear, stage_shear, slip1, wall_shear, wall_stage, wall_slip1, no_held), law, field, 0.0,
                    force, torque, energy)
     _, power1, loss1 = energy_sums(energy)
     f1, t1 = force.copy(), torque.copy()
@@ -648,7 +681,8 @@ def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls,
         wall_stage += dt * wall_slip1
         trial, wall_trial = stage_shear.copy(), wall_stage.copy()
     compute_forces(x, v, w, v, w, bodies, contacts, walls,
-                   Springs(stage_shear, stage_shear, slip2, wall_stage, wall_stage, wall_slip2), law, field, 0.0,
+                   Springs(stage_shear, stage_shear, slip2, wall_stage, wall_stage, wall_slip2, no_held), law, field,
+                   0.0,
                    force, torque, energy)
     elastic2, power2, loss2 = energy_sums(energy)
     if HISTORY:

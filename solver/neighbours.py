@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry import minimum_image
+from .parallel import prange_only
 
 
 @njit(cache=True)
@@ -181,13 +182,15 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
 ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before (granval.limits counts them)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=prange_only())
 def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start, old_index, old_shear):
     """Rebuild the full neighbour list; returns (start, index, shear), the springs carried over by partner."""
     n = x.shape[0]
     cell = 2.0 * radius.max() + skin
     lo, count, size = _grid(x, box_lo, box_len, cell)
-    periodic = box_len > 0.0
+    periodic = np.empty(3, np.bool_)  # a loop, not `box_len > 0.0`: an array expression compiles as a function
+    for a in range(3):
+        periodic[a] = box_len[a] > 0.0
     ncell = count[0] * count[1] * count[2]
     cell_id = np.empty(n, np.int64)
     for i in range(n):

@@ -184,7 +184,9 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     start, entries, shear = s.nbr
     contacts = Contacts(start, entries)
     walls = m.walls(s.x_built)
-    springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)))
+    # the springs' marks as Verlet's steps keep them (`kernels.held_springs`), so the pair work is the steps' own
+    springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
+                      k.held_springs(shear))
     energy = np.zeros((len(s.x), 3))
 
     def forces(parts, times):

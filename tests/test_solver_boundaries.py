@@ -92,3 +92,30 @@ def test_drag_zone_gives_the_terminal_velocity(run_numba):
     traj = run_numba(text)
     assert traj.velocity[-1, 0, 1] == pytest.approx(-v_terminal, rel=1e-4)
     assert traj.velocity[-1, 1, 1] == pytest.approx(-g * traj.time[-1], rel=1e-9)
+
+
+def test_wall_candidates_equal_the_exact_closest_point_test():
+    """`kernels.wall_candidates` skips the closest-point search for a bead well off a segment's plane: the
+    candidates must be exactly those of the full test (overlap > -skin) for beads all around a tilted segment,
+    over its face, past its edges and corners, and in the band where the shortcut hands over to the search."""
+    from granval.scene import parse_scene
+    from granval.solver.engine import build_model
+    from granval.solver.geometry import segment_contact
+    corner, e1, e2 = (-0.01, 0.0, -0.01), (0.02, 0.01, 0.0), (0.0, 0.0, 0.02)
+    rng = np.random.default_rng(7)
+    normal = np.cross(e1, e2) / np.linalg.norm(np.cross(e1, e2))
+    s, t, off = rng.uniform(-0.3, 1.3, 1500), rng.uniform(-0.3, 1.3, 1500), rng.uniform(-0.008, 0.008, 1500)
+    positions = (np.array(corner) + s[:, None] * np.array(e1) + t[:, None] * np.array(e2)
+                 + off[:, None] * normal)
+    particles = [dict(position=p, radius=0.001) for p in positions]
+    model = build_model(parse_scene(scene_toml(particles=particles, segments=[(corner, e1, e2)])))
+    k = model.kernels
+    for skin in (model.skin, 5 * model.skin):
+        count, index = k.wall_candidates(positions, model.radius, model.fixed, model.planes, model.segments, skin)
+        exact = np.array([segment_contact(*p, 0.001, model.segments[0])[0] > -skin for p in positions])
+        assert count.tolist() == exact.astype(int).tolist()
+        assert 50 < exact.sum() < 1400                      # both kinds of bead are there
+        row = model.segments[0]
+        ahead = np.abs((positions - row[:3]) @ row[9:12])
+        band = (ahead > 0.001 + skin) & (ahead < 0.001 + 2 * skin)
+        assert band.sum() > 5                               # beads in the hand-over band were tested

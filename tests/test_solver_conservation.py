@@ -89,7 +89,7 @@ def test_cell_list_forces_equal_brute_force(periodic):
     force, torque = np.zeros((n, 3)), np.zeros((n, 3))
     m = model
     springs = Springs(np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)), np.zeros((0, 3)),
-                      state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)))
+                      state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
     m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies,
                              Contacts(brute_start, brute_index), m.walls(state.x), springs, m.law, m.field, 0.0,
                              force, torque, np.zeros((n, 3)))

@@ -41,7 +41,8 @@ def test_rigidly_rotated_sticking_pair(variant):
         s.x[:] = x0 @ q.T
         s.v[:] = np.cross(omega, s.x)
         s.w[:] = omega
-        springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)))
+        springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
+                          np.zeros(0, np.uint8))
         m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, Contacts(start, index), m.walls(s.x),
                                  springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
                                  np.zeros((2, 3)))
