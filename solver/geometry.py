@@ -8,7 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from .parallel import prange_only
 
 
 def plane_rows(planes) -> np.ndarray:
@@ -102,3 +104,35 @@ def minimum_image(d, length):
             if d < -half:
                 d -= length * np.rint(d / length)
     return d
+
+
+@njit(cache=True, parallel=prange_only())
+def wall_candidates(x, radius, fixed, planes, segments, skin):
+    """Per particle, the walls closer than R + skin (in wall order): the only walls it can touch before the
+    next rebuild, which comes before any particle has moved 0.45 skin. A wall left out has a zero spring (the
+    contact ended while the particle was still within R + skin, and the kernel zeroed it then).
+    It depends on no switch of the kernels, so it lives here, compiled once per machine, not once per scene's
+    kernel set (2-3 s each)."""
+    n = x.shape[0]
+    n_planes = planes.shape[0]
+    n_walls = n_planes + segments.shape[0]
+    count = np.zeros(n, np.int64)
+    index = np.zeros((n, max(1, n_walls)), np.int64)
+    for i in prange(n):
+        if fixed[i]:
+            continue
+        for wall in range(n_walls):
+            if wall < n_planes:
+                overlap, _, _, _ = plane_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], planes[wall])
+            else:
+                row = segments[wall - n_planes]
+                # a segment is no nearer than its plane: a bead well off that plane (most of them) skips the
+                # closest-point search; the margin of one more skin keeps the exact test for every bead near the cut
+                ahead = (x[i, 0] - row[0]) * row[9] + (x[i, 1] - row[1]) * row[10] + (x[i, 2] - row[2]) * row[11]
+                if abs(ahead) > radius[i] + 2.0 * skin:
+                    continue
+                overlap, _, _, _ = segment_contact(x[i, 0], x[i, 1], x[i, 2], radius[i], row)
+            if overlap > -skin:
+                index[i, count[i]] = wall
+                count[i] += 1
+    return count, index
