@@ -225,7 +225,7 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
                     held = pair_held[k] != 0
                     pair_held[k] = touches
                 else:
-                    held = (pair_in[k, 0] != 0.0) | (pair_in[k, 1] != 0.0) | (pair_in[k, 2] != 0.0)
+                    held = holds(pair_in, k)
                 ended[n_ended] = k
                 n_ended += 1 if held and not touches else 0
     ends[i1 - i0] = count
@@ -248,7 +248,7 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
         while e < n_ended and ended[e] < contacts.start[i + 1]:
             k = ended[e]
             e += 1
-            if pair_in[k, 0] == 0.0 and pair_in[k, 1] == 0.0 and pair_in[k, 2] == 0.0:
+            if not holds(pair_in, k):
                 continue  # it touched, but its spring held nothing (`pair_held` marks the touching entries)
             j = contacts.index[k]
             dx, dy, dz = separation(i, j, x, field.box_len)
@@ -552,7 +552,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     no_wall_slip = np.zeros((0, 0, 3))
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.zeros((x.shape[0], 3))
-    held = held_springs(nbr[2])
+    held = held_springs(nbr[2]) if not RK2 else np.zeros(0, np.uint8)  # Heun's stages read the springs
     for _ in range(n_steps):
         if not RK2:
             worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval)
@@ -592,8 +592,14 @@ def held_springs(shear):
     history). Built at every rebuild and when `advance` starts, so a resumed run keeps the same marks."""
     held = np.zeros(shear.shape[0] if HISTORY else 0, np.uint8)
     for k in range(held.shape[0]):
-        held[k] = (shear[k, 0] != 0.0) | (shear[k, 1] != 0.0) | (shear[k, 2] != 0.0)
+        held[k] = holds(shear, k)
     return held
+
+
+@njit(cache=True, inline="always")
+def holds(springs, k):
+    """Whether spring k holds something (-0.0 counts as zero): the one test the marks and the release share."""
+    return (springs[k, 0] != 0.0) | (springs[k, 1] != 0.0) | (springs[k, 2] != 0.0)
 
 
 @njit(cache=True)

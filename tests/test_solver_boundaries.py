@@ -95,12 +95,12 @@ def test_drag_zone_gives_the_terminal_velocity(run_numba):
 
 
 def test_wall_candidates_equal_the_exact_closest_point_test():
-    """`kernels.wall_candidates` skips the closest-point search for a bead well off a segment's plane: the
+    """`geometry.wall_candidates` skips the closest-point search for a bead well off a segment's plane: the
     candidates must be exactly those of the full test (overlap > -skin) for beads all around a tilted segment,
     over its face, past its edges and corners, and in the band where the shortcut hands over to the search."""
     from granval.scene import parse_scene
     from granval.solver.engine import build_model
-    from granval.solver.geometry import segment_contact
+    from granval.solver.geometry import segment_contact, wall_candidates
     corner, e1, e2 = (-0.01, 0.0, -0.01), (0.02, 0.01, 0.0), (0.0, 0.0, 0.02)
     rng = np.random.default_rng(7)
     normal = np.cross(e1, e2) / np.linalg.norm(np.cross(e1, e2))
@@ -109,9 +109,8 @@ def test_wall_candidates_equal_the_exact_closest_point_test():
                  + off[:, None] * normal)
     particles = [dict(position=p, radius=0.001) for p in positions]
     model = build_model(parse_scene(scene_toml(particles=particles, segments=[(corner, e1, e2)])))
-    k = model.kernels
     for skin in (model.skin, 5 * model.skin):
-        count, index = k.wall_candidates(positions, model.radius, model.fixed, model.planes, model.segments, skin)
+        count, index = wall_candidates(positions, model.radius, model.fixed, model.planes, model.segments, skin)
         exact = np.array([segment_contact(*p, 0.001, model.segments[0])[0] > -skin for p in positions])
         assert count.tolist() == exact.astype(int).tolist()
         assert 50 < exact.sum() < 1400                      # both kinds of bead are there
