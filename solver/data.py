@@ -7,7 +7,9 @@ loops). The arrays are the engine's own (`engine.Model`, `engine.State`); nothin
   Field     the box and the body forces: periodic origin and lengths (0 = not periodic), gravity, the drag zone
   Law       the contact parameters of Eqs. 5-16 (scalars): stiffnesses, friction, the dampings for a free partner
             and for an infinite-mass one (a fixed particle or a wall)
-  Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index
+  Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index;
+            `mirror` (`neighbours.mirror_entries`, empty = not known) pairs each entry with the partner's entry of the
+            same pair, so that a pair of free particles can be evaluated once
   Walls     plane and segment rows (`geometry`), and per particle the walls it can reach before the next rebuild
   Springs   the tangential springs read (in), written (out) and their rates (slip, RK2 only; empty = not wanted),
             per list entry (pair) and per particle and wall (wall); `pair_held` (one byte per list entry, empty = not
@@ -22,6 +24,6 @@ Bodies = namedtuple("Bodies", "radius mass inv_mass inv_inertia fixed")
 Field = namedtuple("Field", "box_lo box_len gravity drag_box drag_coefficient")
 Law = namedtuple("Law", "normal_stiffness tangential_stiffness friction normal_damping normal_damping_fixed "
                         "tangential_damping tangential_damping_fixed")
-Contacts = namedtuple("Contacts", "start index")
+Contacts = namedtuple("Contacts", "start index mirror")
 Walls = namedtuple("Walls", "planes segments count index")
 Springs = namedtuple("Springs", "pair_in pair_out pair_slip wall_in wall_out wall_slip pair_held")

@@ -23,7 +23,7 @@ from numba import njit, prange
 from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import build_neighbours, max_displacement_squared
+from granval.solver.neighbours import build_neighbours, max_displacement_squared, mirror_entries
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -45,6 +45,10 @@ PREDICT = VARIANT == PAPER  # the paper's laws see a full-step velocity, not Ver
 # arrays twice then, and reading one of them lets the compiler share the two sliding velocities of `laws.contact`
 SAME_DASH = not PREDICT
 RK2 = INTEGRATOR == 1
+# a pair of free particles of one block evaluated once (`compute_forces`): for the history law only, whose
+# evaluation is dear enough to pay for the mirror's search at every rebuild (bench bed: +7-13 %, discharging
+# channel +6 %; the static law gained 1-3 % before the rebuilds' cost)
+MIRROR = HISTORY
 
 
 # budget: dissipated energy (cumulative), dissipation rate of the last force evaluation, elastic energy at it
@@ -53,26 +57,39 @@ DISSIPATED, RATE, ELASTIC = 0, 1, 2
 PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 
 
-# the pair pass works on blocks of particles, so its per-contact buffers stay in cache
-BLOCK = 128
-# what the contact pass leaves per touching entry, summed by the particle pass: force (3), torque (3), the
-# energy terms (elastic, power, cap loss), the updated spring (3) and its rate (3, RK2)
-TORQUE, ENERGY, SPRING, SLIP = 3, 6, 9, 12
-RESULTS = 15 if TRACK_SLIP else (12 if HISTORY else 9)
+# the pair pass works on blocks of particles, so its per-contact buffers stay in cache; with MIRROR a pair of free
+# particles of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the
+# contacts with 128 particles, 84 % with 512, 93 % with 1024), but the threads need blocks to share: a tenth of
+# the particles, between these bounds (`block_size`). Without it, blocks of the smallest size
+SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
+# what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), c_i n x F_t (3; with
+# MIRROR n x F_t, whose lever the particle pass applies, i's or the partner's), the energy terms (elastic, power,
+# cap loss), the updated spring (3) and its rate (3, RK2), and with MIRROR half the overlap for the "liggghts"
+# levers (R - overlap/2). Every further row is a further store in the vectorised loop: three more (each side's
+# torque) kept LLVM from vectorising it
+TORQUE, ENERGY, SPRING = 3, 6, 9
+SLIP = 12 if HISTORY else 9
+HALF_OVERLAP = SLIP + 3 if TRACK_SLIP else SLIP
+SHIFTED_LEVERS = MIRROR and ROTATION and VARIANT != PAPER
+RESULTS = HALF_OVERLAP + 1 if SHIFTED_LEVERS else HALF_OVERLAP
 
 
 @njit(cache=True, parallel=prange_only(PARALLEL))
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
-                   energy, parts=ALL):
+                   energy, parts=ALL, block=0):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
 
-    The particles go in blocks of BLOCK (one thread per block), each through three passes over its rows of the
-    full neighbour list: `overlap_test` keeps the entries that touch (in list order; the springs of contacts that
-    just ended are released), `pair_contact` evaluates each kept entry with no branch on the overlap, so the
-    compiler vectorises it, and `particle_sums` adds, per particle, its body forces and its contacts in list
-    order. Every pair is evaluated from both sides, bitwise antisymmetric (`pair_contact`). A second loop adds
-    the candidate walls (`wall_row`). Each particle's sums are its own, in a fixed order: no atomics, the same
-    bits for any thread count and any block size.
+    The particles go in blocks of `block` particles (0: `block_size`; one thread per block), each through three
+    passes over its rows of the full neighbour list: `overlap_test` places the entries that touch (in list order;
+    the springs of contacts that just ended are released), `pair_contact` evaluates those it marks for it with no
+    branch on the overlap, so the compiler vectorises it, and `particle_sums` adds, per particle, its body forces
+    and its contacts in list order. A pair is bitwise antisymmetric (`pair_contact`: from the partner's side the
+    force and the spring are the exact negatives, n x F_t and the energy shares the same), so with
+    `contacts.mirror` a pair of free particles of one block is evaluated once and its second entry reads the
+    result mirrored; a pair across blocks, or any pair without the mirror, is evaluated from both sides, to the
+    same bits (but for the sign of a force component that cancels to exactly zero, which changes no value). A
+    second loop adds the candidate walls (`wall_row`). Each particle's sums are its own, in a fixed order: no
+    atomics, the same bits for any thread count and any block size.
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same
     arrays (for the "liggghts" laws they must be: `SAME_DASH`; drag alone still reads v_dash). energy[i] (elastic
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
@@ -88,22 +105,28 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     inv_mass = bodies.inv_mass
     vd, wd = (v, w) if SAME_DASH else (v_dash, w_dash)
     n = x.shape[0]
-    for b in prange((n + BLOCK - 1) // BLOCK):
-        i0 = b * BLOCK
-        i1 = min(n, i0 + BLOCK)
+    block = block if block > 0 else block_size(n)
+    for b in prange((n + block - 1) // block):
+        i0 = b * block
+        i1 = min(n, i0 + block)
         k0 = contacts.start[i0]
         size = contacts.start[i1] - k0 if parts & PAIRS else 0
-        kept = np.empty((2, size), np.int64)  # entry, its particle
+        kept = np.empty((2, size), np.int64)  # the entries to evaluate: entry, its particle
+        mirror_size = size if MIRROR else 0
+        placed = np.empty(mirror_size, np.int64)  # the touching entries in list order
+        flips = np.empty(mirror_size, np.bool_)  # its result is the partner entry's, to be mirrored
+        column = np.empty(mirror_size, np.int64)  # per entry of the block: the column of its result (if evaluated)
         ends = np.zeros(i1 - i0 + 1, np.int64)
         released = np.zeros(i1 - i0)
-        count = 0
+        n_eval = 0
         if parts & PAIRS:
-            count = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
-                                 dt_shear, kept, ends, released)
-        results = np.empty((RESULTS, count))
-        # vectorised: only scalars inside (an array handed to a function in here is reference-counted on every
-        # pass, and the loop would stay scalar)
-        for q in range(count):
+            n_eval = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
+                                  dt_shear, kept, placed, flips, column, ends, released)
+        results = np.empty((RESULTS, n_eval))
+        # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
+        # function in here is reference-counted on every pass, and a position read from another array, `placed`,
+        # cost 1.25 ms in 3.4 on the bench bed: both keep the loop scalar)
+        for q in range(n_eval):
             k, i = kept[0, q], kept[1, q]
             j = index[k]
             sx = sy = sz = 0.0
@@ -119,13 +142,15 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
             results[0, q], results[1, q], results[2, q] = res[0], res[1], res[2]
             if ROTATION:
                 results[TORQUE, q], results[TORQUE + 1, q], results[TORQUE + 2, q] = res[3], res[4], res[5]
+                if SHIFTED_LEVERS:
+                    results[HALF_OVERLAP, q] = res[15]
             results[ENERGY, q], results[ENERGY + 1, q], results[ENERGY + 2, q] = res[6], res[7], res[8]
             if HISTORY:
                 results[SPRING, q], results[SPRING + 1, q], results[SPRING + 2, q] = res[9], res[10], res[11]
             if TRACK_SLIP:
                 results[SLIP, q], results[SLIP + 1, q], results[SLIP + 2, q] = res[12], res[13], res[14]
-        particle_sums(i0, i1, x, v_dash, bodies, field, kept, ends, released, results, pair_out, pair_slip, force,
-                      torque, energy, parts)
+        particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flips, column, ends, released,
+                      results, pair_out, pair_slip, force, torque, energy, parts)
     # the walls in a loop of their own: the few particles near a wall (a third in a bed) do not make the pair loop
     # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
     # walls, so the bits are those of one loop
@@ -144,6 +169,15 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
             energy[i, 0] += f[6]
             energy[i, 1] += f[7]
             energy[i, 2] += f[8]
+
+
+@njit(cache=True, inline="always")
+def block_size(n):
+    """The force kernel's block for n particles: with MIRROR a tenth of them, within SMALLEST_BLOCK..LARGEST_BLOCK,
+    else SMALLEST_BLOCK. It depends on n alone, not on the threads; and the bits on neither (`compute_forces`)."""
+    if not MIRROR:
+        return SMALLEST_BLOCK
+    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 10))
 
 
 @njit(cache=True, inline="always")
@@ -187,38 +221,54 @@ def separation(i, j, x, box_len):
 # overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
 # kept the compiler from vectorising it
 @njit(cache=True)
-def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept, ends,
-                 released):
-    """The touching entries of the rows of particles i0..i1-1, in list order, into kept (entry, particle) with
-    each row's end in `ends`; returns their number. An entry that does not touch has no force; one whose spring
-    still held something (the contact just ended) is released (`release_ended`). The entry is written whether it
-    touches or not, and the count advances by the test's outcome: no branch that a contact pattern could
-    mispredict. Only those two writes per entry: the springs of entries that neither touch nor just ended are zero
-    already in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here
-    and releasing in the same loop cost a third of the history law's pair work.
+def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept,
+                 placed, flips, column, ends, released):
+    """The touching entries of the rows of particles i0..i1-1, in list order, into `placed` with each row's end in
+    `ends`, and those to evaluate into `kept` (entry, particle; result column = position there); returns the
+    number to evaluate. `column` gets, per entry of the block, the column its result would take. With
+    `contacts.mirror`, an entry whose partner is a free particle of the block with an earlier row is not
+    evaluated (`flips`): the partner's entry for the same pair was tested there and touches alike (the test is
+    symmetric bit for bit), and `particle_sums` reads that entry's column. An entry that does not touch has no
+    force; one whose spring still held something (the contact just ended) is released (`release_ended`).
+    The entries are written whether they touch or not, and the counts advance by the test's outcome: no branch
+    that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the bench bed). No
+    spring is written here: the springs of entries that neither touch nor just ended are zero already in
+    pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and
+    releasing in the same loop cost a third of the history law's pair work.
     A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
     byte per entry, set here to the test's outcome), an entry is a candidate where it held and no longer touches,
     and `release_ended` skips the candidates whose spring is zero, so the released set is the same as from reading
     every spring (the bits too), for a byte read per entry instead of 24."""
-    radius, fixed = bodies.radius, bodies.fixed
-    count = 0
+    radius, fixed, index, mirror = bodies.radius, bodies.fixed, contacts.index, contacts.mirror
+    k0 = contacts.start[i0]
+    count = n_eval = 0
     n_ended = 0
-    ended = np.empty(contacts.start[i1] - contacts.start[i0] if HISTORY else 0, np.int64)
+    ended = np.empty(contacts.start[i1] - k0 if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
+    mirrored = mirror.shape[0] > 0
     for i in range(i0, i1):
         ends[i - i0] = count
         if fixed[i]:
             continue
         ri = radius[i]
         for k in range(contacts.start[i], contacts.start[i + 1]):
-            j = contacts.index[k]
+            j = index[k]
             dx, dy, dz = separation(i, j, x, field.box_len)
             r2 = dx * dx + dy * dy + dz * dz
             rj = radius[j]
             rsum = ri + rj
             touches = r2 < rsum * rsum
-            kept[0, count] = k
-            kept[1, count] = i
+            # the partner is a free particle of the block with an earlier row: its entry for the pair was tested
+            # there alike and, if it touches, evaluated
+            flip = False
+            if MIRROR:
+                flip = mirrored and (j >= i0) & (j < i) & (mirror[k] >= 0)
+                placed[count] = k
+                flips[count] = flip
+                column[k - k0] = n_eval
+            kept[0, n_eval] = k
+            kept[1, n_eval] = i
+            n_eval += 1 if touches and not flip else 0
             count += 1 if touches else 0
             if HISTORY:  # a spring that still holds something on an entry that no longer touches: it just ended
                 if flagged:
@@ -232,7 +282,7 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     if HISTORY:
         release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
                       released)
-    return count
+    return n_eval
 
 
 @njit(cache=True, inline="always")
@@ -267,8 +317,9 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
 def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, spring, law, dt_shear):
     """The contact of a touching list entry, particle i and its partner j, from scalars and tuples of them (x_i -
     x_j before the minimum image, the box lengths, radii, masses, v_i - v_j, both spins, the same for the dashpots'
-    state, the spring): force on i (3), torque on i (3), i's share of the energy terms (3), the updated spring (3) and
-    its rate (3, RK2).
+    state, the spring): force on i (3), n x F_t (3: the torque is -c_i times it on i, -c_j on j), i's share of the
+    energy terms (3, j's the same), the updated spring (3), its rate (3, RK2) and half the overlap (for the
+    "liggghts" levers c = R - overlap/2).
 
     Evaluated from i's side: separation x_i - x_j, n from j to i. From j's side every input is the exact negative
     (or the same value: m*, |F_n|, the lever sum c_i w_i + c_j w_j), and IEEE arithmetic rounds -a as -(a), so j's
@@ -284,6 +335,7 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
     inv_r = 1.0 / r  # one division for the three components of n
     overlap = (ri + rj) - r
+    half_overlap = 0.5 * overlap
     # a fixed particle has infinite mass; a pair with a free partner is counted by both: each side books half.
     # The partner's kind picks its values by weights of exactly 0 and 1 (a*1 + b*0 is a, bit for bit): a branch
     # or a select on it keeps the compiler from vectorising the loop
@@ -299,7 +351,7 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
         if VARIANT == PAPER:
             ci, cj = ri, rj
         else:
-            ci, cj = ri - 0.5 * overlap, rj - 0.5 * overlap
+            ci, cj = ri - half_overlap, rj - half_overlap
         wx, wy, wz = ci * wi[0] + cj * wj[0], ci * wi[1] + cj * wj[1], ci * wi[2] + cj * wj[2]
         if SAME_DASH:
             dwx, dwy, dwz = wx, wy, wz
@@ -308,16 +360,21 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
     res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap, vr[0], vr[1], vr[2], wx, wy, wz,
                   dr[0], dr[1], dr[2], dwx, dwy, dwz, m_eff, law.normal_stiffness, damping_n,
                   law.tangential_stiffness, damping_t, law.friction, spring[0], spring[1], spring[2], dt_shear)
-    # Eq. 4: -c_i n x F_t on i (the sign is the particle pass's)
-    return (res[0], res[1], res[2], ci * res[3], ci * res[4], ci * res[5], share * res[12], share * res[13],
-            share * res[14], res[6], res[7], res[8], res[9], res[10], res[11])
+    # Eq. 4: -c_i n x F_t on i, -c_j n x F_t on j (the sign is the particle pass's; with MIRROR the lever too, since
+    # a mirrored entry needs the partner's)
+    lever = 1.0 if MIRROR else ci
+    return (res[0], res[1], res[2], lever * res[3], lever * res[4], lever * res[5], share * res[12], share * res[13],
+            share * res[14], res[6], res[7], res[8], res[9], res[10], res[11], half_overlap)
 
 
 @njit(cache=True)
-def particle_sums(i0, i1, x, v_dash, bodies, field, kept, ends, released, results, pair_out, pair_slip, force,
-                  torque, energy, parts):
-    """Per particle of the block: its body forces, then its kept contacts in list order; the springs back to
-    their entries."""
+def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flips, column, ends, released,
+                  results, pair_out, pair_slip, force, torque, energy, parts):
+    """Per particle of the block: its body forces, then its contacts in list order; the springs back to their
+    entries. A flipped entry reads its partner's result: the force and the spring times -1 (exact), n x F_t and
+    the energy shares the same. The torque is -c n x F_t with i's own lever c in either case (Eq. 4)."""
+    radius, mirror, k0 = bodies.radius, contacts.mirror, contacts.start[i0]
+    mirrored = mirror.shape[0] > 0
     for i in range(i0, i1):
         if bodies.fixed[i]:
             force[i, 0] = force[i, 1] = force[i, 2] = 0.0
@@ -329,25 +386,36 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, kept, ends, released, result
         if parts & BODY_AND_WALLS:
             fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
         for q in range(ends[i - i0], ends[i - i0 + 1]):
-            fx += results[0, q]
-            fy += results[1, q]
-            fz += results[2, q]
-            if ROTATION:
-                tx -= results[TORQUE, q]
-                ty -= results[TORQUE + 1, q]
-                tz -= results[TORQUE + 2, q]
-            elastic += results[ENERGY, q]
-            power += results[ENERGY + 1, q]
-            loss += results[ENERGY + 2, q]
-            k = kept[0, q]
+            if MIRROR:
+                k, flip = placed[q], flips[q]
+                m = mirror[k] if mirrored else k  # loaded either way: a select below, not a branch per entry
+                c = column[(m if flip else k) - k0]
+            else:  # every touching entry was evaluated, in list order
+                k, flip, c = kept[0, q], False, q
+            sign = -1.0 if flip else 1.0
+            fx += sign * results[0, c]
+            fy += sign * results[1, c]
+            fz += sign * results[2, c]
+            if ROTATION and MIRROR:  # i's lever: c_i on its own entry, c_j on the partner's (i is j there)
+                lever = radius[i] - results[HALF_OVERLAP, c] if SHIFTED_LEVERS else radius[i]
+                tx -= lever * results[TORQUE, c]
+                ty -= lever * results[TORQUE + 1, c]
+                tz -= lever * results[TORQUE + 2, c]
+            elif ROTATION:  # the contact loop applied the lever
+                tx -= results[TORQUE, c]
+                ty -= results[TORQUE + 1, c]
+                tz -= results[TORQUE + 2, c]
+            elastic += results[ENERGY, c]
+            power += results[ENERGY + 1, c]
+            loss += results[ENERGY + 2, c]
             if HISTORY:
-                pair_out[k, 0] = results[SPRING, q]
-                pair_out[k, 1] = results[SPRING + 1, q]
-                pair_out[k, 2] = results[SPRING + 2, q]
+                pair_out[k, 0] = sign * results[SPRING, c]
+                pair_out[k, 1] = sign * results[SPRING + 1, c]
+                pair_out[k, 2] = sign * results[SPRING + 2, c]
             if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
-                pair_slip[k, 0] = results[SLIP, q]
-                pair_slip[k, 1] = results[SLIP + 1, q]
-                pair_slip[k, 2] = results[SLIP + 2, q]
+                pair_slip[k, 0] = sign * results[SLIP, c]
+                pair_slip[k, 1] = sign * results[SLIP + 1, c]
+                pair_slip[k, 2] = sign * results[SLIP + 2, c]
         force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
         if ROTATION:
             torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
@@ -553,6 +621,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.zeros((x.shape[0], 3))
     held = held_springs(nbr[2]) if not RK2 else np.zeros(0, np.uint8)  # Heun's stages read the springs
+    contacts = contacts_for(nbr[0], nbr[1])
     for _ in range(n_steps):
         if not RK2:
             worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval)
@@ -560,13 +629,14 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
                 held = held_springs(nbr[2])
+                contacts = contacts_for(nbr[0], nbr[1])
                 rebuilds += 1
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
                 vv, ww = v, w
             springs = Springs(nbr[2], nbr[2], no_slip, wall_shear, wall_shear, no_wall_slip, held)
-            compute_forces(x, v, w, vv, ww, bodies, Contacts(nbr[0], nbr[1]), walls, springs, law, field, dt,
+            compute_forces(x, v, w, vv, ww, bodies, contacts, walls, springs, law, field, dt,
                            force, torque, energy)
             elastic, power, loss = energy_sums(energy)
             # the trapezoid rule over the step, as Verlet's two half kicks weigh the forces at its two ends; the
@@ -580,10 +650,21 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             if max_displacement_squared(x, x_built, bodies.fixed, field.box_len) > trigger:
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
+                contacts = contacts_for(nbr[0], nbr[1])
                 rebuilds += 1
-            heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls, field, law, energy,
+            heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
                       budget)
     return nbr, rebuilds
+
+
+@njit(cache=True)
+def contacts_for(start, index):
+    """The list (start, index) as the force kernel takes it, with the mirror of its pairs for the kernel's blocks
+    (`neighbours.mirror_entries`, `block_size`; empty unless MIRROR). Built at every rebuild and when `advance`
+    starts."""
+    n = start.shape[0] - 1
+    mirror = mirror_entries(start, index, block_size(n)) if MIRROR else np.zeros(0, np.int64)
+    return Contacts(start, index, mirror)
 
 
 @njit(cache=True)
@@ -624,11 +705,11 @@ def energy_sums(energy):
 
 
 @njit(cache=True)
-def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, wall_shear, walls, field, law, energy, budget):
+def heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
+              budget):
     """y_{n+1} = y_n + dt/2 (f(y_n) + f(y_n + dt f(y_n))); springs integrate v_t the same way, and so does the
     dissipated energy (the power of the two stages; the cap's losses at both as they happen)."""
     inv_mass, inv_inertia, fixed = bodies.inv_mass, bodies.inv_inertia, bodies.fixed
-    contacts = Contacts(nbr[0], nbr[1])
     x0, v0, w0 = x.copy(), v.copy(), w.copy()
     shear = nbr[2]
     # the stages read the springs themselves: a flag kept from stage 1 would not cover stage 2's springs

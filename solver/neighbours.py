@@ -262,6 +262,26 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     return counts, index, shear
 
 
+@njit(cache=True, parallel=prange_only())
+def mirror_entries(start, index, block):
+    """Per list entry (i lists j), the entry of the same pair in j's row (j lists i) where j is a free particle of
+    i's block (of `block` particles) with an earlier row, else -1: the force kernel evaluates such a pair once,
+    at j's entry, and gives i's entry the mirrored result. Rows of one block are close in memory, so the search
+    of j's row is short and cached."""
+    mirror = np.empty(index.shape[0], np.int64)
+    for i in prange(start.shape[0] - 1):
+        first = i - i % block
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            mirror[k] = -1
+            if first <= j < i:
+                for m in range(start[j], start[j + 1]):
+                    if index[m] == i:
+                        mirror[k] = m
+                        break
+    return mirror
+
+
 @njit(cache=True)
 def max_displacement_squared(x, x_built, fixed, box_len):
     """Largest squared displacement of a free particle since the list was built (minimum image)."""

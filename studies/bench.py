@@ -151,7 +151,8 @@ def contacts_now(model, state) -> int:
     apart within a few hundred steps (48,812 -> 630 touching entries in its first 500), so its rate measures the
     list and the integration, not the contact law."""
     from granval.solver.data import Contacts
-    return int(model.kernels.touching(state.x, model.bodies, Contacts(state.nbr[0], state.nbr[1]), model.field))
+    contacts = Contacts(state.nbr[0], state.nbr[1], np.zeros(0, np.int64))  # the test reads no mirror
+    return int(model.kernels.touching(state.x, model.bodies, contacts, model.field))
 
 
 def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[float, float, dict]:
@@ -172,7 +173,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     per-call Python overhead of `engine.advance`, and the pair work per listed pair and per contact
     (`pair_ns_per_entry`, `pair_ns_per_contact`, in seconds like the rest)."""
     import numba
-    from granval.solver.data import Contacts, Springs
+    from granval.solver.data import Springs
     from granval.solver.engine import advance, build_model, initial_state
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     m = build_model(scene)
@@ -182,7 +183,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     n = max(1, steps // 4)
     out = {}
     start, entries, shear = s.nbr
-    contacts = Contacts(start, entries)
+    contacts = k.contacts_for(start, entries)  # as Verlet's steps have it
     walls = m.walls(s.x_built)
     # the springs' marks as Verlet's steps keep them (`kernels.held_springs`), so the pair work is the steps' own
     springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),

@@ -7,7 +7,7 @@ import pytest
 from granval.physics import collision_time
 from granval.scene import parse_scene
 from granval.solver.engine import build_model, initial_state
-from granval.solver.data import Contacts, Springs
+from granval.solver.data import Springs
 from scene_text import scene_toml
 
 R = 0.0015
@@ -91,8 +91,8 @@ def test_cell_list_forces_equal_brute_force(periodic):
     springs = Springs(np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)), np.zeros((0, 3)),
                       state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
     m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies,
-                             Contacts(brute_start, brute_index), m.walls(state.x), springs, m.law, m.field, 0.0,
-                             force, torque, np.zeros((n, 3)))
+                             m.kernels.contacts_for(brute_start, brute_index), m.walls(state.x), springs, m.law,
+                             m.field, 0.0, force, torque, np.zeros((n, 3)))
     in_contact = np.abs(force).sum(axis=1) > 0
     assert in_contact.sum() > n / 4
     np.testing.assert_allclose(state.force, force, rtol=0, atol=1e-12 * np.abs(force).max())

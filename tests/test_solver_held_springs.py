@@ -5,7 +5,7 @@ whose spring was zero although its entry touched (a head-on contact never loads 
 import numpy as np
 
 from granval.scene import parse_scene
-from granval.solver.data import Contacts, Springs
+from granval.solver.data import Springs
 from granval.solver.engine import build_model, initial_state
 from scene_text import scene_toml
 
@@ -25,8 +25,8 @@ def evaluate(m, s, shear, held):
     """One force evaluation at the state's positions with the springs `shear` (in place) and the marks `held`."""
     force, torque, energy = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3))
     springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)), held)
-    m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, Contacts(s.nbr[0], s.nbr[1]), m.walls(s.x),
-                             springs, m.law, m.field, m.timestep.dt, force, torque, energy)
+    m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, m.kernels.contacts_for(s.nbr[0], s.nbr[1]),
+                             m.walls(s.x), springs, m.law, m.field, m.timestep.dt, force, torque, energy)
     return force, energy
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from granval.scene import parse_scene
-from granval.solver.data import Contacts, Springs
+from granval.solver.data import Springs
 from granval.solver.engine import build_model, initial_state
 from scene_text import scene_toml
 
@@ -43,8 +43,8 @@ def test_rigidly_rotated_sticking_pair(variant):
         s.w[:] = omega
         springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
                           np.zeros(0, np.uint8))
-        m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, Contacts(start, index), m.walls(s.x),
-                                 springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
+        m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, m.kernels.contacts_for(start, index),
+                                 m.walls(s.x), springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
                                  np.zeros((2, 3)))
         n = (s.x[0] - s.x[1]) / np.linalg.norm(s.x[0] - s.x[1])
         f = s.force[0]
