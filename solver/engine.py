@@ -25,7 +25,7 @@ from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
-from .data import Bodies, Field, Springs
+from .data import Bodies, Contacts, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
 from .parameters import contact_parameters
@@ -150,8 +150,10 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
                       np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
     energy = np.zeros((len(state.x), 3))
-    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies,
-                             m.kernels.contacts_for(start, index), m.walls(state.x), springs, m.law, m.field, 0.0,
+    # no mirror: for one evaluation its search (`kernels.contacts_for`) costs more than it saves; the same bits
+    contacts = Contacts(start, index, np.zeros(0, np.int64))
+    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
+                             springs, m.law, m.field, 0.0,
                              state.force if force is None else force, state.torque if torque is None else torque,
                              energy)
     return energy

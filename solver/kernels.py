@@ -124,8 +124,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
                                   dt_shear, kept, placed, flips, column, ends, released)
         results = np.empty((RESULTS, n_eval))
         # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
-        # function in here is reference-counted on every pass, and a position read from another array, `placed`,
-        # cost 1.25 ms in 3.4 on the bench bed: both keep the loop scalar)
+        # function in here is reference-counted on every pass, and reading the positions to evaluate from a list
+        # of them cost 1.25 ms in 3.4 on the bench bed: both keep the loop scalar)
         for q in range(n_eval):
             k, i = kept[0, q], kept[1, q]
             j = index[k]
@@ -259,7 +259,8 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
             rsum = ri + rj
             touches = r2 < rsum * rsum
             # the partner is a free particle of the block with an earlier row: its entry for the pair was tested
-            # there alike and, if it touches, evaluated
+            # there alike and, if it touches, evaluated (the block is checked here too: a caller's `block` may
+            # differ from the one the mirror was built for)
             flip = False
             if MIRROR:
                 flip = mirrored and (j >= i0) & (j < i) & (mirror[k] >= 0)
@@ -317,9 +318,9 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
 def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, spring, law, dt_shear):
     """The contact of a touching list entry, particle i and its partner j, from scalars and tuples of them (x_i -
     x_j before the minimum image, the box lengths, radii, masses, v_i - v_j, both spins, the same for the dashpots'
-    state, the spring): force on i (3), n x F_t (3: the torque is -c_i times it on i, -c_j on j), i's share of the
-    energy terms (3, j's the same), the updated spring (3), its rate (3, RK2) and half the overlap (for the
-    "liggghts" levers c = R - overlap/2).
+    state, the spring): force on i (3), c_i n x F_t (3: the torque on i is its negative; with MIRROR n x F_t, the
+    torque being -c_i times it on i, -c_j on j), i's share of the energy terms (3, j's the same), the updated
+    spring (3), its rate (3, RK2) and half the overlap (for the "liggghts" levers c = R - overlap/2).
 
     Evaluated from i's side: separation x_i - x_j, n from j to i. From j's side every input is the exact negative
     (or the same value: m*, |F_n|, the lever sum c_i w_i + c_j w_j), and IEEE arithmetic rounds -a as -(a), so j's
@@ -396,15 +397,15 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flip
             fx += sign * results[0, c]
             fy += sign * results[1, c]
             fz += sign * results[2, c]
-            if ROTATION and MIRROR:  # i's lever: c_i on its own entry, c_j on the partner's (i is j there)
-                lever = radius[i] - results[HALF_OVERLAP, c] if SHIFTED_LEVERS else radius[i]
+            if ROTATION:
+                # with MIRROR i's lever: c_i on its own entry, c_j on the partner's (i is j there); without, the
+                # contact loop applied it (1.0 times a value is that value: it folds away)
+                lever = 1.0
+                if MIRROR:
+                    lever = radius[i] - results[HALF_OVERLAP, c] if SHIFTED_LEVERS else radius[i]
                 tx -= lever * results[TORQUE, c]
                 ty -= lever * results[TORQUE + 1, c]
                 tz -= lever * results[TORQUE + 2, c]
-            elif ROTATION:  # the contact loop applied the lever
-                tx -= results[TORQUE, c]
-                ty -= results[TORQUE + 1, c]
-                tz -= results[TORQUE + 2, c]
             elastic += results[ENERGY, c]
             power += results[ENERGY + 1, c]
             loss += results[ENERGY + 2, c]
