@@ -10,6 +10,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .inlining import inlined
 from .parallel import prange_only
 
 
@@ -89,7 +90,7 @@ def plane_contact(px, py, pz, radius, row):
     return radius - dist, row[3], row[4], row[5]
 
 
-@njit(cache=True, inline="always")
+@inlined
 def minimum_image(d, length):
     """Shortest periodic separation along one axis (length 0 means not periodic)."""
     # Wrapped coordinates differ by less than one length: a compare and a subtraction, no division (hot loop).

@@ -22,6 +22,7 @@ from numba import njit, prange
 
 from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, plane_contact, segment_contact, wall_candidates
+from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
 from granval.solver.neighbours import build_neighbours, max_displacement_squared, mirror_entries
 from granval.solver.parallel import prange_only
@@ -171,7 +172,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
             energy[i, 2] += f[8]
 
 
-@njit(cache=True, inline="always")
+@inlined
 def block_size(n):
     """The force kernel's block for n particles: with MIRROR a tenth of them, within SMALLEST_BLOCK..LARGEST_BLOCK,
     else SMALLEST_BLOCK. It depends on n alone, not on the threads; and the bits on neither (`compute_forces`)."""
@@ -180,7 +181,7 @@ def block_size(n):
     return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 10))
 
 
-@njit(cache=True, inline="always")
+@inlined
 def body_force(i, x, v_dash, bodies, field):
     """Gravity and, inside the drag zone, Eq. 18: F = -c |v| v with c = m |g| / v_terminal^2; (F, drag power)."""
     mi = bodies.mass[i]
@@ -205,7 +206,7 @@ def body_force(i, x, v_dash, bodies, field):
     return fx, fy, fz, power
 
 
-@njit(cache=True, inline="always")
+@inlined
 def separation(i, j, x, box_len):
     """x_i - x_j, the minimum image where the box is periodic."""
     dx = x[i, 0] - x[j, 0]
@@ -242,7 +243,7 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     radius, fixed, index, mirror = bodies.radius, bodies.fixed, contacts.index, contacts.mirror
     k0 = contacts.start[i0]
     count = n_eval = 0
-    n_ended = 0
+    n_ended = np.int64(0)  # not Literal[int](0): one signature of release_ended
     ended = np.empty(contacts.start[i1] - k0 if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
     mirrored = mirror.shape[0] > 0
@@ -286,7 +287,7 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     return n_eval
 
 
-@njit(cache=True, inline="always")
+@inlined
 def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
                   released):
     """The contacts of the block that ended since the last evaluation (list entries, in list order): what each
@@ -314,7 +315,7 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
             pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
 
 
-@njit(cache=True, inline="always")
+@inlined
 def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, spring, law, dt_shear):
     """The contact of a touching list entry, particle i and its partner j, from scalars and tuples of them (x_i -
     x_j before the minimum image, the box lengths, radii, masses, v_i - v_j, both spins, the same for the dashpots'
@@ -432,6 +433,9 @@ def wall_contact(i, x, radius, walls, wall):
     return segment_contact(x[i, 0], x[i, 1], x[i, 2], radius, walls.segments[wall - n_planes])
 
 
+# Numba's inliner, not LLVM's (`inlining.inlined`): pasted into the threaded loop as IR, its reads are that loop's
+# (whose arrays Numba marks noalias); LLVM's copy, compiled on its own, ran 1.5x slower (bench bed: 0.43 against
+# 0.29 ms per step for the body forces and walls)
 @njit(cache=True, inline="always")
 def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear):
     """Particle i's contacts with its candidate walls, each an infinite-mass partner at the closest wall point
@@ -510,7 +514,7 @@ def touching(x, bodies, contacts, field):
     return count
 
 
-@njit(cache=True, inline="always")
+@inlined
 def wrap_one(i, x, image, box_lo, box_len):
     """Particle i back into the periodic box, its image counts kept."""
     for a in range(3):
@@ -678,7 +682,7 @@ def held_springs(shear):
     return held
 
 
-@njit(cache=True, inline="always")
+@inlined
 def holds(springs, k):
     """Whether spring k holds something (-0.0 counts as zero): the one test the marks and the release share."""
     return (springs[k, 0] != 0.0) | (springs[k, 1] != 0.0) | (springs[k, 2] != 0.0)

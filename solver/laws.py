@@ -8,21 +8,22 @@ Conventions (physically consistent; the paper's Eqs. 5, 8 and 16 mix the signs o
 The result is the force on i and n x F_t; the torques are -c_i n x F_t on i and -c_j n x F_t on j (Eq. 4), and
 the partner gets the opposite force.
 
-`tangential` and `variant` are compile-time constants in the kernels that call these, so Numba folds the branches
-away and a scene pays only for its own model.
+`tangential` and `variant` are compile-time constants in the kernels that call these. The functions are compiled
+once per machine with both branches, and LLVM inlines them into the kernels (`inlining.inlined`), where the
+constants fold the other branches away: a scene pays only for its own model.
 """
 from __future__ import annotations
 
 import math
 
-from numba import njit
+from .inlining import inlined
 
 NONE, STATIC, HISTORY = 0, 1, 2
 PAPER, LIGGGHTS = 0, 1
 ROUNDOFF = 1e-12  # relative: sliding speeds below this fraction of the relative velocity are round-off
 
 
-@njit(cache=True, inline="always")
+@inlined
 def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
     """Eq. 5 (scalar along n): (k_n d - eta_n v_n, eta_n), eta_n from Eq. 10 ("paper") or m* gamman ("liggghts").
 
@@ -38,7 +39,7 @@ def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
     return k_n * overlap - eta_n * vn, eta_n
 
 
-@njit(cache=True, inline="always")
+@inlined
 def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff):
     """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history: -min(m* gammat |v_t|, mu |F_n|) t.
 
@@ -62,7 +63,7 @@ def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff)
     return -g * vtx, -g * vty, -g * vtz
 
 
-@njit(cache=True, inline="always")
+@inlined
 def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, sx, sy, sz, dt_shear, m_eff, k_t,
                      mu, damping_t):
     """Eqs. 12-15: linear tangential spring with dashpot and Coulomb cap; returns (F_t, updated spring s).
@@ -147,7 +148,7 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
     return fx, fy, fz, sx, sy, sz, power, loss
 
 
-@njit(cache=True, inline="always")
+@inlined
 def spring_loss(k_t, ox, oy, oz, sx, sy, sz, ix, iy, iz):
     """Energy a spring update o -> s with increment i = v_t dt dissipated: what it held, 1/2 k_t |o|^2, plus the
     work put in, 1/2 k_t (o + s).i (its force averaged over the update), less what it holds, 1/2 k_t |s|^2.
@@ -157,7 +158,7 @@ def spring_loss(k_t, ox, oy, oz, sx, sy, sz, ix, iy, iz):
                         + (ox + sx) * ix + (oy + sy) * iy + (oz + sz) * iz)
 
 
-@njit(cache=True, inline="always")
+@inlined
 def released_spring(k_t, sx, sy, sz, nx, ny, nz, vrx, vry, vrz, wx, wy, wz, dt_shear):
     """What a spring s still held when its contact ended, with the work of its last increment (`spring_loss` with
     s_new = 0): 1/2 k_t (|s|^2 + s.v_t dt)."""
@@ -165,7 +166,7 @@ def released_spring(k_t, sx, sy, sz, nx, ny, nz, vrx, vry, vrz, wx, wy, wz, dt_s
     return 0.5 * k_t * (sx * sx + sy * sy + sz * sz + (sx * vtx + sy * vty + sz * vtz) * dt_shear)
 
 
-@njit(cache=True, inline="always")
+@inlined
 def sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz):
     """(v_n, v_t): normal and tangential relative velocity at the contact, v_t = vr - v_n n - w x n (Eqs. 8, 9, 13)."""
     vn = vrx * nx + vry * ny + vrz * nz
@@ -173,7 +174,7 @@ def sliding_velocity(nx, ny, nz, vrx, vry, vrz, wx, wy, wz):
             vrz - vn * nz - (wx * ny - wy * nx))
 
 
-@njit(cache=True, inline="always")
+@inlined
 def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz, drx, dry, drz, dwx, dwy, dwz,
             m_eff, k_n, damping_n, k_t, damping_t, mu, sx, sy, sz, dt_shear):
     """One contact: returns force on i (3), n x F_t (3; times -c the torque on either side), spring s (3), the

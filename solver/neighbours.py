@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry import minimum_image
+from .inlining import inlined
 from .parallel import prange_only
 
 
@@ -79,7 +80,7 @@ def _offsets(count, periodic):
     return out, n
 
 
-@njit(cache=True, inline="always")
+@inlined
 def _wrap(k, count):
     """A cell index one step outside [0, count) back in (the offsets are -1, 0, 1): no integer division."""
     if k < 0:
@@ -89,7 +90,7 @@ def _wrap(k, count):
     return k
 
 
-@njit(cache=True, inline="always")
+@inlined
 def _image_shift(k, count, length):
     """What i's coordinate gains for the neighbouring cell k (before wrapping): +L below the box, -L above it."""
     if k < 0:
@@ -99,7 +100,7 @@ def _image_shift(k, count, length):
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@inlined
 def _neighbour_cell(k, count, periodic, image, length):
     """The neighbouring cell k (before wrapping) along one axis: (its index, what i's coordinate gains for it,
     whether it exists). A periodic axis wraps it (and shifts i by a box length unless `image`: the minimum image
@@ -147,7 +148,8 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                 if run:
                     p0, p1 = cell_start[base + c_lo], cell_start[base + c_hi + 1]
                 else:  # periodic along this axis (else the cells are one run)
-                    cc, shift2, _ = _neighbour_cell(c + offsets[2, oc], count[2], True, image2, box_len[2])
+                    # periodic[2] is True here; a literal True would compile _neighbour_cell a second time
+                    cc, shift2, _ = _neighbour_cell(c + offsets[2, oc], count[2], periodic[2], image2, box_len[2])
                     x2 = xi2 + shift2
                     p0, p1 = cell_start[base + cc], cell_start[base + cc + 1]
                 if not any_image:  # the usual case, without the per-candidate image tests: 5 % of a rebuild
