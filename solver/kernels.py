@@ -424,6 +424,7 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flip
         energy[i, 0], energy[i, 1], energy[i, 2] = elastic, power, loss
 
 
+# the walls' two helpers keep Numba's inliner (`wall_row`)
 @njit(cache=True, inline="always")
 def wall_contact(i, x, radius, walls, wall):
     """(overlap, n) of particle i with wall `wall`: planes first, then segments (`geometry`)."""
@@ -433,9 +434,9 @@ def wall_contact(i, x, radius, walls, wall):
     return segment_contact(x[i, 0], x[i, 1], x[i, 2], radius, walls.segments[wall - n_planes])
 
 
-# Numba's inliner, not LLVM's (`inlining.inlined`): pasted into the threaded loop as IR, its reads are that loop's
-# (whose arrays Numba marks noalias); LLVM's copy, compiled on its own, ran 1.5x slower (bench bed: 0.43 against
-# 0.29 ms per step for the body forces and walls)
+# Numba's inliner, not LLVM's (`inlining.inlined`), for it and `wall_contact`: pasted into the threaded loop as IR,
+# their reads are that loop's (whose arrays Numba marks noalias); LLVM's copies, compiled on their own, ran the
+# wall loop 1.5x slower (bench bed: 0.43 against 0.29 ms per step for the body forces and walls)
 @njit(cache=True, inline="always")
 def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear):
     """Particle i's contacts with its candidate walls, each an infinite-mass partner at the closest wall point
