@@ -39,8 +39,11 @@ demo: install install-liggghts
 	$(GRANVAL) run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
 	$(GRANVAL) run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
 
+# two pytest workers (pytest-xdist), each test file whole on one of them: CI has two cores
+TEST_WORKERS ?= 2
+
 test: install install-liggghts install-report-tools
-	$(VENV_PYTHON) -m pytest -q
+	$(VENV_PYTHON) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 clean:
 	rm -rf $(RUNS) reports/build

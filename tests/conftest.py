@@ -41,3 +41,18 @@ def require_liggghts():
             pytest.fail(f"CI is set but `liggghts` is not on PATH; install it with `{LIGGGHTS_INSTALL}`")
         pytest.skip(f"`liggghts` is not installed ({LIGGGHTS_INSTALL})")
     return path
+
+
+# The heavy session-wide builds go first, each test file as one unit: with `pytest -n 2` (make test) a file's
+# module fixtures are built once, on one worker, and every file that uses the ci matrix of the Appendix A pipeline
+# (appendix_ci.py, about 10 minutes to build) runs on the worker that built it.
+HEAVY_FIRST = ("appendix-ci", "test_curtain_make.py", "test_scenes_ci_runs.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    shared = {item.path.name for item in items if "appendix_ci" in item.fixturenames}
+    group = {id(item): "appendix-ci" if item.path.name in shared else item.path.name for item in items}
+    first = {name: rank for rank, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: first.get(group[id(item)], len(first)))   # stable: the files' own order otherwise
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(group[id(item)]))
