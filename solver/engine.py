@@ -29,7 +29,8 @@ from .data import Bodies, Contacts, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
 from .parameters import contact_parameters
-from .specialise import PARALLEL_FROM, kernels_for
+from .parallel import threads_for
+from .specialise import kernels_for
 
 
 class SimulationError(RuntimeError):
@@ -106,7 +107,7 @@ def build_model(scene: Scene) -> Model:
     if scene.drag is not None:
         drag_box = np.concatenate([scene.drag.lo, scene.drag.hi])
         drag_coefficient = float(np.linalg.norm(scene.gravity)) / scene.drag.terminal_velocity ** 2
-    kernels = kernels_for(effects, parallel=p.count >= PARALLEL_FROM)
+    kernels = kernels_for(effects)
     return Model(scene=scene, effects=effects, timestep=time_step(scene), radius=p.radius.copy(), mass=mass,
                  inv_mass=inv_mass, inv_inertia=inv_inertia, fixed=fixed,
                  planes=plane_rows(scene.planes), segments=segment_rows(scene.segments),
@@ -152,19 +153,22 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     energy = np.zeros((len(state.x), 3))
     # no mirror: for one evaluation its search (`kernels.contacts_for`) costs more than it saves; the same bits
     contacts = Contacts(start, index, np.zeros(0, np.int64))
-    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
-                             springs, m.law, m.field, 0.0,
-                             state.force if force is None else force, state.torque if torque is None else torque,
-                             energy)
+    with threads_for(len(state.x)):
+        m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
+                                 springs, m.law, m.field, 0.0,
+                                 state.force if force is None else force, state.torque if torque is None else torque,
+                                 energy)
     return energy
 
 
 def advance(model: Model, state: State, n_steps: int):
     m = model
     scratch = (np.empty_like(state.v), np.empty_like(state.w))
-    nbr, rebuilds = m.kernels.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image, state.force,
-                                      state.torque, m.bodies, state.nbr, state.x_built, state.wall_shear, m.planes,
-                                      m.segments, m.field, m.law, m.skin, scratch, state.budget)
+    with threads_for(len(state.x)):
+        nbr, rebuilds = m.kernels.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image,
+                                          state.force, state.torque, m.bodies, state.nbr, state.x_built,
+                                          state.wall_shear, m.planes, m.segments, m.field, m.law, m.skin, scratch,
+                                          state.budget)
     state.nbr = nbr
     state.rebuilds += rebuilds
     state.step += n_steps

@@ -28,7 +28,6 @@ from granval.solver.neighbours import build_neighbours, max_displacement_squared
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
-PARALLEL = True     # threads over particles in the force kernel
 TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
 VARIANT = 0         # 0 paper, 1 liggghts
 INTEGRATOR = 0      # 0 velocity Verlet, 1 RK2
@@ -75,7 +74,7 @@ SHIFTED_LEVERS = MIRROR and ROTATION and VARIANT != PAPER
 RESULTS = HALF_OVERLAP + 1 if SHIFTED_LEVERS else HALF_OVERLAP
 
 
-@njit(cache=True, parallel=prange_only(PARALLEL))
+@njit(cache=True, parallel=prange_only())
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
                    energy, parts=ALL, block=0):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
@@ -548,7 +547,7 @@ def rebuild(x, bodies, field, skin, nbr, x_built):
     return nbr
 
 
-@njit(cache=True, parallel=prange_only(PARALLEL))
+@njit(cache=True, parallel=prange_only())
 def half_kick(v, w, force, torque, bodies, h):
     for i in prange(v.shape[0]):
         if bodies.fixed[i]:
@@ -562,7 +561,7 @@ def half_kick(v, w, force, torque, bodies, h):
 CHUNKS = 64  # blocks of the fused pass; each keeps its own largest displacement (a max: order-free)
 
 
-@njit(cache=True, parallel=prange_only(PARALLEL))
+@njit(cache=True, parallel=prange_only())
 def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval):
     """The first half of a Verlet step in one pass over the particles (one thread per block of particles):
     half kick, drift, periodic wrap, the predicted full-step velocity of the "paper" dashpots, and the largest

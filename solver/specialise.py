@@ -35,8 +35,8 @@ def cache_folder() -> Path:
     return Path(os.environ.get("GRANVAL_KERNEL_CACHE", default))
 
 
-def switches_of(effects: Effects, parallel: bool) -> dict:
-    return dict(PARALLEL=parallel, TANGENTIAL=effects.tangential, VARIANT=effects.variant, INTEGRATOR=effects.integrator,
+def switches_of(effects: Effects) -> dict:
+    return dict(TANGENTIAL=effects.tangential, VARIANT=effects.variant, INTEGRATOR=effects.integrator,
                 ROTATION=effects.rotation, WALLS=effects.walls, PERIODIC=effects.periodic, DRAG=effects.drag,
                 GRAVITY=effects.gravity)
 
@@ -133,14 +133,10 @@ def _solver_digest() -> str:
     return h.hexdigest()[:12]
 
 
-# Below this many particles a thread pool's start-up per step costs more than it saves.
-PARALLEL_FROM = 1000
-
-
 @lru_cache(maxsize=None)
-def kernels_for(effects: Effects, parallel: bool = True):
+def kernels_for(effects: Effects):
     """The kernels module specialised on `effects` (written once, compiled once, cached on disk)."""
-    switches = switches_of(effects, parallel)
+    switches = switches_of(effects)
     source = specialised_source(TEMPLATE.read_text(), switches, str(TEMPLATE))
     tag = "".join(str(int(v)) for v in switches.values())
     name = f"granval_kernels_{tag}_{kernels_key(switches)}"

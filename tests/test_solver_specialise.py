@@ -16,7 +16,7 @@ from granval.solver.specialise import SpecialisationError, kernels_key, speciali
 
 ROOT = Path(__file__).parent.parent
 SOLVER = ROOT / "solver"
-SWITCHES = switches_of(effects_of(parse_scene((ROOT / "scenes/bounce.toml").read_text())), parallel=False)
+SWITCHES = switches_of(effects_of(parse_scene((ROOT / "scenes/bounce.toml").read_text())))
 
 
 def test_the_template_is_specialised_with_every_switch_written_once():
