@@ -562,8 +562,9 @@ CHUNKS = 64  # blocks of the fused pass; each keeps its own largest displacement
 
 
 @njit(cache=True, parallel=prange_only())
-def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval):
+def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval, close):
     """The first half of a Verlet step in one pass over the particles (one thread per block of particles):
+    with `close`, the last half kick of the step before (`half_kick`: its forces are this step's first), then
     half kick, drift, periodic wrap, the predicted full-step velocity of the "paper" dashpots, and the largest
     squared displacement since the last rebuild. Per particle the same operations as the separate passes, in the
     same order, so the results are bitwise those of the serial loops."""
@@ -581,6 +582,11 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
                         if ROTATION:
                             w_eval[i, a] = w[i, a]
                 continue
+            if close:
+                for a in range(3):
+                    v[i, a] += h * force[i, a] * inv_mass[i]
+                    if ROTATION:
+                        w[i, a] += h * torque[i, a] * inv_inertia[i]
             for a in range(3):
                 v[i, a] += h * force[i, a] * inv_mass[i]
                 if ROTATION:
@@ -627,9 +633,11 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     energy = np.zeros((x.shape[0], 3))
     held = held_springs(nbr[2]) if not RK2 else np.zeros(0, np.uint8)  # Heun's stages read the springs
     contacts = contacts_for(nbr[0], nbr[1])
-    for _ in range(n_steps):
+    for step in range(n_steps):
         if not RK2:
-            worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval)
+            # a step's last half kick is done by the next step's first pass (one pass over the particles, one
+            # start of the threads fewer), the last step's here
+            worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval, step > 0)
             if worst > trigger:
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
@@ -650,7 +658,8 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             budget[DISSIPATED] += 0.5 * dt * (budget[RATE] + rate)
             budget[RATE] = rate
             budget[ELASTIC] = elastic
-            half_kick(v, w, force, torque, bodies, 0.5 * dt)
+            if step == n_steps - 1:
+                half_kick(v, w, force, torque, bodies, 0.5 * dt)
         else:
             if max_displacement_squared(x, x_built, bodies.fixed, field.box_len) > trigger:
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)

@@ -212,9 +212,9 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     s.nbr = nbr
     v_eval, w_eval = np.empty_like(s.v), np.empty_like(s.w)
     t0 = wallclock.perf_counter()
-    for _ in range(n):  # dt = 0: the passes' cost without moving anything
-        k.kick_drift(0.0, s.x, s.v, s.w, s.image, s.force, s.torque, m.bodies, m.field, s.x_built, v_eval, w_eval)
-        k.half_kick(s.v, s.w, s.force, s.torque, m.bodies, 0.0)
+    for _ in range(n):  # dt = 0: the passes' cost without moving anything; a step's closing kick is the next one's
+        k.kick_drift(0.0, s.x, s.v, s.w, s.image, s.force, s.torque, m.bodies, m.field, s.x_built, v_eval, w_eval,
+                     True)
     out["verlet_passes_s"] = (wallclock.perf_counter() - t0) / n
     t0 = wallclock.perf_counter()
     for _ in range(n):
