@@ -582,15 +582,11 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
                         if ROTATION:
                             w_eval[i, a] = w[i, a]
                 continue
-            if close:
+            for _ in range(2 if close else 1):  # the step before's closing half kick, then this step's
                 for a in range(3):
                     v[i, a] += h * force[i, a] * inv_mass[i]
                     if ROTATION:
                         w[i, a] += h * torque[i, a] * inv_inertia[i]
-            for a in range(3):
-                v[i, a] += h * force[i, a] * inv_mass[i]
-                if ROTATION:
-                    w[i, a] += h * torque[i, a] * inv_inertia[i]
             for a in range(3):
                 x[i, a] += dt * v[i, a]
             if PERIODIC:

@@ -18,6 +18,7 @@ sys.path.insert(0, sys.argv[1])
 from test_solver_conservation import cluster
 import granval.solver.engine as engine
 from granval.scene import parse_scene
+from granval.solver.parallel import PARALLEL_FROM, threads_for
 text = cluster(sys.argv[2], "history", n=1331, spacing=2.0)
 text += "\\n[[walls.plane]]\\npoint = [0.0, 0.0005, 0.0]\\nnormal = [0.0, 1.0, 0.0]\\n"
 runs = []
@@ -28,7 +29,6 @@ for threads in (2, 1):
     engine.advance(model, state, 40)
     runs.append(state)
 pair, wall = runs[0].nbr[2], runs[0].wall_shear
-from granval.solver.parallel import PARALLEL_FROM, threads_for
 numba.set_num_threads(2)
 with threads_for(PARALLEL_FROM - 1):
     small = numba.get_num_threads()
