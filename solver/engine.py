@@ -143,10 +143,37 @@ def initial_state(model: Model) -> State:
     return state
 
 
+NEAR_BOX = 0.25  # of a periodic length: how far outside the box a coordinate may lie (check_near_box)
+
+
+def check_near_box(model: Model, x: np.ndarray):
+    """ValueError unless every coordinate along a periodic axis lies within NEAR_BOX lengths of the box.
+
+    The pair loop takes the minimum image by two selects (`geometry.near_image`), exact while two coordinates
+    differ by less than 1.5 lengths. A scene's particles start inside the box (the scene's validation), every
+    step wraps the free ones back into it and fixed ones do not move, so a run keeps to it; this catches a state
+    built or moved by hand."""
+    periodic = np.flatnonzero(model.box_len > 0.0)
+    if periodic.size == 0:
+        return
+    lo, length = model.box_lo[periodic], model.box_len[periodic]
+    rel = (x[:, periodic] - lo) / length
+    bad = np.argwhere((rel < -NEAR_BOX) | (rel >= 1.0 + NEAR_BOX))  # not NaN: that is the guards' to report
+    if bad.size:
+        i, a = bad[0]
+        axis = int(periodic[a])
+        kind = "fixed particle" if model.fixed[i] else "particle"
+        raise ValueError(f"{kind} {i}: position[{axis}] = {x[i, axis]:.6g} m lies outside the periodic box along "
+                         f"{'xyz'[axis]} by more than {NEAR_BOX:g} of its length: allowed "
+                         f"[{lo[a] - NEAR_BOX * length[a]:.6g}, {lo[a] + (1 + NEAR_BOX) * length[a]:.6g}) m "
+                         f"(box [{lo[a]:.6g}, {lo[a] + length[a]:.6g}]); {len(bad)} coordinate(s) in all")
+
+
 def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.ndarray:
     """Forces at the current state without advancing the springs (as LIGGGHTS does when a run starts), into the
     State's force and torque or the arrays given; returns the per-particle energy terms (kernels.compute_forces)."""
     m = model
+    check_near_box(m, state.x)
     start, index, shear = state.nbr
     springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
                       np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
@@ -163,6 +190,7 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
 
 def advance(model: Model, state: State, n_steps: int):
     m = model
+    check_near_box(m, state.x)
     scratch = (np.empty_like(state.v), np.empty_like(state.w))
     with threads_for(len(state.x)):
         nbr, rebuilds = m.kernels.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image,

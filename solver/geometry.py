@@ -91,6 +91,20 @@ def plane_contact(px, py, pz, radius, row):
 
 
 @inlined
+def near_image(d, length):
+    """`minimum_image` for |d| < 1.5 length (length 0: d unchanged), bit for bit, as two selects.
+
+    For the vectorised pair loop: `minimum_image`'s rare fallback (a division and a rounding) is if-converted
+    there and paid on every contact, 10 % of the bench bed's pair work. The engine keeps every coordinate along a
+    periodic axis within a quarter length of the box (`engine.check_near_box`), so no two differ by 1.5 lengths.
+    (In a scalar loop the branches of `minimum_image` are the faster: they are predicted.)"""
+    half = 0.5 * length
+    down = d - length
+    up = d + length
+    return down if d > half else (up if d < -half else d)
+
+
+@inlined
 def minimum_image(d, length):
     """Shortest periodic separation along one axis (length 0 means not periodic)."""
     # Wrapped coordinates differ by less than one length: a compare and a subtraction, no division (hot loop).

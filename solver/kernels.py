@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from granval.solver.data import Contacts, Springs, Walls
-from granval.solver.geometry import minimum_image, plane_contact, segment_contact, wall_candidates
+from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
 from granval.solver.neighbours import build_neighbours, max_displacement_squared, mirror_entries
@@ -246,16 +246,25 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     ended = np.empty(contacts.start[i1] - k0 if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
     mirrored = mirror.shape[0] > 0
+    # particle i's values and the box in locals, the partner read with an unsigned index (no wraparound code for
+    # a negative one): the loop's arrays no longer spill its registers (bench bed: 8 % of the pair work)
+    lx, ly, lz = field.box_len[0], field.box_len[1], field.box_len[2]
     for i in range(i0, i1):
         ends[i - i0] = count
         if fixed[i]:
             continue
         ri = radius[i]
+        xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
         for k in range(contacts.start[i], contacts.start[i + 1]):
             j = index[k]
-            dx, dy, dz = separation(i, j, x, field.box_len)
+            ju = np.uint64(j)
+            dx, dy, dz = xi - x[ju, 0], yi - x[ju, 1], zi - x[ju, 2]
+            if PERIODIC:
+                dx = minimum_image(dx, lx)
+                dy = minimum_image(dy, ly)
+                dz = minimum_image(dz, lz)
             r2 = dx * dx + dy * dy + dz * dz
-            rj = radius[j]
+            rj = radius[ju]
             rsum = ri + rj
             touches = r2 < rsum * rsum
             # the partner is a free particle of the block with an earlier row: its entry for the pair was tested
@@ -329,10 +338,10 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
     kept entries is vectorised; vector arithmetic rounds as scalar arithmetic does, so the bits are the same.
     """
     dx, dy, dz = d
-    if PERIODIC:
-        dx = minimum_image(dx, box[0])
-        dy = minimum_image(dy, box[1])
-        dz = minimum_image(dz, box[2])
+    if PERIODIC:  # selects: the coordinates are near the box (engine.check_near_box), and the loop is vectorised
+        dx = near_image(dx, box[0])
+        dy = near_image(dy, box[1])
+        dz = near_image(dz, box[2])
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
     inv_r = 1.0 / r  # one division for the three components of n
     overlap = (ri + rj) - r

@@ -118,3 +118,56 @@ def test_wall_candidates_equal_the_exact_closest_point_test():
         ahead = np.abs((positions - row[:3]) @ row[9:12])
         band = (ahead > 0.001 + skin) & (ahead < 0.001 + 2 * skin)
         assert band.sum() > 5                               # beads in the hand-over band were tested
+
+
+def test_near_image_is_the_minimum_image_within_one_and_a_half_lengths():
+    """The pair loop's two selects (`geometry.near_image`) give `minimum_image`'s bits for |d| < 1.5 L (L = 0: no
+    image), the edges at L/2 included; beyond, they do not, which is why the engine keeps coordinates near the box."""
+    from granval.solver.geometry import minimum_image, near_image
+    rng = np.random.default_rng(3)
+    for length in (0.02, 0.517, 1.0, 0.0):
+        scale = length if length > 0 else 1.0
+        half = 0.5 * length
+        d = np.concatenate([rng.uniform(-1.4999, 1.4999, 2000) * scale,
+                            [0.0, -0.0, half, -half, np.nextafter(half, 1), np.nextafter(-half, -1),
+                             np.nextafter(1.5 * length, 0), np.nextafter(-1.5 * length, 0), length, -length]])
+        near = np.array([near_image(v, length) for v in d])
+        exact = np.array([minimum_image(v, length) for v in d])
+        assert near.tobytes() == exact.tobytes(), length
+    assert near_image(1.6, 1.0) != minimum_image(1.6, 1.0)  # 0.6 against -0.4: the limit is real
+
+
+def test_a_state_near_the_periodic_box_steps_as_inside_it_and_one_far_outside_is_refused():
+    """A pair colliding across the periodic boundary steps to the same velocities when one bead is moved by hand
+    one box length, to just outside the box (within `engine.NEAR_BOX`); moved two lengths, the state is refused
+    by name and left as it was (the pair loop's minimum image holds only near the box: the test before)."""
+    from granval.scene import parse_scene
+    from granval.solver.engine import advance, build_model, copy_state, evaluate_forces, initial_state
+    box = ((0, 0, 0), (0.02, 0.02, 0.02), (True, False, False))
+    text = scene_toml(particles=[dict(position=(0.02 - 1.01 * R + 0.0004, 0.01, 0.01), velocity=(0.5, 0.1, 0),
+                                      angular_velocity=(0, 0, 50)),
+                                 dict(position=(1.01 * R + 0.0004, 0.0105, 0.01), velocity=(-0.5, 0, 0.1))],
+                      box=box, tangential="history", duration=1e-3, output_interval=1e-4)
+    model = build_model(parse_scene(text))
+    inside = initial_state(model)
+    while not np.abs(inside.force[:, 0]).min() > 1.0:  # until they touch, across the boundary
+        advance(model, inside, 5)
+        assert inside.step < 400
+    outside = copy_state(inside)
+    outside.x[1, 0] += 0.02   # just past the box's end, within a quarter length of it
+    assert 0.02 < outside.x[1, 0] < 0.025
+    force_inside, force_outside = np.zeros((2, 3)), np.zeros((2, 3))
+    evaluate_forces(model, inside, force_inside, np.zeros((2, 3)))
+    evaluate_forces(model, outside, force_outside, np.zeros((2, 3)))
+    np.testing.assert_allclose(force_outside, force_inside, rtol=1e-9)
+    advance(model, inside, 400)
+    advance(model, outside, 400)
+    assert np.abs(inside.v[0] - [0.5, 0.1, 0]).max() > 0.1  # they did collide
+    np.testing.assert_allclose(outside.v, inside.v, atol=1e-9)
+    np.testing.assert_allclose(outside.w, inside.w, atol=1e-6)
+    far = copy_state(inside)
+    far.x[1, 0] += 0.04
+    moved = far.x.copy()
+    with pytest.raises(ValueError, match=r"particle 1: position\[0\].*allowed \[-0.005, 0.025\) m"):
+        advance(model, far, 10)
+    assert far.x.tobytes() == moved.tobytes() and far.step == inside.step
