@@ -26,6 +26,7 @@ def _grid(x, box_lo, box_len, cell):
     lo = np.zeros(3)
     count = np.ones(3, np.int64)
     size = np.ones(3)
+    most = 8.0 * n + 1000.0  # cells in all
     for a in range(3):
         if box_len[a] > 0.0:
             lo[a] = box_lo[a]
@@ -37,10 +38,13 @@ def _grid(x, box_lo, box_len, cell):
                 mx = max(mx, x[i, a])
             lo[a] = mn
             extent = mx - mn
-        count[a] = max(1, int(extent / cell))
+        # capped as a float first (2^52: any larger count is halved below anyway): a bead placed absurdly far would
+        # overflow the integer; below the cap the count, the grid and the list are what they always were
+        count[a] = max(1, int(min(extent / cell, 2.0 ** 52)))
         size[a] = max(cell, extent / count[a])
-    # Particles that flew far apart must not ask for a huge, mostly empty grid.
-    while count[0] * count[1] * count[2] > 8 * n + 1000:
+    # Particles that flew far apart must not ask for a huge, mostly empty grid (the product in floats: as integers,
+    # 6 x 5 x 4e17 cells wrapped to a negative count, and the overlap guard failed on an array of negative size).
+    while float(count[0]) * count[1] * count[2] > most:
         for a in range(3):
             extent = count[a] * size[a]
             count[a] = max(1, count[a] // 2)

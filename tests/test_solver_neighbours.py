@@ -69,6 +69,24 @@ def test_rows_longer_than_their_room_are_listed_whole():
             assert sorted(index[start[i]:start[i + 1]]) == sorted(expected[i]), f"particle {i}"
 
 
+@pytest.mark.parametrize("far", [1.2e15, 1e30, 1e150])
+def test_a_bead_absurdly_far_away_still_gets_a_bounded_grid_and_the_whole_list(far):
+    """One bead placed `far` metres away along a non-periodic axis (a typo in a scene): the cells per axis, as
+    integers, overflowed and their product went negative (a fuzzed scene found it: "negative dimensions" from
+    the overlap guard). The grid is now capped as a float, and the list of the others is still brute force's."""
+    rng = np.random.default_rng(3)
+    n, radius, skin = 40, np.full(40, 5e-4), 0.0
+    x = rng.uniform(0, 0.01, (n, 3))
+    x[0, 2] = far
+    box_len = np.array([0.01, 0.0, 0.0])
+    empty = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+    start, index, _ = build_neighbours(x, radius, np.zeros(n, bool), np.zeros(3), box_len, skin, False, *empty)
+    expected = brute_force(x, radius, np.zeros(n, bool), box_len, skin)
+    assert any(expected) and not expected[0]
+    for i in range(n):
+        assert sorted(index[start[i]:start[i + 1]]) == sorted(expected[i]), f"particle {i}"
+
+
 def test_a_first_build_compiles_each_function_once(tmp_path):
     """Start-up: a cold compile of the list builder types each of its functions for one signature. A literal
     (`capacity = ROW_ROOM` is Literal[int](16)) or the parallel loop's uint64 index compiled `_scan` three times
