@@ -25,6 +25,7 @@ from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
+from . import startup
 from .data import Bodies, Contacts, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
@@ -131,11 +132,18 @@ def initial_state(model: Model) -> State:
     v[model.fixed] = 0.0
     n_walls = len(model.planes) + len(model.segments)
     wall_shear = np.zeros((n, n_walls, 3) if model.effects.history else (0, 0, 3))
-    nbr = build_neighbours(x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin,
-                           model.effects.history, np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
     state = State(step=0, x=x, v=v, w=w, image=image, force=np.zeros((n, 3)),
-                  torque=np.zeros((n, 3)) if rot else np.zeros((0, 3)), nbr=nbr, x_built=x.copy(),
+                  torque=np.zeros((n, 3)) if rot else np.zeros((0, 3)), nbr=startup.empty_list(n), x_built=x.copy(),
                   wall_shear=wall_shear, budget=np.zeros(3))
+    first_list = (x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin, model.effects.history,
+                  *startup.empty_list(0))  # no old list to carry springs from
+    if getattr(model.kernels, "NEW_HERE", False) and not model.kernels.compute_forces.overloads:
+        # a kernel set new to this machine: a helper compiles the list builder and the step's kernels while this
+        # process compiles the force kernel, on a list without entries (`startup`)
+        with startup.compiling_aside(startup.step_jobs(model, state, (build_neighbours, first_list))) as helper:
+            if helper is not None:
+                evaluate_forces(model, copy_state(state))
+    state.nbr = build_neighbours(*first_list)
     energy = evaluate_forces(model, state)
     # the dissipation rate at t = 0 (Verlet's first trapezoid; kernels.advance) and the elastic energy
     state.budget[1] = energy[:, 1].sum() + energy[:, 2].sum() / model.timestep.dt

@@ -143,7 +143,8 @@ def kernels_for(effects: Effects):
     folder = cache_folder()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.py"
-    if not path.exists() or path.read_text() != source:
+    written = not path.exists() or path.read_text() != source
+    if written:
         with written_whole(path, per_process=True) as partial:   # parallel runs never import half a file
             partial.write_text(source)
     if name in sys.modules:
@@ -152,4 +153,6 @@ def kernels_for(effects: Effects):
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
+    # a copy written now was never compiled on this machine: its first state compiles on two cores (`startup`)
+    module.NEW_HERE = written
     return module
