@@ -140,9 +140,11 @@ def initial_state(model: Model) -> State:
     if getattr(model.kernels, "NEW_HERE", False) and not model.kernels.compute_forces.overloads:
         # a kernel set new to this machine: a helper compiles the list builder and the step's kernels while this
         # process compiles the force kernel, on a list without entries (`startup`)
-        with startup.compiling_aside(startup.step_jobs(model, state, (build_neighbours, first_list))) as helper:
+        aside, own = startup.shares(*startup.step_jobs(model, state, (build_neighbours, first_list)))
+        with startup.compiling_aside(aside) as helper:
             if helper is not None:
                 evaluate_forces(model, copy_state(state))
+                startup.compile_here(own)
     state.nbr = build_neighbours(*first_list)
     energy = evaluate_forces(model, state)
     # the dissipation rate at t = 0 (Verlet's first trapezoid; kernels.advance) and the elastic energy

@@ -55,19 +55,19 @@ def _wall_overlaps(x, radius, planes, segments):
 def initial_overlaps(scene: Scene) -> list[tuple[int, str, float, float]]:
     """Every overlapping contact at the start: (particle id i, partner label, overlap d in m, d / smaller radius).
 
-    Pairs come from the solver's own cell list with zero skin (a full list: each pair kept once, i < j, or i free
-    and j fixed).
+    Each pair once, as the solver lists it: i < j for two free particles, i the free one beside a fixed one (two
+    fixed particles never touch in a run). The pairs come from a k-d tree (`close_pairs`), not from the solver's
+    cell list: the guard compiles nothing, so a first run's list builder compiles beside the force kernel
+    (`solver/startup.py`) instead of before it, and `granval plan` answers in a second or two.
     """
     from .geometry import plane_rows, segment_rows
-    from .neighbours import build_neighbours
     p = scene.particles
     x, r, fixed = p.position, p.radius, p.fixed
     box_lo, box_len = _box_len(scene)
-    start, index = build_neighbours(x, r, fixed, box_lo, box_len, 0.0, False, np.zeros(1, np.int64),
-                                    np.zeros(0, np.int64), np.zeros((0, 3)))[:2]
-    i = np.repeat(np.arange(p.count), np.diff(start))
-    once = (i < index) | fixed[index]
-    i, j = i[once], index[once]
+    i, j = close_pairs(x, 2.0 * float(r.max()) if len(r) else 0.0, box_lo, box_len)
+    keep = ~(fixed[i] & fixed[j])
+    i, j = i[keep], j[keep]
+    i, j = np.where(fixed[i], j, i), np.where(fixed[i], i, j)  # the free one first
     d = x[i] - x[j]
     periodic = box_len > 0.0
     d[:, periodic] -= box_len[periodic] * np.rint(d[:, periodic] / box_len[periodic])
@@ -81,6 +81,25 @@ def initial_overlaps(scene: Scene) -> list[tuple[int, str, float, float]]:
         for a, k in zip(*np.nonzero((walls > 0.0) & ~fixed[:, None])):
             found.append((int(a), names[k], float(walls[a, k]), float(walls[a, k] / r[a])))
     return found
+
+
+def close_pairs(x: np.ndarray, cutoff: float, box_lo: np.ndarray, box_len: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j), i < j: every pair of particles no farther apart than `cutoff` (the minimum image along the axes
+    where box_len > 0), sorted by i then j. A periodic axis is the k-d tree's own torus; an open axis gets a torus
+    longer than the particles' extent plus the cutoff, so that no pair meets across it."""
+    from scipy.spatial import cKDTree
+    n = len(x)
+    if n < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    periodic = box_len > 0.0
+    lo = np.where(periodic, box_lo, x.min(axis=0))
+    extent = x.max(axis=0) - x.min(axis=0)
+    size = np.where(periodic, box_len, 2.0 * (extent + cutoff) + 1.0)
+    shifted = np.mod(x - lo, size)
+    shifted[shifted >= size] = 0.0  # a round-off of -tiny mod L gives L itself, which the tree refuses
+    pairs = cKDTree(shifted, boxsize=size).query_pairs(cutoff, output_type="ndarray")
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
 
 
 def check_initial_overlaps(scene: Scene, limit: float = DEEP_OVERLAP):

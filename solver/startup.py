@@ -12,6 +12,10 @@ The helper only compiles: it runs no kernel (so it never starts threads: a forke
 already used OpenMP must not) and leaves by `os._exit`, so nothing of the parent (buffers, atexit hooks, a test
 runner) runs twice. Where it cannot help (one core, no `fork`, GRANVAL_COMPILE_ASIDE=0) or fails, this process
 compiles everything itself, as before.
+
+On a machine's first run the list builder (compiled once per machine) is new as well, and the largest piece of
+the helper's work: then the helper takes the list jobs and the first pass, and this process compiles the other
+passes after the force kernel (`shares`), so neither side waits long for the other.
 """
 from __future__ import annotations
 
@@ -104,20 +108,43 @@ def empty_list(n: int) -> tuple:
     return np.zeros(n + 1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
 
 
-def step_jobs(model, state, first_list) -> list:
+def step_jobs(model, state, first_list) -> tuple[list, list]:
     """What a step of `kernels.advance` calls besides the force kernel, with values of the types it passes (those
-    of `state`, a State of `model`): the list builder as the engine's first build calls it (`first_list`:
-    dispatcher and arguments), Verlet's passes or Heun's displacement test, the rebuild, the mirror and the
-    springs' marks. A type that differs from the real call's only costs that function's compile in this process
-    (tests/test_solver_startup.py counts them)."""
+    of `state`, a State of `model`), as (list jobs, pass jobs): the list builder as the engine's first build calls
+    it (`first_list`: dispatcher and arguments), the rebuild and the mirror; then Verlet's passes (the fused
+    kick and drift first) or Heun's displacement test, and the springs' marks. A type that differs from the real
+    call's only costs that function's compile in this process (tests/test_solver_startup.py counts them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
-    jobs = [first_list, (k.rebuild, (s.x, model.bodies, model.field, model.skin, nbr, s.x_built)),
-            (k.contacts_for, (nbr[0], nbr[1]))]
+    list_jobs = [first_list, (k.rebuild, (s.x, model.bodies, model.field, model.skin, nbr, s.x_built)),
+                 (k.contacts_for, (nbr[0], nbr[1]))]
     if model.effects.integrator == 1:  # RK2 (Heun)
         from .neighbours import max_displacement_squared
-        return jobs + [(max_displacement_squared, (s.x, s.x_built, model.fixed, model.box_len))]
+        return list_jobs, [(max_displacement_squared, (s.x, s.x_built, model.fixed, model.box_len))]
     dt = model.timestep.dt
-    return jobs + [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
-                                   s.x_built, s.v, s.w, True)),
-                   (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
-                   (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]
+    return list_jobs, [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
+                                       s.x_built, s.v, s.w, True)),
+                       (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
+                       (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]
+
+
+def on_disk(dispatcher) -> bool:
+    """Whether Numba's disk cache holds a compiled version of `dispatcher` (its index file exists)."""
+    index = getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None), "_index_path", None)
+    return index is not None and os.path.exists(index)
+
+
+def shares(list_jobs, pass_jobs) -> tuple[list, list]:
+    """(the helper's jobs, this process's own), beside the force kernel. The list builder is compiled once per
+    machine (it is not specialised): while it is there to load, the helper takes every job; on a machine's first
+    run it is the largest piece of the helper's work (7-9 s), and this process, done with the force kernel,
+    compiles the passes after the first itself."""
+    builder = list_jobs[0][0]
+    if builder.overloads or on_disk(builder):
+        return list_jobs + pass_jobs, []
+    return list_jobs + pass_jobs[:1], pass_jobs[1:]
+
+
+def compile_here(jobs):
+    """Compile each (dispatcher, argument values) of `jobs` in this process (the signature its values give)."""
+    for dispatcher, args in jobs:
+        dispatcher.compile(signature(*args))

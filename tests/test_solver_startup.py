@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from numba import njit
 
+from compile_count import COUNTING
 from energy_scenes import discharging_channel
 from granval.scene import parse_scene
 from granval.solver import startup
@@ -20,18 +21,8 @@ from granval.solver.engine import advance, build_model, initial_state
 
 HERE = Path(__file__).parent
 
-PROBE = """
-import json, sys
-from collections import Counter
-from numba.core import event
+PROBE = COUNTING + """
 sys.path.insert(0, sys.argv[1])
-compiled = Counter()
-class Count(event.Listener):
-    def on_start(self, e):
-        compiled[e.data["dispatcher"].py_func.__name__] += 1
-    def on_end(self, e):
-        pass
-event.register("numba:compile", Count())
 from energy_scenes import discharging_channel
 from granval.scene import parse_scene
 from granval.solver.engine import advance, build_model, initial_state
@@ -46,11 +37,14 @@ for integrator in sys.argv[2:]:
 print(json.dumps(out))
 """
 
-# what the helper compiles (startup.step_jobs) and this process then loads from the cache
-HELPER = {"verlet": {"build_neighbours", "_scan", "kick_drift", "half_kick", "rebuild", "contacts_for",
-                     "mirror_entries", "held_springs", "energy_sums"},
+# what the helper compiles (startup.step_jobs, startup.shares) and this process then loads from the cache. The
+# probe's first kernel set (Verlet) is the machine's first: the list builder is not on disk yet, so the helper
+# compiles it, the rebuild, the mirror and the fused kick and drift, and this process the other passes (OWN) after
+# the force kernel. The second (RK2) finds the builder compiled: the helper takes every job.
+HELPER = {"verlet": {"build_neighbours", "_scan", "kick_drift", "rebuild", "contacts_for", "mirror_entries"},
           "rk2": {"build_neighbours", "_scan", "rebuild", "contacts_for", "mirror_entries",
                   "max_displacement_squared"}}
+OWN = {"verlet": {"half_kick", "held_springs", "energy_sums"}, "rk2": set()}
 
 
 @pytest.fixture
@@ -83,9 +77,10 @@ def result(process):
 
 def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits(tmp_path, helper):
     """History law, all effects (walls, segments, a fixed bead, periodic axes, drag): with the helper, the fresh
-    process compiles the force kernel (once: the count works) and `advance` but none of the helper's functions (it
-    loads them), for Verlet and for RK2; the positions, velocities, spins and list after 30 steps are bitwise those
-    of this test's own process, whose kernels were compiled here or loaded from its cache."""
+    process compiles the force kernel (once: the count works), its own share of the passes (once each) and
+    `advance`, but none of the helper's functions (it loads them), for Verlet and for RK2; the positions,
+    velocities, spins and list after 30 steps are bitwise those of this test's own process, whose kernels were
+    compiled here or loaded from its cache."""
     process = probe(tmp_path, "aside", "1", ["verlet", "rk2"])
     model = build_model(parse_scene(discharging_channel(integrator="verlet")))
     state = initial_state(model)
@@ -95,6 +90,7 @@ def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits
         compiled = runs["compiled"]
         assert compiled.get("compute_forces") == 1, compiled
         assert not HELPER[integrator] & set(compiled), (integrator, compiled)
+        assert all(compiled.get(name) == 1 for name in OWN[integrator]), (integrator, compiled)
     assert aside["verlet"]["digest"] == digest(state)
 
 
