@@ -116,12 +116,13 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         placed = np.empty(mirror_size, np.int64)  # the touching entries in list order
         flips = np.empty(mirror_size, np.bool_)  # its result is the partner entry's, to be mirrored
         column = np.empty(mirror_size, np.int64)  # per entry of the block: the column of its result (if evaluated)
+        source = np.empty(mirror_size, np.int64)  # per touching entry: the column its sum reads
         ends = np.zeros(i1 - i0 + 1, np.int64)
         released = np.zeros(i1 - i0)
         n_eval = 0
         if parts & PAIRS:
             n_eval = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
-                                  dt_shear, kept, placed, flips, column, ends, released)
+                                  dt_shear, kept, placed, flips, column, source, ends, released)
         results = np.empty((RESULTS, n_eval))
         # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
         # function in here is reference-counted on every pass, and reading the positions to evaluate from a list
@@ -149,8 +150,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
                 results[SPRING, q], results[SPRING + 1, q], results[SPRING + 2, q] = res[9], res[10], res[11]
             if TRACK_SLIP:
                 results[SLIP, q], results[SLIP + 1, q], results[SLIP + 2, q] = res[12], res[13], res[14]
-        particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flips, column, ends, released,
-                      results, pair_out, pair_slip, force, torque, energy, parts)
+        particle_sums(i0, i1, x, v_dash, bodies, field, kept, placed, flips, source, ends, released, results,
+                      pair_out, pair_slip, force, torque, energy, parts)
     # the walls in a loop of their own: the few particles near a wall (a third in a bed) do not make the pair loop
     # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
     # walls, so the bits are those of one loop
@@ -222,18 +223,20 @@ def separation(i, j, x, box_len):
 # kept the compiler from vectorising it
 @njit(cache=True)
 def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept,
-                 placed, flips, column, ends, released):
+                 placed, flips, column, source, ends, released):
     """The touching entries of the rows of particles i0..i1-1, in list order, into `placed` with each row's end in
     `ends`, and those to evaluate into `kept` (entry, particle; result column = position there); returns the
     number to evaluate. `column` gets, per entry of the block, the column its result would take. With
     `contacts.mirror`, an entry whose partner is a free particle of the block with an earlier row is not
     evaluated (`flips`): the partner's entry for the same pair was tested there and touches alike (the test is
-    symmetric bit for bit), and `particle_sums` reads that entry's column. An entry that does not touch has no
-    force; one whose spring still held something (the contact just ended) is released (`release_ended`).
-    The entries are written whether they touch or not, and the counts advance by the test's outcome: no branch
-    that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the bench bed). No
-    spring is written here: the springs of entries that neither touch nor just ended are zero already in
-    pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and
+    symmetric bit for bit), and `particle_sums` reads that entry's column. `source` gets, per touching entry (as
+    `placed`), the column its sum reads: taken here, where the partner's column is at hand, so that the sums read
+    one index instead of following the mirror and the column (history law: 1.03x on the pair work). An entry
+    that does not touch has no force; one whose spring still held something (the contact just ended) is released
+    (`release_ended`). The entries are written whether they touch or not, and the counts advance by the test's
+    outcome: no branch that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the
+    bench bed). No spring is written here: the springs of entries that neither touch nor just ended are zero already
+    in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and
     releasing in the same loop cost a third of the history law's pair work.
     A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
     byte per entry, set here to the test's outcome), an entry is a candidate where it held and no longer touches,
@@ -276,6 +279,9 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
                 placed[count] = k
                 flips[count] = flip
                 column[k - k0] = n_eval
+                # the column the sum reads: its own, or the partner entry's (tested in an earlier row of the block)
+                m = mirror[k] if mirrored else k
+                source[count] = column[(m if flip else k) - k0]
             kept[0, n_eval] = k
             kept[1, n_eval] = i
             n_eval += 1 if touches and not flip else 0
@@ -378,13 +384,12 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
 
 
 @njit(cache=True)
-def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flips, column, ends, released,
-                  results, pair_out, pair_slip, force, torque, energy, parts):
+def particle_sums(i0, i1, x, v_dash, bodies, field, kept, placed, flips, source, ends, released, results,
+                  pair_out, pair_slip, force, torque, energy, parts):
     """Per particle of the block: its body forces, then its contacts in list order; the springs back to their
     entries. A flipped entry reads its partner's result: the force and the spring times -1 (exact), n x F_t and
     the energy shares the same. The torque is -c n x F_t with i's own lever c in either case (Eq. 4)."""
-    radius, mirror, k0 = bodies.radius, contacts.mirror, contacts.start[i0]
-    mirrored = mirror.shape[0] > 0
+    radius = bodies.radius
     for i in range(i0, i1):
         if bodies.fixed[i]:
             force[i, 0] = force[i, 1] = force[i, 2] = 0.0
@@ -397,9 +402,7 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, placed, flip
             fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
         for q in range(ends[i - i0], ends[i - i0 + 1]):
             if MIRROR:
-                k, flip = placed[q], flips[q]
-                m = mirror[k] if mirrored else k  # loaded either way: a select below, not a branch per entry
-                c = column[(m if flip else k) - k0]
+                k, flip, c = placed[q], flips[q], source[q]
             else:  # every touching entry was evaluated, in list order
                 k, flip, c = kept[0, q], False, q
             sign = -1.0 if flip else 1.0
