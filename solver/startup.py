@@ -60,8 +60,7 @@ def compile_aside(jobs) -> int | None:
         return pid
     status = 0
     try:
-        for dispatcher, args in jobs:
-            dispatcher.compile(signature(*args))
+        compile_here(jobs)
     except BaseException:  # noqa: BLE001 - Ctrl-C, or a failure: the parent compiles whatever is missing itself
         status = 1
     finally:

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from numba import njit
 
 from compile_count import COUNTING
 from granval.scene import parse_scene
@@ -126,4 +127,13 @@ def test_the_helper_takes_every_job_unless_the_list_builder_is_new_here():
     assert aside == lists + passes[:1] and own == passes[1:]
     lists[0] = (Job({"sig": 1}), ())
     assert startup.shares(lists, passes) == (lists + passes, [])
-    assert startup.on_disk(build_neighbours) == os.path.exists(build_neighbours._cache._cache_file._index_path)
+
+def test_on_disk_sees_numbas_cache_index():
+    """A cached kernel that has been compiled or loaded here has its index on disk; a kernel compiled without the
+    cache, or something that is no dispatcher, has none."""
+    build_neighbours(np.zeros((2, 3)), np.ones(2), np.zeros(2, np.bool_), np.zeros(3), np.zeros(3), 0.0, False,
+                     np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+    assert startup.on_disk(build_neighbours)
+    uncached = njit(lambda a: a + 1.0)
+    uncached(1.0)
+    assert not startup.on_disk(uncached) and not startup.on_disk(Job({}))
