@@ -7,14 +7,16 @@ loops). The arrays are the engine's own (`engine.Model`, `engine.State`); nothin
   Field     the box and the body forces: periodic origin and lengths (0 = not periodic), gravity, the drag zone
   Law       the contact parameters of Eqs. 5-16 (scalars): stiffnesses, friction, the dampings for a free partner
             and for an infinite-mass one (a fixed particle or a wall)
-  Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index;
-            `mirror` (`neighbours.mirror_entries`, empty = not known) pairs each entry with the partner's entry of the
-            same pair, so that a pair of free particles can be evaluated once
+  Contacts  the full neighbour list (`neighbours.build_neighbours`): row i is start[i]:start[i+1] of index; per
+            block of `block` particles the entries each row tests (tested[tested_start[i]:tested_start[i+1]]: a
+            pair of free particles of one block at the earlier row only) and, with history, `mirror`
+            (`neighbours.twin_entries`) pairing such a pair's two entries, so that both copies of its spring are
+            written (`kernels.contacts_for` builds it all)
   Walls     plane and segment rows (`geometry`), and per particle the walls it can reach before the next rebuild
   Springs   the tangential springs read (in), written (out) and their rates (slip, RK2 only; empty = not wanted),
             per list entry (pair) and per particle and wall (wall); `pair_held` (one byte per list entry, empty = not
-            kept) marks the entries whose spring may hold something: kept by Verlet's steps (`kernels.advance`), so
-            the overlap test reads a byte per entry, not its spring's three doubles
+            kept) marks the entries whose spring may hold something: kept by Verlet's steps (`kernels.advance`) on
+            the entries the overlap test reads (`Contacts.tested`), so it reads a byte per entry, not three doubles
 """
 from __future__ import annotations
 
@@ -24,6 +26,6 @@ Bodies = namedtuple("Bodies", "radius mass inv_mass inv_inertia fixed")
 Field = namedtuple("Field", "box_lo box_len gravity drag_box drag_coefficient")
 Law = namedtuple("Law", "normal_stiffness tangential_stiffness friction normal_damping normal_damping_fixed "
                         "tangential_damping tangential_damping_fixed")
-Contacts = namedtuple("Contacts", "start index mirror")
+Contacts = namedtuple("Contacts", "start index mirror tested_start tested block")
 Walls = namedtuple("Walls", "planes segments count index")
 Springs = namedtuple("Springs", "pair_in pair_out pair_slip wall_in wall_out wall_slip pair_held")

@@ -26,7 +26,7 @@ from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
 from . import startup
-from .data import Bodies, Contacts, Field, Springs
+from .data import Bodies, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
 from .parameters import contact_parameters
@@ -188,8 +188,7 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
                       np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
     energy = np.zeros((len(state.x), 3))
-    # no mirror: for one evaluation its search (`kernels.contacts_for`) costs more than it saves; the same bits
-    contacts = Contacts(start, index, np.zeros(0, np.int64))
+    contacts = m.kernels.contacts_for(start, index, m.bodies.fixed)
     with threads_for(len(state.x)):
         m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
                                  springs, m.law, m.field, 0.0,

@@ -24,7 +24,7 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import build_neighbours, max_displacement_squared, mirror_entries
+from granval.solver.neighbours import build_neighbours, max_displacement_squared, twin_entries
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -45,9 +45,10 @@ PREDICT = VARIANT == PAPER  # the paper's laws see a full-step velocity, not Ver
 # arrays twice then, and reading one of them lets the compiler share the two sliding velocities of `laws.contact`
 SAME_DASH = not PREDICT
 RK2 = INTEGRATOR == 1
-# a pair of free particles of one block evaluated once (`compute_forces`): for the history law only, whose
-# evaluation is dear enough to pay for the mirror's search at every rebuild (bench bed: +7-13 %, discharging
-# channel +6 %; the static law gained 1-3 % before the rebuilds' cost)
+# a pair of free particles of one block is tested and evaluated once, at the earlier row, for both particles
+# (`compute_forces`); with history its spring's second copy, in the later row, is written through that row's
+# entry for the pair (`contacts.mirror`, searched at every rebuild: `neighbours.twin_entries`). The other laws
+# keep no springs and need no search
 MIRROR = HISTORY
 
 
@@ -57,39 +58,39 @@ DISSIPATED, RATE, ELASTIC = 0, 1, 2
 PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 
 
-# the pair pass works on blocks of particles, so its per-contact buffers stay in cache; with MIRROR a pair of free
-# particles of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the
-# contacts with 128 particles, 84 % with 512, 93 % with 1024), but the threads need blocks to share: a tenth of
-# the particles, between these bounds (`block_size`). Without it, blocks of the smallest size
+# the pair pass works on blocks of particles, so its per-contact buffers stay in cache; a pair of free particles
+# of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the contacts with
+# 128 particles, 84 % with 512, 93 % with 1024), but the threads need blocks to share: a tenth of the
+# particles, between these bounds (`block_size`; blocks of at most 512 ran the bench bed 0.86x on one thread)
 SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
-# what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), c_i n x F_t (3; with
-# MIRROR n x F_t, whose lever the particle pass applies, i's or the partner's), the energy terms (elastic, power,
-# cap loss), the updated spring (3) and its rate (3, RK2), and with MIRROR half the overlap for the "liggghts"
-# levers (R - overlap/2). Every further row is a further store in the vectorised loop: three more (each side's
-# torque) kept LLVM from vectorising it
+# what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), n x F_t (3, whose
+# lever the particle pass applies, i's and, for a pair of the block, the partner's), the energy terms (elastic,
+# power, cap loss), the updated spring (3) and its rate (3, RK2), and half the overlap for the "liggghts" levers
+# (R - overlap/2). Every further row is a further store in the vectorised loop: three more (each side's torque)
+# kept LLVM from vectorising it
 TORQUE, ENERGY, SPRING = 3, 6, 9
 SLIP = 12 if HISTORY else 9
 HALF_OVERLAP = SLIP + 3 if TRACK_SLIP else SLIP
-SHIFTED_LEVERS = MIRROR and ROTATION and VARIANT != PAPER
+SHIFTED_LEVERS = ROTATION and VARIANT != PAPER
 RESULTS = HALF_OVERLAP + 1 if SHIFTED_LEVERS else HALF_OVERLAP
 
 
 @njit(cache=True, parallel=prange_only())
 def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, law, field, dt_shear, force, torque,
-                   energy, parts=ALL, block=0):
+                   energy, parts=ALL):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
 
-    The particles go in blocks of `block` particles (0: `block_size`; one thread per block), each through three
-    passes over its rows of the full neighbour list: `overlap_test` places the entries that touch (in list order;
-    the springs of contacts that just ended are released), `pair_contact` evaluates those it marks for it with no
-    branch on the overlap, so the compiler vectorises it, and `particle_sums` adds, per particle, its body forces
-    and its contacts in list order. A pair is bitwise antisymmetric (`pair_contact`: from the partner's side the
-    force and the spring are the exact negatives, n x F_t and the energy shares the same), so with
-    `contacts.mirror` a pair of free particles of one block is evaluated once and its second entry reads the
-    result mirrored; a pair across blocks, or any pair without the mirror, is evaluated from both sides, to the
-    same bits (but for the sign of a force component that cancels to exactly zero, which changes no value). A
-    second loop adds the candidate walls (`wall_row`). Each particle's sums are its own, in a fixed order: no
-    atomics, the same bits for any thread count and any block size.
+    The particles go in blocks of `contacts.block` particles (`contacts_for`; one thread per block), each through
+    three passes over its rows of the full neighbour list: `overlap_test` keeps the entries that touch among those
+    the rows test (in list order; the springs of contacts that just ended are released), `pair_contact` evaluates
+    them with no branch on the overlap, so the compiler vectorises it, and `particle_sums` adds, per particle, its
+    body forces and its contacts in list order. A pair of free particles of one block is tested and evaluated
+    once, at the earlier row: the pair is bitwise antisymmetric (`pair_contact`: from the partner's side the force
+    and the spring are the exact negatives, n x F_t and the energy shares the same), so the sums give the partner
+    the negated force and spring and its own torque; a pair across blocks, or with a fixed particle, is evaluated
+    from each free side. A second loop adds the candidate walls (`wall_row`). Each block's sums are its own, in an
+    order fixed by the list and the block size (which depends on the particle count alone): no atomics, the same
+    bits for any thread count.
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same
     arrays (for the "liggghts" laws they must be: `SAME_DASH`; drag alone still reads v_dash). energy[i] (elastic
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
@@ -105,24 +106,18 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     inv_mass = bodies.inv_mass
     vd, wd = (v, w) if SAME_DASH else (v_dash, w_dash)
     n = x.shape[0]
-    block = block if block > 0 else block_size(n)
+    block = contacts.block
     for b in prange((n + block - 1) // block):
         i0 = b * block
         i1 = min(n, i0 + block)
-        k0 = contacts.start[i0]
-        size = contacts.start[i1] - k0 if parts & PAIRS else 0
-        kept = np.empty((2, size), np.int64)  # the entries to evaluate: entry, its particle
-        mirror_size = size if MIRROR else 0
-        placed = np.empty(mirror_size, np.int64)  # the touching entries in list order
-        flips = np.empty(mirror_size, np.bool_)  # its result is the partner entry's, to be mirrored
-        column = np.empty(mirror_size, np.int64)  # per entry of the block: the column of its result (if evaluated)
-        source = np.empty(mirror_size, np.int64)  # per touching entry: the column its sum reads
+        size = contacts.tested_start[i1] - contacts.tested_start[i0] if parts & PAIRS else 0
+        kept = np.empty((2, size), np.int64)  # the touching entries: entry, its particle
         ends = np.zeros(i1 - i0 + 1, np.int64)
         released = np.zeros(i1 - i0)
         n_eval = 0
         if parts & PAIRS:
             n_eval = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
-                                  dt_shear, kept, placed, flips, column, source, ends, released)
+                                  dt_shear, kept, ends, released)
         results = np.empty((RESULTS, n_eval))
         # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
         # function in here is reference-counted on every pass, and reading the positions to evaluate from a list
@@ -150,7 +145,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
                 results[SPRING, q], results[SPRING + 1, q], results[SPRING + 2, q] = res[9], res[10], res[11]
             if TRACK_SLIP:
                 results[SLIP, q], results[SLIP + 1, q], results[SLIP + 2, q] = res[12], res[13], res[14]
-        particle_sums(i0, i1, x, v_dash, bodies, field, kept, placed, flips, source, ends, released, results,
+        particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, released, results,
                       pair_out, pair_slip, force, torque, energy, parts)
     # the walls in a loop of their own: the few particles near a wall (a third in a bed) do not make the pair loop
     # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
@@ -170,15 +165,6 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
             energy[i, 0] += f[6]
             energy[i, 1] += f[7]
             energy[i, 2] += f[8]
-
-
-@inlined
-def block_size(n):
-    """The force kernel's block for n particles: with MIRROR a tenth of them, within SMALLEST_BLOCK..LARGEST_BLOCK,
-    else SMALLEST_BLOCK. It depends on n alone, not on the threads; and the bits on neither (`compute_forces`)."""
-    if not MIRROR:
-        return SMALLEST_BLOCK
-    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 10))
 
 
 @inlined
@@ -221,36 +207,38 @@ def separation(i, j, x, box_len):
 
 # overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
 # kept the compiler from vectorising it
+@inlined
+def block_size(n):
+    """The force kernel's block for n particles: a tenth of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
+    on n alone, not on the threads, so the bits depend on neither."""
+    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 10))
+
+
+@inlined
+def scattered(i, j, i1, inv_mass, twin, k):
+    """Whether entry k (i lists j) is a pair of one block evaluated once, at i's row, for both: j a free particle
+    of the block with a later row (and, with MIRROR, its entry for the pair known)."""
+    inside = (j > i) & (j < i1) & (inv_mass[j] != 0.0)
+    if MIRROR:
+        inside = inside & (twin[k] >= 0)
+    return inside
+
+
 @njit(cache=True)
 def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept,
-                 placed, flips, column, source, ends, released):
-    """The touching entries of the rows of particles i0..i1-1, in list order, into `placed` with each row's end in
-    `ends`, and those to evaluate into `kept` (entry, particle; result column = position there); returns the
-    number to evaluate. `column` gets, per entry of the block, the column its result would take. With
-    `contacts.mirror`, an entry whose partner is a free particle of the block with an earlier row is not
-    evaluated (`flips`): the partner's entry for the same pair was tested there and touches alike (the test is
-    symmetric bit for bit), and `particle_sums` reads that entry's column. `source` gets, per touching entry (as
-    `placed`), the column its sum reads: taken here, where the partner's column is at hand, so that the sums read
-    one index instead of following the mirror and the column (history law: 1.03x on the pair work). An entry
-    that does not touch has no force; one whose spring still held something (the contact just ended) is released
-    (`release_ended`). The entries are written whether they touch or not, and the counts advance by the test's
-    outcome: no branch that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the
-    bench bed). No spring is written here: the springs of entries that neither touch nor just ended are zero already
-    in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and
-    releasing in the same loop cost a third of the history law's pair work.
-    A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
-    byte per entry, set here to the test's outcome), an entry is a candidate where it held and no longer touches,
-    and `release_ended` skips the candidates whose spring is zero, so the released set is the same as from reading
-    every spring (the bits too), for a byte read per entry instead of 24."""
-    radius, fixed, index, mirror = bodies.radius, bodies.fixed, contacts.index, contacts.mirror
-    k0 = contacts.start[i0]
-    count = n_eval = 0
+                 ends, released):
+    """The touching entries among the tested entries of the rows of particles i0..i1-1 (`contacts.tested`: a pair
+    of free particles of one block is tested at the earlier row only), in list order, into `kept` (entry,
+    particle) with each row's end in `ends`; returns their number. An entry that does not touch has no force; one
+    whose spring still held something (the contact just ended) is released (`release_ended`). The entries are
+    written whether they touch or not, and the count advances by the test's outcome: no branch that a contact
+    pattern could mispredict."""
+    radius, fixed, index, tested = bodies.radius, bodies.fixed, contacts.index, contacts.tested
+    tested_start = contacts.tested_start
+    count = 0
     n_ended = np.int64(0)  # not Literal[int](0): one signature of release_ended
-    ended = np.empty(contacts.start[i1] - k0 if HISTORY else 0, np.int64)
+    ended = np.empty(tested_start[i1] - tested_start[i0] if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
-    mirrored = mirror.shape[0] > 0
-    # particle i's values and the box in locals, the partner read with an unsigned index (no wraparound code for
-    # a negative one): the loop's arrays no longer spill its registers (bench bed: 8 % of the pair work)
     lx, ly, lz = field.box_len[0], field.box_len[1], field.box_len[2]
     for i in range(i0, i1):
         ends[i - i0] = count
@@ -258,7 +246,8 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
             continue
         ri = radius[i]
         xi, yi, zi = x[i, 0], x[i, 1], x[i, 2]
-        for k in range(contacts.start[i], contacts.start[i + 1]):
+        for t in range(tested_start[i], tested_start[i + 1]):
+            k = tested[t]
             j = index[k]
             ju = np.uint64(j)
             dx, dy, dz = xi - x[ju, 0], yi - x[ju, 1], zi - x[ju, 2]
@@ -270,21 +259,8 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
             rj = radius[ju]
             rsum = ri + rj
             touches = r2 < rsum * rsum
-            # the partner is a free particle of the block with an earlier row: its entry for the pair was tested
-            # there alike and, if it touches, evaluated (the block is checked here too: a caller's `block` may
-            # differ from the one the mirror was built for)
-            flip = False
-            if MIRROR:
-                flip = mirrored and (j >= i0) & (j < i) & (mirror[k] >= 0)
-                placed[count] = k
-                flips[count] = flip
-                column[k - k0] = n_eval
-                # the column the sum reads: its own, or the partner entry's (tested in an earlier row of the block)
-                m = mirror[k] if mirrored else k
-                source[count] = column[(m if flip else k) - k0]
-            kept[0, n_eval] = k
-            kept[1, n_eval] = i
-            n_eval += 1 if touches and not flip else 0
+            kept[0, count] = k
+            kept[1, count] = i
             count += 1 if touches else 0
             if HISTORY:  # a spring that still holds something on an entry that no longer touches: it just ended
                 if flagged:
@@ -298,16 +274,17 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     if HISTORY:
         release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
                       released)
-    return n_eval
+    return count
 
 
 @inlined
 def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, field, dt_shear, ended, n_ended,
                   released):
-    """The contacts of the block that ended since the last evaluation (list entries, in list order): what each
-    spring held is lost (`laws.released_spring`, half of it booked on each side of a free pair) and the spring
-    zeroed. Apart from the test's loop, so that its rare work does not weigh on every entry."""
-    radius, fixed = bodies.radius, bodies.fixed
+    """The contacts of the block that ended since the last evaluation (tested entries, in list order): what each
+    spring held is lost (`laws.released_spring`, half of it booked on each side of a free pair, both halves here
+    for a pair of the block evaluated once) and the spring zeroed, both copies. Apart from the test's loop, so
+    that its rare work does not weigh on every entry."""
+    radius, fixed, twin = bodies.radius, bodies.fixed, contacts.mirror
     e = 0
     for i in range(i0, i1):
         ri = radius[i]
@@ -322,20 +299,135 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
             rj = radius[j]
             ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
             share = 1.0 if fixed[j] else 0.5
-            released[i - i0] += share * released_spring(
+            lost = share * released_spring(
                 law.tangential_stiffness, pair_in[k, 0], pair_in[k, 1], pair_in[k, 2], dx / r, dy / r, dz / r,
                 v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0],
                 ci * w[i, 1] + cj * w[j, 1], ci * w[i, 2] + cj * w[j, 2], dt_shear)
+            released[i - i0] += lost
             pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
+            if scattered(i, j, i1, bodies.inv_mass, twin, k):
+                released[j - i0] += lost
+                m = twin[k]
+                pair_out[m, 0] = pair_out[m, 1] = pair_out[m, 2] = 0.0
+
+
+@njit(cache=True)
+def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, released, results, pair_out, pair_slip,
+                  force, torque, energy, parts):
+    """Per particle of the block: its body forces, what the earlier rows of the block gave it, then its own
+    touching entries in list order; the springs back to their entries. An entry of a pair of the block evaluated
+    once (`scattered`) gives the partner the opposite force and spring (times -1: exact), the same n x F_t (the
+    torque -c n x F_t with the partner's lever, Eq. 4) and the same energy shares; its sums take them when its
+    row comes. The order of every sum is fixed by the list and the block: the same bits for any thread count."""
+    radius, inv_mass, index, twin = bodies.radius, bodies.inv_mass, contacts.index, contacts.mirror
+    given = np.zeros((i1 - i0, 9))  # from the earlier rows: force, torque, energy terms
+    for i in range(i0, i1):
+        li = i - i0
+        if bodies.fixed[i]:
+            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+            energy[i, 0] = energy[i, 1] = energy[i, 2] = 0.0
+            continue
+        fx = fy = fz = power = 0.0
+        if parts & BODY_AND_WALLS:
+            fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
+        fx += given[li, 0]
+        fy += given[li, 1]
+        fz += given[li, 2]
+        tx, ty, tz = given[li, 3], given[li, 4], given[li, 5]
+        elastic = given[li, 6]
+        power += given[li, 7]
+        loss = released[li] + given[li, 8]
+        ri = radius[i]
+        for q in range(ends[li], ends[li + 1]):
+            k = kept[0, q]
+            j = index[k]
+            gx, gy, gz = results[0, q], results[1, q], results[2, q]
+            fx += gx
+            fy += gy
+            fz += gz
+            cx = cy = cz = half = 0.0
+            if ROTATION:
+                cx, cy, cz = results[TORQUE, q], results[TORQUE + 1, q], results[TORQUE + 2, q]
+                half = results[HALF_OVERLAP, q] if SHIFTED_LEVERS else 0.0
+                lever = ri - half if SHIFTED_LEVERS else ri
+                tx -= lever * cx
+                ty -= lever * cy
+                tz -= lever * cz
+            e0, e1, e2 = results[ENERGY, q], results[ENERGY + 1, q], results[ENERGY + 2, q]
+            elastic += e0
+            power += e1
+            loss += e2
+            if HISTORY:
+                pair_out[k, 0] = results[SPRING, q]
+                pair_out[k, 1] = results[SPRING + 1, q]
+                pair_out[k, 2] = results[SPRING + 2, q]
+            if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
+                pair_slip[k, 0] = results[SLIP, q]
+                pair_slip[k, 1] = results[SLIP + 1, q]
+                pair_slip[k, 2] = results[SLIP + 2, q]
+            if scattered(i, j, i1, inv_mass, twin, k):
+                lj = j - i0
+                given[lj, 0] -= gx
+                given[lj, 1] -= gy
+                given[lj, 2] -= gz
+                if ROTATION:
+                    lever_j = radius[j] - half if SHIFTED_LEVERS else radius[j]
+                    given[lj, 3] -= lever_j * cx
+                    given[lj, 4] -= lever_j * cy
+                    given[lj, 5] -= lever_j * cz
+                given[lj, 6] += e0
+                given[lj, 7] += e1
+                given[lj, 8] += e2
+                if HISTORY:
+                    m = twin[k]
+                    pair_out[m, 0] = -results[SPRING, q]
+                    pair_out[m, 1] = -results[SPRING + 1, q]
+                    pair_out[m, 2] = -results[SPRING + 2, q]
+                if TRACK_SLIP and pair_slip.shape[0] > 0:
+                    m = twin[k]
+                    pair_slip[m, 0] = -results[SLIP, q]
+                    pair_slip[m, 1] = -results[SLIP + 1, q]
+                    pair_slip[m, 2] = -results[SLIP + 2, q]
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+        if ROTATION:
+            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
+        energy[i, 0], energy[i, 1], energy[i, 2] = elastic, power, loss
+
+
+@njit(cache=True)
+def contacts_for(start, index, fixed, block=0):
+    """The list (start, index) as the force kernel takes it: per block of particles (`block_size` unless given),
+    the entries each row tests (`tested_start`, `tested`: a pair of free particles of one block at the earlier
+    row only, and with MIRROR only where the later row lists the pair too), and with MIRROR, per tested entry of
+    such a pair, the later row's entry for it (`mirror`, else -1), which gets the spring's second copy. Built at
+    every rebuild and when `advance` starts."""
+    n = start.shape[0] - 1
+    block = block if block > 0 else block_size(n)
+    twin = twin_entries(start, index, fixed, block) if MIRROR else np.zeros(0, np.int64)
+    tested_start = np.empty(n + 1, np.int64)
+    tested = np.empty(index.shape[0], np.int64)
+    count = 0
+    for i in range(n):
+        tested_start[i] = count
+        first = i - i % block
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            later = (j >= first) & (j < i) & (not fixed[j])  # a pair tested at j's row
+            if MIRROR:
+                later = later & (twin[k] >= 0)
+            tested[count] = k
+            count += 0 if later else 1
+    tested_start[n] = count
+    return Contacts(start, index, twin, tested_start, tested[:count].copy(), block)
 
 
 @inlined
 def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, spring, law, dt_shear):
     """The contact of a touching list entry, particle i and its partner j, from scalars and tuples of them (x_i -
     x_j before the minimum image, the box lengths, radii, masses, v_i - v_j, both spins, the same for the dashpots'
-    state, the spring): force on i (3), c_i n x F_t (3: the torque on i is its negative; with MIRROR n x F_t, the
-    torque being -c_i times it on i, -c_j on j), i's share of the energy terms (3, j's the same), the updated
-    spring (3), its rate (3, RK2) and half the overlap (for the "liggghts" levers c = R - overlap/2).
+    state, the spring): force on i (3), n x F_t (3: the torque being -c_i times it on i, -c_j on j), i's share
+    of the energy terms (3, j's the same), the updated spring (3), its rate (3, RK2) and half the overlap (for
+    the "liggghts" levers c = R - overlap/2).
 
     Evaluated from i's side: separation x_i - x_j, n from j to i. From j's side every input is the exact negative
     (or the same value: m*, |F_n|, the lever sum c_i w_i + c_j w_j), and IEEE arithmetic rounds -a as -(a), so j's
@@ -376,63 +468,11 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
     res = contact(TANGENTIAL, VARIANT, dx * inv_r, dy * inv_r, dz * inv_r, overlap, vr[0], vr[1], vr[2], wx, wy, wz,
                   dr[0], dr[1], dr[2], dwx, dwy, dwz, m_eff, law.normal_stiffness, damping_n,
                   law.tangential_stiffness, damping_t, law.friction, spring[0], spring[1], spring[2], dt_shear)
-    # Eq. 4: -c_i n x F_t on i, -c_j n x F_t on j (the sign is the particle pass's; with MIRROR the lever too, since
-    # a mirrored entry needs the partner's)
-    lever = 1.0 if MIRROR else ci
+    # Eq. 4: -c_i n x F_t on i, -c_j n x F_t on j (the sign and the levers are the particle pass's: a pair of one
+    # block is evaluated once for both sides)
+    lever = 1.0  # the particle pass applies each side's lever
     return (res[0], res[1], res[2], lever * res[3], lever * res[4], lever * res[5], share * res[12], share * res[13],
             share * res[14], res[6], res[7], res[8], res[9], res[10], res[11], half_overlap)
-
-
-@njit(cache=True)
-def particle_sums(i0, i1, x, v_dash, bodies, field, kept, placed, flips, source, ends, released, results,
-                  pair_out, pair_slip, force, torque, energy, parts):
-    """Per particle of the block: its body forces, then its contacts in list order; the springs back to their
-    entries. A flipped entry reads its partner's result: the force and the spring times -1 (exact), n x F_t and
-    the energy shares the same. The torque is -c n x F_t with i's own lever c in either case (Eq. 4)."""
-    radius = bodies.radius
-    for i in range(i0, i1):
-        if bodies.fixed[i]:
-            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
-            energy[i, 0] = energy[i, 1] = energy[i, 2] = 0.0
-            continue
-        fx = fy = fz = tx = ty = tz = 0.0
-        elastic = power = 0.0
-        loss = released[i - i0]
-        if parts & BODY_AND_WALLS:
-            fx, fy, fz, power = body_force(i, x, v_dash, bodies, field)
-        for q in range(ends[i - i0], ends[i - i0 + 1]):
-            if MIRROR:
-                k, flip, c = placed[q], flips[q], source[q]
-            else:  # every touching entry was evaluated, in list order
-                k, flip, c = kept[0, q], False, q
-            sign = -1.0 if flip else 1.0
-            fx += sign * results[0, c]
-            fy += sign * results[1, c]
-            fz += sign * results[2, c]
-            if ROTATION:
-                # with MIRROR i's lever: c_i on its own entry, c_j on the partner's (i is j there); without, the
-                # contact loop applied it (1.0 times a value is that value: it folds away)
-                lever = 1.0
-                if MIRROR:
-                    lever = radius[i] - results[HALF_OVERLAP, c] if SHIFTED_LEVERS else radius[i]
-                tx -= lever * results[TORQUE, c]
-                ty -= lever * results[TORQUE + 1, c]
-                tz -= lever * results[TORQUE + 2, c]
-            elastic += results[ENERGY, c]
-            power += results[ENERGY + 1, c]
-            loss += results[ENERGY + 2, c]
-            if HISTORY:
-                pair_out[k, 0] = sign * results[SPRING, c]
-                pair_out[k, 1] = sign * results[SPRING + 1, c]
-                pair_out[k, 2] = sign * results[SPRING + 2, c]
-            if TRACK_SLIP and pair_slip.shape[0] > 0:  # empty: the caller does not want the rates
-                pair_slip[k, 0] = sign * results[SLIP, c]
-                pair_slip[k, 1] = sign * results[SLIP + 1, c]
-                pair_slip[k, 2] = sign * results[SLIP + 2, c]
-        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
-        if ROTATION:
-            torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
-        energy[i, 0], energy[i, 1], energy[i, 2] = elastic, power, loss
 
 
 # the walls' two helpers keep Numba's inliner (`wall_row`)
@@ -640,7 +680,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.zeros((x.shape[0], 3))
     held = held_springs(nbr[2]) if not RK2 else np.zeros(0, np.uint8)  # Heun's stages read the springs
-    contacts = contacts_for(nbr[0], nbr[1])
+    contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
     for step in range(n_steps):
         if not RK2:
             # a step's last half kick is done by the next step's first pass (one pass over the particles, one
@@ -650,7 +690,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
                 held = held_springs(nbr[2])
-                contacts = contacts_for(nbr[0], nbr[1])
+                contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
                 rebuilds += 1
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
@@ -672,21 +712,11 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             if max_displacement_squared(x, x_built, bodies.fixed, field.box_len) > trigger:
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
-                contacts = contacts_for(nbr[0], nbr[1])
+                contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
                 rebuilds += 1
             heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
                       budget)
     return nbr, rebuilds
-
-
-@njit(cache=True)
-def contacts_for(start, index):
-    """The list (start, index) as the force kernel takes it, with the mirror of its pairs for the kernel's blocks
-    (`neighbours.mirror_entries`, `block_size`; empty unless MIRROR). Built at every rebuild and when `advance`
-    starts."""
-    n = start.shape[0] - 1
-    mirror = mirror_entries(start, index, block_size(n)) if MIRROR else np.zeros(0, np.int64)
-    return Contacts(start, index, mirror)
 
 
 @njit(cache=True)

@@ -269,23 +269,30 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
 
 
 @njit(cache=True, parallel=prange_only())
-def mirror_entries(start, index, block):
-    """Per list entry (i lists j), the entry of the same pair in j's row (j lists i) where j is a free particle of
-    i's block (of `block` particles) with an earlier row, else -1: the force kernel evaluates such a pair once,
-    at j's entry, and gives i's entry the mirrored result. Rows of one block are close in memory, so the search
+def twin_entries(start, index, fixed, block):
+    """Per list entry (i lists j), the entry of the same pair in j's row (j lists i) where i and j are free
+    particles of one block (of `block` particles), else -1. Each pair is searched once, from the earlier row,
+    which writes both entries (no other row writes them). Rows of one block are close in memory, so the search
     of j's row is short and cached."""
-    mirror = np.empty(index.shape[0], np.int64)
-    for i in prange(start.shape[0] - 1):
-        first = i - i % block
+    n = start.shape[0] - 1
+    twin = np.empty(index.shape[0], np.int64)
+    for i in prange(n):
+        for k in range(start[i], start[i + 1]):
+            twin[k] = -1
+    for i in prange(n):
+        if fixed[i]:
+            continue
+        last = min(n, i - i % block + block)
         for k in range(start[i], start[i + 1]):
             j = index[k]
-            mirror[k] = -1
-            if first <= j < i:
-                for m in range(start[j], start[j + 1]):
-                    if index[m] == i:
-                        mirror[k] = m
-                        break
-    return mirror
+            if (j > i) & (j < last):
+                if not fixed[j]:
+                    for m in range(start[j], start[j + 1]):
+                        if index[m] == i:
+                            twin[k] = m
+                            twin[m] = k
+                            break
+    return twin
 
 
 @njit(cache=True)

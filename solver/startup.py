@@ -4,7 +4,7 @@ Numba compiles one function at a time in a process (a global lock), so a new sce
 core, about half of it Numba's own passes and half LLVM, spread over some 130 compiled functions (docs/
 performance.md, "Session 13"). The two big pieces do not depend on each other: the force kernel
 (`kernels.compute_forces`, compiled here by an evaluation on an empty neighbour list) and what else a Verlet step
-calls (the list builder, the half kicks and drift, the rebuild, the mirror). A forked helper compiles the second
+calls (the list builder, the half kicks and drift, the rebuild). A forked helper compiles the second
 into Numba's disk cache while this process compiles the first; afterwards this process loads the helper's work
 from the cache, as a later run would. The machine code is the same either way, so are the bits.
 
@@ -110,12 +110,12 @@ def empty_list(n: int) -> tuple:
 def step_jobs(model, state, first_list) -> tuple[list, list]:
     """What a step of `kernels.advance` calls besides the force kernel, with values of the types it passes (those
     of `state`, a State of `model`), as (list jobs, pass jobs): the list builder as the engine's first build calls
-    it (`first_list`: dispatcher and arguments), the rebuild and the mirror; then Verlet's passes (the fused
-    kick and drift first) or Heun's displacement test, and the springs' marks. A type that differs from the real
-    call's only costs that function's compile in this process (tests/test_solver_startup.py counts them)."""
+    it (`first_list`: dispatcher and arguments) and the rebuild; then Verlet's passes (the fused kick and drift
+    first) or Heun's displacement test, and the springs' marks. The blocks' tested entries (`kernels.contacts_for`)
+    are not among them: the force kernel's evaluation here builds them. A type that differs from the real call's
+    only costs that function's compile in this process (tests/test_solver_startup.py counts them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
-    list_jobs = [first_list, (k.rebuild, (s.x, model.bodies, model.field, model.skin, nbr, s.x_built)),
-                 (k.contacts_for, (nbr[0], nbr[1]))]
+    list_jobs = [first_list, (k.rebuild, (s.x, model.bodies, model.field, model.skin, nbr, s.x_built))]
     if model.effects.integrator == 1:  # RK2 (Heun)
         from .neighbours import max_displacement_squared
         return list_jobs, [(max_displacement_squared, (s.x, s.x_built, model.fixed, model.box_len))]

@@ -150,8 +150,7 @@ def contacts_now(model, state) -> int:
     beside each rate, because a scene can lose its contacts while it is timed: the bed without walls falls
     apart within a few hundred steps (48,812 -> 630 touching entries in its first 500), so its rate measures the
     list and the integration, not the contact law."""
-    from granval.solver.data import Contacts
-    contacts = Contacts(state.nbr[0], state.nbr[1], np.zeros(0, np.int64))  # the test reads no mirror
+    contacts = model.kernels.contacts_for(state.nbr[0], state.nbr[1], model.bodies.fixed)
     return int(model.kernels.touching(state.x, model.bodies, contacts, model.field))
 
 
@@ -183,7 +182,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     n = max(1, steps // 4)
     out = {}
     start, entries, shear = s.nbr
-    contacts = k.contacts_for(start, entries)  # as Verlet's steps have it
+    contacts = k.contacts_for(start, entries, m.bodies.fixed)  # as Verlet's steps have it
     walls = m.walls(s.x_built)
     # the springs' marks as Verlet's steps keep them (`kernels.held_springs`), so the pair work is the steps' own
     springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),

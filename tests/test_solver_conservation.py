@@ -90,9 +90,9 @@ def test_cell_list_forces_equal_brute_force(periodic):
     m = model
     springs = Springs(np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)), np.zeros((0, 3)),
                       state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
-    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies,
-                             m.kernels.contacts_for(brute_start, brute_index), m.walls(state.x), springs, m.law,
-                             m.field, 0.0, force, torque, np.zeros((n, 3)))
+    contacts = m.kernels.contacts_for(brute_start, brute_index, m.bodies.fixed)
+    m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
+                             springs, m.law, m.field, 0.0, force, torque, np.zeros((n, 3)))
     in_contact = np.abs(force).sum(axis=1) > 0
     assert in_contact.sum() > n / 4
     np.testing.assert_allclose(state.force, force, rtol=0, atol=1e-12 * np.abs(force).max())

@@ -25,8 +25,9 @@ def evaluate(m, s, shear, held):
     """One force evaluation at the state's positions with the springs `shear` (in place) and the marks `held`."""
     force, torque, energy = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3))
     springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)), held)
-    m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, m.kernels.contacts_for(s.nbr[0], s.nbr[1]),
-                             m.walls(s.x), springs, m.law, m.field, m.timestep.dt, force, torque, energy)
+    contacts = m.kernels.contacts_for(s.nbr[0], s.nbr[1], m.bodies.fixed)
+    m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts, m.walls(s.x), springs, m.law, m.field,
+                             m.timestep.dt, force, torque, energy)
     return force, energy
 
 
@@ -46,7 +47,8 @@ def test_an_ended_contact_is_released_alike_with_and_without_marks():
     assert (e_plain[:, 2] > 0).all()                      # the energy the spring held, booked as lost
     assert np.array_equal(e_marked, e_plain) and np.array_equal(f_marked, f_plain)
     assert not plain.any() and not marked.any()           # both springs zeroed
-    assert held.tolist() == [0, 0]                        # the marks now say: not touching
+    # the marks now say: not touching (the pair is tested at its first bead's entry, `kernels.contacts_for`)
+    assert held[0] == 0
 
 
 def test_a_touching_entry_with_a_zero_spring_releases_nothing():
@@ -54,8 +56,8 @@ def test_a_touching_entry_with_a_zero_spring_releases_nothing():
     shear = np.zeros((2, 3))
     held = m.kernels.held_springs(shear)
     evaluate(m, s, shear, held)                           # touching: marked, but a head-on pair loads no spring
-    assert held.tolist() == [1, 1] and not shear.any()
+    assert held[0] == 1 and not shear.any()               # (the pair's tested entry, as above)
     s.x[0, 1] += 4e-6                                     # now apart
     _, energy = evaluate(m, s, shear, held)
-    assert held.tolist() == [0, 0]
+    assert held[0] == 0
     assert np.array_equal(energy[:, 2], np.zeros(2))      # nothing held, nothing lost

@@ -1,21 +1,23 @@
-"""A pair of free particles of one block is evaluated once, and the partner's entry reads the result mirrored
-(`neighbours.mirror_entries`, `kernels.compute_forces`). That may change no bit: forces, torques, energy shares,
-springs and their rates must be those of evaluating every entry from its own side, for any block size, with the
-paper's levers (R) and LIGGGHTS' (R - overlap/2), polydisperse beads, fixed partners and periodic images."""
+"""A pair of free particles of one block is tested and evaluated once, at the earlier row, for both particles
+(`kernels.contacts_for`, `neighbours.twin_entries`, `kernels.compute_forces`). The pair's law is bitwise
+antisymmetric, so the springs (both copies) and their rates are the very bits of evaluating every entry from its
+own side (blocks of one particle), and the forces, torques and energy shares differ only by the order of their
+sums; for both tangential laws, the paper's levers (R) and LIGGGHTS' (R - overlap/2), polydisperse beads, fixed
+partners and periodic images."""
 import numpy as np
 import pytest
 
 from granval.scene import parse_scene
-from granval.solver.data import Contacts, Springs
+from granval.solver.data import Springs
 from granval.solver.engine import advance, build_model, initial_state
-from granval.solver.neighbours import mirror_entries
+from granval.solver.neighbours import twin_entries
 from scene_text import scene_toml
 
 R = 0.0015
 
 
-def cloud(variant, integrator, periodic, n=343, seed=5):
-    """A dense polydisperse cloud (every seventh bead fixed), random velocities and spins, the history law."""
+def cloud(variant, integrator, periodic, tangential="history", n=343, seed=5):
+    """A dense polydisperse cloud (every seventh bead fixed), random velocities and spins."""
     rng = np.random.default_rng(seed)
     side = round(n ** (1 / 3))
     spacing = 2.05 * R
@@ -25,76 +27,94 @@ def cloud(variant, integrator, periodic, n=343, seed=5):
     particles = [dict(position=p, velocity=rng.normal(0, 0.2, 3), angular_velocity=rng.normal(0, 80, 3), radius=r,
                       fixed=(q % 7 == 3)) for q, (p, r) in enumerate(zip(pos, rad))]
     box = ((0.0, 0.0, 0.0), (side * spacing,) * 3, (True, True, True)) if periodic else None
-    return scene_toml(particles=particles, variant=variant, tangential="history", integrator=integrator,
+    return scene_toml(particles=particles, variant=variant, tangential=tangential, integrator=integrator,
                       restitution=0.9, friction=0.3, box=box, duration=3e-3, output_interval=3e-4)
 
 
-def loaded(variant, integrator, periodic):
+def loaded(variant, integrator, periodic, tangential="history"):
     """The cloud after 40 steps: its springs loaded, some contacts sliding."""
-    m = build_model(parse_scene(cloud(variant, integrator, periodic)))
+    m = build_model(parse_scene(cloud(variant, integrator, periodic, tangential)))
     s = initial_state(m)
     advance(m, s, 40)
     return m, s
 
 
-def evaluate(m, s, contacts, block):
-    """One evaluation with springs advancing by dt; the bytes of everything it writes."""
-    n, shear = len(s.x), s.nbr[2]
+def evaluate(m, s, block):
+    """One evaluation with springs advancing by dt, in blocks of `block` particles: what it writes."""
+    n, (start, index, shear) = len(s.x), s.nbr
     out, slip = shear.copy(), np.zeros_like(shear) if m.effects.integrator == 1 else np.zeros((0, 3))
     force, torque, energy = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
     springs = Springs(shear, out, slip, s.wall_shear, s.wall_shear.copy(), np.zeros((0, 0, 3)),
                       np.zeros(0, np.uint8))
+    contacts = m.kernels.contacts_for(start, index, m.bodies.fixed, block)
     m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts, m.walls(s.x), springs, m.law, m.field,
-                             m.timestep.dt, force, torque, energy, m.kernels.ALL, block)
-    return {name: a.tobytes() for name, a in dict(force=force, torque=torque, energy=energy, springs=out,
-                                                   slip=slip).items()}, out
+                             m.timestep.dt, force, torque, energy)
+    return dict(force=force, torque=torque, energy=energy, springs=out, slip=slip), contacts
 
 
-def brute_mirror(start, index, block):
-    """mirror_entries as its docstring states it, by a search over all entries."""
-    owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
-    entry = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(owner, index))}
-    return np.array([entry[(j, i)] if i - i % block <= j < i and (j, i) in entry else -1
-                     for i, j in zip(owner.tolist(), index.tolist())], np.int64)
+def owners(start):
+    return np.repeat(np.arange(len(start) - 1), np.diff(start))
+
+
+def brute_twins(start, index, fixed, block):
+    """twin_entries as its docstring states it, by a search over all entries."""
+    entry = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(owners(start), index))}
+    return np.array([entry[(j, i)] if (i // block == j // block and i != j and not fixed[i] and not fixed[j]
+                                       and (j, i) in entry) else -1
+                     for i, j in zip(owners(start).tolist(), index.tolist())], np.int64)
 
 
 @pytest.mark.parametrize("block", [1, 8, 100, 343])
-def test_mirror_pairs_each_entry_with_the_partners_entry_in_its_block(block):
+def test_twins_pair_the_two_entries_of_a_pair_of_one_block(block):
     m = build_model(parse_scene(cloud("paper", "verlet", periodic=True)))
     start, index, _ = initial_state(m).nbr
-    mirror = mirror_entries(start, index, block)
-    np.testing.assert_array_equal(mirror, brute_mirror(start, index, block))
-    owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
-    paired = mirror >= 0
-    assert np.array_equal(index[mirror[paired]], owner[paired])  # the entry found lists the particle back
+    twin = twin_entries(start, index, m.fixed, block)
+    np.testing.assert_array_equal(twin, brute_twins(start, index, m.fixed, block))
+    paired = twin >= 0
+    assert np.array_equal(twin[twin[paired]], np.flatnonzero(paired))  # each the other's twin
+    assert np.array_equal(index[twin[paired]], owners(start)[paired])  # the entry found lists the particle back
     assert (paired.sum() > 0) == (block > 1)
     assert not paired[m.fixed[index]].any()  # a fixed partner lists nothing: evaluated from the free side alone
 
 
-@pytest.mark.parametrize("variant, integrator, periodic", [("paper", "verlet", False), ("paper", "verlet", True),
-                                                            ("liggghts", "verlet", True), ("paper", "rk2", True)])
-def test_a_pair_evaluated_once_gives_the_bits_of_both_sides(variant, integrator, periodic):
-    m, s = loaded(variant, integrator, periodic)
-    start, index, _ = s.nbr
-    n = len(s.x)
-    reference, springs = evaluate(m, s, Contacts(start, index, np.zeros(0, np.int64)), block=0)
-    assert np.count_nonzero(np.abs(springs).sum(axis=1)) > n  # loaded springs: the history is exercised
-    assert np.count_nonzero(np.frombuffer(reference["torque"])) > n
-    for block in (1, 7, 64, n, 0):
-        size = block if block > 0 else m.kernels.block_size(n)
-        mirror = mirror_entries(start, index, size)
-        if block == 0:  # as Verlet's and Heun's steps have it
-            np.testing.assert_array_equal(m.kernels.contacts_for(start, index).mirror, mirror)
-        if size >= 64:
-            assert (mirror >= 0).sum() > 0.3 * len(index)  # most pairs are evaluated once
-        got, _ = evaluate(m, s, Contacts(start, index, mirror), block)
-        for name in reference:
-            assert got[name] == reference[name], f"{name} differs with blocks of {block}"
-
-
-def test_the_static_law_keeps_no_mirror():
-    """MIRROR is the history law's alone: the static law's evaluation is too cheap to pay for the search."""
-    m = build_model(parse_scene(cloud("paper", "verlet", periodic=False).replace('tangential = "history"',
-                                                                                 'tangential = "static"')))
+@pytest.mark.parametrize("tangential", ["history", "static"])
+@pytest.mark.parametrize("block", [1, 8, 100])
+def test_each_row_tests_its_entries_but_the_pairs_an_earlier_row_of_its_block_tests(tangential, block):
+    m = build_model(parse_scene(cloud("paper", "verlet", periodic=True, tangential=tangential)))
     start, index, _ = initial_state(m).nbr
-    assert not m.kernels.MIRROR and m.kernels.contacts_for(start, index).mirror.size == 0
+    c = m.kernels.contacts_for(start, index, m.fixed, block)
+    owner = owners(start)
+    earlier = (index // block == owner // block) & (index < owner) & ~m.fixed[index]
+    np.testing.assert_array_equal(c.tested, np.flatnonzero(~earlier))  # in list order
+    np.testing.assert_array_equal(c.tested_start, np.searchsorted(c.tested, start))
+    assert c.block == block and (earlier.sum() > 0) == (block > 1)
+    pairs = {frozenset((int(owner[k]), int(index[k]))) for k in c.tested}
+    assert pairs == {frozenset((int(i), int(j))) for i, j in zip(owner, index)}  # every pair still tested
+    if tangential == "static":
+        assert c.mirror.size == 0  # no springs, no second copy to write: no search
+    else:
+        np.testing.assert_array_equal(c.mirror, twin_entries(start, index, m.fixed, block))
+
+
+@pytest.mark.parametrize("tangential, variant, integrator, periodic", [
+    ("history", "paper", "verlet", False), ("history", "paper", "verlet", True),
+    ("history", "liggghts", "verlet", True), ("history", "paper", "rk2", True), ("static", "paper", "verlet", True),
+    ("static", "liggghts", "verlet", False)])
+def test_a_pair_evaluated_once_gives_what_both_sides_give(tangential, variant, integrator, periodic):
+    m, s = loaded(variant, integrator, periodic, tangential)
+    n = len(s.x)
+    reference, _ = evaluate(m, s, block=1)  # no two free particles share a block: every entry from its own side
+    assert np.count_nonzero(np.frombuffer(reference["torque"])) > n
+    if tangential == "history":
+        assert np.count_nonzero(np.abs(reference["springs"]).sum(axis=1)) > n  # loaded springs
+    for block in (7, 64, n, 0):
+        got, c = evaluate(m, s, block)
+        if c.block >= 64:
+            assert len(c.tested) < 0.75 * len(s.nbr[1])  # most pairs of free beads tested once
+        for name in ("springs", "slip"):  # one evaluation per pair, its copies negated: the same bits
+            assert got[name].tobytes() == reference[name].tobytes(), f"{name} differs with blocks of {block}"
+        for name in ("force", "torque", "energy"):  # the same terms, summed in another order
+            scale = np.abs(reference[name]).max()
+            np.testing.assert_allclose(got[name], reference[name], rtol=0, atol=1e-13 * scale,
+                                       err_msg=f"{name} with blocks of {block}")
+        assert not np.array_equal(got["force"], np.zeros_like(got["force"]))

@@ -43,7 +43,8 @@ def test_rigidly_rotated_sticking_pair(variant):
         s.w[:] = omega
         springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
                           np.zeros(0, np.uint8))
-        m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, m.kernels.contacts_for(start, index),
+        contacts = m.kernels.contacts_for(start, index, m.bodies.fixed)
+        m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts,
                                  m.walls(s.x), springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
                                  np.zeros((2, 3)))
         n = (s.x[0] - s.x[1]) / np.linalg.norm(s.x[0] - s.x[1])

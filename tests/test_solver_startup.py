@@ -39,12 +39,13 @@ print(json.dumps(out))
 
 # what the helper compiles (startup.step_jobs, startup.shares) and this process then loads from the cache. The
 # probe's first kernel set (Verlet) is the machine's first: the list builder is not on disk yet, so the helper
-# compiles it, the rebuild, the mirror and the fused kick and drift, and this process the other passes (OWN) after
-# the force kernel. The second (RK2) finds the builder compiled: the helper takes every job.
-HELPER = {"verlet": {"build_neighbours", "_scan", "kick_drift", "rebuild", "contacts_for", "mirror_entries"},
-          "rk2": {"build_neighbours", "_scan", "rebuild", "contacts_for", "mirror_entries",
-                  "max_displacement_squared"}}
-OWN = {"verlet": {"half_kick", "held_springs", "energy_sums"}, "rk2": set()}
+# compiles it, the rebuild and the fused kick and drift, and this process the other passes (OWN) after the force
+# kernel, whose first evaluation also builds the blocks' tested entries and the springs' twins. The second (RK2)
+# finds the builder compiled: the helper takes every job.
+HELPER = {"verlet": {"build_neighbours", "_scan", "kick_drift", "rebuild"},
+          "rk2": {"build_neighbours", "_scan", "rebuild", "max_displacement_squared"}}
+OWN = {"verlet": {"half_kick", "held_springs", "energy_sums", "contacts_for", "twin_entries"},
+       "rk2": {"contacts_for"}}  # twin_entries (not specialised) is compiled once per machine
 
 
 @pytest.fixture
