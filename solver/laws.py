@@ -107,9 +107,13 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
             fx *= ratio
             fy *= ratio
             fz *= ratio
-            sx = -(fx + eta_t * dvx) / k_t
-            sy = -(fy + eta_t * dvy) / k_t
-            sz = -(fz + eta_t * dvz) / k_t
+            # one division, not three: the kernels' contact loop computes the cap's branch for every contact (it is
+            # if-converted), so each division there is paid by all (bench bed, history: 1.03x on the pair work).
+            # The "liggghts" law below keeps LIGGGHTS' own divisions, bit for bit
+            inv_k_t = 1.0 / k_t
+            sx = -(fx + eta_t * dvx) * inv_k_t
+            sy = -(fy + eta_t * dvy) * inv_k_t
+            sz = -(fz + eta_t * dvz) * inv_k_t
             loss = spring_loss(k_t, ox, oy, oz, sx, sy, sz, vtx * dt_shear, vty * dt_shear, vtz * dt_shear)
         return fx, fy, fz, sx, sy, sz, eta_t * (dvx * dvx + dvy * dvy + dvz * dvz), loss
     ox, oy, oz = sx, sy, sz
