@@ -63,6 +63,8 @@ def bytes_per_particle(*, rotation: bool, history: bool, walls: int, skin: float
     per += 8 * 3 + 8 * 9                               # rebuild: cell ids, order, counts; cell starts (<= 8 n)
     per += 4 * 8 + 8 * (neighbour_entries(skin) + ROW_ROOM)  # the scan: positions and radii in cell order,
                                                              # rows with ROW_ROOM entries to spare
+    per += 8 + 8 * neighbour_entries(skin) * (3 if history else 2)  # the force kernel's view of the list: the
+    # rows' tested entries (built at full length, then copied) and, with history, the springs' twins
     per += 8 + 8 * max(1, walls)                       # wall candidates
     frame = 3 * 3 * 8 + 12                             # position, image, velocity, spin of one frame
     per += 3 * frame                                   # the frame being logged, two frames of trajectory blocks

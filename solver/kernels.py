@@ -206,8 +206,6 @@ def separation(i, j, x, box_len):
     return dx, dy, dz
 
 
-# overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
-# kept the compiler from vectorising it
 @inlined
 def block_size(n):
     """The force kernel's block for n particles: a quarter of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
@@ -225,6 +223,8 @@ def scattered(i, j, i1, inv_mass, twin, k):
     return inside
 
 
+# overlap_test and particle_sums are called, not inlined: inlined beside the contact loop (they take arrays), they
+# kept the compiler from vectorising it
 @njit(cache=True)
 def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept,
                  ends, released):
@@ -401,7 +401,10 @@ def contacts_for(start, index, fixed, block=0):
     the entries each row tests (`tested_start`, `tested`: a pair of free particles of one block at the earlier
     row only, and with MIRROR only where the later row lists the pair too), and with MIRROR, per tested entry of
     such a pair, the later row's entry for it (`mirror`, else -1), which gets the spring's second copy. Built at
-    every rebuild and when `advance` starts."""
+    every rebuild and when `advance` starts.
+    Without MIRROR the rows are trusted to list a pair alike. The list builder's test is symmetric but for the
+    rounding of a pair across a periodic face at exactly the list's cut-off, which is a skin away from touching
+    (with no skin, touching by an ulp at most, where the force is at round-off level too)."""
     n = start.shape[0] - 1
     block = block if block > 0 else block_size(n)
     twin = twin_entries(start, index, fixed, block) if MIRROR else np.zeros(0, np.int64)
