@@ -233,13 +233,22 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     particle) with each row's end in `ends`; returns their number. An entry that does not touch has no force; one
     whose spring still held something (the contact just ended) is released (`release_ended`). The entries are
     written whether they touch or not, and the count advances by the test's outcome: no branch that a contact
-    pattern could mispredict."""
+    pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the bench bed). No spring is
+    written here: the springs of entries that neither touch nor just ended are zero already in pair_out (it is
+    pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and releasing in the same
+    loop cost a third of the history law's pair work.
+    A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
+    byte per tested entry, set here to the test's outcome), an entry is a candidate where it held and no longer
+    touches, and `release_ended` skips the candidates whose spring is zero, so the released set is the same as
+    from reading every spring (the bits too), for a byte read per entry instead of 24."""
     radius, fixed, index, tested = bodies.radius, bodies.fixed, contacts.index, contacts.tested
     tested_start = contacts.tested_start
     count = 0
     n_ended = np.int64(0)  # not Literal[int](0): one signature of release_ended
     ended = np.empty(tested_start[i1] - tested_start[i0] if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
+    # particle i's values and the box in locals, the partner read with an unsigned index (no wraparound code for
+    # a negative one): the loop's arrays no longer spill its registers (bench bed: 8 % of the pair work)
     lx, ly, lz = field.box_len[0], field.box_len[1], field.box_len[2]
     for i in range(i0, i1):
         ends[i - i0] = count
@@ -474,9 +483,8 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
                   law.tangential_stiffness, damping_t, law.friction, spring[0], spring[1], spring[2], dt_shear)
     # Eq. 4: -c_i n x F_t on i, -c_j n x F_t on j (the sign and the levers are the particle pass's: a pair of one
     # block is evaluated once for both sides)
-    lever = 1.0  # the particle pass applies each side's lever
-    return (res[0], res[1], res[2], lever * res[3], lever * res[4], lever * res[5], share * res[12], share * res[13],
-            share * res[14], res[6], res[7], res[8], res[9], res[10], res[11], half_overlap)
+    return (res[0], res[1], res[2], res[3], res[4], res[5], share * res[12], share * res[13], share * res[14],
+            res[6], res[7], res[8], res[9], res[10], res[11], half_overlap)
 
 
 # the walls' two helpers keep Numba's inliner (`wall_row`)
@@ -557,12 +565,12 @@ def repeat_forces(n, parts, x, v, w, bodies, contacts, walls, springs, law, fiel
 
 
 @njit(cache=True)
-def touching(x, bodies, contacts, field):
+def touching(x, bodies, start, index, field):
     """How many list entries are contacts (overlap > 0) right now: the bench's ns per contact."""
     count = 0
     for i in range(x.shape[0]):
-        for k in range(contacts.start[i], contacts.start[i + 1]):
-            j = contacts.index[k]
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
             dx, dy, dz = separation(i, j, x, field.box_len)
             rsum = bodies.radius[i] + bodies.radius[j]
             if dx * dx + dy * dy + dz * dz < rsum * rsum:

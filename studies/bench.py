@@ -150,8 +150,7 @@ def contacts_now(model, state) -> int:
     beside each rate, because a scene can lose its contacts while it is timed: the bed without walls falls
     apart within a few hundred steps (48,812 -> 630 touching entries in its first 500), so its rate measures the
     list and the integration, not the contact law."""
-    contacts = model.kernels.contacts_for(state.nbr[0], state.nbr[1], model.bodies.fixed)
-    return int(model.kernels.touching(state.x, model.bodies, contacts, model.field))
+    return int(model.kernels.touching(state.x, model.bodies, state.nbr[0], state.nbr[1], model.field))
 
 
 def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[float, float, dict]:
@@ -198,7 +197,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
         forces(parts, n)
         out[name] = (wallclock.perf_counter() - t0) / n
     out["pair_ns_per_entry_s"] = out["pairs_s"] / max(1, len(entries))
-    out["pair_ns_per_contact_s"] = out["pairs_s"] / max(1, k.touching(s.x, m.bodies, contacts, m.field))
+    out["pair_ns_per_contact_s"] = out["pairs_s"] / max(1, k.touching(s.x, m.bodies, start, entries, m.field))
     # a run rebuilds again and again: the first call, which also pays the first touch of the list's fresh memory
     # (three times a later one here), is left out, and the median of the others taken
     nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
