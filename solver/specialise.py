@@ -38,7 +38,7 @@ def cache_folder() -> Path:
 def switches_of(effects: Effects) -> dict:
     return dict(TANGENTIAL=effects.tangential, VARIANT=effects.variant, INTEGRATOR=effects.integrator,
                 ROTATION=effects.rotation, WALLS=effects.walls, PERIODIC=effects.periodic, DRAG=effects.drag,
-                GRAVITY=effects.gravity)
+                GRAVITY=effects.gravity, FIXED=effects.fixed_particles)
 
 
 def specialised_source(template: str, switches: dict, where: str = "kernels.py") -> str:
