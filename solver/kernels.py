@@ -335,8 +335,9 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
     row comes. The order of every sum is fixed by the list and the block: the same bits for any thread count."""
     radius, inv_mass, index, twin = bodies.radius, bodies.inv_mass, contacts.index, contacts.mirror
     given = np.zeros((i1 - i0, 9))  # from the earlier rows: force, torque, energy terms
-    for i in range(i0, i1):
-        li = np.uint64(i - i0)
+    for row in range(i0, i1):
+        i = np.uint64(row)  # unsigned: no wraparound code (`row` keeps the sign for the comparisons)
+        li = np.uint64(row - i0)
         if FIXED and bodies.fixed[i]:
             force[i, 0] = force[i, 1] = force[i, 2] = 0.0
             energy[i, 0] = energy[i, 1] = energy[i, 2] = 0.0
@@ -353,8 +354,8 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
         loss = released[li] + given[li, 8]
         ri = radius[i]
         for q in range(np.uint64(ends[li]), np.uint64(ends[li + np.uint64(1)])):
-            k = kept[0, q]
-            j = index[np.uint64(k)]
+            k = np.uint64(kept[0, q])
+            j = index[k]
             gx, gy, gz = results[0, q], results[1, q], results[2, q]
             fx += gx
             fy += gy
@@ -379,13 +380,14 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
                 pair_slip[k, 0] = results[SLIP, q]
                 pair_slip[k, 1] = results[SLIP + 1, q]
                 pair_slip[k, 2] = results[SLIP + 2, q]
-            if scattered(i, j, i1, inv_mass, twin, k):
+            if scattered(row, j, i1, inv_mass, twin, k):
                 lj = np.uint64(j - i0)
                 given[lj, 0] -= gx
                 given[lj, 1] -= gy
                 given[lj, 2] -= gz
                 if ROTATION:
-                    lever_j = radius[j] - half if SHIFTED_LEVERS else radius[j]
+                    rj = radius[np.uint64(j)]
+                    lever_j = rj - half if SHIFTED_LEVERS else rj
                     given[lj, 3] -= lever_j * cx
                     given[lj, 4] -= lever_j * cy
                     given[lj, 5] -= lever_j * cz
