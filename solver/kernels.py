@@ -62,9 +62,10 @@ PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 
 # the pair pass works on blocks of particles, so its per-contact buffers stay in cache; a pair of free particles
 # of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the contacts with
-# 128 particles, 84 % with 512, 93 % with 1024), but the threads need blocks to share: a quarter of the
-# particles, between these bounds (`block_size`: blocks of at most 512 ran the bench bed 0.92x on one thread, a
-# quarter instead of a tenth ran the 1,000-bead bed 1.06x on one thread and 1.08x on two)
+# 128 particles, 84 % with 512, 93 % with 1024), but two threads need two blocks to share: half the particles,
+# between these bounds (`block_size`: blocks of at most 512 ran the bench bed 0.92x on one thread; on the
+# 1,000-bead bed a quarter instead of a tenth ran 1.06x on one thread and 1.08x on two, half instead of a quarter
+# 1.04x on one and 1.07x on two)
 SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
 # what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), n x F_t (3, whose
 # lever the particle pass applies, i's and, for a pair of the block, the partner's), the energy terms (elastic,
@@ -210,9 +211,9 @@ def separation(i, j, x, box_len):
 
 @inlined
 def block_size(n):
-    """The force kernel's block for n particles: a quarter of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
+    """The force kernel's block for n particles: half of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
     on n alone, not on the threads, so the bits depend on neither."""
-    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 4))
+    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 2))
 
 
 @inlined
