@@ -3,7 +3,8 @@
 This file is a template. `granval.solver.specialise.kernels_for(effects)` writes a copy of it with the switches
 below set to the scene's values and imports that copy; Numba then folds the disabled branches away (a frictionless
 scene computes no torque, a scene without walls has no wall loop, one without a drag zone no drag, one without
-fixed particles never asks whether a partner is one) and caches the machine code of each copy on disk. Imported as it is, the template has every effect switched on.
+fixed particles never asks whether a partner is one) and caches the machine code of each copy on disk. Imported as
+it is, the template has every effect switched on.
 
 Integrators: velocity Verlet as LIGGGHTS' fix nve/sphere (half kick, drift, forces, half kick) and the paper's RK2
 (Heun). The neighbour list is rebuilt whenever a particle has moved 0.45 skin; periodic coordinates are wrapped and
@@ -274,8 +275,9 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
             rj = radius[ju]
             rsum = ri + rj
             touches = r2 < rsum * rsum
-            kept[0, np.uint64(count)] = k
-            kept[1, np.uint64(count)] = i
+            slot = np.uint64(count)
+            kept[0, slot] = k
+            kept[1, slot] = i
             count += 1 if touches else 0
             if HISTORY:  # a spring that still holds something on an entry that no longer touches: it just ended
                 if flagged:
