@@ -50,8 +50,8 @@ SAME_DASH = not PREDICT
 RK2 = INTEGRATOR == 1
 # a pair of free particles of one block is tested and evaluated once, at the earlier row, for both particles
 # (`compute_forces`); with history its spring's second copy, in the later row, is written through that row's
-# entry for the pair (`contacts.mirror`, searched at every rebuild: `neighbours.twin_entries`). The other laws
-# keep no springs and need no search
+# entry for the pair (`contacts.mirror`, searched at every rebuild: `neighbours.twin_entries`), by RK2's
+# evaluations and by Verlet's `advance` (`mirror_springs`). The other laws keep no springs and need no search
 MIRROR = HISTORY
 
 
@@ -101,7 +101,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
     free partner, all of a contact with an infinite-mass one.
     pair_out and pair_slip get the entries that touch and those whose contact just ended, nothing else: where
-    pair_in is zero they must hold zeros on entry (pair_out is pair_in, a copy of it, or zeros).
+    pair_in is zero they must hold zeros on entry (pair_out is pair_in, a copy of it, or zeros). Of a pair of one
+    block, Verlet's kernels write the earlier row's spring only; `mirror_springs` writes the later row's copy.
     """
     # the springs go to the passes as plain arrays: written through a namedtuple inside the threaded (prange)
     # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
@@ -333,9 +334,10 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
                   force, torque, energy, parts):
     """Per particle of the block: its body forces, what the earlier rows of the block gave it, then its own
     touching entries in list order; the springs back to their entries. An entry of a pair of the block evaluated
-    once (`scattered`) gives the partner the opposite force and spring (times -1: exact), the same n x F_t (the
-    torque -c n x F_t with the partner's lever, Eq. 4) and the same energy shares; its sums take them when its
-    row comes. The order of every sum is fixed by the list and the block: the same bits for any thread count."""
+    once (`scattered`) gives the partner the opposite force (times -1: exact), the same n x F_t (the torque -c n x
+    F_t with the partner's lever, Eq. 4) and the same energy shares; its sums take them when its row comes. With
+    RK2 it writes the partner's spring too (the opposite one; Verlet's waits for `mirror_springs`). The order of
+    every sum is fixed by the list and the block: the same bits for any thread count."""
     radius, inv_mass, index, twin = bodies.radius, bodies.inv_mass, contacts.index, contacts.mirror
     given = np.zeros((i1 - i0, 9))  # from the earlier rows: force, torque, energy terms
     for row in range(i0, i1):
@@ -397,7 +399,7 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
                 given[lj, 6] += e0
                 given[lj, 7] += e1
                 given[lj, 8] += e2
-                if HISTORY:
+                if TRACK_SLIP:  # RK2's stages combine every entry; Verlet's copies wait for `mirror_springs`
                     m = np.uint64(twin[k])
                     pair_out[m, 0] = -results[SPRING, q]
                     pair_out[m, 1] = -results[SPRING + 1, q]
@@ -710,6 +712,8 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             # start of the threads fewer), the last step's here
             worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval, step > 0)
             if worst > trigger:
+                if MIRROR:
+                    mirror_springs(contacts, nbr[2])  # the rebuild carries both copies
                 nbr = rebuild(x, bodies, field, skin, nbr, x_built)
                 walls = walls_for(x_built, bodies, planes, segments, skin)
                 held = held_springs(nbr[2])
@@ -739,7 +743,33 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 rebuilds += 1
             heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
                       budget)
+    if MIRROR and not RK2:
+        mirror_springs(contacts, nbr[2])  # the state as the caller sees it holds both copies
     return nbr, rebuilds
+
+
+@njit(cache=True)
+def mirror_springs(contacts, springs):
+    """The later row's copy of the spring of each pair of one block evaluated once (`contacts.mirror`): minus the
+    earlier row's, as evaluating it from its own side gives (`pair_contact`), and a spring that holds nothing
+    zero there too (+0.0, as a release or a new entry leaves it).
+
+    Verlet's steps write only the earlier copy: the later one is read by no step (its row never tests the pair),
+    only by the list's rebuild, which carries springs by entry, and by whoever holds the state after `advance`.
+    So `advance` writes the copies before each rebuild and before it returns: once per rebuild and per call, not
+    once per step (where the scattered stores into the later rows cost the history bed 1.12x of its step). RK2
+    writes both copies in every evaluation, since its stages combine every entry."""
+    twin = contacts.mirror
+    for k in range(np.uint64(twin.shape[0])):
+        m = twin[k]
+        if m > np.int64(k):  # the earlier row's entry: its twin lies in a later row
+            mu = np.uint64(m)
+            if holds(springs, k):
+                springs[mu, 0] = -springs[k, 0]
+                springs[mu, 1] = -springs[k, 1]
+                springs[mu, 2] = -springs[k, 2]
+            else:  # not -0.0
+                springs[mu, 0] = springs[mu, 1] = springs[mu, 2] = 0.0
 
 
 @njit(cache=True)

@@ -49,6 +49,7 @@ def evaluate(m, s, block):
     contacts = m.kernels.contacts_for(start, index, m.bodies.fixed, block)
     m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts, m.walls(s.x), springs, m.law, m.field,
                              m.timestep.dt, force, torque, energy)
+    m.kernels.mirror_springs(contacts, out)  # Verlet's kernels leave the later copies to `advance`
     return dict(force=force, torque=torque, energy=energy, springs=out, slip=slip), contacts
 
 
@@ -118,3 +119,26 @@ def test_a_pair_evaluated_once_gives_what_both_sides_give(tangential, variant, i
             np.testing.assert_allclose(got[name], reference[name], rtol=0, atol=1e-13 * scale,
                                        err_msg=f"{name} with blocks of {block}")
         assert not np.array_equal(got["force"], np.zeros_like(got["force"]))
+
+
+@pytest.mark.parametrize("variant", ["paper", "liggghts"])
+def test_verlet_writes_the_later_copies_once_per_call_and_rebuild_and_changes_nothing(variant):
+    """Verlet's steps write only the earlier row's spring of a pair of one block (`kernels.mirror_springs` writes
+    the later one before each rebuild and when `advance` returns): one call of many steps, through rebuilds, gives
+    the very bits of one call per step (whose copies are written after every step), springs included."""
+    m = build_model(parse_scene(cloud(variant, "verlet", periodic=True)))
+    one_call, per_step = initial_state(m), initial_state(m)
+    steps = 400
+    advance(m, one_call, steps)
+    for _ in range(steps):
+        advance(m, per_step, 1)
+    assert one_call.rebuilds >= 2 and one_call.rebuilds == per_step.rebuilds
+    for name in ("x", "v", "w", "wall_shear"):
+        assert getattr(one_call, name).tobytes() == getattr(per_step, name).tobytes(), name
+    for a, b in zip(one_call.nbr, per_step.nbr):
+        assert a.tobytes() == b.tobytes()
+    start, index, shear = one_call.nbr
+    twin = twin_entries(start, index, m.fixed, m.kernels.contacts_for(start, index, m.fixed).block)
+    earlier = np.flatnonzero(twin > np.arange(len(twin)))
+    assert np.count_nonzero(np.abs(shear[earlier]).sum(axis=1)) > 50  # loaded springs with a later copy
+    assert (-shear[earlier] + 0.0).tobytes() == (shear[twin[earlier]] + 0.0).tobytes()
