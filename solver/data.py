@@ -11,7 +11,8 @@ loops). The arrays are the engine's own (`engine.Model`, `engine.State`); nothin
             block of `block` particles the entries each row tests (tested[tested_start[i]:tested_start[i+1]]: a
             pair of free particles of one block at the earlier row only) and, with history, `mirror`
             (`neighbours.twin_entries`) pairing such a pair's two entries, so that both copies of its spring are
-            written (`kernels.contacts_for` builds it all)
+            written (by RK2's evaluations, by `kernels.mirror_springs` for Verlet; `kernels.contacts_for` builds
+            it all)
   Walls     plane and segment rows (`geometry`), and per particle the walls it can reach before the next rebuild
   Springs   the tangential springs read (in), written (out) and their rates (slip, RK2 only; empty = not wanted),
             per list entry (pair) and per particle and wall (wall); `pair_held` (one byte per list entry, empty = not

@@ -9,7 +9,9 @@ bed; no walls; fixed particles), so a scene's cost can be read as "what it uses"
 
 Throughput is particle-steps per second of the time stepping alone: the Numba engine's `advance` (after a warm-up
 call, so compilation is excluded) and LIGGGHTS' own "Loop time" (start-up and reading the data file excluded).
-Every number is the median of `repeats` back-to-back measurements (the machine's 2 cores are shared).
+Every number is the median of `repeats` measurements, taken in rounds that run each engine and worker count
+of a scene once (`interleaved_rates`): the machine's 2 cores are shared, and a slow minute then weighs on every
+column of a ratio, not on one.
 
 The bed is settled softly and coarsely (k_n = 1e4, N = 20: a fifth of the steps) and cached under a key of the
 scene text alone: the bench needs a dense packing, not a bed bitwise tied to the current solver.
@@ -124,25 +126,41 @@ def scene_set(bed: Scene, quick: bool, flow: Scene | None = None) -> dict[str, S
 
 # --- measurements ----------------------------------------------------------------------------------------------
 
-def numba_rate(scene: Scene, steps: int, threads: int, repeats: int) -> tuple[float, float, dict]:
-    """(median wall s, median particle-steps/s, profile) of `steps` Numba steps on `threads` threads."""
+def numba_run(model, steps: int, threads: int) -> tuple[float, dict]:
+    """(wall s, profile) of one timed run of `steps` Numba steps on `threads` threads, from the scene's start."""
     import numba
-    from granval.solver.engine import advance, build_model, initial_state
+    from granval.solver.engine import advance, initial_state
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    state = initial_state(model)
+    advance(model, state, 2)  # compiled and warm
+    first = contacts_now(model, state)
+    t0 = wallclock.perf_counter()
+    advance(model, state, steps)
+    wall = wallclock.perf_counter() - t0
+    count = len(state.x)
+    return wall, dict(rebuilds=state.rebuilds, neighbours_per_particle=len(state.nbr[1]) / count,
+                      contacts_first=first / count, contacts_last=contacts_now(model, state) / count)
+
+
+def interleaved_rates(scene: Scene, steps: int, threads: list[int], ranks: list[int], repeats: int) -> dict:
+    """{("numba", threads) or ("liggghts", ranks): (median wall s, median particle-steps/s, info)}, from `repeats`
+    rounds, each running every engine and worker count once, one after the other: the machine's 2 cores are
+    shared, and a neighbour that slows them for a minute then slows every column of a ratio alike, not only the
+    one measured back to back in that minute."""
+    from granval.solver.engine import build_model
     model = build_model(scene)
-    walls = []
-    for _ in range(repeats):
-        state = initial_state(model)
-        advance(model, state, 2)  # compiled and warm
-        first = contacts_now(model, state)
-        t0 = wallclock.perf_counter()
-        advance(model, state, steps)
-        walls.append(wallclock.perf_counter() - t0)
-    wall = statistics.median(walls)
+    walls: dict = {}
+    infos: dict = {}
+    with tempfile.TemporaryDirectory(prefix="granval-bench-") as tmp:
+        for r in range(repeats):
+            for t in threads:
+                wall, infos["numba", t] = numba_run(model, steps, t)
+                walls.setdefault(("numba", t), []).append(wall)
+            for k in ranks:
+                wall, infos["liggghts", k] = liggghts_run(scene, Path(tmp) / f"run{r}-{k}.h5", k)
+                walls.setdefault(("liggghts", k), []).append(wall)
     count = scene.particles.count
-    info = dict(rebuilds=state.rebuilds, neighbours_per_particle=len(state.nbr[1]) / count,
-                contacts_first=first / count, contacts_last=contacts_now(model, state) / count)
-    return wall, steps * count / wall, info
+    return {key: (statistics.median(w), steps * count / statistics.median(w), infos[key]) for key, w in walls.items()}
 
 
 def contacts_now(model, state) -> int:
@@ -153,16 +171,12 @@ def contacts_now(model, state) -> int:
     return int(model.kernels.touching(state.x, model.bodies, state.nbr[0], state.nbr[1], model.field))
 
 
-def liggghts_rate(scene: Scene, steps: int, ranks: int, repeats: int) -> tuple[float, float, dict]:
+def liggghts_run(scene: Scene, out: Path, ranks: int) -> tuple[float, dict]:
+    """(LIGGGHTS' own loop time, info) of one run of the scene on `ranks` processes."""
     from granval.liggghts_inputs.runner import run_liggghts
-    walls = []
-    with tempfile.TemporaryDirectory(prefix="granval-bench-") as tmp:
-        for k in range(repeats):
-            meta = run_liggghts(scene, Path(tmp) / f"run{k}.h5", progress=False, ranks=ranks)
-            walls.append(meta["wall_s"])
-    wall = statistics.median(walls)
+    meta = run_liggghts(scene, out, progress=False, ranks=ranks)
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-    return wall, steps * scene.particles.count / wall, dict(peak_rss_children=peak, processors=meta["processors"])
+    return meta["wall_s"], dict(peak_rss_children=peak, processors=meta["processors"])
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
@@ -291,18 +305,18 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
     threads = [1, 2] if numba.config.NUMBA_NUM_THREADS >= 2 else [1]
     for name, scene in scenes.items():
         scene = timed(scene, steps)
+        # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
+        ranks = ([1] if quick or name.startswith("bed-static-") else [1, 2]) if liggghts else []
+        measured = interleaved_rates(scene, steps, threads, ranks, repeats)
         for t in threads:
-            wall, rate, info = numba_rate(scene, steps, t, repeats)
+            wall, rate, info = measured["numba", t]
             add(name, "numba", t, scene, wall, rate,
                 f"{info['neighbours_per_particle']:.1f} listed partners/particle, {info['rebuilds']} rebuilds, "
                 f"contacts/particle {info['contacts_first']:.2f} -> {info['contacts_last']:.2f}")
-        if liggghts:
-            # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
-            for ranks in ([1] if quick or name.startswith("bed-static-") else [1, 2]):
-                wall, rate, info = liggghts_rate(scene, steps, ranks, repeats)
-                # the deck's processors grid: the one that balances the beads (render.processor_grid)
-                note = f"processors {info['processors']}" if ranks > 1 else ""
-                add(name, "liggghts", ranks, scene, wall, rate, note)
+        for k in ranks:
+            wall, rate, info = measured["liggghts", k]
+            # the deck's processors grid: the one that balances the beads (render.processor_grid)
+            add(name, "liggghts", k, scene, wall, rate, f"processors {info['processors']}" if k > 1 else "")
     # cost growth with the particle count: 1k and 10k beds cut from the bed, 100k as ten beds side by side
     sizes = {"1k": None} if quick else {"1k": 1000, "10k": None, "100k": 10}
     static = closed(bed)
@@ -312,11 +326,12 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
         name = f"size-{label}"
         steps_of[name] = n_steps
         scene = timed(scene, n_steps)
+        measured = interleaved_rates(scene, n_steps, threads, [1] if liggghts else [], repeats)
         for t in threads:
-            wall, rate, _ = numba_rate(scene, n_steps, t, repeats)
+            wall, rate, _ = measured["numba", t]
             add(name, "numba", t, scene, wall, rate)
         if liggghts:
-            wall, rate, info = liggghts_rate(scene, n_steps, 1, repeats)
+            wall, rate, _ = measured["liggghts", 1]
             add(name, "liggghts", 1, scene, wall, rate)
     # where a step's time goes (1 thread): the profile behind the throughput numbers
     for name in ("bed-static", "bed-history", "channel-history"):
