@@ -404,11 +404,10 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
                     pair_out[m, 0] = -results[SPRING, q]
                     pair_out[m, 1] = -results[SPRING + 1, q]
                     pair_out[m, 2] = -results[SPRING + 2, q]
-                if TRACK_SLIP and pair_slip.shape[0] > 0:
-                    m = np.uint64(twin[k])
-                    pair_slip[m, 0] = -results[SLIP, q]
-                    pair_slip[m, 1] = -results[SLIP + 1, q]
-                    pair_slip[m, 2] = -results[SLIP + 2, q]
+                    if pair_slip.shape[0] > 0:
+                        pair_slip[m, 0] = -results[SLIP, q]
+                        pair_slip[m, 1] = -results[SLIP + 1, q]
+                        pair_slip[m, 2] = -results[SLIP + 2, q]
         force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
         if ROTATION:
             torque[i, 0], torque[i, 1], torque[i, 2] = tx, ty, tz
