@@ -138,13 +138,12 @@ def initial_state(model: Model) -> State:
     first_list = (x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin, model.effects.history,
                   *startup.empty_list(0))  # no old list to carry springs from
     if getattr(model.kernels, "NEW_HERE", False) and not model.kernels.compute_forces.overloads:
-        # a kernel set new to this machine: a helper compiles the list builder and the step's kernels while this
-        # process compiles the force kernel, on a list without entries (`startup`)
-        aside, own = startup.shares(*startup.step_jobs(model, state, (build_neighbours, first_list)))
-        with startup.compiling_aside(aside) as helper:
-            if helper is not None:
-                evaluate_forces(model, copy_state(state))
-                startup.compile_here(own)
+        # a kernel set new to this machine: a helper and this process share the compile of the kernels the first
+        # evaluation and the steps call (`startup`)
+        force_call = (model.kernels.compute_forces,
+                      force_arguments(model, state, startup.empty_contacts(n), startup.empty_walls(model, n)))
+        startup.finish(startup.compile_shared(startup.step_jobs(model, state, (build_neighbours, first_list),
+                                                                force_call)))
     state.nbr = build_neighbours(*first_list)
     energy = evaluate_forces(model, state)
     # the dissipation rate at t = 0 (Verlet's first trapezoid; kernels.advance) and the elastic energy
@@ -184,17 +183,24 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     State's force and torque or the arrays given; returns the per-particle energy terms (kernels.compute_forces)."""
     m = model
     check_near_box(m, state.x)
-    start, index, shear = state.nbr
+    start, index, _ = state.nbr
+    arguments = force_arguments(m, state, m.kernels.contacts_for(start, index, m.bodies.fixed), m.walls(state.x),
+                                force, torque)
+    with threads_for(len(state.x)):
+        m.kernels.compute_forces(*arguments)
+    return arguments[-1]
+
+
+def force_arguments(model: Model, state: State, contacts, walls, force=None, torque=None) -> tuple:
+    """What `evaluate_forces` passes to `kernels.compute_forces`: the state's springs read into copies (left as
+    they are), no rates, dt_shear 0, the forces into the State's arrays or those given, the energy terms into a
+    new array (the last)."""
+    shear = state.nbr[2]
     springs = Springs(shear, shear.copy(), np.zeros((0, 3)), state.wall_shear, state.wall_shear.copy(),
                       np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
-    energy = np.zeros((len(state.x), 3))
-    contacts = m.kernels.contacts_for(start, index, m.bodies.fixed)
-    with threads_for(len(state.x)):
-        m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
-                                 springs, m.law, m.field, 0.0,
-                                 state.force if force is None else force, state.torque if torque is None else torque,
-                                 energy)
-    return energy
+    return (state.x, state.v, state.w, state.v, state.w, model.bodies, contacts, walls, springs, model.law,
+            model.field, 0.0, state.force if force is None else force, state.torque if torque is None else torque,
+            np.zeros((len(state.x), 3)))
 
 
 def advance(model: Model, state: State, n_steps: int):

@@ -8,10 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .inlining import inlined
-from .parallel import prange_only
 
 
 def plane_rows(planes) -> np.ndarray:
@@ -36,7 +35,8 @@ def segment_rows(segments) -> np.ndarray:
 def _closest_on_edge(px, py, pz, ax, ay, az, ex, ey, ez):
     """Closest point to p on the edge a + t e, 0 <= t <= 1."""
     t = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / (ex * ex + ey * ey + ez * ez)
-    t = min(1.0, max(0.0, t))
+    t = t if t > 0.0 else 0.0  # selects, as min/max give them: those compile as functions of their own
+    t = t if t < 1.0 else 1.0
     return ax + t * ex, ay + t * ey, az + t * ez
 
 
@@ -121,19 +121,25 @@ def minimum_image(d, length):
     return d
 
 
-@njit(cache=True, parallel=prange_only())
+@njit(cache=True)
 def wall_candidates(x, radius, fixed, planes, segments, skin):
     """Per particle, the walls closer than R + skin (in wall order): the only walls it can touch before the
     next rebuild, which comes before any particle has moved 0.45 skin. A wall left out has a zero spring (the
     contact ended while the particle was still within R + skin, and the kernel zeroed it then).
     It depends on no switch of the kernels, so it lives here, compiled once per machine, not once per scene's
-    kernel set (2-3 s each)."""
+    kernel set (2-3 s each). Serial: it runs once per rebuild (discharging bench channel: 0.4 ms, 7 times in
+    2,000 steps of 2 ms), and a threaded loop would compile as a function of its own (0.8 s of a cold start)."""
     n = x.shape[0]
     n_planes = planes.shape[0]
     n_walls = n_planes + segments.shape[0]
-    count = np.zeros(n, np.int64)
-    index = np.zeros((n, max(1, n_walls)), np.int64)
-    for i in prange(n):
+    room = n_walls if n_walls > 1 else 1
+    # zeroed here, not by np.zeros (np.empty and a fill, each a function compiled for each kind of caller)
+    count = np.empty(n, np.int64)
+    index = np.empty((n, room), np.int64)
+    for i in range(n):
+        count[i] = 0
+        for q in range(room):
+            index[i, q] = 0
         if fixed[i]:
             continue
         for wall in range(n_walls):

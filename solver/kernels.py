@@ -115,16 +115,22 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     block = contacts.block
     for b in prange((n + block - 1) // block):
         i0 = b * block
-        i1 = min(n, i0 + block)
+        i1 = n if n < i0 + block else i0 + block
         size = contacts.tested_start[i1] - contacts.tested_start[i0] if parts & PAIRS else 0
+        # np.empty and loops, not np.zeros or min(): each NumPy or builtin function compiles as a function of its
+        # own, and again for each kind of caller (a threaded loop is one): 63 of them in a cold kernel set
         kept = np.empty((2, size), np.int64)  # the touching entries: entry, its particle
-        ends = np.zeros(i1 - i0 + 1, np.int64)
-        released = np.zeros(i1 - i0)
+        ends = np.empty(i1 - i0 + 1, np.int64)
+        released = np.empty(i1 - i0, np.float64)
+        for li in range(i1 - i0):
+            ends[li] = 0
+            released[li] = 0.0
+        ends[i1 - i0] = 0
         n_eval = 0
         if parts & PAIRS:
             n_eval = overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field,
                                   dt_shear, kept, ends, released)
-        results = np.empty((RESULTS, n_eval))
+        results = np.empty((RESULTS, n_eval), np.float64)
         # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
         # function in here is reference-counted on every pass, and reading the positions to evaluate from a list
         # of them cost 1.25 ms in 3.4 on the bench bed: both keep the loop scalar)
@@ -215,7 +221,9 @@ def separation(i, j, x, box_len):
 def block_size(n):
     """The force kernel's block for n particles: half of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
     on n alone, not on the threads, so the bits depend on neither."""
-    return min(LARGEST_BLOCK, max(SMALLEST_BLOCK, n // 2))
+    half = n // 2  # selects, as min() and max() give them (see compute_forces)
+    half = half if half > SMALLEST_BLOCK else SMALLEST_BLOCK
+    return half if half < LARGEST_BLOCK else LARGEST_BLOCK
 
 
 @inlined
@@ -339,7 +347,10 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
     RK2 it writes the partner's spring too (the opposite one; Verlet's waits for `mirror_springs`). The order of
     every sum is fixed by the list and the block: the same bits for any thread count."""
     radius, inv_mass, index, twin = bodies.radius, bodies.inv_mass, contacts.index, contacts.mirror
-    given = np.zeros((i1 - i0, 9))  # from the earlier rows: force, torque, energy terms
+    given = np.empty((i1 - i0, 9), np.float64)  # from the earlier rows: force, torque, energy terms
+    for li in range(i1 - i0):  # zeroed here: np.zeros would compile two functions more (see compute_forces)
+        for c in range(9):
+            given[li, c] = 0.0
     for row in range(i0, i1):
         i = np.uint64(row)  # unsigned: no wraparound code (`row` keeps the sign for the comparisons)
         li = np.uint64(row - i0)
@@ -426,7 +437,7 @@ def contacts_for(start, index, fixed, block=0):
     (with no skin, touching by an ulp at most, where the force is at round-off level too)."""
     n = start.shape[0] - 1
     block = block if block > 0 else block_size(n)
-    twin = twin_entries(start, index, fixed, block) if MIRROR else np.zeros(0, np.int64)
+    twin = twin_entries(start, index, fixed, block) if MIRROR else np.empty(0, np.int64)
     tested_start = np.empty(n + 1, np.int64)
     tested = np.empty(index.shape[0], np.int64)
     count = 0
@@ -441,7 +452,10 @@ def contacts_for(start, index, fixed, block=0):
             tested[count] = k
             count += 0 if later else 1
     tested_start[n] = count
-    return Contacts(start, index, twin, tested_start, tested[:count].copy(), block)
+    kept = np.empty(count, np.int64)  # a loop, not tested[:count].copy(): one compiled function fewer
+    for t in range(count):
+        kept[t] = tested[t]
+    return Contacts(start, index, twin, tested_start, kept, block)
 
 
 @inlined
@@ -608,7 +622,9 @@ def wrap_periodic(x, image, fixed, box_lo, box_len):
             wrap_one(i, x, image, box_lo, box_len)
 
 
-@njit(cache=True)
+# copied into `advance` by Numba (inline="always"), not linked: as a function of its own it was compiled once
+# more, with the whole list builder in it (1.3 s of a cold start); the bench's profile still calls it alone
+@njit(cache=True, inline="always")
 def rebuild(x, bodies, field, skin, nbr, x_built):
     """The neighbour list built anew at x (its springs carried over), x_built set to x."""
     # np.bool_: HISTORY as such is typed Literal[bool], and build_neighbours would compile a second time (seconds)
@@ -621,9 +637,11 @@ def rebuild(x, bodies, field, skin, nbr, x_built):
     return nbr
 
 
-@njit(cache=True, parallel=prange_only())
+# serial: it closes the last step of each call of `advance` (the steps' own kicks are in `kick_drift`), and a
+# threaded loop compiles as a function of its own (0.5 s of a cold start) to save microseconds per call
+@njit(cache=True)
 def half_kick(v, w, force, torque, bodies, h):
-    for i in prange(v.shape[0]):
+    for i in range(v.shape[0]):
         if bodies.fixed[i]:
             continue
         for a in range(3):
@@ -646,7 +664,7 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
     h = 0.5 * dt
     inv_mass, inv_inertia, fixed = bodies.inv_mass, bodies.inv_inertia, bodies.fixed
     box_lo, box_len = field.box_lo, field.box_len
-    worst = np.zeros(CHUNKS)
+    worst = np.empty(CHUNKS, np.float64)  # every chunk writes its own
     for c in prange(CHUNKS):
         largest = 0.0  # in a register: a running max kept in worst[c] chained every particle through memory
         for i in range(np.uint64(c * n // CHUNKS), np.uint64((c + 1) * n // CHUNKS)):
@@ -674,9 +692,13 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
             dx = minimum_image(x[i, 0] - x_built[i, 0], box_len[0])
             dy = minimum_image(x[i, 1] - x_built[i, 1], box_len[1])
             dz = minimum_image(x[i, 2] - x_built[i, 2], box_len[2])
-            largest = max(largest, dx * dx + dy * dy + dz * dz)
+            d2 = dx * dx + dy * dy + dz * dz
+            largest = d2 if d2 > largest else largest  # a select, as max() gives it, without compiling max()
         worst[c] = largest
-    return worst.max()
+    most = 0.0
+    for c in range(CHUNKS):
+        most = worst[c] if worst[c] > most else most
+    return most
 
 
 @njit(cache=True)
@@ -699,11 +721,11 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     rebuilds = 0
     trigger = (0.45 * skin) ** 2
     v_eval, w_eval = scratch[0], scratch[1]
-    no_slip = np.zeros((0, 3))
-    no_wall_slip = np.zeros((0, 0, 3))
+    no_slip = np.empty((0, 3), np.float64)
+    no_wall_slip = np.empty((0, 0, 3), np.float64)
     walls = walls_for(x_built, bodies, planes, segments, skin)
-    energy = np.zeros((x.shape[0], 3))
-    held = held_springs(nbr[2]) if not RK2 else np.zeros(0, np.uint8)  # Heun's stages read the springs
+    energy = np.empty((x.shape[0], 3), np.float64)  # every evaluation writes each row (`particle_sums`)
+    held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
     contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
     for step in range(n_steps):
         if not RK2:
@@ -775,7 +797,7 @@ def mirror_springs(contacts, springs):
 def held_springs(shear):
     """`Springs.pair_held` for springs as they are: 1 where an entry's spring holds something (none without
     history). Built at every rebuild and when `advance` starts, so a resumed run keeps the same marks."""
-    held = np.zeros(shear.shape[0] if HISTORY else 0, np.uint8)
+    held = np.empty(shear.shape[0] if HISTORY else 0, np.uint8)
     for k in range(held.shape[0]):
         held[k] = holds(shear, k)
     return held

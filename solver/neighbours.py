@@ -22,10 +22,12 @@ from .parallel import prange_only
 @njit(cache=True)
 def _grid(x, box_lo, box_len, cell):
     """Cell origin, count and size per axis; periodic axes tile the box, others the particles' bounding box."""
+    # comparisons, not min/max/int/np.ones: each of those is a NumPy or builtin implementation that compiles as a
+    # function of its own, for every argument type and every kind of caller (a cold kernel set compiled 63 of them)
     n = x.shape[0]
-    lo = np.zeros(3)
-    count = np.ones(3, np.int64)
-    size = np.ones(3)
+    lo = np.empty(3, np.float64)
+    count = np.empty(3, np.int64)
+    size = np.empty(3, np.float64)
     most = 8.0 * n + 1000.0  # cells in all
     for a in range(3):
         if box_len[a] > 0.0:
@@ -34,30 +36,31 @@ def _grid(x, box_lo, box_len, cell):
         else:
             mn, mx = 1e300, -1e300
             for i in range(n):
-                mn = min(mn, x[i, a])
-                mx = max(mx, x[i, a])
+                mn = x[i, a] if x[i, a] < mn else mn
+                mx = x[i, a] if x[i, a] > mx else mx
             lo[a] = mn
             extent = mx - mn
         # capped as a float first (2^52: any larger count is halved below anyway): a bead placed absurdly far would
         # overflow the integer; below the cap the count, the grid and the list are what they always were
-        count[a] = max(1, int(min(extent / cell, 2.0 ** 52)))
-        size[a] = max(cell, extent / count[a])
+        cells = extent / cell
+        count[a] = np.int64(cells) if 1.0 <= cells < 2.0 ** 52 else (1 if cells < 1.0 else np.int64(2.0 ** 52))
+        size[a] = extent / count[a] if extent / count[a] > cell else cell
     # Particles that flew far apart must not ask for a huge, mostly empty grid (the product in floats: as integers,
     # 6 x 5 x 4e17 cells wrapped to a negative count, and the overlap guard failed on an array of negative size).
     while float(count[0]) * count[1] * count[2] > most:
         for a in range(3):
             extent = count[a] * size[a]
-            count[a] = max(1, count[a] // 2)
+            count[a] = count[a] // 2 if count[a] >= 2 else 1
             size[a] = extent / count[a]
     return lo, count, size
 
 
 @njit(cache=True)
 def _cell_axis(value, lo, count, size, length):
-    k = int(math.floor((value - lo) / size))
+    k = np.int64(math.floor((value - lo) / size))
     if length > 0.0:
         return k % count
-    return min(count - 1, max(0, k))
+    return 0 if k < 0 else (count - 1 if k > count - 1 else k)
 
 
 @njit(cache=True)
@@ -70,16 +73,17 @@ def _cell_of(x, i, lo, count, size, box_len):
 @njit(cache=True)
 def _offsets(count, periodic):
     """Distinct neighbouring-cell offsets per axis (fewer than three cells: no offset twice)."""
-    out = np.zeros((3, 3), np.int64)
-    n = np.zeros(3, np.int64)
+    out = np.empty((3, 3), np.int64)
+    n = np.empty(3, np.int64)
     for a in range(3):
         if count[a] >= 3 or not periodic[a]:
             out[a, 0], out[a, 1], out[a, 2] = -1, 0, 1
             n[a] = 3
         elif count[a] == 2:
-            out[a, 0], out[a, 1] = 0, 1
+            out[a, 0], out[a, 1], out[a, 2] = 0, 1, 0
             n[a] = 2
         else:
+            out[a, 0], out[a, 1], out[a, 2] = 0, 0, 0
             n[a] = 1
     return out, n
 
@@ -134,7 +138,8 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
     any_image = image0 or image1 or image2
     c = ci[2]
     run = not periodic[2] or (count[2] >= 3 and 1 <= c <= count[2] - 2)
-    c_lo, c_hi = max(c - 1, 0), min(c + 1, count[2] - 1)
+    c_lo = 0 if c - 1 < 0 else c - 1  # selects, not min/max: see _grid
+    c_hi = count[2] - 1 if count[2] - 1 < c + 1 else c + 1
     found = 0
     for oa in range(n_off[0]):
         a, shift0, inside = _neighbour_cell(ci[0] + offsets[0, oa], count[0], periodic[0], image0, box_len[0])
@@ -163,7 +168,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                         dy = x1 - x_sorted[p, 1]
                         dz = x2 - x_sorted[p, 2]
                         cut = ri + radius_sorted[p] + skin
-                        rows[first + min(found, capacity - 1)] = j
+                        rows[first + (capacity - 1 if capacity - 1 < found else found)] = j
                         found += 1 if (dx * dx + dy * dy + dz * dz < cut * cut) & (j != i) else 0
                     continue
                 for p in range(p0, p1):
@@ -180,7 +185,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                     cut = ri + radius_sorted[p] + skin
                     # every candidate is written, and the count moves on by the test: no branch to mispredict
                     # (a write past the room stays in its last slot; the caller then scans again with more room)
-                    rows[first + min(found, capacity - 1)] = j
+                    rows[first + (capacity - 1 if capacity - 1 < found else found)] = j
                     found += 1 if (dx * dx + dy * dy + dz * dz < cut * cut) & (j != i) else 0
     return found
 
@@ -192,7 +197,10 @@ ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list befo
 def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start, old_index, old_shear):
     """Rebuild the full neighbour list; returns (start, index, shear), the springs carried over by partner."""
     n = x.shape[0]
-    cell = 2.0 * radius.max() + skin
+    largest = 0.0  # loops, not radius.max() and the like: see _grid
+    for i in range(n):
+        largest = radius[i] if radius[i] > largest else largest
+    cell = 2.0 * largest + skin
     lo, count, size = _grid(x, box_lo, box_len, cell)
     periodic = np.empty(3, np.bool_)  # a loop, not `box_len > 0.0`: an array expression compiles as a function
     for a in range(3):
@@ -202,20 +210,23 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     for i in range(n):
         c = _cell_of(x, i, lo, count, size, box_len)
         cell_id[i] = (c[0] * count[1] + c[1]) * count[2] + c[2]
-    cell_start = np.zeros(ncell + 1, np.int64)
+    cell_start = np.empty(ncell + 1, np.int64)
+    for c in range(ncell + 1):
+        cell_start[c] = 0
     for i in range(n):
         cell_start[cell_id[i] + 1] += 1
+    fill = np.empty(ncell, np.int64)
     for c in range(ncell):
         cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
+        fill[c] = cell_start[c]
     order = np.empty(n, np.int64)
     for i in range(n):
         order[fill[cell_id[i]]] = i
         fill[cell_id[i]] += 1
     offsets, n_off = _offsets(count, periodic)
     # the particles' positions and radii in cell order: a cell's run is read from consecutive memory
-    x_sorted = np.empty((n, 3))
-    radius_sorted = np.empty(n)
+    x_sorted = np.empty((n, 3), np.float64)
+    radius_sorted = np.empty(n, np.float64)
     for p in range(n):
         j = order[p]
         x_sorted[p, 0], x_sorted[p, 1], x_sorted[p, 2] = x[j, 0], x[j, 1], x[j, 2]
@@ -226,8 +237,9 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
     # fit makes the scan run again with room for the longest row found (rare: the packing got denser).
     capacity = np.int64(ROW_ROOM)  # int64, not Literal[int](16): one signature of _scan
     for i in range(old_start.shape[0] - 1):
-        capacity = max(capacity, old_start[i + 1] - old_start[i] + ROW_ROOM)
-    found = np.zeros(n, np.int64)
+        room = old_start[i + 1] - old_start[i] + ROW_ROOM
+        capacity = room if room > capacity else capacity
+    found = np.empty(n, np.int64)
     rows = np.empty(0, np.int64)
     while True:
         rows = np.empty(n * capacity, np.int64)
@@ -235,20 +247,28 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
             # i as int64: the parallel loop's own index is uint64, and _scan would compile a second time for it
             found[i] = _scan(np.int64(i), x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets, n_off,
                              cell_start, order, x_sorted, radius_sorted, rows, i * capacity, capacity)
-        longest = found.max() if n > 0 else 0
+        longest = 0
+        for i in range(n):
+            longest = found[i] if found[i] > longest else longest
         if longest < capacity:  # a full row may have had its last entry overwritten: scan it again
             break
         capacity = longest + 1
-    counts = np.zeros(n + 1, np.int64)
+    counts = np.empty(n + 1, np.int64)
+    counts[0] = 0
     for i in range(n):
         counts[i + 1] = counts[i] + found[i]
     index = np.empty(counts[n], np.int64)
+    carry = history and old_shear.shape[0] > 0
+    shear = np.empty((counts[n] if history else 0, 3), np.float64)
+    # each row packed, then its springs carried over from the old list, in one threaded loop (one loop fewer to
+    # compile: each threaded loop is a function of its own)
     for i in prange(n):
         for q in range(found[i]):
             index[counts[i] + q] = rows[i * capacity + q]
-    shear = np.zeros((counts[n] if history else 0, 3))
-    if history and old_shear.shape[0] > 0:
-        for i in prange(n):
+        if history:
+            for k in range(counts[i], counts[i + 1]):
+                shear[k, 0] = shear[k, 1] = shear[k, 2] = 0.0
+        if carry:
             m0, m1 = old_start[i], old_start[i + 1]
             # the old row is searched from just past the last partner found: both rows are in cell-scan order,
             # and between two rebuilds few partners change places, so the search mostly ends at its first step
@@ -276,13 +296,13 @@ def twin_entries(start, index, fixed, block):
     of j's row is short and cached."""
     n = start.shape[0] - 1
     twin = np.empty(index.shape[0], np.int64)
-    for i in prange(n):
-        for k in range(start[i], start[i + 1]):
-            twin[k] = -1
+    for k in range(index.shape[0]):  # serial: a threaded loop more would compile as a function of its own
+        twin[k] = -1
     for i in prange(n):
         if fixed[i]:
             continue
-        last = min(n, i - i % block + block)
+        last = i - i % block + block
+        last = n if n < last else last
         for k in range(start[i], start[i + 1]):
             j = index[k]
             if (j > i) & (j < last):
@@ -305,5 +325,6 @@ def max_displacement_squared(x, x_built, fixed, box_len):
         dx = minimum_image(x[i, 0] - x_built[i, 0], box_len[0])
         dy = minimum_image(x[i, 1] - x_built[i, 1], box_len[1])
         dz = minimum_image(x[i, 2] - x_built[i, 2], box_len[2])
-        worst = max(worst, dx * dx + dy * dy + dz * dz)
+        d2 = dx * dx + dy * dy + dz * dz
+        worst = d2 if d2 > worst else worst
     return worst

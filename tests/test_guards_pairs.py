@@ -1,6 +1,6 @@
 """The overlap guard's pair search (`guards.close_pairs`, a k-d tree) finds the touching pairs the solver's own
 cell list finds, and compiles nothing: a first run's list builder then compiles beside the force kernel
-(`startup.shares`)."""
+(`solver/startup.py`)."""
 import json
 import os
 import subprocess
@@ -8,11 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-from numba import njit
 
 from compile_count import COUNTING
 from granval.scene import parse_scene
-from granval.solver import startup
 from granval.solver.guards import close_pairs, initial_overlaps
 from granval.solver.neighbours import build_neighbours
 
@@ -110,30 +108,3 @@ def test_the_guard_compiles_no_list_builder(tmp_path):
     compiled = json.loads(out.stdout.strip().splitlines()[-1])
     assert "_wall_overlaps" in compiled, compiled
     assert not {"build_neighbours", "_scan", "_grid"} & set(compiled), compiled
-
-
-class Job:
-    """A dispatcher stand-in: compiled in this process or not, nothing on disk."""
-    def __init__(self, overloads):
-        self.overloads = overloads
-
-
-def test_the_helper_takes_every_job_unless_the_list_builder_is_new_here():
-    """With the list builder compiled (here or on disk) the helper takes every job; on a machine's first run it
-    takes the list jobs and the first pass, and this process the other passes."""
-    lists = [(Job({}), ()), ("rebuild", ()), ("mirror", ())]
-    passes = [("kick_drift", ()), ("half_kick", ()), ("marks", ())]
-    aside, own = startup.shares(lists, passes)
-    assert aside == lists + passes[:1] and own == passes[1:]
-    lists[0] = (Job({"sig": 1}), ())
-    assert startup.shares(lists, passes) == (lists + passes, [])
-
-def test_on_disk_sees_numbas_cache_index():
-    """A cached kernel that has been compiled or loaded here has its index on disk; a kernel compiled without the
-    cache, or something that is no dispatcher, has none."""
-    build_neighbours(np.zeros((2, 3)), np.ones(2), np.zeros(2, np.bool_), np.zeros(3), np.zeros(3), 0.0, False,
-                     np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
-    assert startup.on_disk(build_neighbours)
-    uncached = njit(lambda a: a + 1.0)
-    uncached(1.0)
-    assert not startup.on_disk(uncached) and not startup.on_disk(Job({}))

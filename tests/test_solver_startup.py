@@ -1,5 +1,6 @@
-"""A new kernel set compiles on two cores (solver/startup.py): the helper's work is really loaded, not compiled
-again, and the steps are bitwise those of kernels compiled in one process.
+"""A new kernel set compiles on two cores (solver/startup.py): the helper and this process share one queue of
+jobs, each job is compiled by one of them, the helper's work is really loaded, not compiled again, and the steps
+are bitwise those of kernels compiled in one process.
 
 The probe is a fresh process with empty kernel and Numba caches, so nothing is loaded from an earlier test."""
 import hashlib
@@ -11,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-from numba import njit
 
 from compile_count import COUNTING
 from energy_scenes import discharging_channel
@@ -25,6 +25,7 @@ PROBE = COUNTING + """
 sys.path.insert(0, sys.argv[1])
 from energy_scenes import discharging_channel
 from granval.scene import parse_scene
+from granval.solver import startup
 from granval.solver.engine import advance, build_model, initial_state
 from test_solver_startup import digest
 out = {}
@@ -33,20 +34,11 @@ for integrator in sys.argv[2:]:
     model = build_model(parse_scene(discharging_channel(integrator=integrator)))
     state = initial_state(model)
     advance(model, state, 30)
-    out[integrator] = dict(compiled=dict(compiled), digest=digest(state))
+    specialised = [name for name in startup.last.jobs if hasattr(model.kernels, name)]
+    out[integrator] = dict(compiled=dict(compiled), digest=digest(state), jobs=startup.last.jobs,
+                           helper=startup.last.helper_jobs, specialised=specialised, pid=startup.last.pid)
 print(json.dumps(out))
 """
-
-# what the helper compiles (startup.step_jobs, startup.shares) and this process then loads from the cache. The
-# probe's first kernel set (Verlet) is the machine's first: the list builder is not on disk yet, so the helper
-# compiles it, the rebuild and the fused kick and drift, and this process the other passes (OWN) after the force
-# kernel, whose first evaluation also builds the blocks' tested entries and the springs' twins. The second (RK2)
-# finds the builder compiled: the helper takes every job.
-HELPER = {"verlet": {"build_neighbours", "_scan", "kick_drift", "rebuild"},
-          "rk2": {"build_neighbours", "_scan", "rebuild", "max_displacement_squared"}}
-OWN = {"verlet": {"half_kick", "held_springs", "energy_sums", "contacts_for", "twin_entries"},
-       "rk2": {"contacts_for"}}  # twin_entries (not specialised) is compiled once per machine
-
 
 @pytest.fixture
 def helper():
@@ -77,9 +69,11 @@ def result(process):
 
 
 def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits(tmp_path, helper):
-    """History law, all effects (walls, segments, a fixed bead, periodic axes, drag): with the helper, the fresh
-    process compiles the force kernel (once: the count works), its own share of the passes (once each) and
-    `advance`, but none of the helper's functions (it loads them), for Verlet and for RK2; the positions,
+    """History law, all effects (walls, segments, a fixed bead, periodic axes, drag), Verlet then RK2 in one fresh
+    process: the helper took some of the jobs, and no job was compiled twice (the helper's are loaded, not
+    compiled here; a job's argument types are those of the real call, else its function compiles again here).
+    Each job of the kernel set is compiled exactly once, by one process or the other; the list builder, which
+    is not specialised, at most once (RK2's set finds it compiled). `advance` compiles here, once. The positions,
     velocities, spins and list after 30 steps are bitwise those of this test's own process, whose kernels were
     compiled here or loaded from its cache."""
     process = probe(tmp_path, "aside", "1", ["verlet", "rk2"])
@@ -88,36 +82,67 @@ def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits
     advance(model, state, 30)
     aside = result(process)
     for integrator, runs in aside.items():
-        compiled = runs["compiled"]
-        assert compiled.get("compute_forces") == 1, compiled
-        assert not HELPER[integrator] & set(compiled), (integrator, compiled)
-        assert all(compiled.get(name) == 1 for name in OWN[integrator]), (integrator, compiled)
+        compiled, helper_jobs = runs["compiled"], set(runs["helper"])
+        assert runs["pid"] is not None and "compute_forces" in runs["jobs"], runs
+        for name in runs["jobs"]:
+            times = compiled.get(name, 0) + (name in helper_jobs)
+            assert times == 1 if name in runs["specialised"] else times <= 1, (integrator, name, runs)
+        assert compiled.get("advance") == 1, (integrator, compiled)
+    assert aside["verlet"]["helper"], aside["verlet"]  # the first set has seconds of work for each side
     assert aside["verlet"]["digest"] == digest(state)
+
+
+def test_every_job_is_taken_once_by_one_process_or_the_other(helper):
+    """Four jobs of a second each: the two processes take two each (neither waits for the other: the helper starts
+    within the second), every job is compiled exactly once, and the helper names the ones it took."""
+    jobs = [(Timed(f"job{k}", 1.0), ()) for k in range(4)]
+    shared = startup.compile_shared(jobs)
+    assert startup.finish(shared) is True
+    here = {job.name for job, _ in jobs if job.compiled_here}
+    assert here.isdisjoint(shared.helper_jobs) and here | set(shared.helper_jobs) == {f"job{k}" for k in range(4)}
+    assert len(here) == 2 and len(shared.helper_jobs) == 2, (here, shared.helper_jobs)
 
 
 def test_no_helper_where_it_is_switched_off(monkeypatch):
     monkeypatch.setenv(startup.SWITCH, "0")
     assert not startup.helper_possible()
-    assert startup.compile_aside([]) is None and startup.wait_for(None) is False
+    shared = startup.compile_shared([(Timed("here", 0.0), ())])
+    assert shared.pid is None and shared.helper_jobs == [] and startup.finish(shared) is False
 
 
-class Slow:
-    """A job that takes a minute to 'compile'."""
+class Timed:
+    """A dispatcher stand-in whose compile takes `seconds`; in the helper it fails instead where `fails_in_helper`,
+    in this process it raises where `fails_here`."""
+    def __init__(self, name, seconds, fails_in_helper=False, fails_here=False):
+        self.name, self.seconds, self.parent = name, seconds, os.getpid()
+        self.fails_in_helper, self.fails_here, self.compiled_here = fails_in_helper, fails_here, False
+        self.py_func = lambda: None
+        self.py_func.__name__ = name
+
     def compile(self, signature):
-        time.sleep(60)
+        if os.getpid() != self.parent:
+            if self.fails_in_helper:
+                raise TypeError("cannot be typed")
+        elif self.fails_here:
+            raise RuntimeError("the run failed")
+        time.sleep(self.seconds)
+        self.compiled_here = os.getpid() == self.parent
 
 
-def test_a_helper_reports_failure_and_is_stopped_when_the_process_fails(helper):
-    """A helper whose job compiles says so, one whose job cannot be typed says so too (the parent then compiles
-    it itself), and a block that raises stops its helper at once instead of waiting for it."""
-    add = njit(lambda a, b: a + b)
-    assert startup.wait_for(startup.compile_aside([(add, (1.0, 2.0))])) is True
-    assert startup.wait_for(startup.compile_aside([(add, ("text", 2.0))])) is False
+def test_a_helper_reports_failure_and_is_stopped_when_the_process_fails(helper, monkeypatch):
+    """A helper whose job cannot be typed says so and names no job (this process compiles what is missing when it
+    calls it), and a failure in this process stops its helper at once instead of waiting for it."""
+    shared = startup.compile_shared([(Timed("a", 1.0, fails_in_helper=True), ()),
+                                     (Timed("b", 1.0, fails_in_helper=True), ())])
+    assert startup.finish(shared) is False and shared.helper_jobs == []
+    stopped = []
+    stop = startup.stop
+    monkeypatch.setattr(startup, "stop", lambda pid: (stopped.append(pid), stop(pid)))
     t0 = time.monotonic()
     with pytest.raises(RuntimeError, match="the run failed"):
-        with startup.compiling_aside([(Slow(), ())]) as pid:
-            assert pid is not None
-            raise RuntimeError("the run failed")
+        startup.compile_shared([(Timed("slow", 60.0, fails_here=True), ()),
+                                (Timed("slower", 60.0, fails_here=True), ())])
     assert time.monotonic() - t0 < 30
+    assert len(stopped) == 1 and stopped[0] is not None
     with pytest.raises(ChildProcessError):
-        os.waitpid(pid, 0)  # stopped and reaped: no such child any more
+        os.waitpid(stopped[0], 0)  # stopped and reaped: no such child any more
