@@ -204,17 +204,33 @@ def force_arguments(model: Model, state: State, contacts, walls, force=None, tor
 
 
 def advance(model: Model, state: State, n_steps: int):
+    """n_steps steps of the scene (`kernels.advance`), the list rebuilt between calls of the kernel wherever a
+    step finds it due (`rebuild`)."""
     m = model
     check_near_box(m, state.x)
     scratch = (np.empty_like(state.v), np.empty_like(state.w))
+    done, drifted = 0, False
     with threads_for(len(state.x)):
-        nbr, rebuilds = m.kernels.advance(n_steps, m.timestep.dt, state.x, state.v, state.w, state.image,
-                                          state.force, state.torque, m.bodies, state.nbr, state.x_built,
-                                          state.wall_shear, m.planes, m.segments, m.field, m.law, m.skin, scratch,
-                                          state.budget)
-    state.nbr = nbr
-    state.rebuilds += rebuilds
+        while True:
+            steps, due = m.kernels.advance(n_steps - done, m.timestep.dt, state.x, state.v, state.w, state.image,
+                                           state.force, state.torque, m.bodies, state.nbr, state.x_built,
+                                           state.wall_shear, m.planes, m.segments, m.field, m.law, m.skin, scratch,
+                                           state.budget, drifted)
+            done += steps
+            if not due:
+                break
+            rebuild(m, state)
+            state.rebuilds += 1
+            drifted = m.effects.integrator == 0  # Verlet's step goes on from its forces, Heun's begins
     state.step += n_steps
+
+
+def rebuild(model: Model, state: State):
+    """The neighbour list built anew at the state's positions (its springs carried over), x_built set to them."""
+    from .neighbours import build_neighbours
+    state.nbr = build_neighbours(state.x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin,
+                                 model.effects.history, *state.nbr)
+    state.x_built[:] = state.x
 
 
 def kinetic_energy(model: Model, state: State) -> float:

@@ -25,7 +25,7 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import build_neighbours, max_displacement_squared, twin_entries
+from granval.solver.neighbours import max_displacement_squared, twin_entries
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -622,21 +622,6 @@ def wrap_periodic(x, image, fixed, box_lo, box_len):
             wrap_one(i, x, image, box_lo, box_len)
 
 
-# copied into `advance` by Numba (inline="always"), not linked: as a function of its own it was compiled once
-# more, with the whole list builder in it (1.3 s of a cold start); the bench's profile still calls it alone
-@njit(cache=True, inline="always")
-def rebuild(x, bodies, field, skin, nbr, x_built):
-    """The neighbour list built anew at x (its springs carried over), x_built set to x."""
-    # np.bool_: HISTORY as such is typed Literal[bool], and build_neighbours would compile a second time (seconds)
-    # beside the version the engine's first build and the overlap guard share
-    nbr = build_neighbours(x, bodies.radius, bodies.fixed, field.box_lo, field.box_len, skin, np.bool_(HISTORY),
-                           nbr[0], nbr[1], nbr[2])
-    for i in range(x.shape[0]):  # not x_built[:] = x: the broadcasting copy compiles for 2-3 s
-        for a in range(3):
-            x_built[i, a] = x[i, a]
-    return nbr
-
-
 # serial: it closes the last step of each call of `advance` (the steps' own kicks are in `kick_drift`), and a
 # threaded loop compiles as a function of its own (0.5 s of a cold start) to save microseconds per call
 @njit(cache=True)
@@ -710,15 +695,17 @@ def walls_for(x_built, bodies, planes, segments, skin):
 
 @njit(cache=True)
 def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wall_shear, planes, segments,
-            field, law, skin, scratch, budget):
-    """Advance n_steps; returns the (possibly rebuilt) neighbour list (start, index, springs) and the number of
-    rebuilds.
+            field, law, skin, scratch, budget, drifted=False):
+    """Advance up to n_steps; returns (the steps done, whether the list is due for a rebuild). A step that finds a
+    particle moved 0.45 skin since the list was built stops the call: Verlet's after its kick and drift (they
+    are done, its forces are not), Heun's before it begins. The caller rebuilds the list (`engine.rebuild`) and
+    calls again, with `drifted` for Verlet, whose first step then goes on from its forces. Done here, the rebuild
+    would link the whole list builder into this function, compiled last and on one core at a cold start (0.8 s).
 
     The wall candidates are recomputed from x_built (the positions of the last rebuild, part of the State), so a
     resumed run sees the very lists an uninterrupted one did. `budget` (DISSIPATED, RATE, ELASTIC) is carried
     in the State too: Verlet's trapezoid needs the dissipation rate of the step before.
     """
-    rebuilds = 0
     trigger = (0.45 * skin) ** 2
     v_eval, w_eval = scratch[0], scratch[1]
     no_slip = np.empty((0, 3), np.float64)
@@ -731,15 +718,13 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
         if not RK2:
             # a step's last half kick is done by the next step's first pass (one pass over the particles, one
             # start of the threads fewer), the last step's here
-            worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval, step > 0)
-            if worst > trigger:
-                if MIRROR:
-                    mirror_springs(contacts, nbr[2])  # the rebuild carries both copies
-                nbr = rebuild(x, bodies, field, skin, nbr, x_built)
-                walls = walls_for(x_built, bodies, planes, segments, skin)
-                held = held_springs(nbr[2])
-                contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
-                rebuilds += 1
+            if step > 0 or not drifted:
+                worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval,
+                                   step > 0)
+                if worst > trigger:
+                    if MIRROR:
+                        mirror_springs(contacts, nbr[2])  # the rebuild carries both copies
+                    return step, True
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
@@ -758,15 +743,12 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 half_kick(v, w, force, torque, bodies, 0.5 * dt)
         else:
             if max_displacement_squared(x, x_built, bodies.fixed, field.box_len) > trigger:
-                nbr = rebuild(x, bodies, field, skin, nbr, x_built)
-                walls = walls_for(x_built, bodies, planes, segments, skin)
-                contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
-                rebuilds += 1
+                return step, True
             heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
                       budget)
     if MIRROR and not RK2:
         mirror_springs(contacts, nbr[2])  # the state as the caller sees it holds both copies
-    return nbr, rebuilds
+    return n_steps, False
 
 
 @njit(cache=True)

@@ -186,7 +186,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     (`pair_ns_per_entry`, `pair_ns_per_contact`, in seconds like the rest)."""
     import numba
     from granval.solver.data import Springs
-    from granval.solver.engine import advance, build_model, initial_state
+    from granval.solver.engine import advance, build_model, initial_state, rebuild
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     m = build_model(scene)
     s = initial_state(m)
@@ -214,14 +214,13 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     out["pair_ns_per_contact_s"] = out["pairs_s"] / max(1, k.touching(s.x, m.bodies, start, entries, m.field))
     # a run rebuilds again and again: the first call, which also pays the first touch of the list's fresh memory
     # (three times a later one here), is left out, and the median of the others taken
-    nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
+    rebuild(m, s)
     times = []
     for _ in range(7):
         t0 = wallclock.perf_counter()
-        nbr = k.rebuild(s.x, m.bodies, m.field, m.skin, s.nbr, s.x_built)
+        rebuild(m, s)  # the same positions: the same list (its springs carried over by entry)
         times.append(wallclock.perf_counter() - t0)
     out["rebuild_s"] = statistics.median(times)
-    s.nbr = nbr
     v_eval, w_eval = np.empty_like(s.v), np.empty_like(s.w)
     t0 = wallclock.perf_counter()
     for _ in range(n):  # dt = 0: the passes' cost without moving anything; a step's closing kick is the next one's
