@@ -714,6 +714,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     energy = np.empty((x.shape[0], 3), np.float64)  # every evaluation writes each row (`particle_sums`)
     held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
     contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
+    done, due = n_steps, False
     for step in range(n_steps):
         if not RK2:
             # a step's last half kick is done by the next step's first pass (one pass over the particles, one
@@ -722,9 +723,8 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval,
                                    step > 0)
                 if worst > trigger:
-                    if MIRROR:
-                        mirror_springs(contacts, nbr[2])  # the rebuild carries both copies
-                    return step, True
+                    done, due = step, True
+                    break
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
@@ -743,12 +743,13 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 half_kick(v, w, force, torque, bodies, 0.5 * dt)
         else:
             if max_displacement_squared(x, x_built, bodies.fixed, field.box_len) > trigger:
-                return step, True
+                done, due = step, True
+                break
             heun_step(dt, x, v, w, image, force, torque, bodies, nbr, contacts, wall_shear, walls, field, law, energy,
                       budget)
     if MIRROR and not RK2:
-        mirror_springs(contacts, nbr[2])  # the state as the caller sees it holds both copies
-    return n_steps, False
+        mirror_springs(contacts, nbr[2])  # the state as the caller (and its rebuild) sees it holds both copies
+    return done, due
 
 
 @njit(cache=True)
