@@ -8,7 +8,7 @@ it is, the template has every effect switched on.
 
 Integrators: velocity Verlet as LIGGGHTS' fix nve/sphere (half kick, drift, forces, half kick) and the paper's RK2
 (Heun). The neighbour list is rebuilt whenever a particle has moved 0.45 skin; periodic coordinates are wrapped and
-image counts kept.
+image counts kept. Between rebuilds Verlet's overlap test reads only the entries that can touch (`nearer`).
 
 The energy budget: every force evaluation also fills `energy` (per particle: the elastic energy of its own
 contacts, the power its dashpots, static friction and drag dissipate, the spring energy the Coulomb cap removed),
@@ -25,7 +25,7 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import max_displacement_squared, twin_entries
+from granval.solver.neighbours import max_displacement_squared, near_entries, entry_gaps, twin_entries
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -116,7 +116,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     for b in prange((n + block - 1) // block):
         i0 = b * block
         i1 = n if n < i0 + block else i0 + block
-        size = contacts.tested_start[i1] - contacts.tested_start[i0] if parts & PAIRS else 0
+        size = contacts.near_start[i1] - contacts.near_start[i0] if parts & PAIRS else 0
         # np.empty and loops, not np.zeros or min(): each NumPy or builtin function compiles as a function of its
         # own, and again for each kind of caller (a threaded loop is one): 63 of them in a cold kernel set
         kept = np.empty((2, size), np.int64)  # the touching entries: entry, its particle
@@ -163,9 +163,10 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
     # walls, so the bits are those of one loop
     if WALLS and parts & BODY_AND_WALLS:
-        for i in prange(x.shape[0]):
-            if (FIXED and bodies.fixed[i]) or walls.count[i] == 0:
-                continue
+        # over the particles with candidate walls only: over all of them, the threads' halves held unequal
+        # shares of the wall work wherever the particles' order follows the height (1,000-bead bed: 61 % in one)
+        for q in prange(walls.rows.shape[0]):
+            i = walls.rows[q]
             f = wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear)
             force[i, 0] += f[0]
             force[i, 1] += f[1]
@@ -243,9 +244,9 @@ def scattered(i, j, i1, inv_mass, twin, k):
 @njit(cache=True)
 def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held, law, field, dt_shear, kept,
                  ends, released):
-    """The touching entries among the tested entries of the rows of particles i0..i1-1 (`contacts.tested`: a pair
-    of free particles of one block is tested at the earlier row only), in list order, into `kept` (entry,
-    particle) with each row's end in `ends`; returns their number. An entry that does not touch has no force; one
+    """The touching entries among the tested entries of the rows of particles i0..i1-1 (`contacts.near`: a pair
+    of free particles of one block is tested at the earlier row only, and only where it can touch, `nearer`), in
+    list order, into `kept` (entry, particle) with each row's end in `ends`; returns their number. An entry that does not touch has no force; one
     whose spring still held something (the contact just ended) is released (`release_ended`). The entries are
     written whether they touch or not, and the count advances by the test's outcome: no branch that a contact
     pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the bench bed). No spring is
@@ -256,8 +257,8 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     byte per tested entry, set here to the test's outcome), an entry is a candidate where it held and no longer
     touches, and `release_ended` skips the candidates whose spring is zero, so the released set is the same as
     from reading every spring (the bits too), for a byte read per entry instead of 24."""
-    radius, fixed, index, tested = bodies.radius, bodies.fixed, contacts.index, contacts.tested
-    tested_start = contacts.tested_start
+    radius, fixed, index, tested = bodies.radius, bodies.fixed, contacts.index, contacts.near
+    tested_start = contacts.near_start
     count = 0
     n_ended = np.int64(0)  # not Literal[int](0): one signature of release_ended
     ended = np.empty(tested_start[i1] - tested_start[i0] if HISTORY else 0, np.int64)
@@ -455,7 +456,7 @@ def contacts_for(start, index, fixed, block=0):
     kept = np.empty(count, np.int64)  # a loop, not tested[:count].copy(): one compiled function fewer
     for t in range(count):
         kept[t] = tested[t]
-    return Contacts(start, index, twin, tested_start, kept, block)
+    return Contacts(start, index, twin, tested_start, kept, block, tested_start, kept, np.inf)
 
 
 @inlined
@@ -688,9 +689,19 @@ def kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval
 
 @njit(cache=True)
 def walls_for(x_built, bodies, planes, segments, skin):
-    """The walls with each particle's candidates (`wall_candidates`) for the list built at x_built."""
+    """The walls with each particle's candidates (`wall_candidates`) for the list built at x_built, and the
+    particles that have any."""
     count, index = wall_candidates(x_built, bodies.radius, bodies.fixed, planes, segments, skin)
-    return Walls(planes, segments, count, index)
+    n_rows = 0
+    for i in range(count.shape[0]):
+        n_rows += 1 if count[i] > 0 else 0
+    rows = np.empty(n_rows, np.int64)
+    n_rows = 0
+    for i in range(count.shape[0]):
+        if count[i] > 0:  # a fixed particle has none
+            rows[n_rows] = i
+            n_rows += 1
+    return Walls(planes, segments, count, index, rows)
 
 
 @njit(cache=True)
@@ -714,6 +725,15 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     energy = np.empty((x.shape[0], 3), np.float64)  # every evaluation writes each row (`particle_sums`)
     held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
     contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
+    # Verlet's overlap test reads only the entries that can touch (`nearer`); Heun's second stage is evaluated
+    # at positions no displacement test has seen, so it tests them all
+    filtering = (not RK2) and skin > 0.0
+    gap = np.empty(0, np.float64)
+    if filtering:
+        gap = entry_gaps(x_built, bodies.radius, field.box_len, contacts.tested_start, contacts.tested,
+                          contacts.index)
+        contacts = nearer(contacts, gap, held, max_displacement_squared(x, x_built, bodies.fixed, field.box_len),
+                          skin)
     done, due = n_steps, False
     for step in range(n_steps):
         if not RK2:
@@ -725,6 +745,8 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 if worst > trigger:
                     done, due = step, True
                     break
+                if filtering and 2.0 * math.sqrt(worst) + NEAR_MARGIN * skin >= contacts.reach:
+                    contacts = nearer(contacts, gap, held, worst, skin)
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
@@ -750,6 +772,25 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     if MIRROR and not RK2:
         mirror_springs(contacts, nbr[2])  # the state as the caller (and its rebuild) sees it holds both copies
     return done, due
+
+
+# the entries the overlap test reads are those whose gap at the list's build was under `reach`, chosen this much
+# (times the skin) above twice the particles' largest displacement, and chosen again when that outgrows it (bench
+# beds and channel: 1/32 ran 1.00-1.02x against 1/64 and 1/12); the margin covers the rounding of the gaps and
+# displacements (1e-6 skin, against errors of 1e-16 m)
+NEAR_GROWTH, NEAR_MARGIN = 1.0 / 32.0, 1e-6
+
+
+@njit(cache=True)
+def nearer(contacts, gap, held, worst, skin):
+    """`contacts` whose overlap test reads only the entries that can touch while no particle has moved further
+    than sqrt(worst) since the list was built (`neighbours.near_entries`: a gap closes by at most twice the
+    largest displacement), with room for them to move NEAR_GROWTH / 2 skin further. The entries left out are
+    not touching, so the kept entries, their order and every bit are those of testing all of them."""
+    reach = 2.0 * math.sqrt(worst) + (NEAR_MARGIN + NEAR_GROWTH) * skin
+    near_start, near = near_entries(contacts.tested_start, contacts.tested, gap, held, reach)
+    return Contacts(contacts.start, contacts.index, contacts.mirror, contacts.tested_start, contacts.tested,
+                    contacts.block, near_start, near, reach)
 
 
 @njit(cache=True)

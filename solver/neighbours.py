@@ -328,3 +328,43 @@ def max_displacement_squared(x, x_built, fixed, box_len):
         d2 = dx * dx + dy * dy + dz * dz
         worst = d2 if d2 > worst else worst
     return worst
+
+
+@njit(cache=True)
+def entry_gaps(x_built, radius, box_len, tested_start, tested, index):
+    """Per tested entry t (row i lists j = index[tested[t]]), the gap r_ij - R_i - R_j at the positions the list
+    was built at (minimum image): what `near_entries` filters on."""
+    gap = np.empty(tested.shape[0], np.float64)
+    for i in range(tested_start.shape[0] - 1):
+        for t in range(tested_start[i], tested_start[i + 1]):
+            j = index[tested[t]]
+            dx = minimum_image(x_built[i, 0] - x_built[j, 0], box_len[0])
+            dy = minimum_image(x_built[i, 1] - x_built[j, 1], box_len[1])
+            dz = minimum_image(x_built[i, 2] - x_built[j, 2], box_len[2])
+            gap[t] = math.sqrt(dx * dx + dy * dy + dz * dz) - (radius[i] + radius[j])
+    return gap
+
+
+@njit(cache=True)
+def near_entries(tested_start, tested, gap, held, reach):
+    """The tested entries that can touch while no particle is further than reach / 2 from where the list was
+    built, in list order (near_start, near): those whose gap then was under `reach` (two particles each moved by
+    at most d close a gap by at most 2 d), and those whose spring is marked as holding something (`held`, per
+    list entry; empty without history), so that a contact that ends is still seen ending."""
+    n = tested_start.shape[0] - 1
+    near_start = np.empty(n + 1, np.int64)
+    near = np.empty(tested.shape[0], np.int64)
+    marked = held.shape[0] > 0
+    count = 0
+    for i in range(n):
+        near_start[i] = count
+        for t in range(tested_start[i], tested_start[i + 1]):
+            k = tested[t]
+            keep = gap[t] < reach
+            if marked:
+                keep = keep | (held[k] != 0)
+            near[count] = k  # written either way, the count advanced by the test: no branch to mispredict
+            count += 1 if keep else 0
+    near_start[n] = count
+    return near_start, near  # not sliced: the rows' bounds say where it ends, and one array type
+

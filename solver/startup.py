@@ -178,21 +178,23 @@ def empty_list(n: int) -> tuple:
 def empty_contacts(n: int) -> Contacts:
     """The list of n particles without entries as `kernels.contacts_for` gives it: the types of a built one."""
     start, index, _ = empty_list(n)
-    return Contacts(start, index, np.zeros(0, np.int64), start.copy(), index.copy(), 1)
+    return Contacts(start, index, np.zeros(0, np.int64), start.copy(), index.copy(), 1, start.copy(), index.copy(),
+                    np.inf)
 
 
 def empty_walls(model, n: int) -> Walls:
     """Walls of `model` (an engine Model) without candidates, as `kernels.walls_for` gives them for n particles."""
     room = max(1, len(model.planes) + len(model.segments))
-    return Walls(model.planes, model.segments, np.zeros(n, np.int64), np.zeros((n, room), np.int64))
+    return Walls(model.planes, model.segments, np.zeros(n, np.int64), np.zeros((n, room), np.int64),
+                 np.zeros(0, np.int64))
 
 
 def step_jobs(model, state, first_list, force_call) -> list:
     """What `initial_state` and a step of `kernels.advance` call, with values of the types they pass (those of
     `state`, a State of `model`), the largest first: the force kernel (`force_call`: dispatcher and arguments),
     the list builder as the engine's first build calls it (`first_list`; the rebuild calls it so too), the wall
-    candidates and the blocks' tested entries, then Verlet's passes (the fused kick and drift first) and the
-    springs' marks, or Heun's displacement test. A type that differs from the real call's only costs that
+    candidates and the blocks' tested entries, then Verlet's passes (the fused kick and drift first), the
+    entries its overlap test reads and the springs' marks, or Heun's displacement test. A type that differs from the real call's only costs that
     function's compile in this process (tests/test_solver_startup.py counts them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
     jobs = [force_call, first_list]
@@ -201,9 +203,14 @@ def step_jobs(model, state, first_list, force_call) -> list:
         passes = [(max_displacement_squared, (s.x, s.x_built, model.fixed, model.box_len))]
     else:
         dt = model.timestep.dt
+        from .neighbours import entry_gaps
+        contacts = empty_contacts(len(state.x))
         passes = [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
                                   s.x_built, s.v, s.w, True)),
                   (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
+                  (k.nearer, (contacts, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),
+                  (entry_gaps, (s.x_built, model.radius, model.box_len, contacts.tested_start, contacts.tested,
+                                 contacts.index)),
                   (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]
     walls = (k.walls_for, (s.x_built, model.bodies, model.planes, model.segments, model.skin))
     contacts = (k.contacts_for, (nbr[0], nbr[1], model.fixed))

@@ -187,6 +187,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     import numba
     from granval.solver.data import Springs
     from granval.solver.engine import advance, build_model, initial_state, rebuild
+    from granval.solver.neighbours import entry_gaps, max_displacement_squared
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     m = build_model(scene)
     s = initial_state(m)
@@ -195,11 +196,14 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     n = max(1, steps // 4)
     out = {}
     start, entries, shear = s.nbr
-    contacts = k.contacts_for(start, entries, m.bodies.fixed)  # as Verlet's steps have it
+    # the entries, the springs' marks and the entries the overlap test reads as Verlet's steps have them
+    # (`kernels.advance`), so the pair work is the steps' own
+    held = k.held_springs(shear)
+    contacts = k.contacts_for(start, entries, m.bodies.fixed)
+    gap = entry_gaps(s.x_built, m.radius, m.box_len, contacts.tested_start, contacts.tested, contacts.index)
+    contacts = k.nearer(contacts, gap, held, max_displacement_squared(s.x, s.x_built, m.fixed, m.box_len), m.skin)
     walls = m.walls(s.x_built)
-    # the springs' marks as Verlet's steps keep them (`kernels.held_springs`), so the pair work is the steps' own
-    springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
-                      k.held_springs(shear))
+    springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)), held)
     energy = np.zeros((len(s.x), 3))
 
     def forces(parts, times):
