@@ -729,11 +729,12 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     # at positions no displacement test has seen, so it tests them all
     filtering = (not RK2) and skin > 0.0
     gap = np.empty(0, np.float64)
+    chosen_at, chosen_moved = 0, 0.0  # when the entries were last chosen, and the displacement then
     if filtering:
         gap = entry_gaps(x_built, bodies.radius, field.box_len, contacts.tested_start, contacts.tested,
                           contacts.index)
-        contacts = nearer(contacts, gap, held, max_displacement_squared(x, x_built, bodies.fixed, field.box_len),
-                          skin)
+        chosen_moved = math.sqrt(max_displacement_squared(x, x_built, bodies.fixed, field.box_len))
+        contacts = nearer(contacts, gap, held, chosen_moved, NEAR_ROOM * skin)
     done, due = n_steps, False
     for step in range(n_steps):
         if not RK2:
@@ -745,8 +746,16 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                 if worst > trigger:
                     done, due = step, True
                     break
-                if filtering and 2.0 * math.sqrt(worst) + NEAR_MARGIN * skin >= contacts.reach:
-                    contacts = nearer(contacts, gap, held, worst, skin)
+                moved = math.sqrt(worst)
+                if filtering and 2.0 * moved + NEAR_MARGIN * skin >= contacts.reach:
+                    # room for the displacements to grow as fast as they did since the last choice: a choice
+                    # costs about as much as testing a skin's width of gaps once, so the room that costs least
+                    # per step is sqrt(2 skin x the displacement's growth per step)
+                    rate = (moved - chosen_moved) / (step + 1 - chosen_at)
+                    room = math.sqrt(2.0 * skin * rate) if rate > 0.0 else 0.0
+                    least = NEAR_ROOM * skin
+                    contacts = nearer(contacts, gap, held, moved, room if room > least else least)
+                    chosen_at, chosen_moved = step + 1, moved
             if PREDICT:
                 vv, ww = v_eval, w_eval if ROTATION else w
             else:
@@ -774,20 +783,20 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     return done, due
 
 
-# the entries the overlap test reads are those whose gap at the list's build was under `reach`, chosen this much
-# (times the skin) above twice the particles' largest displacement, and chosen again when that outgrows it (bench
-# beds and channel: 1/32 ran 1.00-1.02x against 1/64 and 1/12); the margin covers the rounding of the gaps and
-# displacements (1e-6 skin, against errors of 1e-16 m)
-NEAR_GROWTH, NEAR_MARGIN = 1.0 / 32.0, 1e-6
+# the entries the overlap test reads are those whose gap at the list's build was under `reach`: twice the
+# particles' largest displacement, the margin (the rounding of the gaps and displacements: 1e-6 skin, against
+# errors of 1e-16 m) and room for the displacements to grow, at least NEAR_ROOM skin; they are chosen again when
+# the displacements outgrow it
+NEAR_ROOM, NEAR_MARGIN = 1.0 / 64.0, 1e-6
 
 
 @njit(cache=True)
-def nearer(contacts, gap, held, worst, skin):
-    """`contacts` whose overlap test reads only the entries that can touch while no particle has moved further
-    than sqrt(worst) since the list was built (`neighbours.near_entries`: a gap closes by at most twice the
-    largest displacement), with room for them to move NEAR_GROWTH / 2 skin further. The entries left out are
-    not touching, so the kept entries, their order and every bit are those of testing all of them."""
-    reach = 2.0 * math.sqrt(worst) + (NEAR_MARGIN + NEAR_GROWTH) * skin
+def nearer(contacts, gap, held, moved, room):
+    """`contacts` whose overlap test reads only the entries that can touch while no particle is further than
+    `moved` + room / 2 from where it was when the list was built (`neighbours.near_entries`: a gap closes by at
+    most twice the largest displacement). The entries left out are not touching, so the kept entries, their order
+    and every bit are those of testing all of them."""
+    reach = 2.0 * moved + room
     near_start, near = near_entries(contacts.tested_start, contacts.tested, gap, held, reach)
     return Contacts(contacts.start, contacts.index, contacts.mirror, contacts.tested_start, contacts.tested,
                     contacts.block, near_start, near, reach)

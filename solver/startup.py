@@ -208,7 +208,7 @@ def step_jobs(model, state, first_list, force_call) -> list:
         passes = [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
                                   s.x_built, s.v, s.w, True)),
                   (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
-                  (k.nearer, (contacts, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),
+                  (k.nearer, (contacts, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),  # (moved, room)
                   (entry_gaps, (s.x_built, model.radius, model.box_len, contacts.tested_start, contacts.tested,
                                  contacts.index)),
                   (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]

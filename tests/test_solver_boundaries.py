@@ -118,6 +118,8 @@ def test_wall_candidates_equal_the_exact_closest_point_test():
         ahead = np.abs((positions - row[:3]) @ row[9:12])
         band = (ahead > 0.001 + skin) & (ahead < 0.001 + 2 * skin)
         assert band.sum() > 5                               # beads in the hand-over band were tested
+    walls = model.kernels.walls_for(positions, model.bodies, model.planes, model.segments, model.skin)
+    assert walls.rows.tolist() == np.flatnonzero(walls.count).tolist()  # the wall loop's particles, in order
 
 
 def test_near_image_is_the_minimum_image_within_one_and_a_half_lengths():

@@ -33,14 +33,14 @@ def settled_list(tangential="history", steps=6):
     return m, s
 
 
-def near_contacts(m, s, worst, skin=None):
-    """The steps' contacts for particles that moved at most sqrt(worst) since the list was built (with room for
-    `skin`'s NEAR_GROWTH more)."""
+def near_contacts(m, s, worst, room=None):
+    """The steps' contacts for particles that moved at most sqrt(worst) since the list was built, with `room`
+    (the steps' least unless given)."""
     start, index, shear = s.nbr
     every = m.kernels.contacts_for(start, index, m.bodies.fixed)
     gap = entry_gaps(s.x_built, m.radius, m.box_len, every.tested_start, every.tested, every.index)
-    return every, gap, m.kernels.nearer(every, gap, m.kernels.held_springs(shear), worst,
-                                        m.skin if skin is None else skin)
+    return every, gap, m.kernels.nearer(every, gap, m.kernels.held_springs(shear), np.sqrt(worst),
+                                        m.kernels.NEAR_ROOM * m.skin if room is None else room)
 
 
 @pytest.mark.parametrize("tangential", ["history", "static"])
@@ -73,7 +73,7 @@ def test_a_contact_that_formed_since_the_build_is_read_and_a_blind_choice_misses
     s.x[i] += (r - m.radius[i] - m.radius[j] + 2e-6) * d / r  # 2 um into its partner
     worst = max_displacement_squared(s.x, s.x_built, m.fixed, m.box_len)
     _, _, near = near_contacts(m, s, worst)
-    _, _, blind = near_contacts(m, s, 0.0, skin=0.0)
+    _, _, blind = near_contacts(m, s, 0.0, room=0.0)
     full, seen, missed = evaluate(m, s, every), evaluate(m, s, near), evaluate(m, s, blind)
     for name in full:
         assert full[name].tobytes() == seen[name].tobytes(), name
