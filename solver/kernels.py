@@ -25,7 +25,7 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import max_displacement_squared, near_entries, entry_gaps, twin_entries
+from granval.solver.neighbours import entry_gaps, max_displacement_squared, near_entries, twin_entries
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -246,13 +246,13 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
                  ends, released):
     """The touching entries among the tested entries of the rows of particles i0..i1-1 (`contacts.near`: a pair
     of free particles of one block is tested at the earlier row only, and only where it can touch, `nearer`), in
-    list order, into `kept` (entry, particle) with each row's end in `ends`; returns their number. An entry that does not touch has no force; one
-    whose spring still held something (the contact just ended) is released (`release_ended`). The entries are
-    written whether they touch or not, and the count advances by the test's outcome: no branch that a contact
-    pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on the bench bed). No spring is
-    written here: the springs of entries that neither touch nor just ended are zero already in pair_out (it is
-    pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here and releasing in the same
-    loop cost a third of the history law's pair work.
+    list order, into `kept` (entry, particle) with each row's end in `ends`; returns their number. An entry that
+    does not touch has no force; one whose spring still held something (the contact just ended) is released
+    (`release_ended`). The entries are written whether they touch or not, and the count advances by the test's
+    outcome: no branch that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on
+    the bench bed). No spring is written here: the springs of entries that neither touch nor just ended are zero
+    already in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here
+    and releasing in the same loop cost a third of the history law's pair work.
     A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
     byte per tested entry, set here to the test's outcome), an entry is a candidate where it held and no longer
     touches, and `release_ended` skips the candidates whose spring is zero, so the released set is the same as

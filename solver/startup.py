@@ -194,8 +194,9 @@ def step_jobs(model, state, first_list, force_call) -> list:
     `state`, a State of `model`), the largest first: the force kernel (`force_call`: dispatcher and arguments),
     the list builder as the engine's first build calls it (`first_list`; the rebuild calls it so too), the wall
     candidates and the blocks' tested entries, then Verlet's passes (the fused kick and drift first), the
-    entries its overlap test reads and the springs' marks, or Heun's displacement test. A type that differs from the real call's only costs that
-    function's compile in this process (tests/test_solver_startup.py counts them)."""
+    entries its overlap test reads and the springs' marks, or Heun's displacement test. A type that differs from
+    the real call's only costs that function's compile in this process (tests/test_solver_startup.py counts
+    them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
     jobs = [force_call, first_list]
     if model.effects.integrator == 1:  # RK2 (Heun)

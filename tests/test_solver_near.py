@@ -7,7 +7,7 @@ import pytest
 
 from granval.solver.data import Springs
 from granval.solver.engine import advance, copy_state, rebuild
-from granval.solver.neighbours import max_displacement_squared, near_entries, entry_gaps
+from granval.solver.neighbours import entry_gaps, max_displacement_squared, near_entries
 from test_solver_mirror import loaded
 
 
@@ -58,7 +58,7 @@ def test_the_near_entries_give_the_bits_of_every_entry(tangential):
 
 def test_a_contact_that_formed_since_the_build_is_read_and_a_blind_choice_misses_it():
     """A bead pushed onto the partner nearest to it that it did not touch when the list was built: the entries
-    chosen for the displacements there are now read the new contact, bit for bit as testing every entry does;
+    chosen for the displacements there read the new contact, bit for bit as testing every entry does;
     chosen as if nothing had moved (and without room to move), they miss it, so the check can fail."""
     m, s = settled_list()
     start, index, _ = s.nbr
