@@ -784,9 +784,9 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
 
 
 # the entries the overlap test reads are those whose gap at the list's build was under `reach`: twice the
-# particles' largest displacement, the margin (the rounding of the gaps and displacements: 1e-6 skin, against
-# errors of 1e-16 m) and room for the displacements to grow, at least NEAR_ROOM skin; they are chosen again when
-# the displacements outgrow it
+# particles' largest displacement when they were chosen, and room for it to grow (at least NEAR_ROOM skin); they
+# are chosen again once twice the displacement plus a margin (the rounding of the gaps and displacements: 1e-6
+# skin, against errors of 1e-16 m) reaches `reach`
 NEAR_ROOM, NEAR_MARGIN = 1.0 / 64.0, 1e-6
 
 

@@ -94,8 +94,8 @@ def compile_shared(jobs) -> Shared:
     """Fork a helper; it and this process compile the (dispatcher, argument values) of `jobs` from one queue, in
     order, into Numba's disk cache, and the helper exits. Returns once this process finds the queue empty (the
     helper may still be compiling its last job: `finish` waits for it; a call of a job it has not finished would
-    compile that job again here). Where no helper can run
-    (`helper_possible`, more than 255 jobs, or the fork failed), this process compiles them all."""
+    compile that job again here). Where no helper can run (`helper_possible`, more than 255 jobs, or the fork
+    failed), this process compiles them all."""
     global last
     if not helper_possible() or len(jobs) > 255:
         compile_here(jobs)
@@ -205,13 +205,13 @@ def step_jobs(model, state, first_list, force_call) -> list:
     else:
         dt = model.timestep.dt
         from .neighbours import entry_gaps
-        contacts = empty_contacts(len(state.x))
+        empty = empty_contacts(len(state.x))
         passes = [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
                                   s.x_built, s.v, s.w, True)),
                   (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
-                  (k.nearer, (contacts, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),  # (moved, room)
-                  (entry_gaps, (s.x_built, model.radius, model.box_len, contacts.tested_start, contacts.tested,
-                                 contacts.index)),
+                  (k.nearer, (empty, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),  # (moved, room)
+                  (entry_gaps, (s.x_built, model.radius, model.box_len, empty.tested_start, empty.tested,
+                                empty.index)),
                   (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]
     walls = (k.walls_for, (s.x_built, model.bodies, model.planes, model.segments, model.skin))
     contacts = (k.contacts_for, (nbr[0], nbr[1], model.fixed))
