@@ -29,6 +29,7 @@ from . import startup
 from .data import Bodies, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
 from .geometry import plane_rows, segment_rows
+from .neighbours import list_gaps
 from .parameters import contact_parameters
 from .parallel import threads_for
 from .specialise import kernels_for
@@ -183,12 +184,18 @@ def evaluate_forces(model: Model, state: State, force=None, torque=None) -> np.n
     State's force and torque or the arrays given; returns the per-particle energy terms (kernels.compute_forces)."""
     m = model
     check_near_box(m, state.x)
-    start, index, _ = state.nbr
-    arguments = force_arguments(m, state, m.kernels.contacts_for(start, index, m.bodies.fixed), m.walls(state.x),
-                                force, torque)
+    arguments = force_arguments(m, state, contacts_of(m, state), m.walls(state.x), force, torque)
     with threads_for(len(state.x)):
         m.kernels.compute_forces(*arguments)
     return arguments[-1]
+
+
+def contacts_of(model: Model, state: State):
+    """The state's neighbour list as the force kernel takes it (`kernels.contacts_for`), in the blocks `advance`
+    takes it in: those of the gaps where the list was built (`neighbours.list_gaps`)."""
+    start, index, _ = state.nbr
+    gap = list_gaps(state.x_built, model.radius, model.box_len, start, index)
+    return model.kernels.contacts_for(start, index, model.bodies.fixed, gap)
 
 
 def force_arguments(model: Model, state: State, contacts, walls, force=None, torque=None) -> tuple:

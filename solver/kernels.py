@@ -25,7 +25,8 @@ from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
 from granval.solver.laws import PAPER, contact, released_spring
-from granval.solver.neighbours import entry_gaps, max_displacement_squared, near_entries, twin_entries
+from granval.solver.neighbours import (balanced_blocks, list_gaps, max_displacement_squared, near_entries,
+                                       twin_entries)
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
@@ -85,17 +86,18 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
                    energy, parts=ALL):
     """Force and torque on every free particle (Eqs. 3-18), springs into pair_out / wall_out.
 
-    The particles go in blocks of `contacts.block` particles (`contacts_for`; one thread per block), each through
-    three passes over its rows of the full neighbour list: `overlap_test` keeps the entries that touch among those
-    the rows test (in list order; the springs of contacts that just ended are released), `pair_contact` evaluates
-    them with no branch on the overlap, so the compiler vectorises it, and `particle_sums` adds, per particle, its
-    body forces and its contacts in list order. A pair of free particles of one block is tested and evaluated
-    once, at the earlier row: the pair is bitwise antisymmetric (`pair_contact`: from the partner's side the force
-    and the spring are the exact negatives, n x F_t and the energy shares the same), so the sums give the partner
-    the negated force and spring and its own torque; a pair across blocks, or with a fixed particle, is evaluated
-    from each free side. A second loop adds the candidate walls (`wall_row`). Each block's sums are its own, in an
-    order fixed by the list and the block size (which depends on the particle count alone): no atomics, the same
-    bits for any thread count.
+    The particles go in blocks of consecutive particles (`contacts.bounds`: of about equal work, `contacts_for`;
+    one thread per block), each through three passes over its rows of the full neighbour list: `overlap_test`
+    keeps the entries that touch among those the rows test (in list order; the springs of contacts that just
+    ended are released), `pair_contact` evaluates them with no branch on the overlap, so the compiler vectorises
+    it, and `particle_sums` adds, per particle, its body forces and its contacts in list order. A pair of free
+    particles of one block is tested and evaluated once, at the earlier row: the pair is bitwise antisymmetric
+    (`pair_contact`: from the partner's side the force and the spring are the exact negatives, n x F_t and the
+    energy shares the same), so the sums give the partner the negated force and spring and its own torque; a
+    pair across blocks, or with a fixed particle, is evaluated from each free side. A second loop adds the
+    candidate walls (`wall_row`). Each block's sums are its own, in an order fixed by the list and the blocks
+    (which depend on the list and the positions it was built at, not on the threads): no atomics, the same bits
+    for any thread count.
     Springs integrate (v, w); dashpots, static friction and drag see (v_dash, w_dash), which may be the same
     arrays (for the "liggghts" laws they must be: `SAME_DASH`; drag alone still reads v_dash). energy[i] (elastic
     energy, dissipated power, spring energy removed by the cap) gets particle i's share: half of each pair with a
@@ -111,11 +113,9 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     # a fixed partner is told by its zero inverse mass: loading the boolean `fixed` keeps the loop scalar
     inv_mass = bodies.inv_mass
     vd, wd = (v, w) if SAME_DASH else (v_dash, w_dash)
-    n = x.shape[0]
-    block = contacts.block
-    for b in prange((n + block - 1) // block):
-        i0 = b * block
-        i1 = n if n < i0 + block else i0 + block
+    bounds = contacts.bounds
+    for b in prange(bounds.shape[0] - 1):
+        i0, i1 = bounds[b], bounds[b + 1]
         size = contacts.near_start[i1] - contacts.near_start[i0] if parts & PAIRS else 0
         # np.empty and loops, not np.zeros or min(): each NumPy or builtin function compiles as a function of its
         # own, and again for each kind of caller (a threaded loop is one): 63 of them in a cold kernel set
@@ -219,12 +219,15 @@ def separation(i, j, x, box_len):
 
 
 @inlined
-def block_size(n):
-    """The force kernel's block for n particles: half of them, within SMALLEST_BLOCK..LARGEST_BLOCK. It depends
-    on n alone, not on the threads, so the bits depend on neither."""
+def block_count(n):
+    """How many blocks the force kernel takes n particles in: as many as blocks of half of them, within
+    SMALLEST_BLOCK..LARGEST_BLOCK, would make, rounded up to an even count (two threads take equal numbers). It
+    depends on n alone, not on the threads, so the bits depend on neither."""
     half = n // 2  # selects, as min() and max() give them (see compute_forces)
     half = half if half > SMALLEST_BLOCK else SMALLEST_BLOCK
-    return half if half < LARGEST_BLOCK else LARGEST_BLOCK
+    size = half if half < LARGEST_BLOCK else LARGEST_BLOCK
+    count = (n + size - 1) // size
+    return count + count % 2 if count > 1 else 1
 
 
 @inlined
@@ -427,36 +430,45 @@ def particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, releas
 
 
 @njit(cache=True)
-def contacts_for(start, index, fixed, block=0):
-    """The list (start, index) as the force kernel takes it: per block of particles (`block_size` unless given),
-    the entries each row tests (`tested_start`, `tested`: a pair of free particles of one block at the earlier
-    row only, and with MIRROR only where the later row lists the pair too), and with MIRROR, per tested entry of
-    such a pair, the later row's entry for it (`mirror`, else -1), which gets the spring's second copy. Built at
-    every rebuild and when `advance` starts.
+def contacts_for(start, index, fixed, gap, block=0):
+    """The list (start, index) as the force kernel takes it: its blocks of particles (`bounds`: of about equal
+    work by `neighbours.balanced_blocks` from the gaps where the list was built, `neighbours.list_gaps`, in
+    `block_count` blocks; or of `block` particles each, if given), the entries each row tests (`tested_start`,
+    `tested`: a pair of free particles of one block at the earlier row only, and with MIRROR only where the
+    later row lists the pair too), and with MIRROR, per tested entry of such a pair, the later row's entry for it
+    (`mirror`, else -1), which gets the spring's second copy. Built at every rebuild and when `advance` starts.
     Without MIRROR the rows are trusted to list a pair alike. The list builder's test is symmetric but for the
     rounding of a pair across a periodic face at exactly the list's cut-off, which is a skin away from touching
     (with no skin, touching by an ulp at most, where the force is at round-off level too)."""
     n = start.shape[0] - 1
-    block = block if block > 0 else block_size(n)
-    twin = twin_entries(start, index, fixed, block) if MIRROR else np.empty(0, np.int64)
+    if block > 0:
+        count = (n + block - 1) // block if n > 0 else 1
+        bounds = np.empty(count + 1, np.int64)
+        for b in range(count):
+            bounds[b] = b * block
+        bounds[count] = n
+    else:
+        bounds = balanced_blocks(start, gap, fixed, block_count(n))
+    twin = twin_entries(start, index, fixed, bounds) if MIRROR else np.empty(0, np.int64)
     tested_start = np.empty(n + 1, np.int64)
     tested = np.empty(index.shape[0], np.int64)
     count = 0
-    for i in range(n):
-        tested_start[i] = count
-        first = i - i % block
-        for k in range(start[i], start[i + 1]):
-            j = index[k]
-            later = (j >= first) & (j < i) & (not fixed[j])  # a pair tested at j's row
-            if MIRROR:
-                later = later & (twin[k] >= 0)
-            tested[count] = k
-            count += 0 if later else 1
+    for b in range(bounds.shape[0] - 1):
+        first = bounds[b]
+        for i in range(first, bounds[b + 1]):
+            tested_start[i] = count
+            for k in range(start[i], start[i + 1]):
+                j = index[k]
+                later = (j >= first) & (j < i) & (not fixed[j])  # a pair tested at j's row
+                if MIRROR:
+                    later = later & (twin[k] >= 0)
+                tested[count] = k
+                count += 0 if later else 1
     tested_start[n] = count
     kept = np.empty(count, np.int64)  # a loop, not tested[:count].copy(): one compiled function fewer
     for t in range(count):
         kept[t] = tested[t]
-    return Contacts(start, index, twin, tested_start, kept, block, tested_start, kept, np.inf)
+    return Contacts(start, index, twin, tested_start, kept, bounds, tested_start, kept, np.inf)
 
 
 @inlined
@@ -724,15 +736,13 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.empty((x.shape[0], 3), np.float64)  # every evaluation writes each row (`particle_sums`)
     held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
-    contacts = contacts_for(nbr[0], nbr[1], bodies.fixed)
+    gap = list_gaps(x_built, bodies.radius, field.box_len, nbr[0], nbr[1])
+    contacts = contacts_for(nbr[0], nbr[1], bodies.fixed, gap)
     # Verlet's overlap test reads only the entries that can touch (`nearer`); Heun's second stage is evaluated
     # at positions no displacement test has seen, so it tests them all
     filtering = (not RK2) and skin > 0.0
-    gap = np.empty(0, np.float64)
     chosen_at, chosen_moved = 0, 0.0  # when the entries were last chosen, and the displacement then
     if filtering:
-        gap = entry_gaps(x_built, bodies.radius, field.box_len, contacts.tested_start, contacts.tested,
-                          contacts.index)
         chosen_moved = math.sqrt(max_displacement_squared(x, x_built, bodies.fixed, field.box_len))
         contacts = nearer(contacts, gap, held, chosen_moved, NEAR_ROOM * skin)
     done, due = n_steps, False
@@ -799,7 +809,7 @@ def nearer(contacts, gap, held, moved, room):
     reach = 2.0 * moved + room
     near_start, near = near_entries(contacts.tested_start, contacts.tested, gap, held, reach)
     return Contacts(contacts.start, contacts.index, contacts.mirror, contacts.tested_start, contacts.tested,
-                    contacts.block, near_start, near, reach)
+                    contacts.bounds, near_start, near, reach)
 
 
 @njit(cache=True)

@@ -289,29 +289,29 @@ def build_neighbours(x, radius, fixed, box_lo, box_len, skin, history, old_start
 
 
 @njit(cache=True, parallel=prange_only())
-def twin_entries(start, index, fixed, block):
+def twin_entries(start, index, fixed, bounds):
     """Per list entry (i lists j), the entry of the same pair in j's row (j lists i) where i and j are free
-    particles of one block (of `block` particles), else -1. Each pair is searched once, from the earlier row,
-    which writes both entries (no other row writes them). Rows of one block are close in memory, so the search
-    of j's row is short and cached."""
+    particles of one block (block b holds the particles bounds[b]..bounds[b+1]-1), else -1. Each pair is searched
+    once, from the earlier row, which writes both entries (no other row writes them). Rows of one block are close
+    in memory, so the search of j's row is short and cached."""
     n = start.shape[0] - 1
     twin = np.empty(index.shape[0], np.int64)
     for k in range(index.shape[0]):  # serial: a threaded loop more would compile as a function of its own
         twin[k] = -1
-    for i in prange(n):
-        if fixed[i]:
-            continue
-        last = i - i % block + block
-        last = n if n < last else last
-        for k in range(start[i], start[i + 1]):
-            j = index[k]
-            if (j > i) & (j < last):
-                if not fixed[j]:
-                    for m in range(start[j], start[j + 1]):
-                        if index[m] == i:
-                            twin[k] = m
-                            twin[m] = k
-                            break
+    for b in prange(bounds.shape[0] - 1):
+        last = bounds[b + 1]
+        for i in range(bounds[b], last):
+            if fixed[i]:
+                continue
+            for k in range(start[i], start[i + 1]):
+                j = index[k]
+                if (j > i) & (j < last):
+                    if not fixed[j]:
+                        for m in range(start[j], start[j + 1]):
+                            if index[m] == i:
+                                twin[k] = m
+                                twin[m] = k
+                                break
     return twin
 
 
@@ -331,24 +331,65 @@ def max_displacement_squared(x, x_built, fixed, box_len):
 
 
 @njit(cache=True)
-def entry_gaps(x_built, radius, box_len, tested_start, tested, index):
-    """Per tested entry t (row i lists j = index[tested[t]]), the gap r_ij - R_i - R_j at the positions the list
-    was built at (minimum image): what `near_entries` filters on."""
-    gap = np.empty(tested.shape[0], np.float64)
-    for i in range(tested_start.shape[0] - 1):
-        for t in range(tested_start[i], tested_start[i + 1]):
-            j = index[tested[t]]
+def list_gaps(x_built, radius, box_len, start, index):
+    """Per list entry k (row i lists j = index[k]), the gap r_ij - R_i - R_j at the positions the list was built
+    at (minimum image): what `near_entries` filters on and `balanced_blocks` counts the contacts by."""
+    gap = np.empty(index.shape[0], np.float64)
+    for i in range(start.shape[0] - 1):
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
             dx = minimum_image(x_built[i, 0] - x_built[j, 0], box_len[0])
             dy = minimum_image(x_built[i, 1] - x_built[j, 1], box_len[1])
             dz = minimum_image(x_built[i, 2] - x_built[j, 2], box_len[2])
-            gap[t] = math.sqrt(dx * dx + dy * dy + dz * dz) - (radius[i] + radius[j])
+            gap[k] = math.sqrt(dx * dx + dy * dy + dz * dz) - (radius[i] + radius[j])
     return gap
+
+
+# what a free particle's row costs the force kernel, in units of a listed entry's overlap test: a contact is
+# evaluated and summed (bench bed: about 6 tests' worth), the particle itself summed and kicked
+ROW_COST, CONTACT_COST = 8, 6
+
+
+@njit(cache=True)
+def balanced_blocks(start, gap, fixed, count):
+    """`count` blocks of consecutive particles (bounds: block b is bounds[b]..bounds[b+1]-1) of about equal work
+    for the force kernel: each free particle weighs ROW_COST, its listed entries one each and those touching
+    where the list was built (gap < 0) CONTACT_COST more; a fixed one weighs one. The threads share blocks of
+    equal counts, so equal work per block is equal work per thread wherever a bed's surface, a dilute region or
+    the particles' order would make some blocks lighter. A function of the list and the positions it was built
+    at, so a resumed run gets the same blocks, and of no thread count, so neither do the bits."""
+    n = start.shape[0] - 1
+    weight = np.empty(n + 1, np.int64)  # cumulative: weight[i] for the particles before i
+    total = 0
+    for i in range(n):
+        weight[i] = total
+        cost = 1
+        if not fixed[i]:
+            cost = ROW_COST + start[i + 1] - start[i]
+            for k in range(start[i], start[i + 1]):
+                cost += CONTACT_COST if gap[k] < 0.0 else 0
+        total += cost
+    weight[n] = total
+    bounds = np.empty(count + 1, np.int64)
+    bounds[0] = 0
+    i = 0
+    for b in range(1, count):
+        share = (total * b) // count
+        while i < n and weight[i] < share:
+            i += 1
+        least = bounds[b - 1] + 1  # no block empty, none past the end
+        most = n - (count - b)
+        i = i if i > least else least
+        i = i if i < most else most
+        bounds[b] = i
+    bounds[count] = n
+    return bounds
 
 
 @njit(cache=True)
 def near_entries(tested_start, tested, gap, held, reach):
     """The tested entries that can touch while no particle is further than reach / 2 from where the list was
-    built, in list order (near_start, near): those whose gap then was under `reach` (two particles each moved by
+    built, in list order (near_start, near): those whose gap then (`list_gaps`) was under `reach` (two particles each moved by
     at most d close a gap by at most 2 d), and those whose spring is marked as holding something (`held`, per
     list entry; empty without history), so that a contact that ends is still seen ending."""
     n = tested_start.shape[0] - 1
@@ -360,7 +401,7 @@ def near_entries(tested_start, tested, gap, held, reach):
         near_start[i] = count
         for t in range(tested_start[i], tested_start[i + 1]):
             k = tested[t]
-            keep = gap[t] < reach
+            keep = gap[k] < reach
             if marked:
                 keep = keep | (held[k] != 0)
             near[count] = k  # written either way, the count advanced by the test: no branch to mispredict

@@ -32,6 +32,7 @@ import numpy as np
 from numba.core import types
 
 from .data import Contacts, Walls
+from .neighbours import list_gaps
 
 SWITCH = "GRANVAL_COMPILE_ASIDE"  # 0: compile everything in this process
 PATIENCE = 180.0  # s: a helper still compiling this long after this process finished its part is stopped
@@ -178,8 +179,9 @@ def empty_list(n: int) -> tuple:
 def empty_contacts(n: int) -> Contacts:
     """The list of n particles without entries as `kernels.contacts_for` gives it: the types of a built one."""
     start, index, _ = empty_list(n)
-    return Contacts(start, index, np.zeros(0, np.int64), start.copy(), index.copy(), 1, start.copy(), index.copy(),
-                    np.inf)
+    bounds = np.array([0, n], np.int64)  # one block
+    return Contacts(start, index, np.zeros(0, np.int64), start.copy(), index.copy(), bounds, start.copy(),
+                    index.copy(), np.inf)
 
 
 def empty_walls(model, n: int) -> Walls:
@@ -194,9 +196,9 @@ def step_jobs(model, state, first_list, force_call) -> list:
     `state`, a State of `model`), the largest first: the force kernel (`force_call`: dispatcher and arguments),
     the list builder as the engine's first build calls it (`first_list`; the rebuild calls it so too), the wall
     candidates and the blocks' tested entries, then Verlet's passes (the fused kick and drift first), the
-    entries its overlap test reads and the springs' marks, or Heun's displacement test. A type that differs from
-    the real call's only costs that function's compile in this process (tests/test_solver_startup.py counts
-    them)."""
+    entries its overlap test reads and the springs' marks, or Heun's displacement test; last the gaps of the
+    list's entries (`neighbours.list_gaps`). A type that differs from the real call's only costs that function's
+    compile in this process (tests/test_solver_startup.py counts them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
     jobs = [force_call, first_list]
     if model.effects.integrator == 1:  # RK2 (Heun)
@@ -204,18 +206,16 @@ def step_jobs(model, state, first_list, force_call) -> list:
         passes = [(max_displacement_squared, (s.x, s.x_built, model.fixed, model.box_len))]
     else:
         dt = model.timestep.dt
-        from .neighbours import entry_gaps
         empty = empty_contacts(len(state.x))
         passes = [(k.kick_drift, (dt, s.x, s.v, s.w, s.image, s.force, s.torque, model.bodies, model.field,
                                   s.x_built, s.v, s.w, True)),
                   (k.half_kick, (s.v, s.w, s.force, s.torque, model.bodies, 0.5 * dt)),
                   (k.nearer, (empty, np.zeros(0), np.zeros(0, np.uint8), 0.0, model.skin)),  # (moved, room)
-                  (entry_gaps, (s.x_built, model.radius, model.box_len, empty.tested_start, empty.tested,
-                                empty.index)),
                   (k.held_springs, (nbr[2],)), (k.energy_sums, (s.force,))]
     walls = (k.walls_for, (s.x_built, model.bodies, model.planes, model.segments, model.skin))
-    contacts = (k.contacts_for, (nbr[0], nbr[1], model.fixed))
-    return jobs + [walls] + passes[:1] + [contacts] + passes[1:]
+    contacts = (k.contacts_for, (nbr[0], nbr[1], model.fixed, np.zeros(0)))
+    gaps = (list_gaps, (s.x_built, model.radius, model.box_len, nbr[0], nbr[1]))
+    return jobs + [walls] + passes[:1] + [contacts] + passes[1:] + [gaps]
 
 
 def compile_here(jobs):

@@ -187,7 +187,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     import numba
     from granval.solver.data import Springs
     from granval.solver.engine import advance, build_model, initial_state, rebuild
-    from granval.solver.neighbours import entry_gaps, max_displacement_squared
+    from granval.solver.neighbours import list_gaps, max_displacement_squared
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     m = build_model(scene)
     s = initial_state(m)
@@ -199,8 +199,8 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
     # the entries, the springs' marks and the entries the overlap test reads as Verlet's steps have them
     # (`kernels.advance`), so the pair work is the steps' own
     held = k.held_springs(shear)
-    contacts = k.contacts_for(start, entries, m.bodies.fixed)
-    gap = entry_gaps(s.x_built, m.radius, m.box_len, contacts.tested_start, contacts.tested, contacts.index)
+    gap = list_gaps(s.x_built, m.radius, m.box_len, start, entries)
+    contacts = k.contacts_for(start, entries, m.bodies.fixed, gap)
     moved = np.sqrt(max_displacement_squared(s.x, s.x_built, m.fixed, m.box_len))
     contacts = k.nearer(contacts, gap, held, moved, k.NEAR_ROOM * m.skin)
     walls = m.walls(s.x_built)

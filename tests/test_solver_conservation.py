@@ -8,6 +8,7 @@ from granval.physics import collision_time
 from granval.scene import parse_scene
 from granval.solver.engine import build_model, initial_state
 from granval.solver.data import Springs
+from granval.solver.neighbours import list_gaps
 from scene_text import scene_toml
 
 R = 0.0015
@@ -90,7 +91,8 @@ def test_cell_list_forces_equal_brute_force(periodic):
     m = model
     springs = Springs(np.zeros((len(brute_index), 3)), np.zeros((len(brute_index), 3)), np.zeros((0, 3)),
                       state.wall_shear, state.wall_shear.copy(), np.zeros((0, 0, 3)), np.zeros(0, np.uint8))
-    contacts = m.kernels.contacts_for(brute_start, brute_index, m.bodies.fixed)
+    gap = list_gaps(state.x, m.radius, m.box_len, brute_start, brute_index)
+    contacts = m.kernels.contacts_for(brute_start, brute_index, m.bodies.fixed, gap)
     m.kernels.compute_forces(state.x, state.v, state.w, state.v, state.w, m.bodies, contacts, m.walls(state.x),
                              springs, m.law, m.field, 0.0, force, torque, np.zeros((n, 3)))
     in_contact = np.abs(force).sum(axis=1) > 0

@@ -6,7 +6,7 @@ import numpy as np
 
 from granval.scene import parse_scene
 from granval.solver.data import Springs
-from granval.solver.engine import build_model, initial_state
+from granval.solver.engine import build_model, contacts_of, initial_state
 from scene_text import scene_toml
 
 R = 0.0015
@@ -25,7 +25,7 @@ def evaluate(m, s, shear, held):
     """One force evaluation at the state's positions with the springs `shear` (in place) and the marks `held`."""
     force, torque, energy = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3))
     springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)), held)
-    contacts = m.kernels.contacts_for(s.nbr[0], s.nbr[1], m.bodies.fixed)
+    contacts = contacts_of(m, s)
     m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts, m.walls(s.x), springs, m.law, m.field,
                              m.timestep.dt, force, torque, energy)
     return force, energy

@@ -9,8 +9,8 @@ import pytest
 
 from granval.scene import parse_scene
 from granval.solver.data import Springs
-from granval.solver.engine import advance, build_model, initial_state
-from granval.solver.neighbours import twin_entries
+from granval.solver.engine import advance, build_model, contacts_of, initial_state
+from granval.solver.neighbours import list_gaps, twin_entries
 from scene_text import scene_toml
 
 R = 0.0015
@@ -46,7 +46,8 @@ def evaluate(m, s, block):
     force, torque, energy = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
     springs = Springs(shear, out, slip, s.wall_shear, s.wall_shear.copy(), np.zeros((0, 0, 3)),
                       np.zeros(0, np.uint8))
-    contacts = m.kernels.contacts_for(start, index, m.bodies.fixed, block)
+    gap = list_gaps(s.x_built, m.radius, m.box_len, start, index)
+    contacts = m.kernels.contacts_for(start, index, m.bodies.fixed, gap, block)
     m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts, m.walls(s.x), springs, m.law, m.field,
                              m.timestep.dt, force, torque, energy)
     m.kernels.mirror_springs(contacts, out)  # Verlet's kernels leave the later copies to `advance`
@@ -55,6 +56,11 @@ def evaluate(m, s, block):
 
 def owners(start):
     return np.repeat(np.arange(len(start) - 1), np.diff(start))
+
+
+def uniform(n, block):
+    """The bounds of blocks of `block` particles (the last one shorter)."""
+    return np.append(np.arange(0, n, block), n).astype(np.int64)
 
 
 def brute_twins(start, index, fixed, block):
@@ -69,7 +75,7 @@ def brute_twins(start, index, fixed, block):
 def test_twins_pair_the_two_entries_of_a_pair_of_one_block(block):
     m = build_model(parse_scene(cloud("paper", "verlet", periodic=True)))
     start, index, _ = initial_state(m).nbr
-    twin = twin_entries(start, index, m.fixed, block)
+    twin = twin_entries(start, index, m.fixed, uniform(len(start) - 1, block))
     np.testing.assert_array_equal(twin, brute_twins(start, index, m.fixed, block))
     paired = twin >= 0
     assert np.array_equal(twin[twin[paired]], np.flatnonzero(paired))  # each the other's twin
@@ -83,18 +89,18 @@ def test_twins_pair_the_two_entries_of_a_pair_of_one_block(block):
 def test_each_row_tests_its_entries_but_the_pairs_an_earlier_row_of_its_block_tests(tangential, block):
     m = build_model(parse_scene(cloud("paper", "verlet", periodic=True, tangential=tangential)))
     start, index, _ = initial_state(m).nbr
-    c = m.kernels.contacts_for(start, index, m.fixed, block)
+    c = m.kernels.contacts_for(start, index, m.fixed, np.zeros(len(index)), block)
     owner = owners(start)
     earlier = (index // block == owner // block) & (index < owner) & ~m.fixed[index]
     np.testing.assert_array_equal(c.tested, np.flatnonzero(~earlier))  # in list order
     np.testing.assert_array_equal(c.tested_start, np.searchsorted(c.tested, start))
-    assert c.block == block and (earlier.sum() > 0) == (block > 1)
+    assert c.bounds.tolist() == uniform(len(start) - 1, block).tolist() and (earlier.sum() > 0) == (block > 1)
     pairs = {frozenset((int(owner[k]), int(index[k]))) for k in c.tested}
     assert pairs == {frozenset((int(i), int(j))) for i, j in zip(owner, index)}  # every pair still tested
     if tangential == "static":
         assert c.mirror.size == 0  # no springs, no second copy to write: no search
     else:
-        np.testing.assert_array_equal(c.mirror, twin_entries(start, index, m.fixed, block))
+        np.testing.assert_array_equal(c.mirror, twin_entries(start, index, m.fixed, c.bounds))
 
 
 @pytest.mark.parametrize("tangential, variant, integrator, periodic", [
@@ -108,9 +114,9 @@ def test_a_pair_evaluated_once_gives_what_both_sides_give(tangential, variant, i
     assert np.count_nonzero(np.frombuffer(reference["torque"])) > n
     if tangential == "history":
         assert np.count_nonzero(np.abs(reference["springs"]).sum(axis=1)) > n  # loaded springs
-    for block in (7, 64, n, 0):
+    for block in (7, 64, n, 0):  # 0: the blocks of equal work the steps take
         got, c = evaluate(m, s, block)
-        if c.block >= 64:
+        if np.diff(c.bounds).min() >= 64:
             assert len(c.tested) < 0.75 * len(s.nbr[1])  # most pairs of free beads tested once
         for name in ("springs", "slip"):  # one evaluation per pair, its copies negated: the same bits
             assert got[name].tobytes() == reference[name].tobytes(), f"{name} differs with blocks of {block}"
@@ -138,7 +144,7 @@ def test_verlet_writes_the_later_copies_once_per_call_and_rebuild_and_changes_no
     for a, b in zip(one_call.nbr, per_step.nbr):
         assert a.tobytes() == b.tobytes()
     start, index, shear = one_call.nbr
-    twin = twin_entries(start, index, m.fixed, m.kernels.contacts_for(start, index, m.fixed).block)
+    twin = contacts_of(m, one_call).mirror
     earlier = np.flatnonzero(twin > np.arange(len(twin)))
     assert np.count_nonzero(np.abs(shear[earlier]).sum(axis=1)) > 50  # loaded springs with a later copy
     assert (-shear[earlier] + 0.0).tobytes() == (shear[twin[earlier]] + 0.0).tobytes()

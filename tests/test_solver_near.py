@@ -7,7 +7,7 @@ import pytest
 
 from granval.solver.data import Springs
 from granval.solver.engine import advance, copy_state, rebuild
-from granval.solver.neighbours import entry_gaps, max_displacement_squared, near_entries
+from granval.solver.neighbours import list_gaps, max_displacement_squared, near_entries
 from test_solver_mirror import loaded
 
 
@@ -37,8 +37,8 @@ def near_contacts(m, s, worst, room=None):
     """The steps' contacts for particles that moved at most sqrt(worst) since the list was built, with `room`
     (the steps' least unless given)."""
     start, index, shear = s.nbr
-    every = m.kernels.contacts_for(start, index, m.bodies.fixed)
-    gap = entry_gaps(s.x_built, m.radius, m.box_len, every.tested_start, every.tested, every.index)
+    gap = list_gaps(s.x_built, m.radius, m.box_len, start, index)
+    every = m.kernels.contacts_for(start, index, m.bodies.fixed, gap)
     return every, gap, m.kernels.nearer(every, gap, m.kernels.held_springs(shear), np.sqrt(worst),
                                         m.kernels.NEAR_ROOM * m.skin if room is None else room)
 
@@ -50,7 +50,8 @@ def test_the_near_entries_give_the_bits_of_every_entry(tangential):
     assert worst > 0.0                                   # the beads moved since the list was built
     every, gap, near = near_contacts(m, s, worst)
     assert near.near_start[-1] < 0.9 * every.tested_start[-1]  # the test reads fewer entries
-    assert (gap < 0).sum() < near.near_start[-1]         # ... than it has, but more than touched at the build
+    tested = every.tested[:every.tested_start[-1]]
+    assert (gap[tested] < 0).sum() < near.near_start[-1]  # ... than it has, but more than touched at the build
     full, filtered = evaluate(m, s, every), evaluate(m, s, near)
     for name in full:
         assert full[name].tobytes() == filtered[name].tobytes(), name
@@ -64,9 +65,10 @@ def test_a_contact_that_formed_since_the_build_is_read_and_a_blind_choice_misses
     start, index, _ = s.nbr
     every, gap, _ = near_contacts(m, s, 0.0)
     owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
-    apart = np.flatnonzero(gap > 0)
-    t = apart[np.argmin(gap[apart])]
-    i, j = owner[every.tested[t]], index[every.tested[t]]
+    tested = every.tested[:every.tested_start[-1]]
+    apart = tested[gap[tested] > 0]                          # gaps are per list entry
+    k = apart[np.argmin(gap[apart])]
+    i, j = owner[k], index[k]
     d = s.x[j] - s.x[i]
     d -= m.box_len * np.round(d / m.box_len)
     r = np.linalg.norm(d)
@@ -82,7 +84,7 @@ def test_a_contact_that_formed_since_the_build_is_read_and_a_blind_choice_misses
 
 def test_a_loaded_spring_is_read_whatever_its_gap():
     tested_start, tested = np.array([0, 2, 3]), np.array([0, 2, 3])
-    gap = np.array([1e-3, 1e-6, 1e-3])
+    gap = np.array([1e-3, 1.0, 1e-6, 1e-3, 1.0])                # per list entry; 1 and 4 are not tested
     held = np.zeros(5, np.uint8)
     held[3] = 1                                           # entry 3's spring holds something
     near_start, near = near_entries(tested_start, tested, gap, held, 1e-4)

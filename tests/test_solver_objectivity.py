@@ -9,7 +9,7 @@ import pytest
 
 from granval.scene import parse_scene
 from granval.solver.data import Springs
-from granval.solver.engine import build_model, initial_state
+from granval.solver.engine import build_model, contacts_of, initial_state
 from scene_text import scene_toml
 
 R, D = 0.0015, 2e-6  # radius, overlap (0.13 % of R)
@@ -43,7 +43,7 @@ def test_rigidly_rotated_sticking_pair(variant):
         s.w[:] = omega
         springs = Springs(shear, shear, np.zeros((0, 3)), s.wall_shear, s.wall_shear, np.zeros((0, 0, 3)),
                           np.zeros(0, np.uint8))
-        contacts = m.kernels.contacts_for(start, index, m.bodies.fixed)
+        contacts = contacts_of(m, s)
         m.kernels.compute_forces(s.x, s.v, s.w, s.v, s.w, m.bodies, contacts,
                                  m.walls(s.x), springs, m.law, m.field, dt if k else 0.0, s.force, s.torque,
                                  np.zeros((2, 3)))
