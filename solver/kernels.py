@@ -64,10 +64,11 @@ PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 
 # the pair pass works on blocks of particles, so its per-contact buffers stay in cache; a pair of free particles
 # of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the contacts with
-# 128 particles, 84 % with 512, 93 % with 1024), but two threads need two blocks to share: half the particles,
-# between these bounds (`block_size`: blocks of at most 512 ran the bench bed 0.92x on one thread; on the
-# 1,000-bead bed a quarter instead of a tenth ran 1.06x on one thread and 1.08x on two, half instead of a quarter
-# 1.04x on one and 1.07x on two)
+# 128 particles, 84 % with 512, 93 % with 1024), but two threads need two blocks to share: as many blocks as
+# half the particles between these bounds make, an even count, cut to equal work (`block_count`,
+# `neighbours.balanced_blocks`; blocks of at most 512 ran the bench bed 0.92x on one thread; on the 1,000-bead
+# bed a quarter instead of a tenth ran 1.06x on one thread and 1.08x on two, half instead of a quarter 1.04x on
+# one and 1.07x on two; at most 2,048 or 4,096 ran the history bed 0.99x and 1.02x)
 SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
 # what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), n x F_t (3, whose
 # lever the particle pass applies, i's and, for a pair of the block, the partner's), the energy terms (elastic,

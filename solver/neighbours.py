@@ -389,9 +389,10 @@ def balanced_blocks(start, gap, fixed, count):
 @njit(cache=True)
 def near_entries(tested_start, tested, gap, held, reach):
     """The tested entries that can touch while no particle is further than reach / 2 from where the list was
-    built, in list order (near_start, near): those whose gap then (`list_gaps`) was under `reach` (two particles each moved by
-    at most d close a gap by at most 2 d), and those whose spring is marked as holding something (`held`, per
-    list entry; empty without history), so that a contact that ends is still seen ending."""
+    built, in list order (near_start, near): those whose gap then (`list_gaps`, per list entry) was under
+    `reach` (two particles each moved by at most d close a gap by at most 2 d), and those whose spring is marked
+    as holding something (`held`, per list entry; empty without history), so that a contact that ends is still
+    seen ending."""
     n = tested_start.shape[0] - 1
     near_start = np.empty(n + 1, np.int64)
     near = np.empty(tested.shape[0], np.int64)
