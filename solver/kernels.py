@@ -443,11 +443,11 @@ def contacts_for(start, index, fixed, gap, block=0):
     (with no skin, touching by an ulp at most, where the force is at round-off level too)."""
     n = start.shape[0] - 1
     if block > 0:
-        count = (n + block - 1) // block if n > 0 else 1
-        bounds = np.empty(count + 1, np.int64)
-        for b in range(count):
+        blocks = (n + block - 1) // block if n > 0 else 1
+        bounds = np.empty(blocks + 1, np.int64)
+        for b in range(blocks):
             bounds[b] = b * block
-        bounds[count] = n
+        bounds[blocks] = n
     else:
         bounds = balanced_blocks(start, gap, fixed, block_count(n))
     twin = twin_entries(start, index, fixed, bounds) if MIRROR else np.empty(0, np.int64)
