@@ -37,12 +37,12 @@ def test_blocks_of_equal_work_within_one_particle(count):
     w = weights(start, gap, fixed)
     work = np.add.reduceat(w, bounds[:-1])
     assert abs(work - w.sum() / count).max() <= w.max()
-    equal_counts = np.add.reduceat(w, np.arange(0, n, n // count)[:count]) if count > 1 else work
     if count > 1:  # the check can fail: blocks of equal particle counts are far apart here
+        equal_counts = np.add.reduceat(w, np.arange(0, n, n // count)[:count])
         assert abs(equal_counts - w.sum() / count).max() > 3 * w.max()
 
 
-def test_more_blocks_than_particles_still_leave_none_empty():
+def test_as_many_blocks_as_particles_leave_none_empty():
     start, gap = layered(5, 5)
     bounds = balanced_blocks(start, gap, np.zeros(5, bool), 5)
     assert bounds.tolist() == [0, 1, 2, 3, 4, 5]
