@@ -359,7 +359,7 @@ def balanced_blocks(start, gap, fixed, count):
     the particles' order would make some blocks lighter. A function of the list and the positions it was built
     at, so a resumed run gets the same blocks, and of no thread count, so neither do the bits."""
     n = start.shape[0] - 1
-    weight = np.empty(n + 1, np.int64)  # cumulative: weight[i] for the particles before i
+    weight = np.empty(n, np.int64)  # cumulative: weight[i] for the particles before i
     total = 0
     for i in range(n):
         weight[i] = total
@@ -369,7 +369,6 @@ def balanced_blocks(start, gap, fixed, count):
             for k in range(start[i], start[i + 1]):
                 cost += CONTACT_COST if gap[k] < 0.0 else 0
         total += cost
-    weight[n] = total
     bounds = np.empty(count + 1, np.int64)
     bounds[0] = 0
     i = 0
