@@ -58,6 +58,14 @@ def job_name(dispatcher) -> str:
     return dispatcher.py_func.__name__
 
 
+def left_to_compile(jobs) -> list:
+    """The (dispatcher, argument values) of `jobs` not compiled in this process yet: a function shared by kernel
+    sets (the list's gaps, Heun's displacement test) is compiled by the first set that calls it, and a later set's
+    job for it would be no work, for whichever process took it."""
+    return [(dispatcher, args) for dispatcher, args in jobs
+            if tuple(signature_of(dispatcher, *args)) not in dispatcher.overloads]
+
+
 class Shared:
     """One shared compile (`compile_shared`): the names of its jobs, the helper's process id (None: no helper)
     and, once it is done, the names of the jobs the helper compiled (`helper_jobs`; empty where it failed or took
@@ -96,8 +104,10 @@ def compile_shared(jobs) -> Shared:
     order, into Numba's disk cache, and the helper exits. Returns once this process finds the queue empty (the
     helper may still be compiling its last job: `finish` waits for it; a call of a job it has not finished would
     compile that job again here). Where no helper can run (`helper_possible`, more than 255 jobs, or the fork
-    failed), this process compiles them all."""
+    failed), this process compiles them all. Jobs compiled in this process already are left out
+    (`left_to_compile`)."""
     global last
+    jobs = left_to_compile(jobs)
     if not helper_possible() or len(jobs) > 255:
         compile_here(jobs)
         last = Shared(jobs)

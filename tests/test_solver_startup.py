@@ -34,7 +34,9 @@ for integrator in sys.argv[2:]:
     model = build_model(parse_scene(discharging_channel(integrator=integrator)))
     state = initial_state(model)
     advance(model, state, 30)
-    specialised = [name for name in startup.last.jobs if hasattr(model.kernels, name)]
+    own = lambda name: getattr(getattr(model.kernels, name, None), "py_func", None)  # noqa: E731
+    specialised = [name for name in startup.last.jobs if own(name) is not None
+                   and own(name).__module__ == model.kernels.__name__]  # defined in the set, not imported by it
     out[integrator] = dict(compiled=dict(compiled), digest=digest(state), jobs=startup.last.jobs,
                            helper=startup.last.helper_jobs, specialised=specialised, pid=startup.last.pid)
 print(json.dumps(out))
@@ -72,8 +74,9 @@ def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits
     """History law, all effects (walls, segments, a fixed bead, periodic axes, drag), Verlet then RK2 in one fresh
     process: the helper took some of the jobs, and no job was compiled twice (the helper's are loaded, not
     compiled here; a job's argument types are those of the real call, else its function compiles again here).
-    Each job of the kernel set is compiled exactly once, by one process or the other; the list builder, which
-    is not specialised, at most once (RK2's set finds it compiled). `advance` compiles here, once. The positions,
+    Each job of the kernel set is compiled exactly once, by one process or the other; a function the sets share
+    (the list builder, the list's gaps, Heun's displacement test) at most once, and one that an earlier set
+    compiled here is no job of a later one (RK2's set finds them compiled). `advance` compiles here, once. The positions,
     velocities, spins and list after 30 steps are bitwise those of this test's own process, whose kernels were
     compiled here or loaded from its cache."""
     process = probe(tmp_path, "aside", "1", ["verlet", "rk2"])
@@ -88,6 +91,7 @@ def test_a_new_kernel_set_compiles_its_step_kernels_in_a_helper_to_the_same_bits
             times = compiled.get(name, 0) + (name in helper_jobs)
             assert times == 1 if name in runs["specialised"] else times <= 1, (integrator, name, runs)
         assert compiled.get("advance") == 1, (integrator, compiled)
+    assert "max_displacement_squared" not in aside["rk2"]["jobs"], aside["rk2"]  # Verlet's `advance` compiled it
     assert aside["verlet"]["helper"], aside["verlet"]  # the first set has seconds of work for each side
     assert aside["verlet"]["digest"] == digest(state)
 
@@ -118,6 +122,7 @@ class Timed:
         self.fails_in_helper, self.fails_here, self.compiled_here = fails_in_helper, fails_here, False
         self.py_func = lambda: None
         self.py_func.__name__ = name
+        self.overloads = {}  # none compiled yet
 
     def compile(self, signature):
         if os.getpid() != self.parent:
@@ -146,3 +151,19 @@ def test_a_helper_reports_failure_and_is_stopped_when_the_process_fails(helper, 
     assert len(stopped) == 1 and stopped[0] is not None
     with pytest.raises(ChildProcessError):
         os.waitpid(stopped[0], 0)  # stopped and reaped: no such child any more
+
+
+def test_a_job_compiled_here_already_is_no_job():
+    """A shared function an earlier kernel set compiled for these types is left out of a later set's jobs (else
+    the process that took it would report work it did not do), one for new types is kept."""
+    import numba
+    import numpy as np
+
+    @numba.njit
+    def twice(a):
+        return 2.0 * a
+
+    twice(np.zeros(3))
+    jobs = [(twice, (np.zeros(3),)), (twice, (np.zeros((2, 2)),))]
+    left = startup.left_to_compile(jobs)
+    assert len(left) == 1 and left[0][1][0].ndim == 2
