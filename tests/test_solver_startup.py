@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import numba
+import numpy as np
 import pytest
 
 from compile_count import COUNTING
@@ -34,9 +36,8 @@ for integrator in sys.argv[2:]:
     model = build_model(parse_scene(discharging_channel(integrator=integrator)))
     state = initial_state(model)
     advance(model, state, 30)
-    own = lambda name: getattr(getattr(model.kernels, name, None), "py_func", None)  # noqa: E731
-    specialised = [name for name in startup.last.jobs if own(name) is not None
-                   and own(name).__module__ == model.kernels.__name__]  # defined in the set, not imported by it
+    specialised = [name for name in startup.last.jobs  # defined in the set, not imported by it
+                   if getattr(getattr(model.kernels, name, None), "__module__", None) == model.kernels.__name__]
     out[integrator] = dict(compiled=dict(compiled), digest=digest(state), jobs=startup.last.jobs,
                            helper=startup.last.helper_jobs, specialised=specialised, pid=startup.last.pid)
 print(json.dumps(out))
@@ -156,9 +157,6 @@ def test_a_helper_reports_failure_and_is_stopped_when_the_process_fails(helper, 
 def test_a_job_compiled_here_already_is_no_job():
     """A shared function an earlier kernel set compiled for these types is left out of a later set's jobs (else
     the process that took it would report work it did not do), one for new types is kept."""
-    import numba
-    import numpy as np
-
     @numba.njit
     def twice(a):
         return 2.0 * a
