@@ -63,7 +63,7 @@ def left_to_compile(jobs) -> list:
     sets (the list's gaps, Heun's displacement test) is compiled by the first set that calls it, and a later set's
     job for it would be no work, for whichever process took it."""
     return [(dispatcher, args) for dispatcher, args in jobs
-            if tuple(signature_of(dispatcher, *args)) not in dispatcher.overloads]
+            if signature_of(dispatcher, *args) not in dispatcher.overloads]
 
 
 class Shared:
