@@ -1,4 +1,4 @@
-# granval: make-style entry points. `make demo` is the main job on the small default scene, `make test` the tests.
+# granval: make-style entry points. `make main` is the main job on the small default scene, `make test` the tests.
 # Everything runs inside the project's own virtual environment, .venv/ (made by $(PYTHON) -m venv), so a system
 # Python that refuses pip (Debian's PEP 668 "externally-managed-environment") is only used to create it.
 PYTHON ?= python3
@@ -8,8 +8,18 @@ PIP ?= $(VENV_PYTHON) -m pip
 RUNS ?= runs
 # the install is redone only when pyproject.toml's content changes (its checksum names the stamp)
 INSTALLED := $(VENV)/.installed-$(firstword $(shell cksum pyproject.toml))
+GRANVAL ?= $(VENV)/bin/granval
+# the engines' and the report's programs, as files: a rule waits for one by naming it (apt installs a missing one)
+LIGGGHTS_BIN ?= $(or $(shell command -v liggghts),/usr/bin/liggghts)
+REPORT_TOOLS ?= $(or $(shell command -v chromium),/usr/bin/chromium) $(or $(shell command -v pdftoppm),/usr/bin/pdftoppm)
+# what every rule that runs granval waits for (order-only, see the end of this file): the install and LIGGGHTS,
+# when granval is the venv's own (the tests pass GRANVAL="python -m granval.cli" and install nothing)
+READY := $(if $(filter $(VENV)/bin/granval,$(GRANVAL)),$(INSTALLED) $(LIGGGHTS_BIN))
+# the command that starts each run and each settling: empty runs it here; on a cluster, inside an allocation,
+# `make -j64 publish RUN_LAUNCHER="srun -n1 -c16"` gives each its own 16 cores
+RUN_LAUNCHER ?=
 
-.PHONY: main install venv install-liggghts demo test clean
+.PHONY: main install venv install-liggghts demo test test-fast clean
 
 install: $(INSTALLED)
 venv: $(VENV_PYTHON)
@@ -24,8 +34,9 @@ $(INSTALLED): | $(VENV_PYTHON)
 	rm -f $(VENV)/.installed-* && touch $@
 
 # LIGGGHTS (Debian's 3.8.0) is the second engine; the tests need it.
-install-liggghts:
-	@command -v liggghts >/dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends liggghts)
+install-liggghts: $(LIGGGHTS_BIN)
+$(LIGGGHTS_BIN):
+	apt-get update -qq && apt-get install -y -qq --no-install-recommends liggghts
 
 # The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset, with
 # what accuracy costs (a short accuracy sweep) and both engines' speed (a short bench) in it.
@@ -44,6 +55,10 @@ TEST_WORKERS ?= 2
 
 test: install install-liggghts install-report-tools
 	$(VENV_PYTHON) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
+
+# the fast tier: every test but those marked slow (the ones that build a pipeline through make; pyproject.toml)
+test-fast: install install-liggghts install-report-tools
+	$(VENV_PYTHON) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m "not slow"
 
 clean:
 	rm -rf $(RUNS) reports/build
@@ -217,16 +232,16 @@ publish: $(REPORT).html $(REPORT).pdf
 	cp $(R)/agreement.csv $(PUBLISHED)/agreement-$(PRESET).csv
 
 # the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
-install-report-tools:
-	@command -v chromium >/dev/null && command -v pdftoppm >/dev/null || (apt-get update -qq && \
-	  apt-get install -y -qq --no-install-recommends chromium poppler-utils)
+install-report-tools: $(REPORT_TOOLS)
+$(REPORT_TOOLS) &:
+	apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium poppler-utils
 
 # --- Section 3.2: the draining hopper (no recycling): mass flow rate against bed height, critical height ---------
 #   make hopper-drain [PRESET=quick]   runs/<preset>/hopper_drain.numba.h5, its .drain.csv and .drain.png
 .PHONY: hopper-drain
 hopper-drain: $(R)/hopper_drain.numba.drain.png
 $(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
-	$(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
+	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
 $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 	$(GRANVAL) drain $< --out-dir $(R)
 
@@ -332,3 +347,13 @@ soft: $(R)/figures/curtain-fig10.png
 VERIFY ?= $(if $(wildcard reports/build/verify/oblique.csv),reports/build/verify)
 verify:
 	$(GRANVAL) verify --out-dir reports/build/verify
+
+# --- every rule that runs granval installs first ------------------------------------------------------------------
+# Each such rule depends on the code it runs (a scene, solver/, liggghts_inputs/, comparison/, reports/), and that
+# code waits for the install and the engines (order-only: installing again redoes nothing), the report's code for
+# the PDF printer too; so `make -j2 report` in a fresh clone installs before its first run. The targets that run
+# granval on no file of their own wait for it directly.
+$(wildcard $(SCENES)/*.toml scenes/*.toml granval/*.py solver/*.py protocol/*.py liggghts_inputs/*.py \
+  liggghts_inputs/*.in comparison/*.py studies/*.py cli/*.py): | $(READY)
+$(wildcard reports/*.py): | $(READY) $(if $(READY),$(REPORT_TOOLS))
+bench bench-quick accuracy accuracy-quick verify paper-plan: | $(READY)
