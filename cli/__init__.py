@@ -348,6 +348,20 @@ RESTITUTION = _number(float, lo=0.0, lo_open=True, hi=1.0)
 FRACTION = _number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True)
 
 
+def _bed_options(parser):
+    """The scene and the options that choose its bed, shared by `run` and `settle` (a run's bed is settled so)."""
+    parser.add_argument("scene")
+    parser.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
+    parser.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
+    parser.add_argument("--depth-diameters", type=POSITIVE, metavar="K",
+                        help="set a periodic depth (z) to K mean diameters; box, plates, sample count scale (own bed)")
+    parser.add_argument("--replica", type=_number(int, lo=1), metavar="K",
+                        help="independent replica K = 1, 2, ...: [sample] seed + K - 1 (own bed)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--allow-moving-bed", action="store_true",
+                        help="go on even if the settled bed is not at rest by the [settle] cap (recorded)")
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog="granval", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -365,7 +379,7 @@ def main(argv=None) -> int:
     plan.add_argument("--cost-only", action="store_true", help="print only the cost (make paper prints it first)")
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
-    run.add_argument("scene")
+    _bed_options(run)
     run.add_argument("--engine", choices=["numba", "liggghts"], default="numba")
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
     run.add_argument("--np", type=_number(int, lo=1), default=1,
@@ -373,7 +387,6 @@ def main(argv=None) -> int:
     run.add_argument("--launcher", metavar="TEMPLATE",
                      help="MPI launcher for --np > 1, {ranks} for the rank count (default: $GRANVAL_MPI_LAUNCHER, "
                           "else 'mpirun --allow-run-as-root -np {ranks}'; in a cluster allocation 'srun -n {ranks}')")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--checkpoint-seconds", type=NONNEGATIVE, default=60.0, metavar="T",
                      help="checkpoint every T s of wall time (default 60; 0: only --checkpoint-frames); liggghts: a "
                           "restart file every T s at a nominal 5 M particle-steps/s per rank")
@@ -383,38 +396,21 @@ def main(argv=None) -> int:
     run.add_argument("--fresh", action="store_true",
                      help="start over even if a checkpoint (liggghts: restart file) of this scene exists (default: "
                           "resume from it)")
-    run.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.add_argument("--settled", metavar="STATE.h5", help="start from this bed (from granval settle) instead")
     run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
     run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
     run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
-    run.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees (own bed)")
     run.add_argument("--variant", choices=["paper", "liggghts"], help="override [contact] variant (the law set)")
     run.add_argument("--stiffness", type=POSITIVE, metavar="KN",
                      help="override [contact] normal_stiffness k_n, N/m (after settling: dt = tau/N again)")
     run.add_argument("--steps-per-collision", type=_number(float, lo=4.0), metavar="N",
                      help="override [time] steps_per_collision N (dt = tau/N, Eq. 17)")
     run.add_argument("--duration", type=POSITIVE, metavar="T", help="override [time] duration: seconds after opening")
-    run.add_argument("--depth-diameters", type=POSITIVE, metavar="K",
-                     help="set a periodic depth (z) to K mean diameters; box, plates, sample count scale (own bed)")
-    run.add_argument("--replica", type=_number(int, lo=1), metavar="K",
-                     help="independent replica K = 1, 2, ...: [sample] seed + K - 1 (own bed)")
-    run.add_argument("--allow-moving-bed", action="store_true",
-                     help="start even if the settled bed is not at rest by the [settle] cap (recorded in the run)")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
-    settle.add_argument("scene")
-    settle.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
+    _bed_options(settle)
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
-    settle.add_argument("--angle", type=ANGLE, metavar="ALPHA", help="override [hopper] angle, degrees")
-    settle.add_argument("--depth-diameters", type=POSITIVE, metavar="K",
-                        help="set a periodic depth (z) to K mean diameters (box, plates, sample count scale)")
-    settle.add_argument("--replica", type=_number(int, lo=1), metavar="K",
-                        help="independent replica K = 1, 2, ...: [sample] seed + K - 1")
-    settle.add_argument("--quiet", action="store_true", help="no progress bar")
-    settle.add_argument("--allow-moving-bed", action="store_true",
-                        help="write the bed even if it is not at rest by the [settle] cap")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")
