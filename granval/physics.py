@@ -191,6 +191,12 @@ def liggghts_gammas(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return gamman, gammat
 
 
+def lammps_gammas(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """gamman, gammat (1/s) of LAMMPS' gran/hooke(/history) and wall/gran for (free, free) and (free, frozen or
+    wall): the same rates per unit m* as LIGGGHTS' (`liggghts_gammas`), LAMMPS multiplying them by m* alike."""
+    return liggghts_gammas(scene)
+
+
 def rest_frames(scene: Scene) -> int:
     """Consecutive frames the fastest free bead must stay below rest_speed: spanning at least sqrt(2 D / g), the
     time a bead starting to fall (off an edge, into a gap) needs to drop one diameter, by when it moves at
