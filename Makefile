@@ -106,73 +106,43 @@ export NUMBA_NUM_THREADS ?= 1
 # floor's physics both engines step with (dt, masses, dampings, effects: solver/specialise.py's GROUND_PHYSICS);
 # tests/test_architecture_floors.py holds these lists to the modules the bed key hashes
 SCENE_CODE := granval/scene.py granval/generators.py granval/overrides.py granval/physics.py granval/effects.py
-SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) $(SCENE_CODE)
+SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) $(SCENE_CODE) granval/rows.py
 LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) $(SCENE_CODE)
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
 
-# Independent replicas: each its own bed, settled from another [sample] seed (granval settle --replica K), so the
-# noise of a case comes from runs that share nothing (reports/appendix_a.py, comparison/equivalence.py).
-REPLICAS ?= 1 2 3
-# the friction-model matrix of Figs. 13-14: the paper's laws and LIGGGHTS' laws in Numba, and LIGGGHTS itself
-MATRIX := numba-static numba-history numba-static-liggghtslaw numba-history-liggghtslaw liggghts-history liggghts-static
-# Fig. 12's sweeps: rough channel at the smooth-wall alpha = 49.4 (Appendix A), Numba with the paper's model
-SWEEP := channel_rough-a49.4
-MU := 0 0.05 0.15
-E := 0.9 0.95 1
-SWEEP_TAGS := numba-static $(foreach m,$(MU),numba-static-mu$(m)) $(foreach e,$(E),numba-static-e$(e))
-
-# tag -> engine and overrides: <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]
-# (kn, N and t: Section 4.3's stiffness, steps per collision and run length, applied after settling)
-words_of = $(subst -, ,$(1))
-engine_of = $(word 1,$(call words_of,$(1)))
-option_of = $(if $(filter liggghtslaw,$(1)),--variant liggghts,$(patsubst kn%,--stiffness %,$(patsubst N%,--steps-per-collision %,$(patsubst t%,--duration %,$(patsubst mu%,--friction %,$(patsubst e%,--restitution %,$(1)))))))
-options_of = --engine $(call engine_of,$(1)) --tangential $(word 2,$(call words_of,$(1))) \
-  $(foreach w,$(wordlist 3,9,$(call words_of,$(1))),$(call option_of,$(w))) $(call ranks_of,$(1))
+# The run matrix, granval/matrix.toml (cases, models, replicas, sweeps, the studies), is the one list of runs:
+# granval/matrix.py writes this preset's rules from it into $(R)/matrix.mk, included here: one rule per bed (each
+# case and replica its own bed, settled from another [sample] seed: granval settle --replica K) and per run
+# (<case>.r<K>.<tag>.h5 from its replica's bed, on its scene, its engine's code and the bed), each command prefixed
+# by $(RUN_LAUNCHER); the profile and sweep figures; the lists the rules below read (MATRIX_STATS, MATRIX_FIGURES,
+# MATRIX_CASES, ANGLE_STATS, CURTAIN_STATS, KN_STATS, SOFT_*). Adding a case or a model is an edit of that file
+# alone. REPLICAS="1 2" and CURTAIN_TAG=<tag> replace the file's replicas and curtain run.
+MATRIX_FILE ?= granval/matrix.toml
+REPLICAS ?=
+CURTAIN_TAG ?=
+MATRIX_ARGS := $(strip --preset $(PRESET) $(if $(REPLICAS),--replicas $(REPLICAS)) \
+  $(if $(CURTAIN_TAG),--curtain-tag $(CURTAIN_TAG)) --matrix $(MATRIX_FILE))
+MATRIX_MK := $(R)/matrix.mk
 # LIGGGHTS runs on LIGGGHTS_NP MPI ranks (started by $$GRANVAL_MPI_LAUNCHER, default mpirun; srun in an allocation)
 LIGGGHTS_NP ?= 1
-ranks_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP)))
-code_of = $(if $(filter liggghts,$(call engine_of,$(1))),$(LIGGGHTS_CODE),$(SOLVER_CODE))
-# case -> scene and geometry: <scene>[-a<ALPHA>][-d<K>] (hopper angle, periodic depth in D: each its own bed)
-scene_of = $(SCENES)/$(word 1,$(call words_of,$(1))).toml
-angle_of = $(patsubst a%,--angle %,$(filter a%,$(wordlist 2,9,$(call words_of,$(1)))))
-geometry_of = $(call angle_of,$(1)) $(patsubst d%,--depth-diameters %,$(filter d%,$(wordlist 2,9,$(call words_of,$(1)))))
-# beds a preset cannot bring fully to rest by its cap (the ci channel at alpha = 60 stops at 0.021 against 0.02 m/s):
-# run from them anyway; every run records its bed's fastest speed and the report shows it
-MOVING_BEDS_ci := channel_smooth-a60
-moving_of = $(if $(filter $(1),$(MOVING_BEDS_$(2))),--allow-moving-bed)
+LIGGGHTS_RANKS = $(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP))
+# make remakes an included makefile before anything else (with -n too), then starts again: here when the matrix
+# file or its reader changed, or the arguments it was written with differ. The goals that run nothing read none.
+NO_MATRIX_GOALS := clean install venv install-liggghts install-report-tools
+ifneq ($(filter-out $(NO_MATRIX_GOALS),$(or $(MAKECMDGOALS),install)),)
+include $(MATRIX_MK)
+endif
+ifneq ($(strip $(MATRIX_MADE_WITH)),$(MATRIX_ARGS))
+$(MATRIX_MK): matrix-args-changed
+endif
+$(MATRIX_MK): $(MATRIX_FILE) granval/matrix.py | $(if $(READY),$(INSTALLED))
+	$(GRANVAL) matrix make $(MATRIX_ARGS) --out $@
+.PHONY: matrix-args-changed
 
-# settled beds: one per geometry and replica (alpha changes the plates, so the sweep case settles its own);
-# an optional third argument names another preset than PRESET (its runs live in $(RUNS)/<that preset>)
-define BED
-$(RUNS)/$(or $(3),$(PRESET))/$(1).r$(2).settled.h5: $(call scene_of,$(1)) $(SOLVER_CODE)
-	$(GRANVAL) settle $$< --preset $(or $(3),$(PRESET)) $(call geometry_of,$(1)) --replica $(2) \
-	  $(call moving_of,$(1),$(or $(3),$(PRESET))) --out $$@ --quiet
-endef
-
-# one run: case (scene[-a<alpha>][-d<K>]), replica and tag; every tag of a replica starts from that replica's bed
-define RUN
-$(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).$(3).h5: $(call scene_of,$(1)) \
-  $(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).settled.h5 $(call code_of,$(3))
-	$(GRANVAL) run $$< --preset $(or $(4),$(PRESET)) $(call geometry_of,$(1)) --replica $(2) $(call options_of,$(3)) \
-	  $(call moving_of,$(1),$(or $(4),$(PRESET))) --settled $(RUNS)/$(or $(4),$(PRESET))/$(1).r$(2).settled.h5 \
-	  --out $$@ --quiet
-endef
-
-CASES := channel_smooth channel_rough $(SWEEP)
-$(foreach c,$(CASES),$(foreach k,$(REPLICAS),$(eval $(call BED,$(c),$(k)))))
-$(foreach c,channel_smooth channel_rough,$(foreach k,$(REPLICAS),$(foreach t,$(MATRIX),$(eval $(call RUN,$(c),$(k),$(t))))))
-$(foreach k,$(REPLICAS),$(foreach t,$(SWEEP_TAGS),$(eval $(call RUN,$(SWEEP),$(k),$(t)))))
-
-stats_of = $(foreach k,$(REPLICAS),$(foreach t,$(2),$(R)/$(1).r$(k).$(t).stats.json))
-SMOOTH_STATS := $(call stats_of,channel_smooth,$(MATRIX))
-ROUGH_STATS := $(call stats_of,channel_rough,$(MATRIX))
-FRICTION_STATS := $(call stats_of,$(SWEEP),numba-static-mu0 numba-static-mu0.05 numba-static numba-static-mu0.15)
-RESTITUTION_STATS := $(call stats_of,$(SWEEP),numba-static-e0.9 numba-static-e0.95 numba-static numba-static-e1)
-ALL_STATS := $(SMOOTH_STATS) $(ROUGH_STATS) $(sort $(FRICTION_STATS) $(RESTITUTION_STATS))
-FIGURES := $(R)/figures/fig13-channel_smooth.png $(R)/figures/fig14-channel_rough.png \
-  $(R)/figures/fig12-friction.png $(R)/figures/fig12-restitution.png \
-  $(foreach c,$(CASES),$(R)/figures/verdicts-$(c).png)
+CASES := $(MATRIX_CASES)
+ALL_STATS := $(MATRIX_STATS)
+FIGURES := $(MATRIX_FIGURES) $(foreach c,$(CASES),$(R)/figures/verdicts-$(c).png)
 # pictures of each case's scene (granval snapshot): the last frame of its Numba static run, and a strip of frames
 SCENE_PICTURES := $(foreach c,$(CASES),$(R)/figures/scene-$(c).png $(R)/figures/frames-$(c).png)
 FIGURES += $(SCENE_PICTURES)
@@ -186,14 +156,7 @@ $(R)/figures/scene-%.png: $(R)/%.r1.numba-static.h5 reports/snapshot.py
 	$(GRANVAL) snapshot $< --out $@
 $(R)/figures/frames-%.png: $(R)/%.r1.numba-static.h5 reports/snapshot.py
 	$(GRANVAL) snapshot $< --strip 6 --out $@
-$(R)/figures/fig13-channel_smooth.png: $(SMOOTH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
-	$(PIPELINE) figure matrix $(SMOOTH_STATS) $(EXP) --title "Smooth-walled channel (Fig. 13)" --out $@
-$(R)/figures/fig14-channel_rough.png: $(ROUGH_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
-	$(PIPELINE) figure matrix $(ROUGH_STATS) $(EXP) --title "Rough-walled channel (Fig. 14)" --out $@
-$(R)/figures/fig12-friction.png: $(FRICTION_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
-	$(PIPELINE) figure sweep $(FRICTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: friction mu (Fig. 12)" --out $@
-$(R)/figures/fig12-restitution.png: $(RESTITUTION_STATS) $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)
-	$(PIPELINE) figure sweep $(RESTITUTION_STATS) $(EXP) --title "Rough channel, alpha = 49.4 deg: restitution e" --out $@
+# (the profile and sweep figures' rules, fig13-, fig14-, fig12-: the matrix's)
 $(R)/figures/verdicts-%.png: $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) figure verdicts $< --case $* --title "$*: differences against their margins" --out $@
 $(R)/agreement.csv: $(ALL_STATS) $(STATS_CODE) $(REPORT_CODE)
@@ -220,9 +183,9 @@ paper-plan:
 	@for case in channel_smooth channel_rough; do for engine in numba liggghts; do \
 	  $(GRANVAL) plan $(SCENES)/$$case.toml --preset paper --engine $$engine --ranks $(LIGGGHTS_NP) --cost-only \
 	    $(if $(BENCH),--bench $(BENCH)) || exit 2; done; done
-	@echo "make paper settles $(words $(CASES)) x $(words $(REPLICAS)) beds and runs $(words $(filter numba%,$(MATRIX))) Numba and \
-	$(words $(filter liggghts%,$(MATRIX))) LIGGGHTS tags x $(words $(REPLICAS)) replicas of each case and $(words $(SWEEP_TAGS)) \
-	Numba sweep tags x $(words $(REPLICAS)) replicas: about that many times the costs above"
+	@echo "make paper settles $(words $(CASES)) x $(words $(MATRIX_REPLICAS)) beds and runs $(words $(filter numba%,$(MATRIX_TAGS))) Numba and \
+	$(words $(filter liggghts%,$(MATRIX_TAGS))) LIGGGHTS tags x $(words $(MATRIX_REPLICAS)) replicas of each case and $(words $(SWEEP_TAGS)) \
+	Numba sweep tags x $(words $(MATRIX_REPLICAS)) replicas: about that many times the costs above"
 # the published channel-flow report: built like `make report`, then copied with its agreement table
 PUBLISHED := reports/published
 publish: $(REPORT).html $(REPORT).pdf
@@ -248,11 +211,7 @@ $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 # --- Section 3.2, Fig. 2: mass flow rate against the hopper angle, Eq. 19 (Rose & Tanaka 1959) ----------------
 #   make rose-tanaka [PRESET=ci]   the smooth channel at four angles (each its own bed), Eq. 19 fitted to the two
 #                                  largest (the paper's A = 0.149 kg/s at its size and stiffness)
-ANGLES ?= 45 55 65 75
-ANGLE_CASES := $(foreach a,$(ANGLES),channel_smooth-a$(a))
-$(foreach c,$(ANGLE_CASES),$(eval $(call BED,$(c),1)))
-$(foreach c,$(ANGLE_CASES),$(eval $(call RUN,$(c),1,numba-static)))
-ANGLE_STATS := $(foreach c,$(ANGLE_CASES),$(R)/$(c).r1.numba-static.stats.json)
+# (the angles and the model: [rose_tanaka] of granval/matrix.toml, its runs' statistics ANGLE_STATS)
 .PHONY: rose-tanaka
 rose-tanaka: $(R)/figures/fig2-rose-tanaka.png
 $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
@@ -265,57 +224,22 @@ $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
 #   make kn-study, make soft         the Fig. 9 runs and figure, the Fig. 10 runs, table and figure alone
 # Incremental like Appendix A: the beds, the runs, their statistics JSON (comparison/curtain.py, soft.py), the
 # figures and the report are file targets redone only when their scene, code or inputs change.
-CURTAIN_TAG ?= numba-static
-CURTAIN_RUN := $(R)/curtain.r1.$(CURTAIN_TAG)
-CURTAIN_STATS := $(CURTAIN_RUN).curtain.json
+# The runs: [curtain], [kn_study] (Fig. 9: the curtain at a periodic depth of 3 D at several k_n, all from its own
+# bed) and [soft] (Figs. 10-11: the smooth channel at alpha = 60 deg, a resolved reference and N = 15 runs at
+# decreasing k_n, each preset's own; quick's live in runs/ci/ on the ci channel's bed) of granval/matrix.toml, their
+# statistics CURTAIN_STATS, KN_STATS, SOFT_REFERENCE_EXIT and SOFT_EXITS (in SOFT_R, the runs' folder).
 CURTAIN_REPORT := $(BUILD)/curtain-$(PRESET)
-$(eval $(call BED,curtain,1))
-$(eval $(call RUN,curtain,1,$(CURTAIN_TAG)))
-
-# Fig. 9: the curtain at a periodic depth of 3 D (its own bed) at several k_n, all from that bed (k_n applied after
-# settling). ci's short curtain and shallow bed show the widening only for far softer beads than the paper's.
-KN_DEPTH ?= 3
-KN_STUDY_ci := 32 0.5 0.05
-KN_STUDY_quick := 32 10 3.2
-KN_STUDY_paper := 32 10 3.2
-KN_STUDY ?= $(KN_STUDY_$(PRESET))
-KN_CASE := curtain-d$(KN_DEPTH)
-KN_TAGS := $(foreach k,$(KN_STUDY),numba-static-kn$(k))
-KN_STATS := $(foreach t,$(KN_TAGS),$(R)/$(KN_CASE).r1.$(t).curtain.json)
-$(eval $(call BED,$(KN_CASE),1))
-$(foreach t,$(KN_TAGS),$(eval $(call RUN,$(KN_CASE),1,$(t))))
-
-# Figs. 10-11: the smooth channel at alpha = 60 deg (its own bed), the resolved reference and N = 15 runs at
-# decreasing k_n (down to the curtain's regime, docs/soft-particles.md), m-dot, <v> and beta just below the exit.
-# ci shortens the runs (t<DURATION>) and lowers the reference's k_n so that it runs in seconds. quick runs the
-# paper's k_n values on the ci channel's bed (SOFT_PRESET = ci: about 8 min, where the quick channel's 9000 beads
-# at k_n = 1e5, N = 50 would take about an hour), so its runs live in runs/ci/ beside ci's and share their bed.
-SOFT_CASE := channel_smooth-a60
-SOFT_REFERENCE_ci := numba-static-kn2e3-N50-t0.4
-SOFT_SWEEP_ci := $(foreach k,2e3 500 125,numba-static-kn$(k)-N15-t0.4)
-SOFT_PRESET_quick := ci
-SOFT_REFERENCE_quick := numba-static-kn1e5-N50
-SOFT_SWEEP_quick := $(foreach k,1e5 1e4 2e3 500,numba-static-kn$(k)-N15)
-SOFT_REFERENCE_paper := numba-static-kn1e5-N50
-SOFT_SWEEP_paper := $(foreach k,1e5 3e4 1e4 3e3 1e3,numba-static-kn$(k)-N15)
-SOFT_PRESET ?= $(or $(SOFT_PRESET_$(PRESET)),$(PRESET))
-SOFT_REFERENCE ?= $(SOFT_REFERENCE_$(PRESET))
-SOFT_SWEEP ?= $(SOFT_SWEEP_$(PRESET))
-SOFT_R := $(RUNS)/$(SOFT_PRESET)
-SOFT_EXITS := $(foreach t,$(SOFT_SWEEP),$(SOFT_R)/$(SOFT_CASE).r1.$(t).exit.json)
 SOFT_TABLE := $(R)/soft-errors.csv
-$(if $(filter $(SOFT_CASE),$(ANGLE_CASES)),,$(eval $(call BED,$(SOFT_CASE),1,$(SOFT_PRESET))))
-$(foreach t,$(sort $(SOFT_REFERENCE) $(SOFT_SWEEP)),$(eval $(call RUN,$(SOFT_CASE),1,$(t),$(SOFT_PRESET))))
 
 # a preset without a k_n study or a soft-particle sweep (none defined for it) leaves their figures out
-CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width $(if $(KN_STUDY),fig9) $(if $(SOFT_REFERENCE),fig10 fig11),\
+CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width $(if $(KN_STATS),fig9) $(if $(SOFT_REFERENCE_EXIT),fig10 fig11),\
   $(R)/figures/curtain-$(k).png)
-SOFT_INPUTS := $(if $(SOFT_REFERENCE),$(SOFT_TABLE))
+SOFT_INPUTS := $(if $(SOFT_REFERENCE_EXIT),$(SOFT_TABLE))
 $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
 $(SOFT_R)/%.exit.json: $(SOFT_R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) soft-stats $< --out $@
-$(SOFT_TABLE): $(SOFT_R)/$(SOFT_CASE).r1.$(SOFT_REFERENCE).exit.json $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
+$(SOFT_TABLE): $(SOFT_REFERENCE_EXIT) $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) soft-errors --reference $< $(SOFT_EXITS) --out $@
 $(R)/figures/curtain-fig6.png $(R)/figures/curtain-fig7.png $(R)/figures/curtain-fig8.png \
 $(R)/figures/curtain-width.png: $(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)

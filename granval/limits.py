@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.rows import ROW_ROOM
+
 RANDOM_JAMMING = 0.40   # just above the jamming fraction of random sequential addition (0.38 in 3 D)
 # Half-list entries per particle: contacts within d (1 + skin) at the densest packing (0.74), half of them.
 DENSE_FRACTION = 0.7405
@@ -37,11 +39,6 @@ def random_capacity(lo, hi, smallest_diameter: float) -> float:
         volume = float(np.prod(np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 0.0)))
     sphere = math.pi / 6.0 * smallest_diameter ** 3
     return math.inf if sphere == 0.0 else float(np.floor(RANDOM_JAMMING * volume / sphere))
-
-
-# neighbours.ROW_ROOM, the free entries a row of the list's scan gets (not imported: the solver's code is part of
-# every run's key, this module is not; tests/test_robust_limits.py checks the two agree)
-ROW_ROOM = 16
 
 
 def neighbour_entries(skin: float) -> float:

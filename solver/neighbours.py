@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from granval.rows import ROW_ROOM
+
 from .geometry import minimum_image
 from .inlining import inlined
 from .parallel import prange_only
@@ -188,9 +190,6 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                     rows[first + (capacity - 1 if capacity - 1 < found else found)] = j
                     found += 1 if (dx * dx + dy * dy + dz * dz < cut * cut) & (j != i) else 0
     return found
-
-
-ROW_ROOM = 16  # free entries a row gets beyond the longest row of the list before (granval.limits counts them)
 
 
 @njit(cache=True, parallel=prange_only())

@@ -118,12 +118,6 @@ def test_the_estimate_covers_the_solver_arrays():
     assert held <= run_bytes(scene) <= 6 * held, (held, run_bytes(scene))
 
 
-def test_the_estimate_counts_the_scans_rows_with_the_solvers_room():
-    from granval import limits
-    from granval.solver import neighbours
-    assert limits.ROW_ROOM == neighbours.ROW_ROOM
-
-
 def test_capacities():
     assert lattice_capacity([0, 0, 0], [1.0, 1.0, 1.0], 0.1) == 1000
     assert lattice_capacity([0, 0, 0], [1e308, 1e308, 1e308], 1e-300) == np.inf
