@@ -81,6 +81,11 @@ def _run(args) -> int:
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
         if args.np > 1:
             launcher_command(args.np, args.launcher)   # so is a bad MPI launcher
+    if args.engine == "lammps":
+        from granval.lammps_inputs.runner import find_lmp, launcher_command as lammps_launcher
+        find_lmp()                 # a missing LAMMPS too
+        if args.np > 1:
+            lammps_launcher(args.np, args.launcher)
     if scene.settle is not None and not args.settled:
         check_initial_overlaps(scene)   # the bed settles from these particles: a bad packing or an impact
         impact_warnings(scene)          # that would pass through is refused first, not after a moving bed
@@ -109,7 +114,7 @@ def _run(args) -> int:
         check_run_memory(scene)    # as does a run whose arrays would not fit
     check_initial_overlaps(scene)  # so does a bad packing
     fast = impact_warnings(scene)  # and an impact that would pass through (the numba engine warns itself)
-    if args.engine == "liggghts":
+    if args.engine in ("liggghts", "lammps"):
         for text in fast:
             print(f"granval: warning: {text}", file=sys.stderr)
     if args.engine == "numba":
@@ -122,6 +127,14 @@ def _run(args) -> int:
             return 3
         except OSError as err:
             return _write_failed(out, err, ckpt.checkpoint_path(out))
+    elif args.engine == "lammps":
+        from granval.lammps_inputs.runner import restart_folder, run_lammps
+        try:
+            meta = run_lammps(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
+                              checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
+                              resume=not args.fresh, attrs=attrs, launcher=args.launcher)
+        except OSError as err:
+            return _write_failed(out, err, restart_folder(out))
     else:
         from granval.liggghts_inputs.runner import restart_folder, run_liggghts
         try:
@@ -380,7 +393,7 @@ def main(argv=None) -> int:
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     _bed_options(run)
-    run.add_argument("--engine", choices=["numba", "liggghts"], default="numba")
+    run.add_argument("--engine", choices=["numba", "liggghts", "lammps"], default="numba")
     run.add_argument("--out", required=True, help="trajectory file to write (HDF5, H5MD layout)")
     run.add_argument("--np", type=_number(int, lo=1), default=1,
                      help="MPI ranks for LIGGGHTS (under the launcher; the deck's processors grid balances the beads)")
