@@ -313,6 +313,29 @@ def _verify(args) -> int:
     return 1 if bad else 0
 
 
+def _matrix(args) -> int:
+    """The run matrix of a preset (granval/matrix.py): its runs and commands, or the makefile the Makefile includes."""
+    from granval.integrity import written_whole
+    from granval.matrix import load, make_rules
+    x = load(args.matrix).expand(args.preset, replicas=args.replicas, curtain_tag=args.curtain_tag)
+    if args.what == "runs":
+        for run in x.runs.values():
+            print(" ".join(run.command(ranks=args.np)))
+        return 0
+    made_with = " ".join([f"--preset {args.preset}"] + ([f"--replicas {' '.join(map(str, args.replicas))}"]
+                                                        if args.replicas else [])
+                         + ([f"--curtain-tag {args.curtain_tag}"] if args.curtain_tag else [])
+                         + ([f"--matrix {args.matrix}"] if args.matrix else []))
+    text = make_rules(x, made_with)
+    if not args.out:
+        print(text, end="")
+        return 0
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    with written_whole(args.out, per_process=True) as partial:   # two makes may write it at once
+        Path(partial).write_text(text)
+    return 0
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -478,6 +501,15 @@ def main(argv=None) -> int:
     verify.add_argument("--points", type=int, default=9, help="impacts per sweep (default 9)")
     verify.add_argument("--numba-only", action="store_true", help="skip the LIGGGHTS points")
     verify.set_defaults(func=_verify)
+    matrix = sub.add_parser("matrix", help="the run matrix of a preset: its runs' commands, or the pipeline's make rules")
+    matrix.add_argument("what", choices=["runs", "make"], help="runs: one command line per run; make: the makefile")
+    matrix.add_argument("--preset", default="ci")
+    matrix.add_argument("--matrix", help="the matrix file (default: granval/matrix.toml)")
+    matrix.add_argument("--replicas", type=int, nargs="+", help="the Appendix A replicas instead of the file's")
+    matrix.add_argument("--curtain-tag", help="the curtain run's tag instead of the file's")
+    matrix.add_argument("--np", type=int, default=1, help="runs: LIGGGHTS' MPI ranks")
+    matrix.add_argument("--out", help="make: write the makefile here (whole, or not at all)")
+    matrix.set_defaults(func=_matrix)
     # the make pipeline's steps after the runs (figures, verdicts, reports; reports/pipeline.py): one command line
     from granval.reports.pipeline import add_steps
     add_steps(sub, skip=("stats",))
