@@ -4,23 +4,34 @@ A case is one scene, engine and model; its replicas start from beds settled from
 noise is independent (two runs from one bed share their start and are correlated: their difference looks smaller
 than it is). Per run, `noise.channel_estimates` gives each quantity with its Flyvbjerg-Petersen error; here the
 replicas of a case are pooled (`equivalence.pooled`) and two cases judged quantity by quantity
-(`equivalence.judge`): a difference, its 90 % interval, the margin of `equivalence.MARGINS` and a verdict.
+(`equivalence.judge`): a difference, the interval that decided, the margin (comparison/margins.py) and a verdict.
+Two replicas of one case (`compare_replicas`) are judged with the noise the pooled estimator gives one replica.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from granval.comparison.equivalence import Estimate, Judgement, judge, pooled
+from granval.comparison.equivalence import Estimate, Judgement, judge, pooled, replica_estimate
 from granval.comparison.noise import QUANTITIES
 
 
-def case_estimate(runs: list[dict], quantity: str) -> Estimate | None:
-    """The pooled estimate of `quantity` over the replica runs (their statistics dicts); None if they lack it."""
+def _arrays(runs: list[dict], quantity: str):
     found = [r["estimates"][quantity] for r in runs if quantity in r.get("estimates", {})]
     if not found:
         return None
-    values, ses, dofs = ([np.asarray(f[key], float) for f in found] for key in ("value", "se", "dof"))
-    return pooled(values, ses, dofs)
+    return [[np.asarray(f[key], float) for f in found] for key in ("value", "se", "dof")]
+
+
+def case_estimate(runs: list[dict], quantity: str, bins=None, replica: int | None = None) -> Estimate | None:
+    """The pooled estimate of `quantity` over the replica runs (their statistics dicts); None if they lack it.
+    `bins`: a mask of the profile's bins to keep; `replica`: that replica alone, with the noise the pooled
+    estimator gives one replica (`equivalence.replica_estimate`)."""
+    arrays = _arrays(runs, quantity)
+    if arrays is None or (replica is not None and len(arrays[0]) < len(runs)):
+        return None
+    if bins is not None:
+        arrays = [[a[bins] for a in group] for group in arrays]
+    return pooled(*arrays) if replica is None else replica_estimate(*arrays, replica)
 
 
 def bins_of(runs: list[dict]) -> np.ndarray:
@@ -33,17 +44,39 @@ def bins_of(runs: list[dict]) -> np.ndarray:
     return bins[0]
 
 
-def compare_cases(a: list[dict], b: list[dict], quantities=QUANTITIES) -> list[Judgement]:
-    """One Judgement per quantity between case a (its replicas' statistics) and the reference case b."""
+def compare_cases(a: list[dict], b: list[dict], quantities=QUANTITIES, margins=None, where=None,
+                  replicas: tuple[int, int] | None = None) -> list[Judgement]:
+    """One Judgement per quantity between case a (its replicas' statistics) and the reference case b, against
+    `margins` (quantity -> Margin; the fallback equivalence.MARGINS by default). `where(x_over_W)`: a mask of the
+    profile bins to judge (e.g. the walls); `replicas` (i, k): replica i of a against replica k of b, a and b then
+    being one case's replicas (the calibration's replica pairs)."""
     x = bins_of(a + b)
-    plug = case_estimate(b, "v_mean")  # the reference's <v>: its plug speed scales the <u> margin too
+    mask = None if where is None else np.asarray(where(x), bool)
+    ia, ib = (None, None) if replicas is None else replicas
+    plug = case_estimate(b, "v_mean", replica=ib)  # the reference's <v>: its plug speed scales the <u> margin too
     out = []
     for quantity in quantities:
-        ea, eb = case_estimate(a, quantity), case_estimate(b, quantity)
+        profile = quantity != "mass_flow_rate"
+        if mask is not None and not profile:
+            continue
+        ea = case_estimate(a, quantity, mask if profile else None, ia)
+        eb = case_estimate(b, quantity, mask if profile else None, ib)
         if ea is None or eb is None:
             continue
-        out.append(judge(quantity, ea, eb, None if quantity == "mass_flow_rate" else x, v_mean=plug))
+        out.append(judge(quantity, ea, eb, (x if mask is None else x[mask]) if profile else None, v_mean=plug,
+                         margins=margins))
     return out
+
+
+def compare_replicas(runs: list[dict], i: int, k: int, margins=None) -> list[Judgement]:
+    """Replica i against replica k (0-based) of one case: no real difference, the calibration of the verdicts."""
+    return compare_cases(runs, runs, margins=margins, replicas=(i, k))
+
+
+def wall_bins(x_over_w) -> np.ndarray:
+    """The outermost bin on each side: the profile 'at the walls'."""
+    x = np.asarray(x_over_w, float)
+    return (x == np.nanmin(x)) | (x == np.nanmax(x))
 
 
 def plateau_fraction(runs: list[dict], quantity: str) -> float:

@@ -3,11 +3,12 @@
 Runs are files `<case>.r<K>.<tag>.h5` under runs/<preset>/: the case is a scene, with `-a<alpha>` where the hopper
 angle was changed; K numbers the independent replica (its own bed, settled from another sample seed); the tag is
 `<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The Makefile lists the runs; this module gives the tags their
-meaning and lists the pairs. Every pair is judged by the same margins (comparison/equivalence.py, MARGINS), fixed
-before any run was looked at; what differs between pairs is only the kind of question:
+meaning and lists the pairs. Every pair is judged by the same margins (comparison/margins.py), fixed
+by a rule written before the runs; what differs between pairs is only the kind of question:
   same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): no real difference
             (`different` only as a false alarm)
-  model     static (Eq. 16) against history (Eqs. 12-15) in one code: the paper's question
+  model     static (Eq. 16) against history (Eqs. 12-15): within one code, and the paper's own pair (Numba static
+            against LIGGGHTS history, `PAPER_PAIR`)
   variant   the paper's laws against LIGGGHTS' laws in one code (Numba): what the documented law differences do
   replica   one case, two independent replicas: must not be different (beyond the false-alarm rate)
   sweep     Fig. 12: a friction or restitution value against the base case
@@ -51,6 +52,8 @@ class Pair:
 
 
 PAIRS = (
+    Pair("numba-static", "liggghts-history", "model", "the paper's own comparison (Appendix A): the paper's code with "
+         "the static model (Eq. 16) against LIGGGHTS with the full linear model"),
     Pair("numba-static", "numba-history", "model", "the paper's question: static (Eq. 16) vs history (Eqs. 12-15), "
          "the paper's laws"),
     Pair("liggghts-static", "liggghts-history", "model", "static vs history in LIGGGHTS (no_history vs history)"),
@@ -59,6 +62,9 @@ PAIRS = (
     Pair("numba-static", "numba-static-liggghtslaw", "variant", "static: the paper's law vs LIGGGHTS' no_history"),
     Pair("numba-history", "numba-history-liggghtslaw", "variant", "history: the paper's law vs LIGGGHTS' law"),
 )
+
+PAPER_PAIR = "numba-static vs liggghts-history"
+WITHIN_ENGINE = ("numba-static vs numba-history", "liggghts-static vs liggghts-history")
 
 # What the paper reports (Section 3.3 and Appendix A), quoted where the report compares.
 PAPER_FINDINGS = (

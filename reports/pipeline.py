@@ -1,5 +1,5 @@
 """The make pipeline's steps after the runs, `granval` subcommands (granval.cli mounts `add_steps`): `granval
-stats --json` (this module's `stats`), `figure|verdicts|agreement|report|pdf`, for Section 4's curtain
+stats --json` (this module's `stats`), `figure|verdicts|agreement|claims|report|pdf`, for Section 4's curtain
 `curtain-stats|curtain-figure|curtain-report`, and for Section 4.3 (Figs. 9-11) `soft-stats|soft-errors|
 section43-figure`. `python -m granval.reports.pipeline STEP` runs the same steps on their own.
 
@@ -19,8 +19,8 @@ import numpy as np
 import pandas as pd
 
 from granval.integrity import written_whole
-from granval.reports.appendix_a import (LABELS, PAIRS, pair_name, parse_name, replica_pairs, sweep_label,
-                                        sweep_pairs)
+from granval.reports.appendix_a import (LABELS, PAIRS, PAPER_PAIR, SWEEP_BASE, WITHIN_ENGINE, pair_name, parse_name,
+                                        replica_pairs, sweep_label, sweep_pairs)
 
 
 def stats(args):
@@ -89,17 +89,39 @@ def _mean_info(runs: list[dict], key: str) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def sweep_margins(cases: dict[str, dict[str, list[dict]]]):
+    """The margins (comparison/margins.py) from the case holding Fig. 12's sweep (tag -> replicas), and that case;
+    the explicit fallback (None) where no case has one."""
+    from granval.comparison.margins import sensitivity_margins
+    for case, runs in cases.items():
+        if sweep_pairs(runs) and SWEEP_BASE in runs:
+            return sensitivity_margins(runs, SWEEP_BASE, case), case
+    return sensitivity_margins(None), None
+
+
+AGREEMENT_COLUMNS = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict",
+                     "x_over_W", "bins", "dof", "more_data", "replicas_a", "replicas_b", "run_seconds_a",
+                     "run_seconds_b", "compile_seconds_a", "compile_seconds_b", "plateau", "question", "nonzero",
+                     "level", "margin_low", "margin_high", "zero_coverage", "half_width", "margin_origin",
+                     "resolvable"]
+
+
 def agreement_table(stats_by_run: list) -> pd.DataFrame:
-    """agreement.csv: one row per (case, pair, quantity) with the difference, its 90 % interval, the margin and the
-    verdict (comparison/equivalence.py), for the matrix pairs, Fig. 12's sweep pairs and every replica pair."""
-    from granval.comparison.agreement import compare_cases, plateau_fraction
+    """agreement.csv: one row per (case, pair, quantity) with the difference, the interval that decided (and its
+    level), the margin and the verdict (comparison/equivalence.py), for the matrix pairs, Fig. 12's sweep pairs and
+    every replica pair; `resolvable` from comparison/margins.py's `resolution`."""
+    from granval.comparison.agreement import compare_cases, compare_replicas, plateau_fraction
+    from granval.comparison.margins import resolution
     cases: dict[str, dict[str, dict[int, dict]]] = {}
     for (case, replica, tag), s in stats_by_run:
         cases.setdefault(case, {}).setdefault(tag, {})[replica] = s
+    by_case = {case: {tag: [reps[k] for k in sorted(reps)] for tag, reps in tags.items()}
+               for case, tags in cases.items()}
+    margins, _ = sweep_margins(by_case)
     rows = []
 
-    def add(case, name, kind, question, a, b):
-        for j in compare_cases(a, b):
+    def add(case, name, kind, question, a, b, judgements):
+        for j in judgements:
             rows.append(dict(case=case, pair=name, kind=kind, quantity=j.quantity, difference=j.difference,
                              ci_low=j.ci_low, ci_high=j.ci_high, margin=j.margin, verdict=j.verdict,
                              x_over_W=j.x_over_W, bins=j.bins, dof=j.dof, more_data=j.more_data,
@@ -108,20 +130,26 @@ def agreement_table(stats_by_run: list) -> pd.DataFrame:
                              compile_seconds_a=_mean_info(a, "compile_seconds"),
                              compile_seconds_b=_mean_info(b, "compile_seconds"),
                              plateau=0.5 * (plateau_fraction(a, j.quantity) + plateau_fraction(b, j.quantity)),
-                             question=question))
+                             question=question, nonzero=j.nonzero, level=j.level, margin_low=j.margin_low,
+                             margin_high=j.margin_high, zero_coverage=j.zero_coverage, half_width=j.half_width,
+                             margin_origin=margins[j.quantity].origin))
 
-    for case, tags in cases.items():
-        runs = {tag: [reps[k] for k in sorted(reps)] for tag, reps in tags.items()}
+    for case, runs in by_case.items():
         for pair in list(PAIRS) + sweep_pairs(runs):
             if pair.a in runs and pair.b in runs:
-                add(case, pair_name(pair), pair.kind, pair.question, runs[pair.a], runs[pair.b])
-        for tag, reps in sorted(tags.items()):
+                a, b = runs[pair.a], runs[pair.b]
+                add(case, pair_name(pair), pair.kind, pair.question, a, b, compare_cases(a, b, margins=margins))
+        for tag, reps in sorted(cases[case].items()):
+            order = sorted(reps)
             for i, k in replica_pairs(reps):
-                add(case, f"{tag} r{i} vs r{k}", "replica", "one case, two independent replicas", [reps[i]], [reps[k]])
-    columns = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict", "x_over_W",
-               "bins", "dof", "more_data", "replicas_a", "replicas_b", "run_seconds_a", "run_seconds_b",
-               "compile_seconds_a", "compile_seconds_b", "plateau", "question"]
-    return pd.DataFrame(rows, columns=columns)
+                one = runs[tag]
+                add(case, f"{tag} r{i} vs r{k}", "replica", "one case, two independent replicas", [reps[i]],
+                    [reps[k]], compare_replicas(one, order.index(i), order.index(k), margins=margins))
+    table = pd.DataFrame(rows, columns=AGREEMENT_COLUMNS)
+    if len(table):
+        res = resolution(table).set_index(["case", "quantity"])["resolvable"]
+        table["resolvable"] = [bool(res.get((c, q), False)) for c, q in zip(table["case"], table["quantity"])]
+    return table
 
 
 def agreement(args):
@@ -131,10 +159,35 @@ def agreement(args):
     print(f"wrote {args.out}")
 
 
-def false_alarms(table: pd.DataFrame) -> tuple[int, int]:
-    """(different, all) over the replica pairs' rows: the measured false-alarm count of the verdicts."""
-    rows = table[table["kind"] == "replica"]
-    return int((rows["verdict"] == "different").sum()), int(len(rows))
+def false_alarms(table: pd.DataFrame) -> dict:
+    """The replica pairs' false-alarm count and rate with its Clopper-Pearson interval (comparison/calibration.py:
+    the one computation the report and this step share)."""
+    from granval.comparison.calibration import overall
+    return overall(table)
+
+
+def claims_table(stats_by_run: list, table: pd.DataFrame, bench: pd.DataFrame | None = None) -> pd.DataFrame:
+    """claims.csv (comparison/claims.py): C1-C6 on the sweep pairs and on the paper's pair and the within-engine
+    pairs, provisional where a case's calibration fails."""
+    from granval.comparison.calibration import failing_cases
+    from granval.comparison.claims import judge_claims
+    by_case: dict[str, dict[str, list]] = {}
+    for (case, replica, tag), s in sorted(stats_by_run, key=lambda item: item[0][1]):
+        by_case.setdefault(case, {}).setdefault(tag, []).append(s)
+    margins, sweep_case = sweep_margins(by_case)
+    return judge_claims(table, by_case, margins, model_pairs=(PAPER_PAIR,) + WITHIN_ENGINE, sweep_case=sweep_case,
+                        failing=failing_cases(table), bench=bench)
+
+
+def claims(args):
+    bench = pd.read_csv(args.bench) if args.bench else None
+    table = claims_table(_load(args.stats), pd.read_csv(args.agreement), bench)
+    with written_whole(args.out) as partial:
+        table.to_csv(partial, index=False, float_format="%.4g")
+    for r in table.itertuples():
+        print(f"  {r.claim} {r.pair:40s} {r.quantity:32s} {r.measured:+.3g} [{r.ci_low:+.3g}, {r.ci_high:+.3g}]: "
+              f"{r.verdict}{' (provisional)' if r.provisional else ''}")
+    print(f"wrote {args.out}")
 
 
 def verdicts(args):
@@ -143,10 +196,18 @@ def verdicts(args):
         print(f"{kind}:")
         for r in rows.itertuples():
             print(f"  {r.case:22s} {r.pair:50s} {r.quantity:15s} {r.difference:+.3g} [{r.ci_low:+.3g}, "
-                  f"{r.ci_high:+.3g}] margin {r.margin:.3g}: {r.verdict}")
-    wrong, total = false_alarms(table)
-    if total:
-        print(f"replica pairs: {wrong} of {total} rows 'different' ({wrong / total:.1%}; the verdicts allow 10 %)")
+                  f"{r.ci_high:+.3g}] margin {r.margin:.3g}: {r.verdict}"
+                  f"{', nonzero' if str(r.nonzero).lower() == 'true' else ''}"
+                  f"{'' if str(getattr(r, 'resolvable', True)).lower() == 'true' else ' (not resolvable)'}")
+    from granval.comparison.calibration import calibration
+    fa = false_alarms(table)
+    if fa["rows"]:
+        print(f"replica pairs: {fa['different']} of {fa['rows']} rows 'different' ({fa['rate']:.1%}, 90 % interval "
+              f"{fa['rate_low']:.1%}-{fa['rate_high']:.1%}; the verdicts allow 10 %)")
+        for r in calibration(table).itertuples():
+            print(f"  {r.case}: {r.different} of {r.rows} different ({r.rate:.1%} [{r.rate_low:.1%}, "
+                  f"{r.rate_high:.1%}]), zero covered by {r.coverage:.1%} of {r.bins} bins' 90 % intervals "
+                  f"[{r.coverage_low:.1%}, {r.coverage_high:.1%}]: {'met' if r.met else 'NOT met: provisional'}")
 
 
 def report(args):
@@ -342,6 +403,13 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("stats", nargs="+")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(agreement))
+    p = add_parser("claims", help="claims.csv: Appendix A's statements C1-C6 judged from the statistics and "
+                                  "agreement.csv (comparison/claims.py)")
+    p.add_argument("stats", nargs="+")
+    p.add_argument("--agreement", required=True)
+    p.add_argument("--bench", help="optional granval bench CSV: C6's cost (warm rates, bytes_per_particle)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_step(claims))
     p = add_parser("report", help="the self-contained HTML report")
     p.add_argument("--preset", default="")
     p.add_argument("--stats", nargs="+", required=True)

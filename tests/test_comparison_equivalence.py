@@ -1,11 +1,13 @@
-"""Equivalence verdicts and their noise: Flyvbjerg-Petersen errors that cover, replicas pooled honestly, verdicts
-that can fail (a known-different pair is `different`), and a measured false-alarm rate for equal cases."""
+"""Equivalence verdicts and their noise: Flyvbjerg-Petersen errors that cover, replicas pooled honestly, verdict
+words that mean what they say (`different`: wholly beyond the margin), verdicts that can fail (a known-different
+pair is `different`), and a measured false-alarm rate for equal cases."""
 import numpy as np
 import pytest
 from scipy import stats
 
 from granval.comparison.blocks import blocking
-from granval.comparison.equivalence import MARGINS, Estimate, judge, margin_of, more_data, pooled, verdict_of
+from granval.comparison.equivalence import (MARGINS, Estimate, judge, margin_of, more_data, nonzero, pooled,
+                                            replica_estimate, verdict_of)
 
 
 def ar1(rng, n, phi, mean=0.0):
@@ -49,11 +51,17 @@ def test_blocking_reports_the_effective_sample_count_and_a_missing_plateau():
 
 def test_verdict_rules():
     assert verdict_of(-0.5, 0.5, 1.0) == "equivalent"
-    assert verdict_of(0.2, 1.5, 1.0) == "different"       # excludes 0 and reaches beyond the margin
+    assert verdict_of(1.2, 1.5, 1.0) == "different"       # wholly beyond the margin
+    assert verdict_of(-1.5, -1.1, 1.0) == "different"
+    assert verdict_of(0.2, 1.5, 1.0) == "inconclusive"    # excludes 0 but straddles the margin: not `different`
+    assert nonzero(0.2, 1.5) and not nonzero(-0.5, 1.5)
     assert verdict_of(0.2, 0.9, 1.0) == "equivalent"      # a real but small difference: inside the margin
+    assert nonzero(0.2, 0.9)                              # ... and nonzero: "real but negligible"
     assert verdict_of(-0.5, 1.5, 1.0) == "inconclusive"
     assert verdict_of(np.nan, 1.0, 1.0) == "inconclusive"
+    assert verdict_of(0.95, 1.5, 0.9, margin_high=1.0) == "inconclusive"   # beyond the low end, not the high end
     assert more_data(0.0, -2.0, 2.0, 1.0) == pytest.approx(4.0)    # half-width 2 must shrink to 1
+    assert more_data(1.5, 0.5, 2.5, 1.0) == pytest.approx(4.0)     # must clear the margin, 0.5 away
     assert more_data(0.0, -0.5, 0.5, 1.0) == 1.0
 
 
@@ -61,7 +69,26 @@ def test_pooled_uses_the_replica_scatter_when_beds_differ_beyond_their_errors():
     same = pooled([1.0, 1.001, 0.999], [0.01, 0.01, 0.01], [20, 20, 20])
     assert same.source == "within" and same.se == pytest.approx(0.01 / np.sqrt(3))
     beds = pooled([1.0, 1.2, 0.8], [0.01, 0.01, 0.01], [20, 20, 20])
-    assert beds.source == "between" and beds.dof == 2 and beds.se == pytest.approx(0.2 / np.sqrt(3))
+    # a scalar: the within-run variance scaled by chi2 / dof is the between-replica variance of the mean, and its
+    # dof those of the scatter (2) combined with the within-run ones (60): 1 / (1/2 + 1/60)
+    assert beds.source == "between" and beds.se == pytest.approx(0.2 / np.sqrt(3))
+    assert beds.dof == pytest.approx(1 / (1 / 2 + 1 / 60))
+    one = replica_estimate([1.0, 1.2, 0.8], [0.01, 0.01, 0.01], [20, 20, 20], 1)
+    assert one.value == pytest.approx(1.2) and one.se == pytest.approx(0.2)     # one replica: the per-replica scatter
+    calm = replica_estimate([1.0, 1.001, 0.999], [0.01, 0.01, 0.01], [20, 20, 20], 0)
+    assert calm.source == "within" and calm.se == pytest.approx(0.01) and calm.dof == 20
+
+
+def test_pooled_tests_a_profile_as_a_whole_not_bin_by_bin():
+    """Three replicas with no bed-to-bed variation: a per-bin chi-square test would fire in about a tenth of the
+    bins by chance and leave them 2 dof; the one test over the profile keeps every bin's within-run dof."""
+    rng = np.random.default_rng(9)
+    calm = [pooled(0.01 * rng.normal(size=(3, 40)), np.full((3, 40), 0.01), np.full((3, 40), 20)) for _ in range(400)]
+    assert np.mean([e.source == "within" for e in calm]) >= 0.86        # the test's 10 %, and its scatter
+    assert all(np.all(e.dof > 30) for e in calm if e.source == "within")
+    shifted = 0.01 * rng.normal(size=(3, 40)) + np.array([[0.0], [0.05], [-0.05]])   # whole beds apart
+    beds = pooled(shifted, np.full((3, 40), 0.01), np.full((3, 40), 20))
+    assert beds.source == "between" and np.all(beds.se > 0.02) and np.all(beds.dof > 20)
 
 
 def profile_replicas(rng, shift=0.0, replicas=3, bins=12, noise=0.004):
@@ -75,11 +102,15 @@ def test_a_known_different_pair_is_different_and_equal_pairs_rarely_are():
     x = np.linspace(-0.9, 0.9, 12)
     base = profile_replicas(rng)
     shifted = judge("v_mean", profile_replicas(rng, shift=0.02), base, x)    # 20 % of the plug speed
-    assert shifted.verdict == "different" and shifted.difference > 0.01
+    assert shifted.verdict == "different" and shifted.difference > 0.01 and shifted.nonzero
+    assert shifted.ci_low > shifted.margin and shifted.level == pytest.approx(1 - 0.10 / 12)   # the deciding one
     assert shifted.margin == pytest.approx(MARGINS["v_mean"].fraction * 0.1, rel=0.05)
     verdicts = [judge("v_mean", profile_replicas(rng), profile_replicas(rng), x).verdict for _ in range(300)]
     false_alarms = verdicts.count("different") / len(verdicts)
-    assert false_alarms <= 0.10, f"false-alarm rate {false_alarms:.1%} over equal pairs"
+    assert false_alarms <= 0.01, f"false-alarm rate {false_alarms:.1%} over equal pairs"   # beyond the margin: rare
+    near = [judge("v_mean", profile_replicas(rng), profile_replicas(rng), x, margin=0.0) for _ in range(300)]
+    wrong = sum(j.nonzero for j in near) / len(near)     # with no margin, `nonzero` is the familywise test
+    assert wrong <= 0.10, f"nonzero rate {wrong:.1%} over equal pairs at the family level"
     precise = [judge("v_mean", profile_replicas(rng, noise=0.001), profile_replicas(rng, noise=0.001), x).verdict
                for _ in range(50)]
     assert precise.count("equivalent") >= 45          # enough data: equal cases are shown equivalent
