@@ -239,8 +239,10 @@ $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
 $(SOFT_R)/%.exit.json: $(SOFT_R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) soft-stats $< --out $@
+ifneq ($(SOFT_REFERENCE_EXIT),)
 $(SOFT_TABLE): $(SOFT_REFERENCE_EXIT) $(SOFT_EXITS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) soft-errors --reference $< $(SOFT_EXITS) --out $@
+endif
 $(R)/figures/curtain-fig6.png $(R)/figures/curtain-fig7.png $(R)/figures/curtain-fig8.png \
 $(R)/figures/curtain-width.png: $(R)/figures/curtain-%.png: $(CURTAIN_STATS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) curtain-figure $* $< --out $@
