@@ -9,6 +9,6 @@ import os
 
 __version__ = "0.1.0"
 
-# Numba's TBB layer spun forever in its shutdown here (and ran slower than OpenMP in the probe of
-# docs/performance.md): prefer OpenMP, then the built-in workqueue. Must be set before numba loads.
+# Numba's TBB layer can spin forever in its shutdown: prefer OpenMP, then the built-in workqueue
+# (docs/performance.md). Must be set before numba loads.
 os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")

@@ -1,10 +1,8 @@
 """A kernel set new to this machine compiled on two cores at once.
 
-Numba compiles one function at a time in a process (a global lock), so a new scene's kernels took 25-31 s on one
-core, about half of it Numba's own passes and half LLVM, spread over some 100 compiled functions (docs/
-performance.md, "Session 13" and "Session 18"). The pieces a step calls do not depend on each other: the force
-kernel (`kernels.compute_forces`), the list builder, the wall candidates, the blocks' tested entries, the Verlet
-passes. This process forks a helper, and the two take these jobs from one queue, the largest first, each
+Numba compiles one function at a time in a process (a global lock), and a new scene's kernels are some 100
+compiled functions (docs/performance.md). The pieces a step calls do not depend on each other: the force kernel
+(`kernels.compute_forces`), the list builder, the wall candidates, the blocks' tested entries, the Verlet passes. This process forks a helper, and the two take these jobs from one queue, the largest first, each
 compiling the next job left into Numba's disk cache; afterwards this process loads the helper's work from the
 cache, as a later run would. Which process compiles which job depends only on how long each took: the machine
 code is the same either way, so are the bits.
