@@ -15,11 +15,11 @@ ROOT = Path(__file__).parent.parent
 # package granval itself, solver/ is granval.solver, ...). A module's floor is its folder's.
 FLOORS = {
     "ground": ["granval", "scenes"],
-    "engines": ["solver", "liggghts_inputs"],
+    "engines": ["solver", "liggghts_inputs", "lammps_inputs"],
     "above": ["protocol", "studies", "comparison"],
     "top": ["reports", "cli"],
 }
-ENGINES = ("granval.solver", "granval.liggghts_inputs")
+ENGINES = ("granval.solver", "granval.liggghts_inputs", "granval.lammps_inputs")
 
 
 def layout() -> dict[str, tuple[Path, str]]:
@@ -71,9 +71,10 @@ def offences(name: str, imported: set[str]) -> list[str]:
     own = floor_of(name)
     bad = [f"{name} ({list(FLOORS)[own]}) imports {m} ({list(FLOORS)[floor_of(m)]})"
            for m in sorted(imported) if floor_of(m) > own]
-    for engine, other in (ENGINES, ENGINES[::-1]):
+    for engine in ENGINES:
         if name.startswith(engine):
-            bad += [f"{name} imports the other engine's {m}" for m in sorted(imported) if m.startswith(other)]
+            others = tuple(e for e in ENGINES if e != engine)
+            bad += [f"{name} imports another engine's {m}" for m in sorted(imported) if m.startswith(others)]
     if name.startswith("granval.comparison"):
         bad += [f"{name} (statistics, engine-blind) imports {m}" for m in sorted(imported) if m.startswith(ENGINES)]
     return bad
@@ -143,7 +144,8 @@ def test_a_loop_is_found():
 @pytest.mark.parametrize("module,source,words", [
     ("granval.physics", "def f():\n    from granval.solver.engine import run_scene\n", ["ground", "engines"]),
     ("granval.liggghts_inputs.render", "from granval.solver.parameters import contact_parameters\n",
-     ["other engine"]),
+     ["another engine"]),
+    ("granval.lammps_inputs.runner", "from granval.liggghts_inputs.runner import wrap\n", ["another engine"]),
     ("granval.solver.engine", "from granval import protocol\n", ["engines", "above"]),
     ("granval.comparison.flow", "import granval.solver.checkpoint\n", ["engine-blind"]),
     ("granval.scene", "from .protocol import settle\n", ["ground", "above"]),
