@@ -124,6 +124,8 @@ CURTAIN_TAG ?=
 MATRIX_ARGS := $(strip --preset $(PRESET) $(if $(REPLICAS),--replicas $(REPLICAS)) \
   $(if $(CURTAIN_TAG),--curtain-tag $(CURTAIN_TAG)) --matrix $(MATRIX_FILE))
 MATRIX_MK := $(R)/matrix.mk
+# the pipeline's steps (the report's cases, labels and pairs) read the same file
+export GRANVAL_MATRIX := $(abspath $(MATRIX_FILE))
 # LIGGGHTS runs on LIGGGHTS_NP MPI ranks (started by $$GRANVAL_MPI_LAUNCHER, default mpirun; srun in an allocation)
 LIGGGHTS_NP ?= 1
 LIGGGHTS_RANKS = $(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from pathlib import Path
 from granval.schema import TANGENTIAL_MODELS, Key, SceneError, Table, check_keys, fail
 
 MATRIX_FILE = Path(__file__).with_name("matrix.toml")
+MATRIX_VARIABLE = "GRANVAL_MATRIX"    # another matrix file, for the pipeline's steps (the Makefile's MATRIX_FILE)
 ENGINES = ("numba", "liggghts")
 KINDS = ("same-law", "model", "variant", "replica", "sweep")
 # a tag's option words: prefix -> the run's option (values applied after settling)
@@ -389,9 +391,9 @@ def _list(value, table: str, key: str) -> list:
 
 
 def load(path: str | Path | None = None) -> Matrix:
-    """The matrix file (granval/matrix.toml by default) read and checked: SceneError at the first bad key, naming
-    the file, the table and the key."""
-    path = Path(path) if path else MATRIX_FILE
+    """The matrix file (by default $GRANVAL_MATRIX, else granval/matrix.toml) read and checked: SceneError at the
+    first bad key, naming the file, the table and the key."""
+    path = Path(path or os.environ.get(MATRIX_VARIABLE) or MATRIX_FILE)
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:

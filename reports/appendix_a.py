@@ -2,8 +2,9 @@
 
 Runs are files `<case>.r<K>.<tag>.h5` under runs/<preset>/: the case is a scene, with `-a<alpha>` where the hopper
 angle was changed; K numbers the independent replica (its own bed, settled from another sample seed); the tag is
-`<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The Makefile lists the runs; this module gives the tags their
-meaning and lists the pairs. Every pair is judged by the same margins (comparison/margins.py), fixed
+`<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The run matrix (granval/matrix.toml, expanded by
+granval/matrix.py) lists the runs, the tags' labels, the cases and the pairs; this module reads them from it for the
+report and the pipeline's steps. Every pair is judged by the same margins (comparison/margins.py), fixed
 by a rule written before the runs; what differs between pairs is only the kind of question:
   same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): no real difference
             (`different` only as a false alarm)
@@ -15,53 +16,16 @@ by a rule written before the runs; what differs between pairs is only the kind o
 """
 from __future__ import annotations
 
-import itertools
-import re
-from dataclasses import dataclass
-from pathlib import Path
+from granval.matrix import KINDS, Pair, load, parse_name, replica_pairs
 
-LABELS = {
-    "numba-static": "Numba, static (Eq. 16)",
-    "numba-history": "Numba, history (Eqs. 12-15)",
-    "numba-static-liggghtslaw": "Numba, LIGGGHTS' no_history law",
-    "numba-history-liggghtslaw": "Numba, LIGGGHTS' history law",
-    "liggghts-history": "LIGGGHTS, tangential history",
-    "liggghts-static": "LIGGGHTS, no_history as static",
-}
+__all__ = ["CASES", "KINDS", "LABELS", "PAIRS", "SWEEP_BASE", "Pair", "pair_name", "parse_name", "replica_pairs",
+           "sweep_label", "sweep_pairs"]
 
-CASES = {
-    "channel_smooth": "smooth-walled channel (Fig. 13)",
-    "channel_rough": "rough-walled channel (Fig. 14)",
-    "channel_rough-a49.4": "rough-walled channel at the smooth-wall alpha = 49.4 deg (Fig. 12)",
-}
-
-KINDS = ("same-law", "model", "variant", "replica", "sweep")
-SWEEP_BASE = "numba-static"
-
-
-@dataclass(frozen=True)
-class Pair:
-    a: str
-    b: str          # the reference: its values scale the margins
-    kind: str
-    question: str
-
-    @property
-    def name(self) -> str:
-        return f"{self.a} vs {self.b}"
-
-
-PAIRS = (
-    Pair("numba-static", "liggghts-history", "model", "the paper's own comparison (Appendix A): the paper's code with "
-         "the static model (Eq. 16) against LIGGGHTS with the full linear model"),
-    Pair("numba-static", "numba-history", "model", "the paper's question: static (Eq. 16) vs history (Eqs. 12-15), "
-         "the paper's laws"),
-    Pair("liggghts-static", "liggghts-history", "model", "static vs history in LIGGGHTS (no_history vs history)"),
-    Pair("numba-history-liggghtslaw", "liggghts-history", "same-law", "one history law, two codes"),
-    Pair("numba-static-liggghtslaw", "liggghts-static", "same-law", "one no_history law, two codes"),
-    Pair("numba-static", "numba-static-liggghtslaw", "variant", "static: the paper's law vs LIGGGHTS' no_history"),
-    Pair("numba-history", "numba-history-liggghtslaw", "variant", "history: the paper's law vs LIGGGHTS' law"),
-)
+MATRIX = load()
+LABELS = MATRIX.labels              # tag -> what the report calls it
+CASES = MATRIX.case_labels()        # case -> what the report calls it
+PAIRS = MATRIX.pairs                # the pairs each case compares where it has both runs
+SWEEP_BASE = next((c.tags[0] for c in MATRIX.cases if c.sweeps), None)   # Fig. 12's base run
 
 PAPER_PAIR = "numba-static vs liggghts-history"
 WITHIN_ENGINE = ("numba-static vs numba-history", "liggghts-static vs liggghts-history")
@@ -79,26 +43,9 @@ PAPER_FINDINGS = (
 )
 
 
-def parse_name(path: str | Path) -> tuple[str, int, str]:
-    """(case, replica, tag) of runs/<preset>/<case>.r<K>.<tag>[.stats.json|.h5] (replica 1 where none is named)."""
-    name = Path(path).name
-    for suffix in (".stats.json", ".h5"):
-        if name.endswith(suffix):
-            name = name[: -len(suffix)]
-    match = re.match(r"^(.*?)(?:\.r(\d+))?\.((?:numba|liggghts)-.*)$", name)   # the case may hold a dot (49.4)
-    if not match:
-        return name, 1, ""
-    return match.group(1), int(match.group(2) or 1), match.group(3)
-
-
 def sweep_pairs(tags) -> list[Pair]:
-    """Fig. 12's pairs among `tags`: each `numba-static-mu<MU>` / `-e<E>` against the base, named `mu<MU> vs base`."""
-    out = []
-    for tag in sorted(tags):
-        last = tag.split("-")[-1]
-        if tag.startswith(SWEEP_BASE + "-") and re.fullmatch(r"(mu|e)[0-9.]+", last):
-            out.append(Pair(tag, SWEEP_BASE, "sweep", f"Fig. 12: {sweep_label(tag, {})} against the base"))
-    return out
+    """Fig. 12's pairs among `tags`: each swept run of the matrix against its base, named `mu<MU> vs base`."""
+    return MATRIX.sweep_pairs(tags)
 
 
 def pair_name(pair: Pair) -> str:
@@ -106,16 +53,6 @@ def pair_name(pair: Pair) -> str:
     return f"{pair.a.split('-')[-1]} vs base" if pair.kind == "sweep" else pair.name
 
 
-def replica_pairs(replicas) -> list[tuple[int, int]]:
-    """Every pair of distinct replica numbers: independent draws of one case."""
-    return list(itertools.combinations(sorted(replicas), 2))
-
-
 def sweep_label(tag: str, info: dict) -> str:
     """Legend label of a sweep run: the parameter it varies, with the base run's value where it varies none."""
-    last = tag.split("-")[-1]
-    if last.startswith("mu"):
-        return f"mu = {float(last[2:]):g}"
-    if last.startswith("e") and re.fullmatch(r"e[0-9.]+", last):
-        return f"e = {float(last[1:]):g}"
-    return f"mu = {info['friction']:g}, e = {info['restitution']:g} (base)"
+    return MATRIX.sweep_label(tag, info)
