@@ -262,6 +262,7 @@ class MatrixCase:
 class Matrix:
     labels: dict[str, str]
     replicas: tuple[int, ...]
+    tags: tuple[str, ...]           # the models of every Appendix A case that names none of its own
     cases: tuple[MatrixCase, ...]
     pairs: tuple[Pair, ...]
     moving_beds: dict[str, tuple[str, ...]]
@@ -417,7 +418,7 @@ def load(path: str | Path | None = None) -> Matrix:
         pairs = tuple(Pair(p["a"], p["b"], p["kind"], p["question"]) for p in a["pairs"])
     except SceneError as err:
         raise SceneError(f"{path}: {err}") from None
-    return Matrix(top["labels"], a["replicas"], tuple(cases), pairs, top["moving_beds"], top["rose_tanaka"],
+    return Matrix(top["labels"], a["replicas"], a["tags"], tuple(cases), pairs, top["moving_beds"], top["rose_tanaka"],
                   top["curtain"], top["kn_study"], top["soft"], path)
 
 

@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from granval.matrix import load
+
 ROOT = Path(__file__).parent.parent
-MATRIX = ("numba-static", "numba-history", "numba-static-liggghtslaw", "numba-history-liggghtslaw", "liggghts-history",
-          "liggghts-static")
+# the Appendix A models and replicas, as the run matrix (granval/matrix.toml) gives them to the Makefile
+MATRIX = load().tags
 
 
 def clean_env():
@@ -34,7 +36,7 @@ def appendix_ci(tmp_path_factory):
     return build
 
 
-REPLICAS = (1, 2, 3)
+REPLICAS = load().replicas
 
 
 def stats_names(case, tags=MATRIX, replicas=REPLICAS):
