@@ -26,3 +26,21 @@ def test_every_cited_docs_page_exists_and_the_three_are_there():
     assert {"verification.md", "liggghts.md", "performance.md"} <= cited
     missing = [name for name in cited if not (ROOT / "docs" / name).exists()]
     assert not missing, missing
+
+
+LOG_SECTION = re.compile(r"\b[Ss]ession \d+|\bsessions? of 20\d\d|\bsessions \d+-\d+")
+
+
+def test_no_file_cites_a_numbered_log_section_of_past_work():
+    """The product speaks in the present tense: the history of the work is in git, not in the docs or the code."""
+    found = [f"{p.relative_to(ROOT)}:{n}" for p in project_files()
+             for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1) if LOG_SECTION.search(line)]
+    assert not found, found
+
+
+def test_the_readme_and_the_performance_note_stay_short():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 120
+    assert "make main" in readme and "make test" in readme and "reports/published/appendix-a-flow.html" in readme
+    assert len((ROOT / "docs/performance.md").read_text().splitlines()) <= 200
+    assert "make main" in (ROOT / "Makefile").read_text().splitlines()[0]   # the Makefile names the same main job
