@@ -80,7 +80,7 @@ accuracy-quick:
 # (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs) or comparison/ changed,
 # and an interrupted `make` resumes (trajectories are renamed into place when complete; numba runs also resume
 # from their checkpoints). The preset is part of every path: runs/<preset>/... `make -j2` runs two at a time.
-#   make appendix-a [PRESET=ci|flow]   runs, statistics, figures, agreement.csv         (ci: minutes on 2 cores)
+#   make appendix-a [PRESET=ci|flow]   runs, statistics, figures, agreement.csv, claims.csv (ci: minutes on 2 cores)
 #   make report [PRESET=...]           reports/build/appendix-a-<preset>.html and .pdf
 #   make publish PRESET=flow           the channel-flow report into reports/published/ (hours: resumable)
 #   make paper                         the same at the paper's size (days: not for a laptop)
@@ -163,18 +163,21 @@ $(R)/figures/verdicts-%.png: $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) figure verdicts $< --case $* --title "$*: differences against their margins" --out $@
 $(R)/agreement.csv: $(ALL_STATS) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) agreement $(ALL_STATS) --out $@
+# Appendix A's statements C1-C6 judged by their rules (docs/appendix-a-verdicts.md); C6's cost from the bench
+$(R)/claims.csv: $(ALL_STATS) $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE) $(BENCH)
+	$(PIPELINE) claims $(ALL_STATS) --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) --out $@
 
 # optional parts, shown when made: make bench, make accuracy, make rose-tanaka
 FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
-$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2)
+$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(R)/claims.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2)
 	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) $(FIG2) \
-	  --agreement $(R)/agreement.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
+	  --agreement $(R)/agreement.csv --claims $(R)/claims.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
 	  $(if $(VERIFY),--verification $(VERIFY)) $(EXP) --out $@
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 
 .PHONY: appendix-a report paper paper-plan publish install-report-tools
-appendix-a: $(FIGURES) $(R)/agreement.csv
+appendix-a: $(FIGURES) $(R)/agreement.csv $(R)/claims.csv
 	@$(PIPELINE) verdicts $(R)/agreement.csv
 report: $(REPORT).html $(REPORT).pdf
 # the paper's size takes hours to days: its cost is printed first (granval plan: particle-steps, and the time on this
@@ -195,6 +198,7 @@ publish: $(REPORT).html $(REPORT).pdf
 	cp $(REPORT).html $(PUBLISHED)/appendix-a-$(PRESET).html
 	cp $(REPORT).pdf $(PUBLISHED)/appendix-a-$(PRESET).pdf
 	cp $(R)/agreement.csv $(PUBLISHED)/agreement-$(PRESET).csv
+	cp $(R)/claims.csv $(PUBLISHED)/claims-$(PRESET).csv
 
 # the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
 install-report-tools: $(REPORT_TOOLS)

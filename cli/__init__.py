@@ -437,7 +437,8 @@ def main(argv=None) -> int:
     run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
     run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
     run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
-    run.add_argument("--variant", choices=["paper", "liggghts"], help="override [contact] variant (the law set)")
+    run.add_argument("--variant", choices=["paper", "liggghts", "lammps"],
+                     help="override [contact] variant (the law set)")
     run.add_argument("--stiffness", type=POSITIVE, metavar="KN",
                      help="override [contact] normal_stiffness k_n, N/m (after settling: dt = tau/N again)")
     run.add_argument("--steps-per-collision", type=_number(float, lo=4.0), metavar="N",

@@ -174,8 +174,8 @@ def judge_claims(table: pd.DataFrame, runs_by_case: dict, margins: dict, *, mode
                 verdict = "inconclusive"
             with np.errstate(invalid="ignore", divide="ignore"):
                 far = max(judged or rows, key=lambda r: _distance(r["ci_low"], r["ci_high"])[1] / r["margin"])
-            out.append(_row("C3", pair, "velocity profiles (" + ", ".join(r["quantity"] for r in judged) + ")",
-                            "C3", far["difference"], far["ci_low"], far["ci_high"], verdict, prov))
+            name = f"{far['quantity']} (the furthest of " + ", ".join(r["quantity"] for r in judged or rows) + ")"
+            out.append(_row("C3", pair, name, "C3", far["difference"], far["ci_low"], far["ci_high"], verdict, prov))
     both = smooth in failing or rough in failing
     for pair in model_pairs:
         rows = table[(table["pair"] == pair) & table["case"].isin([smooth, rough])]

@@ -49,8 +49,9 @@ CAPTIONS = {
     "fig12-friction": "Friction sweep on the rough channel at alpha = 49.4 deg (the paper's Fig. 12), Numba with the "
                       "static model; darker shades are larger mu.",
     "fig12-restitution": "Restitution sweep, same set-up; darker shades are larger e.",
-    "verdicts": "Each pair's difference and its 90 % interval in units of its margin (grey band: inside the margin); "
-                "green equivalent, red different, grey inconclusive. Arrows: the interval runs beyond the axis.",
+    "verdicts": "Each pair's difference and the interval that decided its verdict, in units of its margin (grey "
+                "band: inside the margin); green equivalent, red different, grey inconclusive. Arrows: the "
+                "interval runs beyond the axis.",
     "fig2": "Mass flow rate against the hopper angle (the paper's Fig. 2), Eq. 19 fitted to the two largest angles.",
     "accuracy": "Accuracy against cost (the paper's Fig. 10 with the cost axis it lacks): relative error of e, the "
                 "mass flow rate, <v> and beta below the slit against one core's time for the run; the dashed line "
@@ -132,12 +133,41 @@ def _model_comparison(stats) -> str:
                    "v&prime; mean (m/s)", "u&prime; mean (m/s)", "m&#775; (kg/s)"], rows, left=2)
 
 
-VERDICT_CLASS = {"equivalent": "agree", "different": "differ", "inconclusive": "undecided"}
+VERDICT_CLASS = {"equivalent": "agree", "different": "differ", "inconclusive": "undecided", "supported": "agree",
+                 "contradicted": "differ"}
 QUANTITY_HTML = {"mass_flow_rate": "m&#775;", "v_mean": "&lang;v&rang;", "u_mean": "&lang;u&rang;",
                  "v_fluct": "v&prime;", "u_fluct": "u&prime;", "beta": "&beta;"}
 KIND_TITLES = {"model": "Two friction models (the paper's question)", "same-law": "One law, two codes",
                "variant": "The paper's laws against LIGGGHTS' laws (Numba)", "sweep": "Fig. 12 sweeps against the base",
                "replica": "Independent replicas of one case"}
+# the report's units: velocities in mm/s, beta in % (of the volume), m-dot in g/s
+UNITS = {"mass_flow_rate": (1e3, "g/s"), "v_mean": (1e3, "mm/s"), "u_mean": (1e3, "mm/s"), "v_fluct": (1e3, "mm/s"),
+         "u_fluct": (1e3, "mm/s"), "beta": (1e2, "%")}
+SHORT_TAGS = {"numba-static": "N static", "numba-history": "N full", "numba-static-liggghtslaw": "N static (L law)",
+              "numba-history-liggghtslaw": "N full (L law)", "liggghts-static": "L static",
+              "liggghts-history": "L full"}
+
+
+def short_pair(name: str) -> str:
+    """A pair's short name: N = Numba, L = LIGGGHTS, static = Eq. 16, full = the history model (Eqs. 12-15)."""
+    parts = name.split(" vs ")
+    if len(parts) != 2:
+        return name
+    a, b = parts
+    if b == "base" or " r" in a:
+        tag, _, rep = a.partition(" ")
+        return f"{SHORT_TAGS.get(tag, tag)} {rep} vs {b}".replace("  ", " ") if rep else name
+    return f"{SHORT_TAGS.get(a, a)} vs {SHORT_TAGS.get(b, b)}"
+
+
+def _unit(quantity: str):
+    key = next((q for q in UNITS if str(quantity).startswith(q)), None)
+    return UNITS.get(key, (1.0, ""))
+
+
+def _in_units(quantity: str, value, fmt="{:+.2f}") -> str:
+    factor, unit = _unit(quantity)
+    return _num(value * factor if value is not None and np.isfinite(value) else None, fmt) + (f" {unit}" if unit else "")
 
 
 def _verdict(v: str) -> str:
@@ -145,85 +175,187 @@ def _verdict(v: str) -> str:
 
 
 def _interval(r) -> str:
+    """The deciding difference and interval in the report's units, with its level and bin."""
+    factor, unit = _unit(r.quantity)
     where = "" if not np.isfinite(r.x_over_W) else f" at x/W = {r.x_over_W:+.2f}"
-    return (f"{r.difference:+.3g} [{r.ci_low:+.3g}, {r.ci_high:+.3g}]{where}")
+    level = getattr(r, "level", np.nan)
+    level = "" if not np.isfinite(level) or abs(level - 0.9) < 1e-9 else f" ({100 * level:.1f} %)"
+    return (f"{factor * r.difference:+.2f} [{factor * r.ci_low:+.2f}, {factor * r.ci_high:+.2f}] {unit}{level}"
+            f"{where}")
 
 
-def _verdict_rows(rows: pd.DataFrame) -> str:
+def _yes(value) -> bool:
+    return str(value).lower() == "true"
+
+
+def _verdict_rows(rows: pd.DataFrame, provisional: set = frozenset()) -> str:
     body = []
     for r in rows.itertuples():
-        body.append([_esc(r.case), _esc(r.pair), QUANTITY_HTML.get(r.quantity, _esc(r.quantity)), _interval(r),
-                     _num(r.margin), _verdict(r.verdict),
+        flag = " <i>provisional</i>" if r.case in provisional else ""
+        body.append([_esc(r.case), _esc(short_pair(r.pair)), QUANTITY_HTML.get(r.quantity, _esc(r.quantity)),
+                     _interval(r), _in_units(r.quantity, r.margin, "{:.2f}"), _verdict(r.verdict) + flag,
+                     "yes" if _yes(getattr(r, "nonzero", False)) else "no",
+                     "" if _yes(getattr(r, "resolvable", True)) else "not resolvable",
                      "" if r.verdict != "inconclusive" else _num(r.more_data, "{:.1f}&times;"),
                      f"{r.replicas_a}+{r.replicas_b}", _num(r.dof, "{:.0f}"), _num(100 * r.plateau, "{:.0f} %")])
-    return _table(["case", "pair (a vs b)", "quantity", "a &minus; b [90 % interval] (deciding bin)", "margin",
-                   "verdict", "more data needed", "replicas", "dof", "FP plateau"], body, left=3)
+    return _table(["case", "pair (a vs b)", "quantity", "a &minus; b [deciding interval] (bin)", "margin",
+                   "verdict", "nonzero", "resolvable", "more data needed", "replicas", "dof", "FP plateau"],
+                  body, left=3)
 
 
-def _agreement(table: pd.DataFrame) -> str:
-    """Every verdict, grouped by the kind of question (replica pairs summarised by their false-alarm count)."""
+def _agreement(table: pd.DataFrame, provisional: set = frozenset()) -> str:
+    """Every verdict, grouped by the kind of question (replica pairs summarised by the calibration)."""
     out = []
     for kind in ("model", "same-law", "variant", "sweep"):
         rows = table[table["kind"] == kind]
         if len(rows):
-            out.append(f"<h3>{_esc(KIND_TITLES[kind])}</h3>" + _verdict_rows(rows))
+            out.append(f"<h3>{_esc(KIND_TITLES[kind])}</h3>" + _verdict_rows(rows, provisional))
     return "".join(out)
 
 
 def _false_alarms(table: pd.DataFrame) -> str:
+    """The calibration (comparison/calibration.py) per case: the replica pairs' false-alarm rate with its
+    Clopper-Pearson interval and the coverage of zero, and the cases whose verdicts are provisional."""
+    from granval.comparison.calibration import calibration, overall
     rows = table[table["kind"] == "replica"]
     if rows.empty:
         return "<p class=note>No case has two replicas here: the false-alarm rate was not measured.</p>"
     counts = rows["verdict"].value_counts()
-    wrong = int(counts.get("different", 0))
-    out = (f"<p>Sensitivity and false alarms: {len(rows)} replica-pair rows (two independent replicas of one "
-           f"case, so no real difference): {int(counts.get('equivalent', 0))} equivalent, "
-           f"{int(counts.get('inconclusive', 0))} inconclusive, <b>{wrong} different</b> "
-           f"({100 * wrong / len(rows):.1f} %; the verdict rules allow at most 10 %, the familywise error of a "
-           "`different` call).")
-    by_case = [(case, int((group["verdict"] == "different").sum()), len(group))
-               for case, group in rows.groupby("case", sort=False)]
-    out += " By case: " + ", ".join(f"{_esc(case)} {k} of {n} ({100 * k / n:.0f} %)" for case, k, n in by_case) + "."
-    over = [case for case, k, n in by_case if k > FAMILY_ALPHA * n]
+    total = overall(table)
+    out = (f"<p>Calibration: {len(rows)} replica-pair rows (two independent replicas of one case, so no real "
+           f"difference), judged with the pooled estimator the verdicts use: {int(counts.get('equivalent', 0))} "
+           f"equivalent, {int(counts.get('inconclusive', 0))} inconclusive, <b>{total['different']} different</b> "
+           f"({100 * total['rate']:.1f} %, 90 % interval {100 * total['rate_low']:.1f}-{100 * total['rate_high']:.1f} "
+           f"%; the verdict rules allow at most {100 * FAMILY_ALPHA:g} %).</p>")
+    cal = calibration(table)
+    body = [[_esc(r.case), f"{r.different} of {r.rows} ({100 * r.rate:.0f} %)",
+             f"{100 * r.rate_low:.0f}-{100 * r.rate_high:.0f} %", f"{r.nonzero} of {r.rows}",
+             _num(100 * r.coverage, "{:.1f} %"), f"{100 * r.coverage_low:.1f}-{100 * r.coverage_high:.1f} %",
+             "<span class=agree>met</span>" if r.met else "<span class=differ>not met: provisional</span>"]
+            for r in cal.itertuples()]
+    out += _table(["case", "different", "90 % interval", "nonzero", "zero covered (90 % intervals)",
+                   "90 % interval", "calibration"], body, left=1)
+    over = [r.case for r in cal.itertuples() if not r.met]
     if over:
-        out += (f" <b>Beyond the bound: {_esc(', '.join(over))}.</b> There, independent beds differ by more than one "
-                "run's blocks can see (a bed-to-bed variation the within-run noise misses), so an interval from "
-                "within-run noise is too narrow: a pair of such cases is judged on the scatter between its replicas "
-                "only where the replicas visibly disagree, and with two replicas that check has little power. Read "
-                "those cases' <i>equivalent</i> and <i>different</i> as provisional until more replicas are run.")
-    return out + "</p>"
+        out += (f"<p><b>Beyond the bound: {_esc(', '.join(over))}.</b> There, independent beds differ by more than "
+                "the estimator allows for (a bed-to-bed variation its intervals miss), so its intervals are too "
+                "narrow: read those cases' <i>equivalent</i> and <i>different</i> as provisional (marked so in "
+                "every table) until more replicas or paired beds are run.</p>")
+    return out
+
+
+def _claims(claims: pd.DataFrame | None) -> str:
+    """The first table: Appendix A's statements, each with its rule, the measured value and interval, verdict."""
+    if claims is None or claims.empty:
+        return "<p class=note>No claims table given (granval claims writes claims.csv).</p>"
+    body, seen = [], set()
+    for r in claims.itertuples():
+        q = str(r.quantity)
+        first = (r.claim, r.rule) not in seen      # the statement and its rule once, on the claim's first row
+        seen.add((r.claim, r.rule))
+        if q.startswith(("time", "memory")):
+            measured = _num(r.measured, "{:.2f}&times;")
+        elif q.startswith("all"):
+            measured = _num(100 * r.measured if np.isfinite(r.measured) else None, "{:.0f} % equivalent")
+        else:
+            factor, unit = _unit(q)
+            measured = (f"{_num(factor * r.measured, '{:+.2f}')} [{_num(factor * r.ci_low, '{:+.2f}')}, "
+                        f"{_num(factor * r.ci_high, '{:+.2f}')}] {unit}")
+        body.append([_esc(r.claim) if first else "", _esc(r.statement) if first else "", _esc(short_pair(r.pair)),
+                     _esc(q), _esc(r.rule) if first else "", measured,
+                     _verdict(r.verdict), "<b>provisional</b>" if _yes(r.provisional) else ""])
+    return _table(["", "statement", "pair", "quantity", "rule (fixed before the runs)", "measured [interval]",
+                   "verdict", ""], body, left=5)
+
+
+def _claims_answer(claims: pd.DataFrame | None) -> str:
+    """One sentence: how many claims are supported, contradicted, undecided, and provisional."""
+    if claims is None or claims.empty:
+        return ""
+    n = claims["verdict"].value_counts()
+    prov = int(claims["provisional"].map(_yes).sum())
+    return (f"<p class=verdict>Of {len(claims)} claim tests: {int(n.get('supported', 0))} supported, "
+            f"{int(n.get('contradicted', 0))} contradicted, {int(n.get('inconclusive', 0))} inconclusive"
+            f"{f'; {prov} provisional (their case fails the calibration)' if prov else ''}.</p>")
 
 
 def _answer(table: pd.DataFrame) -> str:
-    """The first section: the paper's claim, and what the measured differences say about it."""
+    """The paper's claim, and the sensitivity check that shows the test can see a difference."""
     out = ["<p>The paper (Appendix A): <i>&ldquo;In general, both models produce roughly equivalent results, however "
-           "the full linear model requires additional computational expense and memory.&rdquo;</i> Here that claim is "
-           "an equivalence test per quantity: the static model (Eq. 16) against the full linear model (Eqs. 12-15), "
-           "both with the paper's laws in the Numba engine, each case run as independent replicas.</p>"]
-    model = table[(table["kind"] == "model") & (table["pair"] == "numba-static vs numba-history")]
-    for case, rows in model.groupby("case", sort=False):
-        by = {v: [QUANTITY_HTML.get(q, q) for q in rows.loc[rows["verdict"] == v, "quantity"]] for v in VERDICTS}
-        parts = [f"{_verdict(v)} on {', '.join(by[v])}" for v in VERDICTS if by[v]]
-        out.append(f"<p class=verdict><b>{_esc(CASES.get(case, case))}</b>: static vs history is "
-                   + "; ".join(parts) + ".</p>")
-        out.append(_verdict_rows(rows))
+           "the full linear model requires additional computational expense and memory.&rdquo;</i> Each statement "
+           "of its Appendix A is a test above (rules in docs/appendix-a-verdicts.md), judged on the paper's own pair "
+           "(Numba with the static model against LIGGGHTS with the full linear model) and on the within-engine "
+           "pairs. N = Numba, L = LIGGGHTS, static = Eq. 16, full = Eqs. 12-15.</p>"]
     sens = table[(table["kind"] == "sweep") & (table["pair"] == "mu0 vs base") & (table["quantity"] == "v_mean")]
     for r in sens.itertuples():
         out.append(f"<p>Can the test see a difference? mu = 0 against mu = 0.092 on &lang;v&rang; (the paper: mu has "
-                   f"&ldquo;the most pronounced effect on &lang;v&rang;&rdquo;): {_interval(r)} m/s against a margin "
-                   f"of {r.margin:.3g} m/s: {_verdict(r.verdict)}.</p>")
-    out.append(_false_alarms(table))
+                   f"&ldquo;the most pronounced effect on &lang;v&rang;&rdquo;): {_interval(r)} against a margin "
+                   f"of {_in_units(r.quantity, r.margin, '{:.2f}')}: {_verdict(r.verdict)}.</p>")
     return "".join(out)
 
 
-def _margins() -> str:
-    from granval.comparison.equivalence import MARGINS
-    rows = [[QUANTITY_HTML[q], f"{100 * m.fraction:g} % of the reference's "
+PAPER_PARAMETERS = {
+    "k_n (N/m)": "1e5 (Table 1)",
+    "N (steps per collision)": "&ge; 50 (Section 2.3)",
+    "integrator": "RK2 (Section 2.3)",
+    "free beads": "not stated for the channel",
+    "bed height": "H = 0.75 m; m&#775; constant above 0.2 m (Section 3.2)",
+    "statistics window (m)": "not stated; the experiment's bins 2 cm high",
+    "averaging time (s)": "not stated",
+    "replicas per case": "1",
+}
+
+
+def _parameters(stats) -> str:
+    """The paper's parameters beside the runs' (each distinct value of the runs listed)."""
+    def values(get):
+        found = sorted({v for v in (get(s) for _, s in stats) if v is not None}, key=str)
+        return ", ".join(str(v) for v in found) if found else "&ndash;"
+    replicas = sorted({replica for (_, replica, _), _ in stats})
+    run = {
+        "k_n (N/m)": values(lambda s: f"{s['info'].get('normal_stiffness'):g}"
+                            if s["info"].get("normal_stiffness") is not None else None),
+        "N (steps per collision)": values(lambda s: f"{s['info'].get('steps_per_collision'):g}"
+                                          if s["info"].get("steps_per_collision") is not None else None),
+        "integrator": values(lambda s: s["info"].get("integrator")),
+        "free beads": values(lambda s: s["info"].get("free_particles")),
+        "bed height": values(lambda s: f"{s['info']['bed_height']:.3g} m" if s["info"].get("bed_height") else None),
+        "statistics window (m)": values(lambda s: "-".join(f"{y:g}" for y in s["statistics"]["y_window"])
+                                        if s["statistics"].get("y_window") else None),
+        "averaging time (s)": values(lambda s: f"{s['info']['duration'] - s['statistics']['start']:.3g}"
+                                     if s["info"].get("duration") is not None else None),
+        "replicas per case": str(len(replicas)),
+    }
+    rows = [[k, PAPER_PARAMETERS[k], _esc(run[k]) if "&" not in run[k] else run[k]] for k in PAPER_PARAMETERS]
+    return _table(["parameter", "the paper", "these runs"], rows, left=3)
+
+
+def _margins(table: pd.DataFrame, stats) -> str:
+    """Per case and quantity: the margin beside the typical 90 % half-width, and whether it is resolvable."""
+    from granval.comparison.margins import resolution
+    from granval.reports.pipeline import sweep_margins
+    by_case: dict[str, dict[str, list]] = {}
+    for (case, replica, tag), s in stats:
+        by_case.setdefault(case, {}).setdefault(tag, []).append(s)
+    margins, sweep_case = sweep_margins(by_case)
+    rule = [[QUANTITY_HTML[q], f"{100 * m.fraction:.3g} &plusmn; {100 * m.se:.2g} % of the reference's "
              + ("plug speed" if m.scale == "plug_speed" else "value (per bin)"), _esc(m.source)]
-            for q, m in MARGINS.items()]
-    return ("<p>The margins were fixed before any run was judged by them, in one place "
-            "(comparison/equivalence.py); the reference is the second case of a pair.</p>"
-            + _table(["quantity", "margin", "source"], rows, left=3))
+            for q, m in margins.items()]
+    res = resolution(table)
+    body = [[_esc(r.case), QUANTITY_HTML.get(r.quantity, _esc(r.quantity)), _in_units(r.quantity, r.margin, "{:.3g}"),
+             _in_units(r.quantity, r.half_width, "{:.3g}"), _num(r.sweep_reach, "{:.1f}"),
+             "yes" if r.resolvable else f"<b>no</b>: {_esc(r.why)}"] for r in res.itertuples()]
+    origin = ("from the sensitivity sweep of " + _esc(sweep_case)) if sweep_case else \
+        "<b>the fallback</b> (no sensitivity sweep among these runs)"
+    return (f"<p>The margin of each quantity is the change the measured uncertainty of mu and e makes in it (ASME "
+            f"V&amp;V 20), {origin}, as a fraction of each pair's reference; the rule is docs/appendix-a-verdicts.md's, "
+            "fixed before the runs.</p>" + _table(["quantity", "margin", "source"], rule, left=3)
+            + "<p>Can this budget resolve it? The margin beside the typical half-width of a 90 % interval (median "
+            "over the pairs and bins), and the largest difference the sweep makes, in margins: a quantity whose "
+            "half-width is not below its margin, or that no plausible input change moves beyond it, is named "
+            "and its verdicts are not counted for a claim.</p>"
+            + _table(["case", "quantity", "margin", "typical half-width", "largest sweep difference (margins)",
+                      "resolvable"], body, left=2))
 
 
 def _regime(stats) -> str:
@@ -466,8 +598,9 @@ def provenance(stats) -> str:
 
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
-                 bench: str | None = None, experiment: str | None = None, accuracy: str | None = None,
-                 verification: str | None = None) -> Path:
+                 claims: pd.DataFrame | None = None, bench: str | None = None, experiment: str | None = None,
+                 accuracy: str | None = None, verification: str | None = None) -> Path:
+    from granval.comparison.calibration import failing_cases
     from granval.reports.verification import section as verification_section
     figures = [Path(f) for f in figures]
     pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "verdicts-")}
@@ -476,6 +609,7 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
                        "the figures show the simulations only.")
     cases = "".join(f"<li><b>{_esc(k)}</b>: {_esc(v)}</li>" for k, v in CASES.items())
     replicas = sorted({replica for (_, replica, _), _ in stats})
+    provisional = failing_cases(agreement)
     parts = [
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
         f"<title>Appendix A: friction model and parameters ({_esc(preset)})</title><style>{STYLE}</style></head><body>",
@@ -483,16 +617,12 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         f"<p class=sub>Goetsch &amp; Regele (2015) channel flow, preset <b>{_esc(preset)}</b>, {len(replicas)} "
         f"independent replica(s) per case; granval {_esc(__version__)}; generated "
         f"{datetime.date.today().isoformat()}.<br>{provenance(stats)}.</p>",
-        "<h2>Does the static friction model change channel-flow statistics?</h2>", _answer(agreement),
+        "<h2>Does the static friction model change channel-flow statistics?</h2>", _claims(claims),
+        _claims_answer(claims), _answer(agreement),
+        "<h3>The paper's parameters and these runs'</h3>", _parameters(stats),
         "<h2>Is this the paper's flow?</h2>", _regime(stats), _scene_pictures(figures),
-        "<h2>Verdicts</h2>",
-        "<p>Each row: the difference a &minus; b of one quantity, its 90 % confidence interval (t-distribution with "
-        "the degrees of freedom available), the margin, and the verdict: <b>equivalent</b> (the interval lies inside "
-        "&plusmn;margin), <b>different</b> (it excludes 0 and reaches beyond the margin; for profiles at the "
-        "Bonferroni level over the bins), <b>inconclusive</b> (neither; the factor says about how much more replicas "
-        "or flow time would decide). Profiles are judged bin by bin; the row shows the deciding bin.</p>",
-        _agreement(agreement), _false_alarms(agreement), *[_figure(f) for f in pick["verdicts-"]],
-        "<h3>Margins</h3>", _margins(),
+        "<h2>Margins</h2>", _margins(agreement, stats),
+        "<h2>Calibration</h2>", _false_alarms(agreement),
         "<h2>Friction model (Figs. 13 and 14)</h2>", *[_figure(f) for f in pick["fig13"] + pick["fig14"]],
         "<h3>The same quantities per run (replica 1)</h3>", _model_comparison(stats),
         "<h2>Parameter sweeps (Fig. 12)</h2>", *[_figure(f) for f in pick["fig12"]],
@@ -505,10 +635,19 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "(the [sample] seed + K &minus; 1), with the slit closed (Section 2.4), and every model and engine of that "
         "replica starts from that bed. Within a run, the error of each time average comes from Flyvbjerg-Petersen "
         "blocking (block lengths doubled until the Lee-Needs-Towler criterion finds the plateau; the share of "
-        "errors that reached it is the 'FP plateau' column). Across replicas, the scatter of the replica means "
-        "replaces the within-run errors where it is larger than they allow (chi-square test at 10 %).</p>",
+        "errors that reached it is the 'FP plateau' column). Across replicas, where the replica means scatter "
+        "beyond those errors (one chi-square test over a profile's bins, at 10 %), every bin's error is scaled "
+        "by the excess.</p>",
         _beds(stats),
         verification_section(verification),
+        "<h2>Appendix: every verdict</h2>",
+        "<p>Each row: the difference a &minus; b of one quantity, the interval that decided its verdict (90 %; "
+        "for a profile's <b>different</b> and <b>inconclusive</b> the Bonferroni level over its bins, in "
+        "brackets), the margin, and the verdict: <b>equivalent</b> (every bin's 90 % interval wholly inside "
+        "&plusmn;margin), <b>different</b> (a bin's interval wholly beyond the margin), <b>inconclusive</b> (it "
+        "straddles the margin; the factor says about how much more replicas or flow time would decide). "
+        "<b>nonzero</b>: the interval excludes 0, whatever its size. The full table is agreement.csv.</p>",
+        _agreement(agreement, provisional), *[_figure(f) for f in pick["verdicts-"]],
         "<h2>Runs</h2>", _runs(stats),
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "</body></html>",

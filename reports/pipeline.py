@@ -213,7 +213,8 @@ def verdicts(args):
 def report(args):
     from granval.reports.html import write_report
     out = write_report(Path(args.out), preset=args.preset, stats=_load(args.stats), figures=args.figures,
-                       agreement=pd.read_csv(args.agreement), bench=args.bench, experiment=args.experiment,
+                       agreement=pd.read_csv(args.agreement),
+                       claims=pd.read_csv(args.claims) if args.claims else None, bench=args.bench, experiment=args.experiment,
                        accuracy=args.accuracy, verification=args.verification)
     print(f"wrote {out}")
 
@@ -415,6 +416,7 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--stats", nargs="+", required=True)
     p.add_argument("--figures", nargs="+", default=[])
     p.add_argument("--agreement", required=True)
+    p.add_argument("--claims", help="claims.csv of granval claims: the report's first table")
     p.add_argument("--bench", help="optional CSV: scene, engine, workers, particles, steps, wall_s, "
                                    "particle_steps_per_s")
     p.add_argument("--experiment")
