@@ -186,6 +186,10 @@ class Bed:
         return (["settle", scene, "--preset", self.preset, *self.case.geometry(), "--replica", str(self.replica)]
                 + (["--allow-moving-bed"] if self.moving else []) + ["--out", out, "--quiet"])
 
+    def command(self, granval=("granval",), runs="runs", scenes="scenes") -> list[str]:
+        """The whole command line that settles this bed, as the pipeline starts it."""
+        return [*granval, *self.args(scene=f"{scenes}/{self.case.scene}.toml", out=f"{runs}/{self.preset}/{self.name}")]
+
 
 @dataclass(frozen=True)
 class Run:
@@ -440,8 +444,8 @@ class Expansion:
             names = [self._add(c.case, k, t, preset) + ".stats.json" for k in replicas for t in tags]
             self.stats += sorted(set(names)) if c.sweeps else names
             if c.figure:
-                self.figures.append(("matrix", c.figure, c.title,
-                                     [self._path(preset, c.case, k, t) + ".stats.json" for k in replicas for t in c.tags]))
+                stats = [self._path(preset, c.case, k, t) + ".stats.json" for k in replicas for t in c.tags]
+                self.figures.append(("matrix", c.figure, c.title, stats))
             for s in c.sweeps:
                 order = sorted([(v, s.tag(c.tags[0], v)) for v in s.values] + [(s.base_value, c.tags[0])])
                 self.figures.append(("sweep", s.figure, s.title, [self._path(preset, c.case, k, t) + ".stats.json"
@@ -498,8 +502,8 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
     """The makefile of a preset's runs: each bed's and run's rule (its scene, its engine's code, its bed; the
     command prefixed by $(RUN_LAUNCHER)), the profile and sweep figures' rules, and the lists the Makefile's own
     rules read (MATRIX_STATS, MATRIX_FIGURES, MATRIX_CASES, ANGLE_STATS, CURTAIN_STATS, KN_STATS, SOFT_*)."""
-    lines = [f"# written by `granval matrix make{made_with and ' ' + made_with}` from {x.matrix.path.name}: edit that file, "
-             "not this one", f"MATRIX_MADE_WITH := {made_with}", ""]
+    lines = [f"# written by `granval matrix make {made_with}` from {x.matrix.path}: edit that file, not this one",
+             f"MATRIX_MADE_WITH := {made_with}", ""]
 
     def var(name, words):
         lines.append(f"{name} := {words}")
@@ -526,6 +530,7 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
                   "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(run.args(scene="$<", settled=bed, out="$@",
                                                                      ranks=["$(LIGGGHTS_RANKS)"]))]
     for kind, figure, title, stats in x.figures:
-        lines += [f"$(RUNS)/{x.preset}/figures/{figure}.png: {_words(stats)} $(STATS_CODE) $(REPORT_CODE) $(EXPERIMENT)",
+        lines += [f"$(RUNS)/{x.preset}/figures/{figure}.png: {_words(stats)} $(STATS_CODE) $(REPORT_CODE) "
+                  "$(EXPERIMENT)",
                   f"\t$(PIPELINE) figure {kind} {_words(stats)} $(EXP) --title \"{title}\" --out $@"]
     return "\n".join(lines) + "\n"
