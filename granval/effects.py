@@ -9,7 +9,7 @@ if TYPE_CHECKING:
     from granval.scene import Scene
 
 TANGENTIAL_CODE = {"none": 0, "static": 1, "history": 2}
-VARIANT_CODE = {"paper": 0, "liggghts": 1}
+VARIANT_CODE = {"paper": 0, "liggghts": 1, "lammps": 2}
 INTEGRATOR_CODE = {"verlet": 0, "rk2": 1}
 
 
@@ -17,7 +17,7 @@ INTEGRATOR_CODE = {"verlet": 0, "rk2": 1}
 class Effects:
     """Compile-time switches; two scenes with equal Effects share compiled kernels."""
     tangential: int   # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
-    variant: int      # 0 paper laws, 1 LIGGGHTS hooke/stiffness laws
+    variant: int      # 0 paper laws, 1 LIGGGHTS hooke/stiffness laws, 2 LAMMPS gran/hooke laws
     integrator: int   # 0 velocity Verlet, 1 RK2 (Heun)
     planes: bool
     segments: bool
@@ -42,7 +42,7 @@ class Effects:
     def describe(self) -> list[str]:
         names = {0: "none", 1: "static friction (Eq. 16)", 2: "tangential spring with history (Eqs. 12-15)"}
         lines = [f"tangential model: {names[self.tangential]}",
-                 f"force laws: {'LIGGGHTS hooke/stiffness' if self.variant else 'paper (Eqs. 5-16)'}",
+                 f"force laws: {('paper (Eqs. 5-16)', 'LIGGGHTS hooke/stiffness', 'LAMMPS gran/hooke')[self.variant]}",
                  f"integrator: {'RK2 (Heun)' if self.integrator else 'velocity Verlet'}",
                  f"rotation and torque: {'on' if self.rotation else 'off (frictionless: no rotation arrays)'}",
                  f"contact history storage: {'on' if self.history else 'off'}"]

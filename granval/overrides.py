@@ -34,7 +34,7 @@ from granval.scene import (DragZone, Material, Particles, Plane, Scene, SceneErr
                            parse_scene, parse_sections)
 
 TANGENTIAL = ("none", "static", "history")
-VARIANTS = ("paper", "liggghts")
+VARIANTS = ("paper", "liggghts", "lammps")
 
 
 def note(scene: Scene, **items) -> Scene:

@@ -90,7 +90,7 @@ class Table:
 
 
 TANGENTIAL_MODELS = ("none", "static", "history")
-VARIANTS = ("paper", "liggghts")
+VARIANTS = ("paper", "liggghts", "lammps")
 INTEGRATORS = ("verlet", "rk2")
 PLACEMENTS = ("lattice", "random")
 ZERO = (0.0, 0.0, 0.0)
@@ -108,7 +108,8 @@ TABLES = (
                                                                                    "2/7 k_n"),
             lo=0.0, lo_open=True),
         Key("tangential_damping", NUMBER, "eta_t (history only)", "N s/m", default=0.0, lo=0.0),
-        Key("variant", CHOICE, "force laws: the paper's, or LIGGGHTS hooke/stiffness", default="paper",
+        Key("variant", CHOICE, "force laws: the paper's, LIGGGHTS hooke/stiffness or LAMMPS gran/hooke",
+            default="paper",
             choices=VARIANTS),
     )),
     Table("time", (

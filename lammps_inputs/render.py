@@ -253,7 +253,8 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
               f"variant {scene.contact.variant}, tangential {scene.contact.tangential}",
               f"# dt = tau/N lowered to fit the output interval (tau = {ts.collision_time!r} s); "
               f"{ts.frames} frames of {ts.steps_per_frame} steps",
-              "# gamman/gammat in 1/s: _pp = free-free pairs, _pw = free-frozen pairs and walls (m_eff = the free mass)"]
+              "# gamman/gammat in 1/s: _pp = free-free pairs, _pw = free-frozen pairs and walls "
+              "(m_eff = the free mass)"]
     if differences:
         header.append("# MODEL DIFFERENCES (LAMMPS cannot express the scene exactly):")
         header += [f"#   - {line}" for line in differences]

@@ -87,7 +87,8 @@ def _latest_restart(folder: Path) -> int | None:
 LAUNCHER_SETTING = "GRANVAL_MPI_LAUNCHER"
 # the mpiexec of the mpich wheel, installed beside lmp ({bin}: that folder): the MPI the wheel's lmp is linked to
 DEFAULT_LAUNCHER = "{bin}/mpiexec -n {ranks}"
-LAUNCHER_EXAMPLES = "e.g. 'mpiexec -n {ranks}' (the MPICH lmp is linked to) or, in a cluster allocation, 'srun -n {ranks}'"
+LAUNCHER_EXAMPLES = ("e.g. 'mpiexec -n {ranks}' (the MPICH that lmp is linked to) or, in a cluster allocation, "
+                     "'srun -n {ranks}'")
 
 
 def launcher_command(ranks: int, template: str | None = None) -> list[str]:

@@ -24,14 +24,14 @@ from numba import njit, prange
 from granval.solver.data import Contacts, Springs, Walls
 from granval.solver.geometry import minimum_image, near_image, plane_contact, segment_contact, wall_candidates
 from granval.solver.inlining import inlined
-from granval.solver.laws import PAPER, contact, released_spring
+from granval.solver.laws import LIGGGHTS, PAPER, contact, released_spring
 from granval.solver.neighbours import (balanced_blocks, list_gaps, max_displacement_squared, near_entries,
                                        twin_entries)
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
 TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
-VARIANT = 0         # 0 paper, 1 liggghts
+VARIANT = 0         # 0 paper, 1 liggghts, 2 lammps
 INTEGRATOR = 0      # 0 velocity Verlet, 1 RK2
 ROTATION = True
 WALLS = True
@@ -78,7 +78,7 @@ SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
 TORQUE, ENERGY, SPRING = 3, 6, 9
 SLIP = 12 if HISTORY else 9
 HALF_OVERLAP = SLIP + 3 if TRACK_SLIP else SLIP
-SHIFTED_LEVERS = ROTATION and VARIANT != PAPER
+SHIFTED_LEVERS = ROTATION and VARIANT == LIGGGHTS   # the lever R - overlap/2 (paper, lammps: R)
 RESULTS = HALF_OVERLAP + 1 if SHIFTED_LEVERS else HALF_OVERLAP
 
 
@@ -328,7 +328,7 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
             dx, dy, dz = separation(i, j, x, field.box_len)
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             rj = radius[j]
-            ci, cj = (ri, rj) if VARIANT == PAPER else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
+            ci, cj = (ri, rj) if VARIANT != LIGGGHTS else (0.5 * (ri + r - rj), 0.5 * (rj + r - ri))
             share = 1.0 if fixed[j] else 0.5
             lost = share * released_spring(
                 law.tangential_stiffness, pair_in[k, 0], pair_in[k, 1], pair_in[k, 2], dx / r, dy / r, dz / r,
@@ -507,7 +507,7 @@ def pair_contact(d, box, ri, rj, mi, mj, partner_fixed, vr, wi, wj, dr, di, dj, 
     wx = wy = wz = dwx = dwy = dwz = 0.0
     ci = cj = 0.0
     if ROTATION:
-        if VARIANT == PAPER:
+        if VARIANT != LIGGGHTS:
             ci, cj = ri, rj
         else:
             ci, cj = ri - half_overlap, rj - half_overlap
@@ -555,7 +555,7 @@ def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_
             if HISTORY:
                 sx, sy, sz = wall_in[i, wall, 0], wall_in[i, wall, 1], wall_in[i, wall, 2]
                 if sx != 0.0 or sy != 0.0 or sz != 0.0:  # the contact just ended
-                    ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
+                    ci = ri if VARIANT != LIGGGHTS else ri - 0.5 * overlap
                     loss += released_spring(k_t, sx, sy, sz, nx, ny, nz, v[i, 0], v[i, 1], v[i, 2],
                                             ci * w[i, 0], ci * w[i, 1], ci * w[i, 2], dt_shear)
                 wall_out[i, wall, 0] = wall_out[i, wall, 1] = wall_out[i, wall, 2] = 0.0
@@ -565,7 +565,7 @@ def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_
         wx = wy = wz = dwx = dwy = dwz = 0.0
         ci = 0.0
         if ROTATION:
-            ci = ri if VARIANT == PAPER else ri - 0.5 * overlap
+            ci = ri if VARIANT != LIGGGHTS else ri - 0.5 * overlap
             wx, wy, wz = ci * w[i, 0], ci * w[i, 1], ci * w[i, 2]
             dwx, dwy, dwz = ci * wd[i, 0], ci * wd[i, 1], ci * wd[i, 2]
         sx = sy = sz = 0.0

@@ -3,7 +3,8 @@
 Conventions (physically consistent; the paper's Eqs. 5, 8 and 16 mix the signs of "j relative to i"):
   n      unit normal pointing from the partner j (particle or wall point) to particle i
   vr     v_i - v_j, translational relative velocity
-  w      c_i omega_i + c_j omega_j, lever-weighted spin sum (c = R for "paper", R - overlap/2 for "liggghts")
+  w      c_i omega_i + c_j omega_j, lever-weighted spin sum (c = R for "paper" and "lammps", R - overlap/2 for
+         "liggghts")
   v_t    vr - (vr.n) n - w x n: the sliding velocity of i's surface over j's at the contact (Eqs. 8, 13)
 The result is the force on i and n x F_t; the torques are -c_i n x F_t on i and -c_j n x F_t on j (Eq. 4), and
 the partner gets the opposite force.
@@ -19,13 +20,14 @@ import math
 from .inlining import inlined
 
 NONE, STATIC, HISTORY = 0, 1, 2
-PAPER, LIGGGHTS = 0, 1
+PAPER, LIGGGHTS, LAMMPS = 0, 1, 2
 ROUNDOFF = 1e-12  # relative: sliding speeds below this fraction of the relative velocity are round-off
 
 
 @inlined
 def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
-    """Eq. 5 (scalar along n): (k_n d - eta_n v_n, eta_n), eta_n from Eq. 10 ("paper") or m* gamman ("liggghts").
+    """Eq. 5 (scalar along n): (k_n d - eta_n v_n, eta_n), eta_n from Eq. 10 ("paper") or m* gamman ("liggghts",
+    "lammps").
 
     Not clipped: a contact may go tensile just before it ends, as in Eq. 5 and in LIGGGHTS (limitForce off),
     so the rebound restitution is exactly e in continuous time.
@@ -41,7 +43,8 @@ def normal_force(variant, overlap, vn, m_eff, k_n, damping_n):
 
 @inlined
 def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff):
-    """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history: -min(m* gammat |v_t|, mu |F_n|) t.
+    """Eq. 16: F_t = -mu |F_n| t, t = v_t/|v_t|.  LIGGGHTS no_history and LAMMPS gran/hooke:
+    -min(m* gammat |v_t|, mu |F_n|) t.
 
     Eq. 16 is discontinuous at v_t = 0: a sliding speed at the round-off level of the relative velocity
     (`roundoff`) has no direction, and is taken as no sliding (else a head-on impact whose normal is off by one ulp
@@ -73,6 +76,8 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
     reset to match the capped force.
     "liggghts" (tangential history): s += v_t dt, then projected (length not kept); only the spring is compared with
     mu |F_n|; when sliding F_t = spring rescaled and s = -F_t / k_t, else F_t = spring - m* gammat v_t.
+    "lammps" (gran/hooke/history, linear_history_classic): s += v_t dt, then projected; the trial -k_t s - m* gammat
+    v_t is capped at mu |F_n| (spring + dashpot, as the paper) and s reset to -(F_t + m* gammat v_t) / k_t.
     The spring grows with v_t (Verlet's half-step velocity: time-centred, so a sticking contact keeps its energy);
     the dashpot sees d = v_t evaluated where the dashpots are (a predicted full-step velocity for "paper").
 
@@ -116,6 +121,35 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
             sz = -(fz + eta_t * dvz) * inv_k_t
             loss = spring_loss(k_t, ox, oy, oz, sx, sy, sz, vtx * dt_shear, vty * dt_shear, vtz * dt_shear)
         return fx, fy, fz, sx, sy, sz, eta_t * (dvx * dvx + dvy * dvy + dvz * dvz), loss
+    if variant == LAMMPS:
+        ox, oy, oz = sx, sy, sz
+        sx += vtx * dt_shear
+        sy += vty * dt_shear
+        sz += vtz * dt_shear
+        grown = math.sqrt(sx * sx + sy * sy + sz * sz)   # LAMMPS tests the spring before the projection
+        sn = sx * nx + sy * ny + sz * nz
+        sx -= sn * nx
+        sy -= sn * ny
+        sz -= sn * nz
+        gammat = m_eff * damping_t
+        fx = -k_t * sx - gammat * dvx
+        fy = -k_t * sy - gammat * dvy
+        fz = -k_t * sz - gammat * dvz
+        trial = math.sqrt(fx * fx + fy * fy + fz * fz)
+        cap = mu * fn_abs
+        if trial > cap:
+            if grown != 0.0:
+                ratio = cap / trial
+                fx *= ratio
+                fy *= ratio
+                fz *= ratio
+                sx = -(fx + gammat * dvx) / k_t
+                sy = -(fy + gammat * dvy) / k_t
+                sz = -(fz + gammat * dvz) / k_t
+            else:
+                fx = fy = fz = 0.0
+        loss = spring_loss(k_t, ox, oy, oz, sx, sy, sz, vtx * dt_shear, vty * dt_shear, vtz * dt_shear)
+        return fx, fy, fz, sx, sy, sz, gammat * (dvx * dvx + dvy * dvy + dvz * dvz), loss
     ox, oy, oz = sx, sy, sz
     sx += vtx * dt_shear
     sy += vty * dt_shear

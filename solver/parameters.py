@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granval.physics import liggghts_gammas, restitution_factor
+from granval.physics import lammps_gammas, liggghts_gammas, restitution_factor
 from granval.scene import Scene
 
 
@@ -15,7 +15,7 @@ class ContactParameters:
     """Per species pair: index 0 particle-particle, 1 particle-wall (planes, segments, fixed particles).
 
     `damping_n`/`damping_t` hold what the variant needs: for "paper" the Eq. 10 factor (eta_n = f sqrt(m* k_n),
-    computed per pair) and eta_t in N s/m; for "liggghts" gamman and gammat per unit reduced mass, as
+    computed per pair) and eta_t in N s/m; for "liggghts" and "lammps" gamman and gammat per unit reduced mass, as
     LIGGGHTS' fix property/global takes them (eta = m* gamma), from the mean particle's reduced mass.
     """
     k_n: float
@@ -36,6 +36,8 @@ def contact_parameters(scene: Scene) -> ContactParameters:
     if c.variant == "paper":
         damping_n = np.array([restitution_factor(e)] * 2)
         damping_t = np.array([c.tangential_damping] * 2)
+    elif c.variant == "lammps":
+        damping_n, damping_t = lammps_gammas(scene)
     else:
         damping_n, damping_t = liggghts_gammas(scene)
     return ContactParameters(k_n=c.normal_stiffness, k_t=c.tangential_stiffness, friction=scene.material.friction,
