@@ -43,14 +43,6 @@ def standard_error_of_blocks(block_values: np.ndarray, axis: int = 0) -> np.ndar
     return np.where(valid >= 2, err, np.nan)
 
 
-def block_average(series: np.ndarray, n_blocks: int = DEFAULT_BLOCKS):
-    """Time average of a series (samples along axis 0) and its block-averaging standard error (scalars or arrays)."""
-    series = np.asarray(series, float)
-    blocks = block_index(len(series), n_blocks)
-    means = np.array([series[blocks == b].mean(axis=0) for b in range(n_blocks)])
-    return series.mean(axis=0), standard_error_of_blocks(means)
-
-
 # --- Flyvbjerg-Petersen blocking: the block length found from the data -----------------------------------------
 #
 # The fixed ten blocks above are a rule of thumb. Flyvbjerg & Petersen (1989) instead double the block length level

@@ -101,13 +101,6 @@ def write_profile(profile: pd.DataFrame, path: str | Path) -> Path:
     return path
 
 
-def read_profile(path: str | Path) -> pd.DataFrame:
-    """A profile CSV read back with the dtypes it was written with (counts as integers, the rest as floats)."""
-    table = pd.read_csv(path)
-    counts = {"ix", "iy", "n"}
-    return table.astype({c: (np.int64 if c in counts else float) for c in table.columns})
-
-
 # --- bins -----------------------------------------------------------------------------------------
 
 

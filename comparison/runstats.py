@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from granval.comparison.blocks import blocks_for
-from granval.comparison.flow import FlowRate, mass_flow_rate
+from granval.comparison.flow import mass_flow_rate
 from granval.comparison.noise import channel_estimates, to_json
 from granval.comparison.profiles import channel_profile
 from granval.comparison.regime import hopper_top
@@ -96,10 +96,6 @@ def profile_of(stats: dict) -> pd.DataFrame:
     table = pd.DataFrame(stats["profile"])
     table.attrs.update(stats.get("profile_attrs", {}))
     return table
-
-
-def flow_of(stats: dict) -> FlowRate | None:
-    return None if stats.get("flow") is None else FlowRate(**stats["flow"])
 
 
 def _plain(value):

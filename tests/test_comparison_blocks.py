@@ -2,7 +2,15 @@
 import numpy as np
 import pytest
 
-from granval.comparison.blocks import block_average, block_index, standard_error_of_blocks
+from granval.comparison.blocks import block_index, standard_error_of_blocks
+
+
+def block_average(series, n_blocks):
+    """Time average of a series (samples along axis 0) and its error from n_blocks fixed blocks."""
+    series = np.asarray(series, float)
+    blocks = block_index(len(series), n_blocks)
+    means = np.array([series[blocks == b].mean(axis=0) for b in range(n_blocks)])
+    return series.mean(axis=0), standard_error_of_blocks(means)
 
 
 def test_white_noise_error_is_sigma_over_root_n():

@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 
 from granval.cli import main
-from granval.comparison.synthetic import write_motion
+from synthetic import write_motion
 
 R = 1.5e-3
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from granval.comparison.drain import beverloo_band, beverloo_slot_rate, drain_analysis
-from granval.comparison.synthetic import write_motion
+from synthetic import write_motion
 from granval.trajectory import read_trajectory
 
 R = 1.5e-3

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from granval.comparison.flow import downward_crossings, mass_flow_history, mass_flow_rate
-from granval.comparison.synthetic import write_motion
+from synthetic import write_motion
 from granval.trajectory import read_trajectory
 
 R = 1e-3

@@ -3,10 +3,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from granval.comparison.profiles import (COLUMNS, channel_profile, curtain_profile, profile_path, read_profile,
-                                         write_profile)
-from granval.comparison.synthetic import write_motion
+from granval.comparison.profiles import COLUMNS, channel_profile, curtain_profile, profile_path, write_profile
 from granval.trajectory import read_trajectory
+from profile_csv import read_profile
+from synthetic import write_motion
 
 R = 1.5e-3                      # D = 3 mm, bins 1.5 D = 4.5 mm
 W = 9e-3                        # half width: 18 mm = 4 bins

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from granval.comparison.synthetic import write_motion
+from synthetic import write_motion
 from granval.comparison.velocities import displacement_velocities, frame_stride
 from granval.trajectory import read_trajectory
 

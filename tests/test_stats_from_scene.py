@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from appendix_ci import appendix_ci  # noqa: F401  (the session fixture)
-from granval.comparison.profiles import read_profile
 from granval.trajectory import read_trajectory
+from profile_csv import read_profile
 
 ROOT = Path(__file__).parent.parent
 # the draining hopper without a box (walls only), a few hundred beads for a fifth of a second
