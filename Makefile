@@ -130,7 +130,9 @@ export GRANVAL_MATRIX := $(abspath $(MATRIX_FILE))
 LIGGGHTS_NP ?= 1
 LIGGGHTS_RANKS = $(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP))
 # make remakes an included makefile before anything else (with -n too), then starts again: here when the matrix
-# file or its reader changed, or the arguments it was written with differ. The goals that run nothing read none.
+# file or its reader changed, or the arguments it was written with differ. Writing it needs granval: a fresh clone
+# installs first (even for make -n), an installed one is not installed again (not even by make -B). The goals that
+# run nothing read none.
 NO_MATRIX_GOALS := clean install venv install-liggghts install-report-tools
 ifneq ($(filter-out $(NO_MATRIX_GOALS),$(or $(MAKECMDGOALS),install)),)
 include $(MATRIX_MK)
@@ -138,7 +140,9 @@ endif
 ifneq ($(strip $(MATRIX_MADE_WITH)),$(MATRIX_ARGS))
 $(MATRIX_MK): matrix-args-changed
 endif
-$(MATRIX_MK): $(MATRIX_FILE) granval/matrix.py | $(if $(READY),$(INSTALLED))
+# (its inputs named by absolute path: other targets than the code files, whose order-only wait for the install
+# make -B would otherwise redo before every dry run)
+$(MATRIX_MK): $(abspath $(MATRIX_FILE) granval/matrix.py) | $(if $(READY),$(filter-out $(wildcard $(INSTALLED)),$(INSTALLED)))
 	$(GRANVAL) matrix make $(MATRIX_ARGS) --out $@
 .PHONY: matrix-args-changed
 
