@@ -39,7 +39,7 @@ def calibration(table: pd.DataFrame) -> pd.DataFrame:
     for case, group in replica.groupby("case", sort=False):
         n, k = len(group), int((group["verdict"] == "different").sum())
         lo, hi = clopper_pearson(k, n)
-        bins = group["bins"].astype(float)
+        bins = group["bins"].astype(float) if "bins" in group else pd.Series(1.0, group.index)
         share = group["zero_coverage"].astype(float) if "zero_coverage" in group else pd.Series(np.nan, group.index)
         ok = np.isfinite(share) & (bins > 0)
         total, covered = int(bins[ok].sum()), int(np.round((share[ok] * bins[ok]).sum()))

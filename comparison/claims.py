@@ -209,4 +209,5 @@ def judge_claims(table: pd.DataFrame, runs_by_case: dict, margins: dict, *, mode
             ratio = _ratio(bench, engine, column)
             out.append(_row("C6", f"{engine}-history vs {engine}-static", what, key, ratio, np.nan, np.nan,
                             _cost_verdict(ratio), False))
-    return pd.DataFrame(out, columns=COLUMNS)
+    table = pd.DataFrame(out, columns=COLUMNS)
+    return table.sort_values("claim", kind="stable").reset_index(drop=True)     # each claim's rows together

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from granval import __version__
-from granval.comparison.equivalence import FAMILY_ALPHA, VERDICTS
+from granval.comparison.equivalence import FAMILY_ALPHA
 from granval.integrity import written_whole
 from granval.reports.appendix_a import CASES, LABELS, PAPER_FINDINGS
 

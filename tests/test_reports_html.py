@@ -42,11 +42,14 @@ def report(appendix_ci, tmp_path_factory):
                         "beta_exit_error,reference_flow_uncertainty\n"
                         "a,100000.0,15,verlet,static,9.0,8.0,0.001,0.03,0.01,0.02,0.04\n"
                         "b,100000.0,50,verlet,static,26.0,24.0,0.0001,0.0,0.0,0.0,0.04\n")
+    claims = out / "claims.csv"
+    assert main(["claims", *stats, "--agreement", str(out / "agreement.csv"), "--bench", str(bench),
+                 "--out", str(claims)]) == 0
     html = out / "appendix-a-ci.html"
     assert main(["report", "--preset", "ci", "--stats", *stats, "--figures",
                  str(folder / "figures/fig13-channel_smooth.png"), str(verdicts),
-                 "--agreement", str(out / "agreement.csv"), "--bench", str(bench), "--accuracy", str(accuracy),
-                 "--out", str(html)]) == 0
+                 "--agreement", str(out / "agreement.csv"), "--claims", str(claims), "--bench", str(bench),
+                 "--accuracy", str(accuracy), "--out", str(html)]) == 0
     return html, pd.read_csv(out / "agreement.csv")
 
 
@@ -63,6 +66,10 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
         assert pair in text
     assert "Does the static friction model change channel-flow statistics?" in text
     assert "What the paper reports" in text and "roughly equivalent" in text
+    # no sweep among these runs: the margins say they are the fallback, and the claims table comes first
+    assert "<b>the fallback</b> (no sensitivity sweep among these runs)" in text
+    assert text.index("rule (fixed before the runs)") < text.index("The paper's parameters and these runs'")
+    assert "N static vs N full" in text and "1e5 (Table 1)" in text
     # the bench as rates per engine and worker count with their ratios: 0.15 / 0.075 = 2.00, 0.25 / 0.15 = 1.67
     assert "Benchmark" in text and "0.15" in text and "2.00" in text and "1.67" in text
     assert "run (s)" in text and "compile (s)" in text                           # warm run times, compile apart
@@ -84,22 +91,50 @@ def test_pdf_has_the_same_content(report, tmp_path):
     assert len(pages) >= 2, "the report (text, tables and figures) spans several A4 pages"
     if shutil.which("pdftotext"):
         text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
-        assert "Verdicts" in text and "What the paper reports" in text
+        assert "every verdict" in text and "What the paper reports" in text
 
 
 def test_false_alarms_are_counted_per_case_and_a_case_beyond_the_bound_is_named():
     """Replica pairs of one case have no real difference: a case whose replicas come out `different` more often
-    than the familywise 10 % has bed-to-bed variation its within-run intervals miss, and the report says which."""
+    than the familywise 10 %, or whose intervals cover zero clearly less often than 90 %, has noise its intervals
+    miss; the report names it, with the rate's Clopper-Pearson interval, and reads its verdicts as provisional."""
     from granval.reports.html import _false_alarms
-    rows = [dict(kind="replica", case="calm", verdict="different" if k < 1 else "equivalent") for k in range(12)]
-    rows += [dict(kind="replica", case="rough", verdict="different" if k < 3 else "inconclusive") for k in range(12)]
-    rows += [dict(kind="model", case="rough", verdict="different")]
+    rows = [dict(kind="replica", case="calm", verdict="different" if k < 1 else "equivalent", bins=10,
+                 zero_coverage=0.9, nonzero=False) for k in range(12)]
+    rows += [dict(kind="replica", case="rough", verdict="different" if k < 3 else "inconclusive", bins=10,
+                  zero_coverage=0.9, nonzero=k < 3) for k in range(12)]
+    rows += [dict(kind="model", case="rough", verdict="different", bins=10, zero_coverage=0.0, nonzero=True)]
     text = _false_alarms(pd.DataFrame(rows))
-    assert "24 replica-pair rows" in text and "4 different" in text
-    assert "calm 1 of 12 (8 %)" in text and "rough 3 of 12 (25 %)" in text
+    assert "24 replica-pair rows" in text and "4 different" in text and "16.7 %" in text
+    assert "1 of 12 (8 %)" in text and "3 of 12 (25 %)" in text
     assert "Beyond the bound: rough." in text and "provisional" in text
     calm_only = _false_alarms(pd.DataFrame([r for r in rows if r["case"] == "calm"]))
-    assert "Beyond the bound" not in calm_only
+    assert "Beyond the bound" not in calm_only and ">met<" in calm_only
+    blind = [dict(r, verdict="equivalent", zero_coverage=0.5) for r in rows if r["case"] == "calm"]
+    assert "Beyond the bound: calm." in _false_alarms(pd.DataFrame(blind))     # no false alarm, but 50 % coverage
+
+
+def test_the_claims_table_comes_first_with_units_short_names_and_provisional_marks():
+    from granval.reports.html import _claims, _claims_answer, short_pair
+    claims = pd.DataFrame([
+        dict(claim="C1", statement="mu has the most pronounced effect on <v>", pair="mu0 vs base", quantity="v_mean",
+             rule="rule one", measured=-0.0123, ci_low=-0.0130, ci_high=-0.0116, verdict="supported",
+             provisional=False),
+        dict(claim="C4", statement="v' larger with the full model", pair="numba-static vs liggghts-history",
+             quantity="v_fluct", rule="rule four", measured=-0.0004, ci_low=-0.0009, ci_high=0.0001,
+             verdict="inconclusive", provisional=True),
+        dict(claim="C4", statement="v' larger with the full model", pair="numba-static vs numba-history",
+             quantity="v_fluct", rule="rule four", measured=-0.0003, ci_low=-0.0008, ci_high=0.0002,
+             verdict="inconclusive", provisional=True),
+        dict(claim="C6", statement="the full model costs more", pair="numba-history vs numba-static",
+             quantity="time per particle-step", rule="rule six", measured=1.5, ci_low=float("nan"),
+             ci_high=float("nan"), verdict="supported", provisional=False)])
+    html = _claims(claims)
+    assert "-12.30 [-13.00, -11.60] mm/s" in html and "1.50&times;" in html
+    assert "N static vs L full" in html and "N static vs N full" in html
+    assert html.count("rule four") == 1 and html.count("<b>provisional</b>") == 2   # a claim's rule once
+    assert "4 claim tests: 2 supported, 0 contradicted, 2 inconclusive; 2 provisional" in _claims_answer(claims)
+    assert short_pair("numba-static r1 vs r2") == "N static r1 vs r2" and short_pair("mu0 vs base") == "mu0 vs base"
 
 
 def test_the_bench_reads_as_rates_and_ratios_and_gives_the_models_cost():
