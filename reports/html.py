@@ -124,13 +124,15 @@ def _model_comparison(stats) -> str:
                 continue
             p = profile_of(runs[tag])
             flow = runs[tag].get("flow") or {}
-            rows.append([_esc(case), _esc(LABELS[tag]), _num(float(np.nanmean(p["v_mean"]))),
-                         _num(_wall_value(p, "v_mean")), _num(float(np.nanmean(p["v_std"]))),
-                         _num(float(np.nanmean(p["u_std"]))), _num(flow.get("rate"), "{:.4g}")])
+            mm = "{:.2f}"
+            rows.append([_esc(case), _esc(LABELS[tag]), _num(1e3 * float(np.nanmean(p["v_mean"])), mm),
+                         _num(1e3 * _wall_value(p, "v_mean"), mm), _num(1e3 * float(np.nanmean(p["v_std"])), mm),
+                         _num(1e3 * float(np.nanmean(p["u_std"])), mm),
+                         _num(1e3 * flow["rate"] if flow.get("rate") is not None else None, "{:.2f}")])
     if not rows:
         return ""
-    return _table(["case", "run", "&lang;v&rang; mean over bins (m/s)", "&lang;v&rang; at the walls (m/s)",
-                   "v&prime; mean (m/s)", "u&prime; mean (m/s)", "m&#775; (kg/s)"], rows, left=2)
+    return _table(["case", "run", "&lang;v&rang; mean over bins (mm/s)", "&lang;v&rang; at the walls (mm/s)",
+                   "v&prime; mean (mm/s)", "u&prime; mean (mm/s)", "m&#775; (g/s)"], rows, left=2)
 
 
 VERDICT_CLASS = {"equivalent": "agree", "different": "differ", "inconclusive": "undecided", "supported": "agree",
