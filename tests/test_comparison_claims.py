@@ -202,3 +202,18 @@ def test_replica_pairs_use_the_pooled_estimators_bed_to_bed_noise():
     table = agreement_table(runs)
     rows = table[(table["kind"] == "replica") & (table["quantity"] == "v_mean")]
     assert (rows["zero_coverage"] > 0.5).all(), rows
+
+
+def test_a_margin_the_budget_cannot_resolve_is_named_not_counted(pipeline):
+    """<u> is zero by symmetry and moved by neither coefficient: its margin is about its own noise, below the
+    typical half-width, so it is named unresolvable and no claim counts it; <v>'s margin is resolved."""
+    from granval.comparison.margins import resolution
+    _, table, claims = pipeline
+    res = resolution(table).set_index(["case", "quantity"])
+    for case in ("channel_smooth", "channel_rough", "channel_rough-a49.4"):
+        assert not res.loc[(case, "u_mean"), "resolvable"]
+        assert res.loc[(case, "u_mean"), "why"] == "the budget cannot resolve the margin"
+        assert res.loc[(case, "v_mean"), "resolvable"]
+        assert res.loc[(case, "v_mean"), "half_width"] < res.loc[(case, "v_mean"), "margin"]
+    assert set(table.loc[table["quantity"] == "u_mean", "resolvable"]) == {False}
+    assert not claims["quantity"].str.contains("u_mean").any()
