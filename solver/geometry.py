@@ -95,9 +95,9 @@ def near_image(d, length):
     """`minimum_image` for |d| < 1.5 length (length 0: d unchanged), bit for bit, as two selects.
 
     For the vectorised pair loop: `minimum_image`'s rare fallback (a division and a rounding) is if-converted
-    there and paid on every contact, 10 % of the bench bed's pair work. The engine keeps every coordinate along a
+    there and paid on every contact. The engine keeps every coordinate along a
     periodic axis within a quarter length of the box (`engine.check_near_box`), so no two differ by 1.5 lengths.
-    (In a scalar loop the branches of `minimum_image` are the faster: they are predicted.)"""
+    (A scalar loop takes `minimum_image`, whose branches it predicts.)"""
     half = 0.5 * length
     down = d - length
     up = d + length
@@ -127,8 +127,7 @@ def wall_candidates(x, radius, fixed, planes, segments, skin):
     next rebuild, which comes before any particle has moved 0.45 skin. A wall left out has a zero spring (the
     contact ended while the particle was still within R + skin, and the kernel zeroed it then).
     It depends on no switch of the kernels, so it lives here, compiled once per machine, not once per scene's
-    kernel set (2-3 s each). Serial: it runs once per rebuild (discharging bench channel: 0.4 ms, 7 times in
-    2,000 steps of 2 ms), and a threaded loop would compile as a function of its own (0.8 s of a cold start)."""
+    kernel set. Serial: it runs once per rebuild, and a threaded loop would compile as a function of its own."""
     n = x.shape[0]
     n_planes = planes.shape[0]
     n_walls = n_planes + segments.shape[0]

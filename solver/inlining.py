@@ -1,8 +1,7 @@
 """How the kernels' small functions are inlined: by LLVM, at the machine-code level, not by Numba's IR inliner.
 
-Numba's `inline="always"` copies a function's IR into every caller and types it again there: of a cold kernel set
-(bench bed, history law) it took about 4 s in 25, most of it copying and retyping `laws.contact` for the pair
-loop and again for the walls. `forceinline=True` compiles the function once, on its own, and marks it LLVM's
+Numba's `inline="always"` copies a function's IR into every caller and types it again there: a cold kernel set
+spends much of its compile copying and retyping `laws.contact` for the pair loop and again for the walls. `forceinline=True` compiles the function once, on its own, and marks it LLVM's
 `alwaysinline`: LLVM pastes it into each caller before it optimises, so the constant arguments (`tangential`,
 `variant`) still fold away and the pair loop is still vectorised (the same instructions, the same bits). A law
 that reads no switch (all of `laws.py`) is then compiled once per machine, not once per kernel set.

@@ -39,7 +39,7 @@ PERIODIC = True
 DRAG = True
 GRAVITY = True
 FIXED = True        # fixed particles (rough walls); without them the pair loop loads no partner's kind and
-                    # selects no fixed-partner values (bench beds: 1.02x static, 1.04x history on the step)
+                    # selects no fixed-partner values
 # --- end of switches ---
 
 HISTORY = TANGENTIAL == 2
@@ -66,9 +66,7 @@ PAIRS, BODY_AND_WALLS, ALL = 1, 2, 3
 # of one block is evaluated once, so the larger the block, the more of them (bench bed: 42 % of the contacts with
 # 128 particles, 84 % with 512, 93 % with 1024), but two threads need two blocks to share: as many blocks as
 # half the particles between these bounds make, an even count, cut to equal work (`block_count`,
-# `neighbours.balanced_blocks`; blocks of at most 512 ran the bench bed 0.92x on one thread; on the 1,000-bead
-# bed a quarter instead of a tenth ran 1.06x on one thread and 1.08x on two, half instead of a quarter 1.04x on
-# one and 1.07x on two; at most 2,048 or 4,096 ran the history bed 0.99x and 1.02x)
+# `neighbours.balanced_blocks`)
 SMALLEST_BLOCK, LARGEST_BLOCK = 128, 1024
 # what the contact pass leaves per evaluated entry, summed by the particle pass: force (3), n x F_t (3, whose
 # lever the particle pass applies, i's and, for a pair of the block, the partner's), the energy terms (elastic,
@@ -133,8 +131,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
                                   dt_shear, kept, ends, released)
         results = np.empty((RESULTS, n_eval), np.float64)
         # vectorised: only scalars inside, and the entries in a dense array read in order (an array handed to a
-        # function in here is reference-counted on every pass, and reading the positions to evaluate from a list
-        # of them cost 1.25 ms in 3.4 on the bench bed: both keep the loop scalar)
+        # function in here is reference-counted on every pass, and positions read through a list of them keep
+        # the loop scalar)
         for q in range(np.uint64(n_eval)):
             k, i = np.uint64(kept[0, q]), np.uint64(kept[1, q])  # unsigned: no wraparound code per lane
             j = np.uint64(index[k])
@@ -161,8 +159,8 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
         particle_sums(i0, i1, x, v_dash, bodies, field, contacts, kept, ends, released, results,
                       pair_out, pair_slip, force, torque, energy, parts)
     # the walls in a loop of their own: the few particles near a wall (a third in a bed) do not make the pair loop
-    # carry the wall code (inlined beside it, it made the pair work 3x slower); the sums' order stays body, pairs,
-    # walls, so the bits are those of one loop
+    # carry the wall code (inlined beside it, it keeps the pair loop from vectorising); the sums' order stays body,
+    # pairs, walls, so the bits are those of one loop
     if WALLS and parts & BODY_AND_WALLS:
         # over the particles with candidate walls only: over all of them, the threads' halves held unequal
         # shares of the wall work wherever the particles' order follows the height (1,000-bead bed: 61 % in one)
@@ -191,8 +189,9 @@ def body_force(i, x, v_dash, bodies, field):
         fy = mi * field.gravity[1]
         fz = mi * field.gravity[2]
     if DRAG:
-        # selects, not a branch: a branch here cost 3x the whole body-force pass (0.52 against 0.18 ms for
-        # 10,000 beads with drag everywhere, bitwise the same forces); the selects keep each exact value
+        # selects, not a branch: the drag is computed for every bead and kept where one boolean says so (`&`, not
+        # a chained `and`, which leaves reference counting of the box array in the particle loop); each value
+        # is kept exactly, so the forces are those of the branch
         box = field.drag_box
         inside = ((box[0] <= x[i, 0]) & (x[i, 0] <= box[3]) & (box[1] <= x[i, 1]) & (x[i, 1] <= box[4])
                   & (box[2] <= x[i, 2]) & (x[i, 2] <= box[5]))
@@ -253,10 +252,9 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     list order, into `kept` (entry, particle) with each row's end in `ends`; returns their number. An entry that
     does not touch has no force; one whose spring still held something (the contact just ended) is released
     (`release_ended`). The entries are written whether they touch or not, and the count advances by the test's
-    outcome: no branch that a contact pattern could mispredict (a branch on `touches` here cost 0.9 ms in 3.4 on
-    the bench bed). No spring is written here: the springs of entries that neither touch nor just ended are zero
-    already in pair_out (it is pair_in, a copy of it, or zeros), and measured on the bench bed, zeroing them here
-    and releasing in the same loop cost a third of the history law's pair work.
+    outcome: no branch that a contact pattern could mispredict. No spring is written here: the springs of entries
+    that neither touch nor just ended are zero already in pair_out (it is pair_in, a copy of it, or zeros), and
+    the few ended contacts are released after the loop.
     A spring can hold something only where its entry touched at the last evaluation: with `pair_held` kept (one
     byte per tested entry, set here to the test's outcome), an entry is a candidate where it held and no longer
     touches, and `release_ended` skips the candidates whose spring is zero, so the released set is the same as
@@ -268,8 +266,7 @@ def overlap_test(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, pair_held
     ended = np.empty(tested_start[i1] - tested_start[i0] if HISTORY else 0, np.int64)
     flagged = pair_held.shape[0] > 0
     # particle i's values and the box in locals, the arrays read with unsigned indices (no wraparound code for a
-    # negative one): the loop's arrays no longer spill its registers (bench bed: 8 % of the pair work; the entry
-    # and the row's bounds unsigned too, with the particle pass's: 1.11x on the static bed's pair work)
+    # negative one), the entry and the row's bounds unsigned too: the loop's arrays do not spill its registers
     lx, ly, lz = field.box_len[0], field.box_len[1], field.box_len[2]
     for i in range(i0, i1):
         ends[i - i0] = count
@@ -536,8 +533,7 @@ def wall_contact(i, x, radius, walls, wall):
 
 
 # Numba's inliner, not LLVM's (`inlining.inlined`), for it and `wall_contact`: pasted into the threaded loop as IR,
-# their reads are that loop's (whose arrays Numba marks noalias); LLVM's copies, compiled on their own, ran the
-# wall loop 1.5x slower (bench bed: 0.43 against 0.29 ms per step for the body forces and walls)
+# their reads are that loop's (whose arrays Numba marks noalias); LLVM's copies, compiled on their own, are not
 @njit(cache=True, inline="always")
 def wall_row(i, x, v, w, v_dash, w_dash, bodies, walls, wall_in, wall_out, wall_slip, law, dt_shear):
     """Particle i's contacts with its candidate walls, each an infinite-mass partner at the closest wall point
@@ -604,7 +600,7 @@ def repeat_forces(n, parts, x, v, w, bodies, contacts, walls, springs, law, fiel
 
 @njit(cache=True)
 def touching(x, bodies, start, index, field):
-    """How many list entries are contacts (overlap > 0) right now: the bench's ns per contact."""
+    """How many list entries are contacts (overlap > 0) right now (the bench divides the pair work by it)."""
     count = 0
     for i in range(x.shape[0]):
         for k in range(start[i], start[i + 1]):
@@ -637,7 +633,7 @@ def wrap_periodic(x, image, fixed, box_lo, box_len):
 
 
 # serial: it closes the last step of each call of `advance` (the steps' own kicks are in `kick_drift`), and a
-# threaded loop compiles as a function of its own (0.5 s of a cold start) to save microseconds per call
+# threaded loop would compile as a function of its own, at every cold start, for once per call
 @njit(cache=True)
 def half_kick(v, w, force, torque, bodies, h):
     for i in range(v.shape[0]):
@@ -724,7 +720,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     particle moved 0.45 skin since the list was built stops the call: Verlet's after its kick and drift (they
     are done, its forces are not), Heun's before it begins. The caller rebuilds the list (`engine.rebuild`) and
     calls again, with `drifted` for Verlet, whose first step then goes on from its forces. Done here, the rebuild
-    would link the whole list builder into this function, compiled last and on one core at a cold start (0.8 s).
+    would link the whole list builder into this function, which compiles last and on one core at a cold start.
 
     The wall candidates are recomputed from x_built (the positions of the last rebuild, part of the State), so a
     resumed run sees the very lists an uninterrupted one did. `budget` (DISSIPATED, RATE, ELASTIC) is carried
@@ -822,7 +818,7 @@ def mirror_springs(contacts, springs):
     Verlet's steps write only the earlier copy: the later one is read by no step (its row never tests the pair),
     only by the list's rebuild, which carries springs by entry, and by whoever holds the state after `advance`.
     So `advance` writes the copies before each rebuild and before it returns: once per rebuild and per call, not
-    once per step (where the scattered stores into the later rows cost the history bed 1.12x of its step). RK2
+    once per step (each step's scattered stores into the later rows). RK2
     writes both copies in every evaluation, since its stages combine every entry."""
     twin = contacts.mirror
     for k in range(np.uint64(twin.shape[0])):

@@ -113,7 +113,7 @@ def history_friction(variant, fn_abs, nx, ny, nz, vtx, vty, vtz, dvx, dvy, dvz, 
             fy *= ratio
             fz *= ratio
             # one division, not three: the kernels' contact loop computes the cap's branch for every contact (it is
-            # if-converted), so each division there is paid by all (bench bed, history: 1.03x on the pair work).
+            # if-converted), so each division there is paid by all.
             # The "liggghts" law below keeps LIGGGHTS' own divisions, bit for bit
             inv_k_t = 1.0 / k_t
             sx = -(fx + eta_t * dvx) * inv_k_t

@@ -163,7 +163,7 @@ def _scan(i, x, radius, fixed, box_len, skin, lo, count, size, periodic, offsets
                     cc, shift2, _ = _neighbour_cell(c + offsets[2, oc], count[2], periodic[2], image2, box_len[2])
                     x2 = xi2 + shift2
                     p0, p1 = cell_start[base + cc], cell_start[base + cc + 1]
-                if not any_image:  # the usual case, without the per-candidate image tests: 5 % of a rebuild
+                if not any_image:  # the usual case: no per-candidate image tests
                     for p in range(p0, p1):
                         j = order[p]
                         dx = x0 - x_sorted[p, 0]

@@ -3,14 +3,13 @@ threads a scene's steps run on.
 
 `parallel=True` also turns every NumPy expression of a kernel (an `np.zeros`, `a.max()`, `box_len > 0.0`) into a
 parallel loop of its own, and each is outlined and compiled as a function: seconds of compile time for a few
-microseconds of work per call. The kernels thread only where they say so, with `prange`, and the rest stays serial:
-a cold `build_neighbours` compiled in 12 s instead of 15 s (the same list, the same rebuild time).
+microseconds of work per call. The kernels thread only where they say so, with `prange`, and the rest stays
+serial.
 
 Every scene runs the threaded kernels, small ones on one thread. Numba compiles the outlined body of a `prange`
 loop with `noalias` on its arrays, and that is what lets LLVM vectorise the contact loop: a serial copy of the same
-kernels stayed scalar and ran 1.3x slower on one thread (300 beads: 52 against 39 us per step, static law; 65
-against 49, history). Below PARALLEL_FROM particles a pass is too short to share: there the pool's start for each
-pass costs what a second thread saves (300 beads: 1.07x from two threads).
+kernels stays scalar. Below PARALLEL_FROM particles a pass is too short to share: there the pool's start for each
+pass costs what a second thread saves.
 """
 from __future__ import annotations
 
