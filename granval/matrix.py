@@ -3,8 +3,8 @@ the make rules that run them, and the pairs Appendix A compares.
 
 `load` reads the file against `TABLES` (schema.py's Key and Table: each key typed, one SceneError naming the key);
 `Matrix.expand(preset)` gives a preset's beds, runs and the statistics each figure reads; `make_rules` writes them
-as the makefile the Makefile includes (`granval matrix make --preset P`). Names are kept as the pipelines have
-always written them: runs/<preset>/<case>.r<K>.<tag>.h5, the case `<scene>[-a<angle>][-d<depth>]`, the tag
+as the makefile the Makefile includes (`granval matrix make --preset P`). The names are fixed (other tools read
+them): runs/<preset>/<case>.r<K>.<tag>.h5, the case `<scene>[-a<angle>][-d<depth>]`, the tag
 `<engine>-<tangential>[-liggghtslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]` (matrix.toml's header).
 """
 from __future__ import annotations
@@ -32,7 +32,8 @@ SUFFIXES = (".stats.json", ".curtain.json", ".exit.json", ".settled.h5", ".h5")
 # kinds of value (beside schema.py's): text, a scene's file name, a tag, lists of these or of numbers
 TEXT, SCENE, TAG, TAGS, NUMBER, NUMBERS, WHOLES, CHOICE = ("text", "scene", "tag", "tags", "number", "numbers",
                                                            "wholes", "choice")
-OPTIONAL = None
+OPTIONAL = None       # an absent key is None
+IN_NAMES = ("angle", "depth", "angles", "values")   # numbers a run's name spells (number_text)
 
 
 def _key(name, kind, meaning, default=..., **kw) -> Key:
@@ -89,7 +90,7 @@ TABLES = {t.name: t for t in (
     Table("kn_study", CASE_KEYS + (_key("presets", "presets", "preset -> its runs' tags"),)),
     Table("soft", CASE_KEYS + (_key("presets", "soft_presets", "preset -> its reference and runs"),)),
     Table("soft.presets", (
-        _key("runs_in", TEXT, "the preset whose bed and runs folder it uses (default: its own)", OPTIONAL),
+        _key("runs_in", SCENE, "the preset whose bed and runs folder it uses (default: its own)", OPTIONAL),
         _key("reference", TAG, "the resolved reference run"),
         _key("runs", TAGS, "the runs judged against it"),
     )),
@@ -327,6 +328,8 @@ def _finite(x) -> bool:
 def _number(key: Key, x, where: str) -> float:
     ok = _finite(x) and ((key.lo is None or (x > key.lo if key.lo_open else x >= key.lo))
                          and (key.hi is None or (x < key.hi if key.hi_open else x <= key.hi)))
+    if ok and key.name in IN_NAMES and not re.fullmatch(NUMERAL, number_text(x)):
+        fail(where, key.name, x, f"a number a run's name can spell (as {number_text(x)!r} it cannot)")
     if not ok:
         left, right = "(" if key.lo_open else "[", ")" if key.hi_open else "]"
         lo = "-inf" if key.lo is None else key.lo
@@ -343,7 +346,7 @@ def _value(key: Key, value, where: str, table: str):
         return value
     if kind == SCENE:
         if not isinstance(value, str) or not SAFE_NAME.match(value):
-            fail(where, name, value, f"a scene file's name: letters, digits, _ ({key.meaning})")
+            fail(where, name, value, f"a name of letters, digits and _ ({key.meaning})")
         return value
     if kind == CHOICE:
         if value not in key.choices:
