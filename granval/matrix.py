@@ -17,7 +17,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from granval.schema import TANGENTIAL_MODELS, Key, SceneError, Table, check_keys, fail
+from granval.schema import TANGENTIAL_MODELS, VARIANTS, Key, SceneError, Table, check_keys, fail
 
 MATRIX_FILE = Path(__file__).with_name("matrix.toml")
 MATRIX_VARIABLE = "GRANVAL_MATRIX"    # another matrix file, for the pipeline's steps (the Makefile's MATRIX_FILE)
@@ -26,6 +26,7 @@ KINDS = ("same-law", "model", "variant", "replica", "sweep")
 # a tag's option words: prefix -> the run's option (values applied after settling)
 OPTIONS = {"mu": "--friction", "e": "--restitution", "kn": "--stiffness", "N": "--steps-per-collision",
            "t": "--duration"}
+LAWS = {f"{v}law": v for v in VARIANTS if v != "paper"}   # a tag's word for a law variant: liggghtslaw, ...
 SWEPT = {"friction": "mu", "restitution": "e"}     # a sweep's parameter -> its tag word's prefix
 SUFFIXES = (".stats.json", ".curtain.json", ".exit.json", ".settled.h5", ".h5")
 
@@ -146,12 +147,12 @@ def parse_tag(text, where: str = "tag") -> Tag:
     options: list[str] = []
     for word in words[2:]:
         match = re.fullmatch(f"(mu|e|kn|N|t)({NUMERAL})", word)
-        if word == "liggghtslaw":
-            options += ["--variant", "liggghts"]
+        if word in LAWS:
+            options += ["--variant", LAWS[word]]
         elif match:
             options += [OPTIONS[match.group(1)], match.group(2)]
         else:
-            fail(where, "tag", text, f"words among liggghtslaw, {', '.join(p + '<number>' for p in OPTIONS)} "
+            fail(where, "tag", text, f"words among {', '.join(LAWS)}, {', '.join(p + '<number>' for p in OPTIONS)} "
                  f"(not {word!r})")
     return Tag(text, words[0], words[1], tuple(options))
 
