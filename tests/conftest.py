@@ -49,7 +49,39 @@ def require_liggghts():
 HEAVY_FIRST = ("appendix-ci", "test_curtain_make.py", "test_scenes_ci_runs.py")
 
 
+# The slow tier: `make test` runs every test, `make test-fast` (pytest -m "not slow", pyproject's marker) leaves out
+# the tests that build a pipeline through make or run whole scenes: those that use one of these fixtures, every test
+# of these files, and those marked @pytest.mark.slow in their own file.
+SLOW_FIXTURES = {
+    None: ("appendix_ci",                        # the ci matrix of the Appendix A pipeline, built through make
+           "ci_runs"),                           # every paper scene's ci preset, settled and run in both engines
+    "test_curtain_make.py": ("curtain",),        # make curtain PRESET=ci
+    "test_pipeline_make.py": ("pipeline",),      # the tiny pipeline through make
+    "test_robust_resume.py": ("reference",),     # a run, then runs killed and resumed from it
+    "test_stats_from_scene.py": ("hopper",),     # a ci hopper run
+}
+SLOW_FILES = (
+    "test_liggghts_resume.py",                   # LIGGGHTS runs killed and resumed
+    "test_solver_startup.py",                    # kernel sets compiled cold in fresh processes
+    "test_bench.py",                             # granval bench --quick in both engines, with a cold compile
+)
+SLOW_TESTS = (
+    "test_pipeline_matrix.py::test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_reported",
+    "test_verify.py::test_cli_writes_curves_and_figures",   # granval verify whole, both engines
+)
+
+
+def is_slow(item) -> bool:
+    name = item.path.name
+    fixtures = SLOW_FIXTURES[None] + SLOW_FIXTURES.get(name, ())
+    return (name in SLOW_FILES or f"{name}::{item.originalname}" in SLOW_TESTS
+            or any(f in item.fixturenames for f in fixtures))
+
+
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if is_slow(item):
+            item.add_marker(pytest.mark.slow)
     shared = {item.path.name for item in items if "appendix_ci" in item.fixturenames}
     group = {id(item): "appendix-ci" if item.path.name in shared else item.path.name for item in items}
     first = {name: rank for rank, name in enumerate(HEAVY_FIRST)}

@@ -32,6 +32,8 @@ def test_an_installed_venv_is_not_installed_again_and_every_command_runs_in_it(t
     venv = tmp_path / "v"
     (venv / "bin").mkdir(parents=True)
     os.symlink(sys.executable, venv / "bin" / "python")
+    (venv / "bin" / "granval").write_text(f'#!/bin/sh\nexec {sys.executable} -m granval.cli "$@"\n')
+    (venv / "bin" / "granval").chmod(0o755)
     checksum = subprocess.run(["cksum", str(ROOT / "pyproject.toml")], capture_output=True, text=True).stdout.split()[0]
     (venv / f".installed-{checksum}").touch()
     assert make("-q", f"VENV={venv}", "install").returncode == 0          # up to date: nothing to redo
@@ -41,6 +43,55 @@ def test_an_installed_venv_is_not_installed_again_and_every_command_runs_in_it(t
     for target, command in (("demo", f"{venv}/bin/granval run scenes/bounce.toml"),
                             ("test", f"{venv}/bin/python -m pytest -q"),
                             ("bench", f"{venv}/bin/granval bench")):
-        lines = make("-n", f"VENV={venv}", target).stdout.splitlines()
+        lines = make("-n", f"VENV={venv}", f"RUNS={tmp_path / 'runs'}", target).stdout.splitlines()
         assert any(line.strip().startswith(command) or command in line for line in lines), (target, lines)
         assert not [line for line in lines if line.strip().startswith(("granval ", "python ", "pip "))]
+
+
+FAKE_PYTHON = """#!/bin/sh
+# `python3 -m venv DIR` makes a stand-in venv: its python is the test's, its pip install writes bin/granval
+[ "$1 $2" = "-m venv" ] || exec {python} "$@"
+mkdir -p "$3/bin"
+cat > "$3/bin/python" <<'END'
+#!/bin/sh
+if [ "$1 $2" = "-m pip" ]; then
+  printf '#!/bin/sh\\nexec {python} -m granval.cli "$@"\\n' > "$(dirname "$0")/granval" && chmod +x "$(dirname "$0")/granval"
+  exit 0
+fi
+exec {python} "$@"
+END
+chmod +x "$3/bin/python"
+"""
+
+
+def fresh_copy(tmp_path):
+    """The project's files as a fresh clone has them (tracked and not ignored): no .venv, no runs."""
+    names = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                           capture_output=True, check=True).stdout.decode().split("\0")
+    clone = tmp_path / "clone"
+    for name in filter(None, names):
+        if (ROOT / name).is_file():
+            (clone / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, clone / name)
+    return clone
+
+
+def test_a_fresh_clone_installs_before_the_first_granval_call_of_make_report(tmp_path):
+    """make report PRESET=ci in a clone without .venv: the venv and the install come before any granval command
+    (the matrix's makefile and every bed, run and statistic), so the README's command works as it stands."""
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
+    clone = fresh_copy(tmp_path)
+    assert not (clone / ".venv").exists()
+    python = tmp_path / "python3"
+    python.write_text(FAKE_PYTHON.format(python=sys.executable))
+    python.chmod(0o755)
+    done = subprocess.run(["make", "-C", str(clone), "-n", "report", "PRESET=ci", f"PYTHON={python}"],
+                          capture_output=True, text=True, env=clean_env(), timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    install = next(k for k, line in enumerate(lines) if "-m pip install" in line)
+    assert f"{python} -m venv .venv" in "\n".join(lines[:install])
+    granval = [k for k, line in enumerate(lines) if ".venv/bin/granval " in line]
+    assert granval and install < granval[0], lines[:granval[0] + 1]
+    assert any(" run scenes/channel_smooth.toml" in lines[k] for k in granval)
