@@ -59,6 +59,9 @@ def model_differences(scene: Scene) -> list[str]:
         if c.tangential == "static":
             notes.append(f"static friction is gran/hooke with gammat = {STATIC_GAMMAT:g}: "
                          "F_t = -min(m_eff gammat |v_t|, mu |F_n|) t")
+    if c.tangential == "history" and scene.material.friction > 0.0 and (scene.planes or scene.segments):
+        notes.append("this LAMMPS build's wall/gran hooke/history scales the walls' tangential spring by the contact "
+                     "radius sqrt(d R) (docs/lammps.md): against walls the spring is far weaker than k_t")
     if scene.segments:
         notes.append(f"each segment is a prism region {PLATE_THICKNESS:g} R_min thick behind the plate (its rim, "
                      "not a zero-thickness edge, meets beads at the plate's edges)")
