@@ -47,8 +47,8 @@ main: install install-liggghts install-report-tools
 
 demo: install install-liggghts
 	$(GRANVAL) plan scenes/bounce.toml
-	$(GRANVAL) run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
-	$(GRANVAL) run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
+	$(RUN_LAUNCHER) $(GRANVAL) run scenes/bounce.toml --engine numba --out $(RUNS)/bounce.numba.h5
+	$(RUN_LAUNCHER) $(GRANVAL) run scenes/bounce.toml --engine liggghts --out $(RUNS)/bounce.liggghts.h5
 
 # two pytest workers (pytest-xdist), each test file whole on one of them: CI has two cores
 TEST_WORKERS ?= 2

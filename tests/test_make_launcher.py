@@ -37,7 +37,7 @@ def launcher(tmp_path):
     return path, log
 
 
-@pytest.mark.parametrize("goal", ["appendix-a", "curtain", "rose-tanaka", "hopper-drain"])
+@pytest.mark.parametrize("goal", ["appendix-a", "curtain", "rose-tanaka", "hopper-drain", "demo"])
 def test_every_run_and_settle_command_starts_with_the_launcher(tmp_path, goal):
     path, _ = launcher(tmp_path)
     done = make("-n", goal, "PRESET=ci", f"RUNS={tmp_path / 'runs'}", f"BUILD={tmp_path / 'build'}",
