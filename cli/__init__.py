@@ -13,6 +13,7 @@ from pathlib import Path
 
 from granval.limits import MemoryLimitError
 from granval.scene import SceneError, load_scene
+from granval.schema import TANGENTIAL_MODELS, VARIANTS
 
 
 def _plan(args) -> int:
@@ -434,10 +435,10 @@ def main(argv=None) -> int:
                           "resume from it)")
     run.add_argument("--states", help="folder of settled beds (default: states/ next to --out)")
     run.add_argument("--settled", metavar="STATE.h5", help="start from this bed (from granval settle) instead")
-    run.add_argument("--tangential", choices=["none", "static", "history"], help="override [contact] tangential")
+    run.add_argument("--tangential", choices=TANGENTIAL_MODELS, help="override [contact] tangential")
     run.add_argument("--friction", type=NONNEGATIVE, metavar="MU", help="override [material] friction")
     run.add_argument("--restitution", type=RESTITUTION, metavar="E", help="override [material] restitution")
-    run.add_argument("--variant", choices=["paper", "liggghts", "lammps"],
+    run.add_argument("--variant", choices=VARIANTS,
                      help="override [contact] variant (the law set)")
     run.add_argument("--stiffness", type=POSITIVE, metavar="KN",
                      help="override [contact] normal_stiffness k_n, N/m (after settling: dt = tau/N again)")

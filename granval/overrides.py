@@ -32,9 +32,8 @@ from granval.generators import GeneratorError, hopper_segments
 from granval.limits import lattice_capacity
 from granval.scene import (DragZone, Material, Particles, Plane, Scene, SceneError, Sections, Segment, build,
                            parse_scene, parse_sections)
-
-TANGENTIAL = ("none", "static", "history")
-VARIANTS = ("paper", "liggghts", "lammps")
+from granval.schema import TANGENTIAL_MODELS as TANGENTIAL
+from granval.schema import VARIANTS
 
 
 def note(scene: Scene, **items) -> Scene:
