@@ -172,3 +172,43 @@ def test_a_plate_no_prism_can_hold_is_refused():
     skew = Segment(corner=np.zeros(3), edge1=np.array([1.0, 1.0, 1.0]), edge2=np.array([1.0, -1.0, 0.5]))
     with pytest.raises(LammpsError, match="prism"):
         segment_prism(skew, np.array([0.0, 0.0, 5.0]), 1e-6)
+
+
+def test_two_ranks_under_the_default_launcher(tmp_path):
+    """--np 2 starts two ranks with MPICH's mpiexec beside lmp; the run equals the one-rank run through the first
+    contacts (the ranks sum forces in another order later)."""
+    path = tmp_path / "channel.toml"
+    path.write_text(CHANNEL)
+    one, two = tmp_path / "one.h5", tmp_path / "two.h5"
+    assert granval("run", path, "--engine", "lammps", "--out", one, "--quiet") == 0
+    assert granval("run", path, "--engine", "lammps", "--np", 2, "--out", two, "--quiet") == 0
+    a, b = read_trajectory(one), read_trajectory(two)
+    assert b.attrs["ranks"] == 2 and b.attrs["lammps_processors"] != "* * *"
+    early = a.time <= 0.056
+    for name in ("position", "velocity", "angular_velocity"):
+        x, ref = getattr(b, name)[early], getattr(a, name)[early]
+        assert np.abs(x - ref).max() <= 1e-8 * np.abs(ref).max(), name
+
+
+def test_mdanalysis_and_meshio_read_a_lammps_run(tmp_path):
+    from MDAnalysis.coordinates.H5MD import H5MDReader
+    import meshio
+
+    from granval.readers import METRES_PER_ANGSTROM, teach_mdanalysis_si
+    from granval.trajectory import xdmf_path
+    out = tmp_path / "bounce.h5"
+    runner.run_lammps(load_scene(scene_path("bounce.toml")), out, progress=False)
+    traj = read_trajectory(out)
+    teach_mdanalysis_si()
+    reader = H5MDReader(str(out), convert_units=True)
+    assert reader.n_frames == len(traj.time)
+    for k, ts in enumerate(reader):
+        np.testing.assert_allclose(ts.positions * METRES_PER_ANGSTROM, traj.position[k], rtol=1e-6, atol=1e-12)
+    reader.close()
+    with meshio.xdmf.TimeSeriesReader(xdmf_path(out)) as series:
+        assert series.num_steps == len(traj.time)
+        points, _ = series.read_points_cells()
+        np.testing.assert_array_equal(points, traj.position[0])
+        t, point_data, _ = series.read_data(series.num_steps - 1)
+        assert t == traj.time[-1]
+        np.testing.assert_array_equal(point_data["velocity"], traj.velocity[-1])
