@@ -31,8 +31,8 @@ SWEPT = {"friction": "mu", "restitution": "e"}     # a sweep's parameter -> its 
 SUFFIXES = (".stats.json", ".curtain.json", ".exit.json", ".settled.h5", ".h5")
 
 # kinds of value (beside schema.py's): text, a scene's file name, a tag, lists of these or of numbers
-TEXT, SCENE, TAG, TAGS, NUMBER, NUMBERS, WHOLES, CHOICE = ("text", "scene", "tag", "tags", "number", "numbers",
-                                                           "wholes", "choice")
+TEXT, SCENE, SCENES, TAG, TAGS, NUMBER, NUMBERS, WHOLES, CHOICE = ("text", "scene", "scenes", "tag", "tags", "number",
+                                                                   "numbers", "wholes", "choice")
 OPTIONAL = None       # an absent key is None
 IN_NAMES = ("angle", "depth", "angles", "values")   # numbers a run's name spells (number_text)
 
@@ -57,6 +57,7 @@ TABLES = {t.name: t for t in (
         _key("curtain", "table", "Section 4's curtain run"),
         _key("kn_study", "table", "Fig. 9's k_n study"),
         _key("soft", "table", "Figs. 10-11's soft-particle channel"),
+        _key("softening", "table", "each softened preset's price: its (k_n, N) against the resolved reference", {}),
     )),
     Table("appendix_a", (
         _key("replicas", WHOLES, "the replicas of every case", lo=1.0),
@@ -92,8 +93,21 @@ TABLES = {t.name: t for t in (
     Table("soft", CASE_KEYS + (_key("presets", "soft_presets", "preset -> its reference and runs"),)),
     Table("soft.presets", (
         _key("runs_in", SCENE, "the preset whose bed and runs folder it uses (default: its own)", OPTIONAL),
+        _key("replicas", WHOLES, "the replicas of every run, each its own bed", (1,), lo=1.0),
         _key("reference", TAG, "the resolved reference run"),
+        _key("references", TAGS, "the other friction models' resolved references (each run is judged against "
+             "the one of its own tangential model)", ()),
         _key("runs", TAGS, "the runs judged against it"),
+    )),
+    Table("softening", (
+        _key("scenes", SCENES, "the scenes (Appendix A's cases, at their own angle) whose softening is priced"),
+        _key("presets", "softening_presets", "preset (the runs' folder and beds) -> its references and runs"),
+    )),
+    Table("softening.presets", (
+        _key("replicas", WHOLES, "the replicas of every run, each its own bed", lo=1.0),
+        _key("references", TAGS, "the resolved references, one per friction model (k_n = 1e5 N/m, N = 50)"),
+        _key("prices", "presets", "published preset -> the tags that run at its (k_n, N)"),
+        _key("ladder", TAGS, "further (k_n, N) points of the accuracy-cost figure", ()),
     )),
 )}
 SAFE_TEXT = re.compile(r'^[^"$`\\\n]*$')       # make and the shell take labels and titles as they are
@@ -276,6 +290,7 @@ class Matrix:
     curtain: dict
     kn_study: dict
     soft: dict
+    softening: dict = field(default_factory=dict)
     path: Path = field(default=MATRIX_FILE)
 
     def case_labels(self) -> dict[str, str]:
@@ -349,6 +364,11 @@ def _value(key: Key, value, where: str, table: str):
         if not isinstance(value, str) or not SAFE_NAME.match(value):
             fail(where, name, value, f"a name of letters, digits and _ ({key.meaning})")
         return value
+    if kind == SCENES:
+        if not isinstance(value, list) or not value:
+            fail(where, name, value, f"a non-empty list of scene names ({key.meaning})")
+        return tuple(_value(Key(name, SCENE, key.meaning), v, f"{where} {name}[{i}]", table)
+                     for i, v in enumerate(value))
     if kind == CHOICE:
         if value not in key.choices:
             fail(where, name, value, "one of " + ", ".join(f'"{c}"' for c in key.choices))
@@ -381,6 +401,9 @@ def _value(key: Key, value, where: str, table: str):
     if kind == "soft_presets":
         check_keys(value, tuple(value) if isinstance(value, dict) else (), f"{where} {name}")
         return {p: _read(TABLES["soft.presets"], v, f"[soft.presets.{p}]") for p, v in value.items()}
+    if kind == "softening_presets":
+        check_keys(value, tuple(value) if isinstance(value, dict) else (), f"{where} {name}")
+        return {p: _read(TABLES["softening.presets"], v, f"[softening.presets.{p}]") for p, v in value.items()}
     if kind in ("table", "cases", "sweeps", "pairs"):
         sub = {"table": name, "cases": "appendix_a.cases", "sweeps": "appendix_a.cases.sweeps",
                "pairs": "appendix_a.pairs"}[kind]
@@ -427,7 +450,7 @@ def load(path: str | Path | None = None) -> Matrix:
     except SceneError as err:
         raise SceneError(f"{path}: {err}") from None
     return Matrix(top["labels"], a["replicas"], a["tags"], tuple(cases), pairs, top["moving_beds"], top["rose_tanaka"],
-                  top["curtain"], top["kn_study"], top["soft"], path)
+                  top["curtain"], top["kn_study"], top["soft"], top["softening"], path)
 
 
 # --- a preset's runs --------------------------------------------------------------------------------------------
@@ -467,9 +490,22 @@ class Expansion:
         self.soft_preset = (soft["runs_in"] or preset) if soft else preset
         self.soft_reference = self.soft_exits = None
         if soft:
-            case = _scene_case(m.soft)
-            self.soft_reference = self._add(case, 1, soft["reference"], self.soft_preset) + ".exit.json"
-            self.soft_exits = [self._add(case, 1, t, self.soft_preset) + ".exit.json" for t in soft["runs"]]
+            # every replica of every reference and run; the first reference's first replica is the make rule's
+            # --reference, the rest (the other replicas, the other friction models' references) follow it
+            case, first = _scene_case(m.soft), soft["replicas"][0]
+            self.soft_reference = self._add(case, first, soft["reference"], self.soft_preset) + ".exit.json"
+            exits = [self._add(case, k, t, self.soft_preset) + ".exit.json" for t in (soft["reference"],
+                     *soft["references"], *soft["runs"]) for k in soft["replicas"]]
+            self.soft_exits = [e for e in exits if e != self.soft_reference]
+        # each softened preset priced: the Appendix A scenes at the preset's (k_n, N) and at the references
+        self.softening_stats: list[str] = []
+        self.softening_prices: dict[str, str] = {}      # tag -> the published preset whose (k_n, N) it runs
+        priced = m.softening.get("presets", {}).get(preset) if m.softening else None
+        if priced:
+            self.softening_prices = {t: name for name, tags in priced["prices"].items() for t in tags}
+            tags = list(dict.fromkeys([*priced["references"], *self.softening_prices, *priced["ladder"]]))
+            self.softening_stats = [self._add(Case(scene), k, t, preset) + ".stats.json"
+                                    for scene in m.softening["scenes"] for k in priced["replicas"] for t in tags]
 
     def _path(self, preset: str, case: Case, replica: int, tag: str) -> str:
         return f"{preset}/{case.name}.r{replica}.{tag}"
@@ -523,6 +559,12 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
     var("SOFT_R", f"$(RUNS)/{x.soft_preset}")
     var("SOFT_REFERENCE_EXIT", _words([x.soft_reference] if x.soft_reference else []))
     var("SOFT_EXITS", _words(x.soft_exits or []))
+    table = f"$(RUNS)/{x.preset}/softening-errors.csv" if x.softening_stats else ""
+    scenes = x.matrix.softening.get("scenes", ()) if table else ()
+    var("SOFTENING_STATS", _words(x.softening_stats))
+    var("SOFTENING_TABLE", table)
+    var("SOFTENING_FIGURES", " ".join(f"$(RUNS)/{x.preset}/figures/accuracy-cost-{s}.png" for s in scenes))
+    var("SOFTENING_CHEAPEST", f"$(RUNS)/{x.preset}/cheapest-within-5.csv" if table else "")
     lines.append("")
     for path, bed in x.beds().items():
         lines += [f"$(RUNS)/{path}: $(SCENES)/{bed.case.scene}.toml $(SOLVER_CODE)",
@@ -533,6 +575,16 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
         lines += [f"$(RUNS)/{path}.h5: $(SCENES)/{run.bed.case.scene}.toml {bed} {code}",
                   "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(run.args(scene="$<", settled=bed, out="$@",
                                                                      ranks=["$(LIGGGHTS_RANKS)"]))]
+    if table:
+        prices = " ".join(f"--price {t}={p}" for t, p in x.softening_prices.items())
+        lines += [f"{table}: {_words(x.softening_stats)} $(STATS_CODE) $(REPORT_CODE) $(BENCH)",
+                  f"\t$(PIPELINE) softening-errors {_words(x.softening_stats)} {prices} $(if $(BENCH),--bench "
+                  "$(BENCH)) --out $@",
+                  f"$(RUNS)/{x.preset}/cheapest-within-5.csv: {table} $(REPORT_CODE)",
+                  "\t$(PIPELINE) cheapest-within $< --out $@"]
+        for scene in scenes:
+            lines += [f"$(RUNS)/{x.preset}/figures/accuracy-cost-{scene}.png: {table} $(REPORT_CODE)",
+                      f"\t$(PIPELINE) accuracy-cost-figure $< --case {scene} --out $@"]
     for kind, figure, title, stats in x.figures:
         lines += [f"$(RUNS)/{x.preset}/figures/{figure}.png: {_words(stats)} $(STATS_CODE) $(REPORT_CODE) "
                   "$(EXPERIMENT)",
