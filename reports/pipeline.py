@@ -265,32 +265,20 @@ def soft_stats(args):
     print(f"wrote {args.out}")
 
 
-SOFT_COLUMNS = ["run", "reference", "k_n", "N", "angle", "free_particles", "steps", "dt", "run_seconds",
-                "compile_seconds", "particle_steps_per_s", "settled_at_rest", "settled_max_speed"]
+SOFT_COLUMNS = ["run", "reference", "tag", "engine", "tangential", "judged_against", "replicas", "model_reference",
+                "k_n", "N", "angle", "free_particles", "steps", "dt", "run_seconds", "compile_seconds",
+                "particle_steps_per_s", "settled_at_rest", "settled_max_speed"]
 
 
 def soft_table(reference: dict, runs: list[dict]) -> pd.DataFrame:
-    """Fig. 10's table: the reference and each run, m-dot, <v>, beta below the exit with their errors, the percent
-    errors against the reference with their propagated errors (comparison/soft.py), and each run's cost."""
+    """Fig. 10's table: one row per tag (the reference first), m-dot, <v>, beta below the exit with their errors,
+    the replicas pooled and each tag against the reference of its own friction model (comparison/soft.py
+    `ladder_rows`: the percent error, its standard error and 90 % interval), and each tag's cost."""
     from granval.comparison.noise import EXIT_QUANTITIES
-    from granval.comparison.soft import percent_errors
-    rows = []
-    for s, is_ref in [(reference, True)] + [(r, False) for r in runs]:
-        i = s["info"]
-        row = dict(run=s["run"], reference=is_ref, k_n=i["normal_stiffness"], N=i["steps_per_collision"],
-                   angle=i["angle"], free_particles=i["free_particles"], steps=i.get("steps"), dt=i.get("dt"),
-                   run_seconds=i.get("run_seconds"), compile_seconds=i.get("compile_seconds"),
-                   particle_steps_per_s=i.get("particle_steps_per_s"), settled_at_rest=i.get("settled_at_rest"),
-                   settled_max_speed=i.get("settled_max_speed"))
-        errors = percent_errors(s, reference)
-        for q in EXIT_QUANTITIES:
-            value, se = s["exit"][q]["value"], s["exit"][q]["se"]
-            row[q], row[f"{q}_se"] = value, se
-            # the reference against itself: no error, and its own relative uncertainty
-            row[f"{q}_error"], row[f"{q}_error_se"] = (0.0, 100.0 * se / abs(value)) if is_ref else errors[q]
-        rows.append(row)
-    columns = SOFT_COLUMNS + [f"{q}{suffix}" for q in EXIT_QUANTITIES for suffix in ("", "_se", "_error", "_error_se")]
-    return pd.DataFrame(rows, columns=columns)
+    from granval.comparison.soft import ladder_rows
+    columns = SOFT_COLUMNS + [f"{q}{suffix}" for q in EXIT_QUANTITIES
+                              for suffix in ("", "_se", "_error", "_error_se", "_error_lo", "_error_hi")]
+    return pd.DataFrame(ladder_rows(reference, runs), columns=columns)
 
 
 def read_soft_table(path) -> pd.DataFrame:
@@ -315,8 +303,14 @@ def soft_errors(args):
 
 
 def softest(table: pd.DataFrame) -> pd.Series:
-    """The N = 15 run with the softest beads: the paper scales Fig. 11 by its errors."""
+    """The N = 15 run with the softest beads, of the paper's engine and model where the table has others: the
+    paper scales Fig. 11 by its errors."""
     runs = table[~table["reference"]]
+    if "model_reference" in runs:
+        runs = runs[~runs["model_reference"].astype(bool)]
+    if "tangential" in runs and (paper := runs[(runs["engine"] == "numba") & (runs["tangential"] == "static")
+                                               & ~runs["tag"].str.contains("law")]).shape[0]:
+        runs = paper
     if not len(runs):
         raise ValueError("the soft-errors table has no run besides the reference")
     return runs.sort_values("k_n").iloc[0]
@@ -339,6 +333,62 @@ def section43_figure(args):
             scaled = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
             fig = scaled_figure(stats, scaled, out=partial, title=args.title)
         plt.close(fig)
+    print(f"wrote {args.out}")
+
+
+def softening_errors(args):
+    """runs/<preset>/softening-errors.csv: the six Appendix A quantities' errors of each softened preset's (k_n, N)
+    against the resolved reference, both friction models, with intervals from the replicas and each row's cost."""
+    from granval.comparison.runstats import read_statistics
+    from granval.comparison.soft import SOFTENING_COLUMNS, softening_rows
+    from granval.studies.accuracy import with_cost
+    prices = dict(_price(p) for p in args.price or [])
+    rows = with_cost(softening_rows([read_statistics(p) for p in args.stats], prices), args.bench)
+    columns = list(SOFTENING_COLUMNS) + ["cost_h_per_simulated_s", "cost_source", "error_se", "value", "value_se"]
+    with written_whole(args.out) as partial:
+        pd.DataFrame(rows, columns=columns).to_csv(partial, index=False, float_format="%.6g")
+    for r in rows:
+        if r["role"] != "reference":
+            print(f"  {r['case']} {r['tag']} ({r['preset'] or r['role']}): {r['quantity']} {r['error_percent']:+.1f} % "
+                  f"[{r['ci_low']:+.1f}, {r['ci_high']:+.1f}]")
+    print(f"wrote {args.out}")
+
+
+def _price(text: str) -> tuple[str, str]:
+    tag, sep, preset = text.partition("=")
+    if not sep or not tag or not preset:
+        raise ValueError(f"--price {text!r}: expected TAG=PRESET (the preset whose k_n and N the tag runs)")
+    return tag, preset
+
+
+def read_softening(path) -> list[dict]:
+    """The rows of a softening-errors.csv, numbers as numbers; ValueError naming the file where it is not one."""
+    from granval.comparison.soft import SOFTENING_COLUMNS
+    table = pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN"])
+    missing = [c for c in (*SOFTENING_COLUMNS, "cost_h_per_simulated_s") if c not in table]
+    if missing:
+        raise ValueError(f"{path}: not a softening-errors table (no column {missing[0]})")
+    return table.to_dict(orient="records")
+
+
+def cheapest_within(args):
+    """cheapest-within-5.csv: per case and friction model the cheapest setting whose every quantity is within 5 %."""
+    from granval.studies.accuracy import CHEAPEST_COLUMNS, cheapest_table
+    rows = cheapest_table(read_softening(args.table), args.limit)
+    with written_whole(args.out) as partial:
+        pd.DataFrame(rows, columns=list(CHEAPEST_COLUMNS)).to_csv(partial, index=False, float_format="%.6g")
+    for r in rows:
+        print(f"  {r['case']} {r['tangential']}: k_n >= {r['normal_stiffness']:g}, N >= {r['steps_per_collision']:g} "
+              f"({r['within']}; worst {r['worst_quantity']} [{r['worst_ci_low']:+.1f}, {r['worst_ci_high']:+.1f}] %)")
+    print(f"wrote {args.out}")
+
+
+def accuracy_cost_figure(args):
+    """Error against cost per simulated second for one scene of softening-errors.csv."""
+    from granval.studies.accuracy import accuracy_cost_figure as draw
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    with written_whole(args.out, keep_suffix=True) as partial:
+        draw(read_softening(args.table), args.case, partial)
     print(f"wrote {args.out}")
 
 
@@ -455,6 +505,23 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("runs", nargs="+", help="exit statistics JSON of the N = 15 runs")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(soft_errors))
+    p = add_parser("softening-errors", help="softening-errors.csv: each softened preset's errors of the six "
+                                            "quantities against k_n = 1e5 N/m, N = 50, intervals from replicas")
+    p.add_argument("stats", nargs="+", help="statistics JSON of the runs and their references, every replica")
+    p.add_argument("--price", action="append", metavar="TAG=PRESET", help="the preset whose k_n and N a tag runs")
+    p.add_argument("--bench", help="optional granval bench CSV: the rates of the cost per simulated second")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_step(softening_errors))
+    p = add_parser("cheapest-within", help="the cheapest setting within 5 % per case and friction model")
+    p.add_argument("table", help="softening-errors.csv")
+    p.add_argument("--limit", type=float, default=5.0, help="percent (default 5, the paper's standard)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_step(cheapest_within))
+    p = add_parser("accuracy-cost-figure", help="error against cost per simulated second for one scene")
+    p.add_argument("table", help="softening-errors.csv")
+    p.add_argument("--case", required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_step(accuracy_cost_figure))
     p = add_parser("section43-figure", help="Fig. 9 (curtain statistics of the k_n study), Fig. 10 (soft-errors.csv), "
                                                 "Fig. 11 (curtain statistics, then soft-errors.csv)")
     p.add_argument("kind", choices=["fig9", "fig10", "fig11"])

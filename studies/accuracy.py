@@ -315,3 +315,126 @@ def plot(rows: list[dict], path: Path, reference: str):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+# --- accuracy against cost, as a user asks it (the softened presets' ladder, granval/matrix.toml [softening]) ------
+
+CHEAPEST_COLUMNS = ("case", "tangential", "engine", "integrator", "normal_stiffness", "steps_per_collision", "tag",
+                    "within", "limit_percent", "worst_quantity", "worst_error_percent", "worst_ci_low",
+                    "worst_ci_high", "candidates", "qualifying", "cost_h_per_simulated_s", "wall_h_per_simulated_s",
+                    "particles", "cost_source")
+
+
+def with_cost(rows: list[dict], bench=None) -> list[dict]:
+    """Each row's cost per simulated second on this machine: its particle-steps per simulated second over the
+    bench's idle rate for its engine and worker count (studies/cost.py's closest row: a channel of its friction
+    model; the nominal rate, labelled, without a bench CSV). The make pipeline runs Numba on one thread."""
+    from granval.studies.cost import Stage, estimate, read_bench
+    bench_rows = read_bench(Path(bench)) if bench else None
+    where = str(bench) if bench else ""
+    out = []
+    for r in rows:
+        tangential = r["tangential"] if r["tangential"] in ("static", "history") else "frictionless"
+        stage = Stage("run", r["engine"], int(r.get("workers") or 1), int(r["particles"]), 1,
+                      f"channel-{tangential}")
+        est = estimate(stage, bench_rows, where)
+        out.append(dict(r, cost_h_per_simulated_s=r["particle_steps_per_simulated_s"] / est.rate / 3600.0,
+                        cost_source=est.source))
+    return out
+
+
+def cheapest_table(rows: list[dict], limit: float = 5.0) -> list[dict]:
+    """comparison/soft.py's `cheapest_within` with the cost's source beside each answer."""
+    from granval.comparison.soft import cheapest_within
+    sources = {(r["case"], r["tag"]): r.get("cost_source", "") for r in rows}
+    return [dict(c, cost_source=sources.get((c["case"], c["tag"]), "")) for c in cheapest_within(rows, limit)]
+
+
+def read_cheapest(path) -> list[dict]:
+    """The rows of a cheapest-within-5.csv (granval cheapest-within); ValueError naming the file where it is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--accuracy {path}: no such file (make softening PRESET=flow writes cheapest-within-5.csv)")
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in ("case", "tangential", "normal_stiffness", "steps_per_collision", "within",
+                               "limit_percent") if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"--accuracy {path}: not a cheapest-within CSV: no column {missing[0]!r}")
+        return list(reader)
+
+
+def accuracy_plan_lines(scene, path, *, engine: str, threads: int, ranks: int, bench=None) -> list[str]:
+    """`granval plan --accuracy CSV`: for the scene planned, per friction model the cheapest measured setting within
+    the limit, and what it costs per simulated second for this scene on this machine (its particles, dt = tau / N at
+    that k_n and N; the bench's rate as `granval plan`'s cost)."""
+    from granval.overrides import with_case
+    from granval.studies.cost import estimate, read_bench, stages
+    case = Path(scene.source).stem
+    rows = [r for r in read_cheapest(path) if r["case"] == case]
+    if not rows:
+        cases = sorted({r["case"] for r in read_cheapest(path)})
+        return [f"accuracy ({path}): no measured setting for {case} (the file has {', '.join(cases) or 'none'})"]
+    bench_rows = read_bench(Path(bench)) if bench else None
+    lines = [f"accuracy of {case} ({path}, every quantity's {100 * 0.9:.0f} % interval against k_n = 1e5 N/m, "
+             "N = 50):"]
+    for r in rows:
+        k_n, n = float(r["normal_stiffness"]), float(r["steps_per_collision"])
+        setting = with_case(scene, dict(k_n=k_n, N=n, integrator=r.get("integrator") or "verlet",
+                                        tangential=r["tangential"]))
+        run = stages(setting, engine, threads, ranks)[-1]
+        est = estimate(run, bench_rows, str(bench) if bench else "")
+        simulated = setting.time.duration
+        hours = run.particle_steps / est.rate / simulated / 3600.0
+        within = (f"within {float(r['limit_percent']):g} %" if r["within"] == "yes" else
+                  f"no cheaper setting measured within {float(r['limit_percent']):g} % (the reference)")
+        lines.append(f"  {r['tangential']}: k_n >= {k_n:g}, N >= {n:g}: {within} at {hours:.3g} h per simulated "
+                     f"second on this machine ({est.source})")
+    return lines
+
+
+def accuracy_cost_figure(rows: list[dict], case: str, path, limit: float = 5.0):
+    """Error against cost per simulated second for one scene: one panel per quantity, each point a (k_n, N,
+    integrator, friction model) with its interval, the bench's cost (filled) and the runs' wall clock (open, an
+    upper bound: a shared machine), the +-limit % lines."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    mine = [r for r in rows if r["case"] == case]
+    if not mine:
+        raise ValueError(f"no rows of case {case!r} in the softening table")
+    quantities = list(dict.fromkeys(r["quantity"] for r in mine))
+    fig, axes = plt.subplots(2, (len(quantities) + 1) // 2, figsize=(12, 7), sharex=True, squeeze=False)
+    styles = {"static": ("o", "C0"), "history": ("^", "C2")}
+    for ax, q in zip(axes.ravel(), quantities):
+        for r in (r for r in mine if r["quantity"] == q):
+            marker, colour = styles.get(r["tangential"], ("s", "C3"))
+            x, wall = float(r["cost_h_per_simulated_s"]), float(r["wall_s_per_simulated_s"]) / 3600.0
+            y, lo, hi = float(r["error_percent"]), float(r["ci_low"]), float(r["ci_high"])
+            ax.errorbar([x], [y], yerr=[[y - lo], [hi - y]], fmt=marker, color=colour, capsize=2,
+                        mfc=colour if r["role"] != "reference" else "white")
+            if np.isfinite(wall):
+                ax.plot([x, wall], [y, y], ls=":", color=colour, lw=0.8)
+                ax.plot([wall], [y], marker=marker, mfc="none", color=colour, alpha=0.6)
+            ax.annotate(f"{float(r['normal_stiffness']):.0e}/N{float(r['steps_per_collision']):g}"
+                        + ("" if r["integrator"] == "verlet" else f" {r['integrator']}"), (x, y), fontsize=6,
+                        xytext=(3, 3), textcoords="offset points")
+        for sign in (-1, 1):
+            ax.axhline(sign * limit, color="grey", ls="--", lw=1)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_xscale("log")
+        ax.set_title(q, fontsize=9)
+        ax.set_ylabel("error against k_n = 1e5, N = 50 (%)", fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes.ravel()[len(quantities):]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("h per simulated second (filled: bench rate; open: wall clock)", fontsize=8)
+    handles = [plt.Line2D([], [], marker=m, color=c, ls="none", label=t) for t, (m, c) in styles.items()]
+    handles.append(plt.Line2D([], [], color="grey", ls="--", label=f"+-{limit:g} %"))
+    axes[0, 0].legend(handles=handles, fontsize=7)
+    fig.suptitle(f"{case}: accuracy against cost (intervals {100 * float(mine[0]['level']):.0f} % from the replicas)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
