@@ -29,6 +29,7 @@ def _plan(args) -> int:
     # the cost first: a bad --bench is refused before anything is printed
     cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
                       bench=Path(args.bench) if args.bench else None)
+    cost += _plan_accuracy(scene, args, threads) if args.accuracy else []
     if args.cost_only:
         print("\n".join(cost))
         return 0
@@ -64,6 +65,17 @@ def _plan(args) -> int:
     for text in impact_warnings(scene):
         print(f"  warning: {text}")
     return 0
+
+
+def _plan_accuracy(scene, args, threads: int) -> list[str]:
+    """`plan --accuracy CSV`: the cheapest setting within 5 % for this scene (studies/accuracy.py); a file that is
+    not a cheapest-within CSV is refused in one line."""
+    from granval.studies.accuracy import accuracy_plan_lines
+    try:
+        return accuracy_plan_lines(scene, args.accuracy, engine=args.engine, threads=threads, ranks=args.ranks,
+                                   bench=args.bench)
+    except ValueError as err:
+        raise SceneError(str(err)) from None
 
 
 def _run(args) -> int:
@@ -414,6 +426,8 @@ def main(argv=None) -> int:
                       help="measured rates of granval bench (default reports/build/bench.csv if it exists, else a "
                            "nominal rate, labelled so)")
     plan.add_argument("--cost-only", action="store_true", help="print only the cost (make paper prints it first)")
+    plan.add_argument("--accuracy", metavar="CHEAPEST.csv", help="cheapest-within-5.csv (make softening "
+                      "PRESET=flow): print the cheapest k_n and N within 5 %% and its hours per simulated second")
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     _bed_options(run)
