@@ -277,6 +277,18 @@ publish-curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
 kn-study: $(R)/figures/curtain-fig9.png
 soft: $(R)/figures/curtain-fig10.png
 
+# --- the price of every softened preset ([softening] of granval/matrix.toml) ----------------------------------
+#   make softening PRESET=flow   the Appendix A scenes at each published preset's (k_n, N) and at k_n = 1e5 N/m,
+#                                N = 50, both friction models: runs/flow/softening-errors.csv (the six quantities'
+#                                errors, 90 % intervals from the replicas), cheapest-within-5.csv (granval plan
+#                                --accuracy reads it), figures/accuracy-cost-<scene>.png; publish-softening copies them
+.PHONY: softening publish-softening
+softening: $(SOFTENING_TABLE) $(SOFTENING_CHEAPEST) $(SOFTENING_FIGURES)
+publish-softening: softening
+	@mkdir -p $(PUBLISHED)
+	cp $(SOFTENING_TABLE) $(PUBLISHED)/softening-errors-$(PRESET).csv
+	cp $(SOFTENING_CHEAPEST) $(PUBLISHED)/cheapest-within-5-$(PRESET).csv
+
 # --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
 # (docs/verification-benchmarks.md); the report shows them in its Verification section when made.
 .PHONY: verify
