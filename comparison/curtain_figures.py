@@ -171,10 +171,21 @@ def soft_figure(table: pd.DataFrame, *, out=None, title: str | None = None) -> p
     time against k_n (compile apart), the reference's starred."""
     fig, (ax, ax_t) = plt.subplots(1, 2, figsize=(10.5, 4.6), constrained_layout=True)
     runs = table[~table["reference"]].sort_values("k_n")
+    if "model_reference" in runs:        # the other friction models' references: no error against themselves
+        runs = runs[~runs["model_reference"].astype(bool)]
     colours = dict(mass_flow_rate="tab:blue", v_mean="tab:green", beta="tab:red")
+    # one line per engine and friction model (the paper's model solid), 90 % intervals where the table has them
+    models = (list(runs.groupby(["engine", "tangential", runs["tag"].str.contains("law")], sort=False))
+              if "tangential" in runs else [(("numba", "static", False), runs)])
     for k, (q, label) in enumerate(ERROR_LABELS.items()):
-        ax.errorbar(runs["k_n"], runs[f"{q}_error"], yerr=runs[f"{q}_error_se"], fmt=f"-{MARKERS[k]}", mfc="none",
-                    capsize=3, color=colours[q], label=f"{label} (this study)")
+        for (engine, tangential, law), group in models:
+            paper = engine == "numba" and tangential == "static" and not law
+            lo, hi = (group[f"{q}_error"] - group[f"{q}_error_lo"], group[f"{q}_error_hi"] - group[f"{q}_error"]) \
+                if f"{q}_error_lo" in group else (group[f"{q}_error_se"], group[f"{q}_error_se"])
+            name = "" if len(models) == 1 else f", {engine} {tangential}{' (LIGGGHTS law)' if law else ''}"
+            ax.errorbar(group["k_n"], group[f"{q}_error"], yerr=[lo, hi], fmt=f"{'-' if paper else ':'}{MARKERS[k]}",
+                        mfc="none" if paper else colours[q], capsize=3, color=colours[q],
+                        label=f"{label} (this study{name})")
         if len(runs):
             ax.plot(runs["k_n"].min(), PAPER_SOFTEST[q], marker=MARKERS[k], ls="none", color=colours[q], ms=9,
                     alpha=0.45, label=f"{label}: the paper at its softest k_n")

@@ -185,36 +185,161 @@ def kn_section(runs: list[dict]) -> str:
                       "&sigma; (mm)", "m-dot (kg/s)", "run time (s)"], rows, left=0))
 
 
+def _err(r, q) -> str:
+    """A tag's error of q: value +- its standard error, and its 90 % interval where the table has it."""
+    text = f"{r[q + '_error']:+.1f} &plusmn; {r[q + '_error_se']:.1f}"
+    if f"{q}_error_lo" in r and np.isfinite(r[f"{q}_error_lo"]):
+        text += f" [{r[q + '_error_lo']:+.1f}, {r[q + '_error_hi']:+.1f}]"
+    return text
+
+
+def _model_of(r) -> str:
+    engine = str(r.get("engine", "numba") or "numba")
+    tangential = str(r.get("tangential", "static") or "static")
+    law = ", LIGGGHTS' law" if "law" in str(r.get("tag", "")) else ""
+    return f"{'LIGGGHTS' if engine == 'liggghts' else 'Numba'}, {tangential}{law}"
+
+
+def _runs_of(table: pd.DataFrame) -> pd.DataFrame:
+    """The judged tags (not the references), the paper's model first, stiff to soft."""
+    runs = table[~table["reference"]]
+    if "model_reference" in runs:
+        runs = runs[~runs["model_reference"].astype(bool)]
+    return runs.sort_values("k_n", ascending=False)
+
+
+def _paper_model(runs: pd.DataFrame) -> pd.DataFrame:
+    """The runs of the paper's code and model (Numba, static Eq. 16, the paper's law), where the table says."""
+    if "tangential" not in runs:
+        return runs
+    return runs[(runs["engine"] == "numba") & (runs["tangential"] == "static") & ~runs["tag"].str.contains("law")]
+
+
+def _versus(measured_lo: float, measured_hi: float, paper: float) -> str:
+    if measured_lo <= paper <= measured_hi:
+        return "agrees with the paper's"
+    return "is below the paper's" if measured_hi < paper else "is above the paper's"
+
+
+def soft_findings(table: pd.DataFrame | None) -> str:
+    """Where Fig. 10's measurements and the paper's agree and disagree, in a few sentences (the report's first
+    lines): the softest point's errors and exit beta against the paper's, LIGGGHTS' point, the replicas."""
+    if table is None or not len(table):
+        return ""
+    runs = _runs_of(table)
+    paper_runs = _paper_model(runs)
+    if not len(paper_runs):
+        return ""
+    ref, soft = table[table["reference"]].iloc[0], paper_runs.iloc[-1]
+    replicas = int(ref.get("replicas", 1) or 1)
+
+    def interval(q):
+        lo, hi = soft.get(f"{q}_error_lo", np.nan), soft.get(f"{q}_error_hi", np.nan)
+        if not np.isfinite(lo):      # a table without intervals: two standard errors
+            lo, hi = soft[f"{q}_error"] - 2 * soft[f"{q}_error_se"], soft[f"{q}_error"] + 2 * soft[f"{q}_error_se"]
+        return lo, hi
+    said = []
+    for q, name in (("mass_flow_rate", "m-dot"), ("v_mean", "&lang;v&rang;"), ("beta", "&beta;")):
+        lo, hi = interval(q)
+        said.append(f"{name} {soft[q + '_error']:+.1f} % [{lo:+.1f}, {hi:+.1f}] {_versus(lo, hi, 100 * PAPER_SOFT[q])} "
+                    f"{100 * PAPER_SOFT[q]:+.0f} %")
+    exit_beta = 100 * soft["beta"]
+    lines = [f"<b>Fig. 10 measured</b> (k<sub>n</sub> = {soft['k_n']:g} N/m, N = {soft['N']:g}, the paper's static "
+             f"model, against k<sub>n</sub> = {ref['k_n']:g} N/m, N = {ref['N']:g}; {int(ref['free_particles'])} "
+             f"beads, {replicas} replica{'s' * (replicas > 1)} per setting): " + "; ".join(said)
+             + f". The exit &beta; of the softest run is {exit_beta:.1f} % against the paper's "
+             f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} %."]
+    lig = runs[runs["engine"] == "liggghts"] if "engine" in runs else runs.iloc[:0]
+    if len(lig):
+        r = lig.iloc[-1]
+        same = runs[(runs["engine"] == "numba") & (runs["tangential"] == r["tangential"]) & (runs["k_n"] == r["k_n"])
+                    & (runs["N"] == r["N"]) & ~runs["tag"].str.contains("law")]
+        numba = (f"; Numba's {r['tangential']} model at the same point: {_err(same.iloc[0], 'mass_flow_rate')} %"
+                 if len(same) else "")
+        lines.append(f"LIGGGHTS' {r['tangential']} model at k<sub>n</sub> = {r['k_n']:g} N/m, N = {r['N']:g} (against "
+                     f"Numba's resolved {r['tangential']} reference): m-dot {_err(r, 'mass_flow_rate')} %{numba}.")
+    if ref["k_n"] < 1e5 or ref["N"] < 50:
+        lines.append(f"This preset's reference is not the paper's (k<sub>n</sub> = 10<sup>5</sup> N/m, N = 50): its "
+                     "numbers check the code path and the sign of the effect, not the paper's magnitudes.")
+    return "<p>" + " ".join(lines) + "</p>"
+
+
+def resolution_table(table: pd.DataFrame) -> str:
+    """The two friction models side by side at each k_n and N: each one's error against its own resolved
+    reference, and their difference. At the reference's k_n the error is the time step's alone (N = 15 against 50):
+    the static model's first-order discretisation of Eq. 16 against the history model's second order."""
+    runs = _runs_of(table)
+    if "tangential" not in runs:
+        return ""
+    numba = runs[(runs["engine"] == "numba") & ~runs["tag"].str.contains("law")]
+    pairs = []
+    for (k_n, n), group in numba.groupby(["k_n", "N"], sort=False):
+        s, h = group[group["tangential"] == "static"], group[group["tangential"] == "history"]
+        if len(s) and len(h):
+            pairs.append((k_n, n, s.iloc[0], h.iloc[0]))
+    if not pairs:
+        return ""
+    rows = []
+    for k_n, n, s, h in pairs:
+        row = [_num(k_n, "{:g}"), _num(n, "{:g}")]
+        for q in ("mass_flow_rate", "v_mean", "beta"):
+            diff = s[q + "_error"] - h[q + "_error"]
+            row += [_err(s, q), _err(h, q), f"{diff:+.1f} &plusmn; {np.hypot(s[q + '_error_se'], h[q + '_error_se']):.1f}"]
+        rows.append(row)
+    head = ["k<sub>n</sub> (N/m)", "N"] + [f"{name} {kind}" for name in ("m-dot", "&lang;v&rang;", "&beta;")
+                                            for kind in ("static (%)", "history (%)", "static - history")]
+    stiff = [p for p in pairs if p[0] == max(p[0] for p in pairs)][0]
+    s, h = stiff[2], stiff[3]
+    text = (f"<p>The two friction models' own resolution (each against its own resolved reference). At "
+            f"k<sub>n</sub> = {stiff[0]:g} N/m the beads are as stiff as the reference's and only the time step differs "
+            f"(N = {stiff[1]:g} against {table[table['reference']].iloc[0]['N']:g}): m-dot is off by "
+            f"{s['mass_flow_rate_error']:+.1f} % with the static model (Eq. 16, first order in dt: the force flips with "
+            f"v<sub>t</sub> at every step of a contact that should stick, docs/verification-benchmarks.md) and by "
+            f"{h['mass_flow_rate_error']:+.1f} % with the history model (second order). That difference, "
+            f"{s['mass_flow_rate_error'] - h['mass_flow_rate_error']:+.1f} points, is the part of a static-vs-history "
+            "difference at this N that is the static model's discretisation, not the models' physics.</p>")
+    return text + _table(head, rows, left=0)
+
+
 def soft_section(table: pd.DataFrame | None) -> str:
     """Fig. 10's table and what accuracy costs: errors against the reference, each run's time."""
     if table is None or not len(table):
         return "<p class=note>No soft-particle study in this report (make curtain builds it).</p>"
     ref = table[table["reference"]].iloc[0]
-    runs = table[~table["reference"]].sort_values("k_n", ascending=False)
-
-    def err(r, q):
-        return f"{r[q + '_error']:+.1f} &plusmn; {r[q + '_error_se']:.1f}"
-    rows = [[_num(r["k_n"], "{:g}"), _num(r["N"], "{:g}"), f"{r['mass_flow_rate']:.4g}", f"{r['v_mean']:.4g}",
-             f"{100 * r['beta']:.1f}", err(r, "mass_flow_rate"), err(r, "v_mean"), err(r, "beta"),
-             _num(r["run_seconds"], "{:.1f}"), _num(r["compile_seconds"], "{:.1f}"),
+    runs = _runs_of(table)
+    multi = "tangential" in table and (table["tangential"].nunique() > 1 or table["engine"].nunique() > 1)
+    order = pd.concat([table[table["reference"]], table[~table["reference"]].sort_values(
+        ["engine", "tangential", "k_n"] if multi else ["k_n"], ascending=[True, False, False] if multi else False)])
+    rows = [([_model_of(r)] if multi else []) + [_num(r["k_n"], "{:g}"), _num(r["N"], "{:g}"),
+             f"{r['mass_flow_rate']:.4g}", f"{r['v_mean']:.4g}", f"{100 * r['beta']:.1f}", _err(r, "mass_flow_rate"),
+             _err(r, "v_mean"), _err(r, "beta"), _num(r["run_seconds"], "{:.1f}"), _num(r["compile_seconds"], "{:.1f}"),
              _num(ref["run_seconds"] / r["run_seconds"] if r["run_seconds"] else np.nan, "{:.3g}")]
-            for _, r in pd.concat([table[table["reference"]], runs]).iterrows()]
-    softest = runs.iloc[-1] if len(runs) else ref
-    paper = [["the paper, softest k<sub>n</sub>", "15", "&ndash;", "&ndash;",
+            for _, r in order.iterrows()]
+    paper_runs = _paper_model(runs)
+    softest = paper_runs.iloc[-1] if len(paper_runs) else ref
+    paper = [([""] if multi else []) + ["the paper, softest k<sub>n</sub>", "15", "&ndash;", "&ndash;",
               f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} (softest)",
               f"&asymp; +{100 * PAPER_SOFT['mass_flow_rate']:.0f} (nearly double)",
               f"+{100 * PAPER_SOFT['v_mean']:.0f}", f"+{100 * PAPER_SOFT['beta']:.0f}", "&ndash;", "&ndash;", "&ndash;"]]
-    head = ["k<sub>n</sub> (N/m)", "N", "m-dot (kg/s)", "&lang;v&rang; (m/s)", "&beta; (%)", "m-dot error (%)",
-            "&lang;v&rang; error (%)", "&beta; error (%)", "run time (s)", "compile (s)", "reference time / run time"]
-    return (f"<p>The smooth channel at &alpha; = {ref['angle']:g} deg ({int(ref['free_particles'])} beads): the "
+    head = (["model"] if multi else []) + [
+        "k<sub>n</sub> (N/m)", "N", "m-dot (kg/s)", "&lang;v&rang; (m/s)", "&beta; (%)", "m-dot error (%)",
+        "&lang;v&rang; error (%)", "&beta; error (%)", "run time (s)", "compile (s)", "reference time / run time"]
+    replicas = int(ref.get("replicas", 1) or 1)
+    pooled = (f" Each setting's {replicas} replicas (each its own bed) are pooled; the interval in brackets is 90 % "
+              "from the replicas (their within-run errors, widened where the beds scatter beyond them)."
+              if replicas > 1 else "")
+    return (soft_findings(table)
+            + f"<p>The smooth channel at &alpha; = {ref['angle']:g} deg ({int(ref['free_particles'])} beads): the "
             f"reference k<sub>n</sub> = {ref['k_n']:g} N/m, N = {ref['N']:g} (the paper's: 10<sup>5</sup> N/m, N = 50), "
-            f"then N = 15 at decreasing k<sub>n</sub>. Errors are 100 (|q| / |q<sub>ref</sub>| - 1), positive when "
-            "the run's magnitude is larger; &plusmn; one standard error from both runs' Flyvbjerg-Petersen errors. "
-            f"The softest run (k<sub>n</sub> = {softest['k_n']:g} N/m) costs {softest['run_seconds']:.1f} s against the "
-            f"reference's {ref['run_seconds']:.1f} s; its m-dot is off by {softest['mass_flow_rate_error']:+.1f} %, "
-            f"&lang;v&rang; by {softest['v_mean_error']:+.1f} %, &beta; by {softest['beta_error']:+.1f} % (the paper: "
-            "m-dot nearly double, &beta; +38 %, &lang;v&rang; +27 %, and &beta; = 60 % at the exit).</p>"
-            + _table(head, rows + paper, left=0) + _bed_status(table))
+            f"then N = 15 at decreasing k<sub>n</sub>; each friction model against its own reference. Errors are "
+            "100 (|q| / |q<sub>ref</sub>| - 1), positive when the run's magnitude is larger; &plusmn; one standard "
+            f"error from both sides' Flyvbjerg-Petersen errors.{pooled} "
+            f"The softest run of the paper's model (k<sub>n</sub> = {softest['k_n']:g} N/m) costs "
+            f"{softest['run_seconds']:.1f} s against the reference's {ref['run_seconds']:.1f} s; its m-dot is off by "
+            f"{softest['mass_flow_rate_error']:+.1f} %, &lang;v&rang; by {softest['v_mean_error']:+.1f} %, &beta; by "
+            f"{softest['beta_error']:+.1f} % (the paper: m-dot nearly double, &beta; +38 %, &lang;v&rang; +27 %, and "
+            "&beta; = 60 % at the exit).</p>"
+            + _table(head, rows + paper, left=0) + resolution_table(table) + _bed_status(table))
 
 
 def _bed_status(table: pd.DataFrame) -> str:
@@ -226,27 +351,44 @@ def _bed_status(table: pd.DataFrame) -> str:
 
 
 def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
-    """Fig. 11's numbers: the scale factor and the scaled centreline beta at each height; the paper's 43 % scaled
-    the same way with its own errors."""
+    """Fig. 11's numbers from the measured errors of the softest run of the paper's model: the scale factor and the
+    scaled centreline beta at each height, the paper's 43 % at the midpoint scaled by them (with the range their
+    intervals give), and, labelled as the paper's, the same with its own 38 % / 27 %."""
     from granval.comparison.soft import free_fall_scale, scaled_curtain
-    if table is None or not len(table[~table["reference"]]):
+    if table is None or not len(_runs_of(table)):
         return "<p class=note>No Fig. 11 here: it needs the soft-particle study's errors.</p>"
-    worst = table[~table["reference"]].sort_values("k_n").iloc[0]
-    sc = scaled_curtain(stats, worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0)
+    runs = _paper_model(_runs_of(table))
+    worst = (runs if len(runs) else _runs_of(table)).sort_values("k_n").iloc[0]
+    e_beta, e_v = worst["beta_error"] / 100.0, worst["v_mean_error"] / 100.0
+    sc = scaled_curtain(stats, e_beta, e_v)
     slit = stats["setting"]["slit_y"]
     rows = [[f"{(h['y'] - slit) * MM:.2f}", f"{h['factor']:.3f}", _num(100 * h["beta_centre"], "{:.1f}"),
              _num(100 * h["scaled_centre"], "{:.1f}")] for h in sc["heights"]]
-    paper_factor = float(free_fall_scale(0.0381, sc["v0"], PAPER_SOFT["beta"], PAPER_SOFT["v_mean"]))
-    return (f"<p>The paper assumes the curtain's beads carry the channel's softest-case errors at the exit "
-            f"(its 38 % for &beta;, 27 % for &lang;v&rang;) and the beads then fall freely: each column keeps "
-            "its flux &beta; v, so below the exit &beta;<sub>c</sub>/&beta; = [1/((1+e<sub>&beta;</sub>)(1+e<sub>v</sub>))] "
-            "(v<sub>0</sub>&sup2; + 2gh)<sup>1/2</sup> / (v<sub>0</sub>&sup2;/(1+e<sub>v</sub>)&sup2; + 2gh)<sup>1/2</sup>, "
-            "h the drop below the exit row. "
-            f"Here with the measured errors of the softest run (k<sub>n</sub> = {worst['k_n']:g} N/m): e<sub>&beta;</sub> = "
-            f"{worst['beta_error']:+.1f} %, e<sub>v</sub> = {worst['v_mean_error']:+.1f} %, v<sub>0</sub> = "
-            f"{sc['v0']:.3g} m/s at the top row. The paper's 43 % at y = -38.1 mm scaled the same way with its own "
-            f"errors (and this v<sub>0</sub>) becomes {100 * 0.43 * paper_factor:.1f} %, near the experiment's "
-            "21 &plusmn; 2 %, which is the paper's point.</p>"
+    drop, v0, mid = -PAPER["midpoint_y"], sc["v0"], PAPER["beta_midpoint"]
+    measured = 100 * mid * float(free_fall_scale(drop, v0, e_beta, e_v))
+    bounds = []
+    for end in ("hi", "lo"):        # larger errors, smaller factor: the interval's ends give the range
+        if f"beta_error_{end}" in worst and np.isfinite(worst[f"beta_error_{end}"]):
+            bounds.append(100 * mid * float(free_fall_scale(drop, v0, worst[f"beta_error_{end}"] / 100.0,
+                                                            worst[f"v_mean_error_{end}"] / 100.0)))
+    span = f" ({bounds[0]:.1f} to {bounds[1]:.1f} % over the errors' 90 % intervals)" if len(bounds) == 2 else ""
+    papers = 100 * mid * float(free_fall_scale(drop, v0, PAPER_SOFT["beta"], PAPER_SOFT["v_mean"]))
+    experiment, err = 100 * EXPERIMENT["beta"], 100 * EXPERIMENT["beta_err"]
+    share = (100 * mid - measured) / (100 * mid - experiment)
+    reaches = min(bounds or [measured]) <= experiment + err
+    verdict = ("reaches the experiment's band: the measured softening can account for the gap, as the paper says"
+               if reaches else f"stays above the experiment's {experiment:.0f} &plusmn; {err:.0f} %: the measured "
+               f"softening accounts for {100 * share:.0f} % of the gap between the paper's 43 % and the experiment, "
+               "so the measurements do not support the paper's conclusion that the beads' softness explains it")
+    return (f"<p>The paper assumes the curtain's beads carry the channel's softest-case errors at the exit and then "
+            "fall freely: each column keeps its flux &beta; v, so below the exit &beta;<sub>c</sub>/&beta; = "
+            "[1/((1+e<sub>&beta;</sub>)(1+e<sub>v</sub>))] (v<sub>0</sub>&sup2; + 2gh)<sup>1/2</sup> / "
+            "(v<sub>0</sub>&sup2;/(1+e<sub>v</sub>)&sup2; + 2gh)<sup>1/2</sup>, h the drop below the exit row. "
+            f"<b>With the measured errors</b> of the softest run of the paper's model (k<sub>n</sub> = {worst['k_n']:g} "
+            f"N/m, N = {worst['N']:g}): e<sub>&beta;</sub> = {100 * e_beta:+.1f} %, e<sub>v</sub> = {100 * e_v:+.1f} %, "
+            f"v<sub>0</sub> = {v0:.3g} m/s at the curtain's top row, the paper's 43 % at y = -38.1 mm becomes "
+            f"<b>{measured:.1f} %</b>{span}, which {verdict}. With the paper's own errors (38 % and 27 %, the paper's, "
+            f"not measured here) it becomes {papers:.1f} %, near the experiment's 21 &plusmn; 2 %.</p>"
             + _table(["y (mm)", "scale factor", "centreline &beta; (%)", "scaled centreline &beta; (%)"], rows, left=0))
 
 
@@ -263,6 +405,7 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
         f"<p class=sub>Goetsch &amp; Regele (2015), the curtain of Wagner et al. (2012), preset <b>{_esc(preset)}</b>; "
         f"granval {_esc(__version__)}; generated {datetime.date.today().isoformat()}.<br>"
         f"{provenance([(None, stats)])}.</p>",
+        soft_findings(soft),       # where Fig. 10's measurements disagree with the paper: the first lines
         "<h2>The paper's statements and this run's numbers</h2>",
         _table(["quantity", "the paper (DEM, k<sub>n</sub> = 32 N/m, N = 15)", "the experiment (Wagner et al. 2012)",
                 f"this run ({_esc(preset)})"], claims(stats), left=4),
