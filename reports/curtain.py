@@ -374,6 +374,10 @@ def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
     span = f" ({bounds[0]:.1f} to {bounds[1]:.1f} % over the errors' 90 % intervals)" if len(bounds) == 2 else ""
     papers = 100 * mid * float(free_fall_scale(drop, v0, PAPER_SOFT["beta"], PAPER_SOFT["v_mean"]))
     experiment, err = 100 * EXPERIMENT["beta"], 100 * EXPERIMENT["beta_err"]
+    ref = table[table["reference"]].iloc[0]
+    caveat = ("" if ref["k_n"] >= 1e5 and ref["N"] >= 50 else
+              f" (this preset's reference, k<sub>n</sub> = {ref['k_n']:g} N/m, N = {ref['N']:g}, is not the paper's: "
+              "the quick and paper presets' ladders measure it)")
     share = (100 * mid - measured) / (100 * mid - experiment)
     reaches = min(bounds or [measured]) <= experiment + err
     verdict = ("reaches the experiment's band: the measured softening can account for the gap, as the paper says"
@@ -387,7 +391,7 @@ def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
             f"<b>With the measured errors</b> of the softest run of the paper's model (k<sub>n</sub> = {worst['k_n']:g} "
             f"N/m, N = {worst['N']:g}): e<sub>&beta;</sub> = {100 * e_beta:+.1f} %, e<sub>v</sub> = {100 * e_v:+.1f} %, "
             f"v<sub>0</sub> = {v0:.3g} m/s at the curtain's top row, the paper's 43 % at y = -38.1 mm becomes "
-            f"<b>{measured:.1f} %</b>{span}, which {verdict}. With the paper's own errors (38 % and 27 %, the paper's, "
+            f"<b>{measured:.1f} %</b>{span}, which {verdict}{caveat}. With the paper's own errors (38 % and 27 %, the paper's, "
             f"not measured here) it becomes {papers:.1f} %, near the experiment's 21 &plusmn; 2 %.</p>"
             + _table(["y (mm)", "scale factor", "centreline &beta; (%)", "scaled centreline &beta; (%)"], rows, left=0))
 
