@@ -11,6 +11,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from granval.claim import ClaimError
 from granval.limits import MemoryLimitError
 from granval.scene import SceneError, load_scene
 from granval.schema import TANGENTIAL_MODELS, VARIANTS
@@ -26,6 +27,8 @@ def _plan(args) -> int:
     if threads is None:
         import numba
         threads = numba.config.NUMBA_NUM_THREADS   # what a run started now would use
+    # work no machine can do is refused as `granval run` refuses it (the frames, the bytes, the dt)
+    _check_work(scene, Path("RUN.h5"), args, args.engine)
     # the cost first: a bad --bench is refused before anything is printed
     cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
                       bench=Path(args.bench) if args.bench else None)
@@ -42,6 +45,10 @@ def _plan(args) -> int:
     print(f"  stability limit of the stiffest contact: {ts.stability_limit:.6e} s "
           f"(dt is {ts.dt / ts.stability_limit:.3f} of it)")
     print(f"  {ts.frames} frames of {ts.steps_per_frame} steps: {ts.total_steps} steps")
+    from granval.limits import free_space, human, output_files
+    files = output_files(scene, Path("RUN.h5"), engine=args.engine)
+    print(f"  output of a {args.engine} run: about {human(sum(b for _, b in files))} at once ("
+          + ", ".join(f"{p.name} {human(b)}" for p, b in files) + f"); {human(free_space(Path('.')))} free here")
     from granval.limits import available_memory, human, run_bytes
     available, source = available_memory()
     needed = run_bytes(scene)
@@ -89,6 +96,9 @@ def _run(args) -> int:
     from granval.solver.guards import check_initial_overlaps, impact_warnings
     from granval.physics import time_step
     time_step(scene)               # an unusable dt is refused before the bed settles
+    if args.stiffness is None and args.steps_per_collision is None and args.restitution is None \
+            and args.duration is None:
+        _check_work(scene, out, args, args.engine)   # as is work no machine can do (checked again below)
     if args.engine == "liggghts":
         from granval.liggghts_inputs.runner import find_liggghts, launcher_command
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
@@ -122,6 +132,7 @@ def _run(args) -> int:
     from granval.solver import checkpoint as ckpt
     from granval.solver.engine import SimulationError, run_scene
     time_step(scene)               # a refused dt stops both engines before anything is written
+    _check_work(scene, out, args, args.engine)   # so do a dt lowered far below tau/N and a disk that is too small
     if args.engine == "numba":
         from granval.limits import check_run_memory
         check_run_memory(scene)    # as does a run whose arrays would not fit
@@ -131,6 +142,7 @@ def _run(args) -> int:
         for text in fast:
             print(f"granval: warning: {text}", file=sys.stderr)
     if args.engine == "numba":
+        _watch_rate(scene, out)    # after its first minute a run says if it runs 3x off the plan's time
         try:
             meta = run_scene(scene, out, progress=not args.quiet, scene_path=str(args.scene),
                              checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
@@ -349,6 +361,12 @@ def _matrix(args) -> int:
     return 0
 
 
+def _outputs(args) -> list[Path]:
+    """The files a command writes that it names (--out, --json): claimed before its work starts."""
+    return [Path(value) for value in (getattr(args, "out", None), getattr(args, "json", None))
+            if isinstance(value, str) and value and not Path(value).is_dir()]
+
+
 def _check_writable(out: Path):
     parent = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
@@ -397,6 +415,41 @@ RESTITUTION = _number(float, lo=0.0, lo_open=True, hi=1.0)
 FRACTION = _number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True)
 
 
+def _watch_rate(scene, out: Path):
+    """Hold a Numba run to its plan (studies/cost.py, watch_rate): its progress is the frame log's length."""
+    import numba
+
+    from granval.physics import time_step
+    from granval.studies.cost import run_seconds, watch_rate
+    try:
+        planned = run_seconds(scene, engine="numba", threads=numba.config.NUMBA_NUM_THREADS)
+    except SceneError:             # a default bench CSV that is not one: no plan to hold the run to
+        return None
+    log, record = out.with_name(out.name + ".frames"), 56 + 84 * scene.particles.count   # checkpoint.FrameLog
+
+    def progress():
+        try:
+            return log.stat().st_size // record
+        except FileNotFoundError:
+            return None
+    return watch_rate(progress, planned, time_step(scene).frames + 1, say=lambda line: print(line, file=sys.stderr))
+
+
+def _work_options(parser):
+    """The checks of a run's work before it starts (granval/limits.py, check_work), and how to skip them."""
+    parser.add_argument("--allow-small-dt", action="store_true",
+                        help="run even if [time] output_interval forces dt more than 10x below tau/N")
+    parser.add_argument("--no-disk-check", action="store_true",
+                        help="run even if the output and scratch files would not fit the free disk space")
+
+
+def _check_work(scene, out: Path, args, engine: str):
+    from granval.limits import check_work
+    checkpointing = bool(getattr(args, "checkpoint_frames", 0)) or bool(getattr(args, "checkpoint_seconds", 60.0))
+    check_work(scene, out, engine=engine, checkpointing=checkpointing, allow_small_dt=args.allow_small_dt,
+               disk_check=not args.no_disk_check)
+
+
 def _bed_options(parser):
     """The scene and the options that choose its bed, shared by `run` and `settle` (a run's bed is settled so)."""
     parser.add_argument("scene")
@@ -428,6 +481,7 @@ def main(argv=None) -> int:
     plan.add_argument("--cost-only", action="store_true", help="print only the cost (make paper prints it first)")
     plan.add_argument("--accuracy", metavar="CHEAPEST.csv", help="cheapest-within-5.csv (make softening "
                       "PRESET=flow): print the cheapest k_n and N within 5 %% and its hours per simulated second")
+    _work_options(plan)
     plan.set_defaults(func=_plan)
     run = sub.add_parser("run", help="run a scene in one engine and write an H5MD trajectory")
     _bed_options(run)
@@ -444,6 +498,7 @@ def main(argv=None) -> int:
     run.add_argument("--checkpoint-frames", type=_number(int, lo=0), default=0, metavar="K",
                      help="also checkpoint every K stored frames (default 0 = off); liggghts: a restart file "
                           "every K frames instead")
+    _work_options(run)
     run.add_argument("--fresh", action="store_true",
                      help="start over even if a checkpoint (liggghts: restart file) of this scene exists (default: "
                           "resume from it)")
@@ -533,7 +588,12 @@ def main(argv=None) -> int:
     # warnings (e.g. a contact stretched beyond the linear law) as one plain line, not a source location
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"
     try:
-        return args.func(args)
+        from granval.claim import claimed
+        with claimed(*_outputs(args)):   # one writer per output: a second is refused here, before any work
+            return args.func(args)
+    except ClaimError as err:
+        print(f"granval: error: {err}", file=sys.stderr)
+        return 2
     except (SceneError, MemoryLimitError) as err:
         # one line, always: LIGGGHTS' ERROR lines joined after the reason
         print(f"granval: error: {'; '.join(line.strip() for line in str(err).splitlines() if line.strip())}",

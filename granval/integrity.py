@@ -88,15 +88,19 @@ def _running(pid: int) -> bool:
 def written_whole(path, *, keep_suffix: bool = False, per_process: bool = False):
     """Yield a partial name next to `path` (`partial_name`) that is renamed onto `path` when the block ends, and
     removed if it fails: a full disk or a file-size limit leaves no half-written file and the earlier `path`
-    untouched. The one write-then-rename of the project (the rename is atomic on POSIX)."""
+    untouched. The one write-then-rename of the project (the rename is atomic on POSIX). A shared partial name
+    is claimed for the block (`granval.claim`: another process writing `path` is refused, ClaimError, before the
+    partial is touched); `per_process` partials need no claim, each writer renaming a whole file of its own."""
+    from granval.claim import claimed
     path = Path(path)
     partial = partial_name(path, keep_suffix=keep_suffix, per_process=per_process)
-    try:
-        yield partial
-        os.replace(partial, path)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
+    with claimed(*(() if per_process else (path,))):
+        try:
+            yield partial
+            os.replace(partial, path)
+        except BaseException:
+            partial.unlink(missing_ok=True)
+            raise
 
 
 def check_room(path: Path, needed: float):

@@ -123,3 +123,92 @@ def run_bytes(scene) -> float:
 def check_run_memory(scene, what: str = "the run"):
     """Refuse a Numba run whose arrays would not fit (after command-line overrides changed the model)."""
     check_memory(run_bytes(scene), f"{what} of {scene.particles.count} particles")
+
+
+# --- the work and the disk a run needs, checked before it starts ---------------------------------------------------
+
+SMALL_DT_FACTOR = 10.0     # dt more than this far below tau/N (or [time] dt) only because of output_interval: refused
+# bytes of the files a run writes (granval/trajectory.py's H5MD, granval/xdmf.py, solver/checkpoint.py's frame log,
+# LIGGGHTS' text dump), measured on runs of 1 to 10,000 beads: per stored frame and per bead in a frame
+H5MD_FRAME, H5MD_BEAD_FRAME, H5MD_BEAD = 2600.0, 84.0, 25.0   # the frame's views (/xdmf) and time series; each bead
+XDMF_FRAME = 1000.0                                           # RUN.xdmf: one grid of text per frame
+LOG_FRAME, LOG_BEAD_FRAME = 56.0, 84.0                        # RUN.h5.frames: step, time, 5 energies; 4 vectors
+CHECKPOINT_BEAD = 1200.0                                      # RUN.h5.checkpoint: the State, the list and springs
+DUMP_FRAME, DUMP_BEAD_FRAME = 300.0, 200.0                    # LIGGGHTS' dump: headers; 13 numbers as text a bead
+OVERHEAD = 1.05                                               # chunk indices, Fletcher-32, HDF5's free space
+
+
+def output_files(scene, out, *, engine: str = "numba", checkpointing: bool = True) -> list[tuple[Path, float]]:
+    """(file, bytes) of every file a run of `scene` to `out` writes, scratch files included, all present at once at
+    its end (the frame log or dump beside the H5MD being written from it): from the frames and the bead count."""
+    from granval.physics import time_step
+    out = Path(out)
+    frames = time_step(scene).frames + 1          # the initial state is a frame too
+    n = scene.particles.count
+    files = [(out, OVERHEAD * (4096 + H5MD_BEAD * n + frames * (H5MD_FRAME + H5MD_BEAD_FRAME * n))),
+             (out.with_suffix(".xdmf"), 2000 + frames * XDMF_FRAME)]
+    if engine == "numba":
+        files.append((out.with_name(out.name + ".frames"), frames * (LOG_FRAME + LOG_BEAD_FRAME * n)))
+        if checkpointing:
+            files.append((out.with_name(out.name + ".checkpoint"), 2 * (CHECKPOINT_BEAD * n + 4096)))
+    else:   # the engine's text dump, in RUN.h5.liggghts/ (with restart files) or a scratch folder
+        import tempfile
+        folder = out.with_name(out.name + f".{engine}") if checkpointing else Path(tempfile.gettempdir())
+        files.append((folder / "frames.dump", frames * (DUMP_FRAME + DUMP_BEAD_FRAME * n)))
+        if checkpointing:
+            files.append((folder / "restart", 2 * (CHECKPOINT_BEAD * n + 4096)))
+    return files
+
+
+def free_space(folder: Path) -> int:
+    """Free bytes of the file system holding `folder` (its nearest existing parent)."""
+    import shutil
+    folder = Path(folder).absolute()
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    override = os.environ.get("GRANVAL_DISK_FREE")    # tests: pretend a smaller disk
+    return int(override) if override else shutil.disk_usage(folder).free
+
+
+def small_dt(scene) -> tuple[float, float] | None:
+    """(dt, the dt the scene asks for: tau/N or [time] dt) when output_interval lowers dt more than SMALL_DT_FACTOR
+    below it, else None."""
+    from granval.physics import time_step
+    ts = time_step(scene)
+    wanted = scene.time.dt if scene.time.dt is not None else ts.collision_time / scene.time.steps_per_collision
+    return (ts.dt, wanted) if wanted > SMALL_DT_FACTOR * ts.dt * (1 + 1e-9) else None
+
+
+def check_work(scene, out, *, engine: str = "numba", checkpointing: bool = True, allow_small_dt: bool = False,
+               disk_check: bool = True):
+    """Refuse (SceneError, one line naming the field, the number and the limit) a run whose output_interval forces
+    dt more than SMALL_DT_FACTOR below tau/N (unless `allow_small_dt`), or whose files would not fit the free space
+    of their folders (unless not `disk_check`)."""
+    from granval.physics import time_step
+    from granval.scene import SceneError
+    ts = time_step(scene)
+    files = output_files(scene, out, engine=engine, checkpointing=checkpointing)
+    total = sum(size for _, size in files)
+    what = (f"{ts.frames} frames of {ts.steps_per_frame} step{'s' * (ts.steps_per_frame > 1)} "
+            f"({ts.total_steps:.3g} steps), about {human(total)} of output")
+    lowered = small_dt(scene)
+    if lowered is not None and not allow_small_dt:
+        dt, wanted = lowered
+        name = "tau/N" if scene.time.dt is None else "[time] dt"
+        raise SceneError(f"{scene.source}: [time] output_interval = {scene.time.output_interval:g} s forces dt = "
+                         f"{dt:.3g} s, {wanted / dt:.3g}x below {name} = {wanted:.3g} s (the limit is "
+                         f"{SMALL_DT_FACTOR:g}x): {what}; raise [time] output_interval to at least {wanted:.3g} s, "
+                         "or pass --allow-small-dt")
+    if not disk_check:
+        return
+    by_folder: dict[Path, float] = {}
+    for path, size in files:
+        by_folder[path.parent] = by_folder.get(path.parent, 0.0) + size
+    for folder, size in by_folder.items():
+        free = free_space(folder)
+        if size > free:
+            names = ", ".join(f"{p.name} {human(s)}" for p, s in files if p.parent == folder)
+            raise SceneError(f"{out}: the run writes about {human(size)} into {folder} ({names}; {what}), more "
+                             f"than its {human(free)} free; raise [time] output_interval "
+                             f"(= {scene.time.output_interval:g} s) or shorten [time] duration (= "
+                             f"{scene.time.duration:g} s), free space, or pass --no-disk-check")

@@ -26,13 +26,14 @@ frames as a point cloud for ParaView and VisIt, over per-frame views in /xdmf) t
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from granval import __version__
+from granval import __version__, claim
 from granval.integrity import partial_name
 from granval.limits import check_memory
 from granval.xdmf import write_views
@@ -63,7 +64,13 @@ class TrajectoryWriter:
         self.out = Path(out)
         self.partial = partial_name(self.out)
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.file = h5py.File(self.partial, "w")
+        claim.acquire(self.out)        # one writer of `out` (and of its partial): ClaimError for a second
+        self._claimed = True
+        try:
+            self.file = h5py.File(self.partial, "w")
+        except BaseException:
+            self._release()
+            raise
         n = len(radius)
         self.n = n
         f = self.file
@@ -161,6 +168,12 @@ class TrajectoryWriter:
         self.file.close()
         os.replace(self.partial, self.out)
         os.replace(xdmf_partial, xdmf)
+        self._release()
+
+    def _release(self):
+        if self._claimed:
+            self._claimed = False
+            claim.release(self.out)
 
     def close_incomplete(self, path: str | Path, reason: str):
         """Keep the frames written so far under `path`, marked failed and without `complete` (readers refuse it)."""
@@ -168,6 +181,7 @@ class TrajectoryWriter:
         self.file.attrs["failed"] = reason
         self.file.close()
         os.replace(self.partial, path)
+        self._release()
 
     def abort(self):
         """Drop the partial file; an earlier complete run under the final name is left untouched."""
@@ -175,6 +189,7 @@ class TrajectoryWriter:
             self.file.close()
         finally:
             self.partial.unlink(missing_ok=True)
+            self._release()
 
 
 @dataclass
@@ -205,35 +220,58 @@ class Trajectory:
 def read_trajectory(path: str | Path, frames=None) -> Trajectory:
     """The run at `path`; `frames` (indices, negative from the end) reads only those frames. A file that is not a
     complete run raises ValueError (FileNotFoundError if absent) naming the file and what is wrong with it: not HDF5,
-    an element missing, shapes that do not fit, a chunk failing its Fletcher-32 checksum."""
+    an element missing or damaged (an object header that does not open), shapes that do not fit, a chunk failing
+    its Fletcher-32 checksum."""
     path = Path(path)
-    with _open_run(path) as f:
-        try:
-            g = f["particles/all"]
-            count, n = g["position/value"].shape[:2]
-            pick = slice(None) if frames is None else _frame_indices(path, frames, count)
-            frames = count if frames is None else len(pick)
-            check_memory(frames * n * (3 * 3 * 8 + 4 * 3), f"{path}: reading its {frames} frames of {n} particles")
-            box = g["box"]
-            origin = box["offset" if "offset" in box else "origin"][()]
-            # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
-            edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
-            boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
-            traj = Trajectory(
-                step=g["position/step"][pick], time=g["position/time"][pick], position=g["position/value"][pick],
-                image=g["image/value"][pick], velocity=g["velocity/value"][pick],
-                angular_velocity=g["angular_velocity/value"][pick],
-                kinetic_energy=f["observables/kinetic_energy/value"][pick],
-                radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
-                box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
-                attrs={k: (v.decode() if isinstance(v, bytes) else v)
-                       for k, v in f["parameters/granval"].attrs.items()},
-                observables={name: f[f"observables/{name}/value"][pick] for name in f["observables"]})
-            return _fitting(path, traj)
-        except KeyError as err:
-            raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None
-        except OSError as err:
-            raise ValueError(f"{path}: unreadable run file ({hdf5_reason(err)})") from None
+    with _open_run(path) as f, _damage_named(path):
+        g = f["particles/all"]
+        count, n = g["position/value"].shape[:2]
+        pick = slice(None) if frames is None else _frame_indices(path, frames, count)
+        frames = count if frames is None else len(pick)
+        check_memory(frames * n * (3 * 3 * 8 + 4 * 3), f"{path}: reading its {frames} frames of {n} particles")
+        box = g["box"]
+        origin = box["offset" if "offset" in box else "origin"][()]
+        # H5MD's time-dependent edges (this writer) or a fixed dataset (files written before the units)
+        edges = box["edges/value"][0] if isinstance(box["edges"], h5py.Group) else box["edges"][()]
+        boundary = [b.decode() if isinstance(b, bytes) else str(b) for b in box.attrs["boundary"]]
+        traj = Trajectory(
+            step=g["position/step"][pick], time=g["position/time"][pick], position=g["position/value"][pick],
+            image=g["image/value"][pick], velocity=g["velocity/value"][pick],
+            angular_velocity=g["angular_velocity/value"][pick],
+            kinetic_energy=f["observables/kinetic_energy/value"][pick],
+            radius=g["radius"][()], mass=g["mass"][()], fixed=g["fixed"][()].astype(bool),
+            box_lo=origin, box_hi=origin + edges, periodic=tuple(b == "periodic" for b in boundary),
+            attrs={k: (v.decode() if isinstance(v, bytes) else v)
+                   for k, v in f["parameters/granval"].attrs.items()},
+            observables={name: f[f"observables/{name}/value"][pick] for name in f["observables"]})
+        return _fitting(path, traj)
+
+
+@contextmanager
+def _damage_named(path: Path):
+    """Any failure of reading a run's structure as one ValueError naming the file: a missing element (KeyError),
+    a damaged object header, attribute or chunk (h5py raises OSError, KeyError, RuntimeError, TypeError ...)."""
+    try:
+        yield
+    except ValueError as err:              # ours (named already: shapes, frames, memory) or h5py's
+        if str(path) in str(err):
+            raise
+        raise ValueError(f"{path}: damaged run file ({_one_line(hdf5_reason(err))})") from None
+    except KeyError as err:
+        reason = _missing(err)
+        kind = "damaged run file" if "header" in reason or "signature" in reason or "checksum" in reason \
+            else "not a complete granval run"
+        raise ValueError(f"{path}: {kind} ({_one_line(reason)})") from None
+    except OSError as err:
+        raise ValueError(f"{path}: unreadable run file ({_one_line(hdf5_reason(err))})") from None
+    except (RuntimeError, TypeError, IndexError, AttributeError, UnicodeDecodeError, OverflowError,
+            MemoryError) as err:
+        raise ValueError(f"{path}: damaged run file ({type(err).__name__}: {_one_line(hdf5_reason(err))})") \
+            from None
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
 def _fitting(path: Path, traj: Trajectory) -> Trajectory:
@@ -242,7 +280,9 @@ def _fitting(path: Path, traj: Trajectory) -> Trajectory:
     per_particle = (traj.position, traj.velocity, traj.angular_velocity, traj.image)
     fits = (all(a.shape == (frames, n, 3) for a in per_particle)
             and traj.step.shape == traj.time.shape == traj.kinetic_energy.shape == (frames,)
-            and traj.radius.shape == traj.mass.shape == traj.fixed.shape == (n,))
+            and traj.radius.shape == traj.mass.shape == traj.fixed.shape == (n,)
+            and all(np.shape(v) == (frames,) for v in traj.observables.values())
+            and np.shape(traj.box_lo) == np.shape(traj.box_hi) == (3,) and len(traj.periodic) == 3)
     if not fits:
         raise ValueError(f"{path}: not a complete granval run (its elements' shapes do not fit together)")
     return traj
@@ -251,15 +291,13 @@ def _fitting(path: Path, traj: Trajectory) -> Trajectory:
 def trajectory_frames(path: str | Path) -> int:
     """How many frames the run at `path` holds (checked as read_trajectory checks it)."""
     path = Path(path)
-    with _open_run(path) as f:
-        try:
-            return int(f["particles/all/position/value"].shape[0])
-        except KeyError as err:
-            raise ValueError(f"{path}: not a complete granval run ({_missing(err)})") from None
+    with _open_run(path) as f, _damage_named(path):
+        return int(f["particles/all/position/value"].shape[0])
 
 
 def _open_run(path: Path) -> h5py.File:
-    """The run opened for reading; a missing, non-HDF5 or unfinished file refused in one line naming it."""
+    """The run opened for reading; a missing, non-HDF5, unfinished or structurally damaged file refused in one
+    line naming it: every required object must open (its header read), besides the chunks' checksums."""
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such trajectory file")
     if path.is_dir():
@@ -268,8 +306,18 @@ def _open_run(path: Path) -> h5py.File:
         f = h5py.File(path, "r")
     except OSError as err:
         raise ValueError(f"{path}: not a run: not an HDF5 file granval can open ({hdf5_reason(err)})") from None
-    missing = [name for name in REQUIRED if name not in f]
-    complete = f.attrs.get("complete", False)
+    except Exception as err:  # noqa: BLE001 (h5py on a damaged superblock: RuntimeError, ...)
+        raise ValueError(f"{path}: not a run: not an HDF5 file granval can open "
+                         f"({type(err).__name__}: {_one_line(hdf5_reason(err))})") from None
+    try:
+        with _damage_named(path):
+            missing = [name for name in REQUIRED if name not in f]
+            complete = f.attrs.get("complete", False)
+            if not missing:
+                check_objects(f)
+    except BaseException:
+        f.close()
+        raise
     if missing or not complete:
         f.close()
         if missing:
@@ -277,6 +325,20 @@ def _open_run(path: Path) -> h5py.File:
                              "layout of granval/trajectory.py)")
         raise ValueError(f"{path}: the trajectory is incomplete (the run that wrote it did not finish)")
     return f
+
+
+def check_objects(f: h5py.File):
+    """Open every object of the file, its header and attributes (and a dataset's shape and type): a damaged object
+    header raises here (h5py: KeyError, OSError, RuntimeError, ...), wherever it is, not later mid-analysis. Cheap:
+    headers only, no data."""
+    def touch(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            obj.shape, obj.dtype, obj.chunks   # noqa: B018
+        dict(obj.attrs)
+    dict(f.attrs)
+    for name in REQUIRED:
+        touch(name, f[name])
+    f.visititems(touch)
 
 
 def hdf5_reason(err) -> str:

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.claim import claimed
 from granval.effects import effects_of
 from granval.integrity import DamagedFileWarning, check_room
 from granval.physics import INERTIA_FACTOR, particle_masses, time_step
@@ -266,7 +267,19 @@ def run_liggghts(scene: Scene, out, *, progress: bool = True, scene_path: str = 
     `attrs` are stored with the run's own attributes (the settled bed's facts). `run_seconds` is LIGGGHTS' own loop
     time; `compile_seconds` is 0 (compiled ahead of time: its start-up is `setup_s`, the whole process `process_s`).
     `launcher`: the MPI launcher template for ranks > 1 (`launcher_command`).
+    The run claims `out` first (`granval.claim`): a second writer of it, and of `restart_folder(out)`, is refused
+    with ClaimError before anything is rendered.
     """
+    with claimed(out):
+        return _run_claimed(scene, Path(out), progress=progress, scene_path=scene_path, ranks=ranks,
+                            keep_folder=keep_folder, checkpoint_frames=checkpoint_frames,
+                            checkpoint_seconds=checkpoint_seconds, resume=resume, say=say, attrs=attrs,
+                            launcher=launcher)
+
+
+def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, ranks, keep_folder, checkpoint_frames,
+                 checkpoint_seconds, resume, say, attrs, launcher) -> dict:
+    """run_liggghts' work, under the claim on `out`."""
     if ranks < 1:
         raise LiggghtsError(f"--np {ranks}: the number of MPI ranks must be >= 1")
     binary = find_liggghts()

@@ -37,8 +37,8 @@ def save_state(path: Path, state: dict, attrs: dict):
         for key, value in attrs.items():
             f.attrs[key] = value
         f.attrs["sha256"] = _bed_digest(state)
-    try:
-        with written_whole(path) as partial:
+    try:   # per process: two runs settling one bed at once each rename a whole copy of it (the same bed)
+        with written_whole(path, per_process=True) as partial:
             partial.write_bytes(image.getbuffer())
     except OSError as err:
         raise OSError(err.errno, err.strerror, str(path)) from None

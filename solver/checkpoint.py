@@ -109,7 +109,19 @@ def load_checkpoint(path: Path):
 
 
 def restore_state(state, arrays: dict, meta: dict):
-    """Overwrite a freshly built State with a checkpoint's arrays (same shapes, same dtypes)."""
+    """Overwrite a freshly built State with a checkpoint's arrays; ValueError naming the first array whose shape or
+    dtype is not the fresh State's (a checkpoint of another scene or layout, or a damaged one)."""
+    for name in STATE_ARRAYS:
+        fresh, stored = np.asarray(getattr(state, name)), np.asarray(arrays[name])
+        if fresh.shape != stored.shape or fresh.dtype != stored.dtype:
+            raise ValueError(f"its array {name} is {stored.dtype}{stored.shape}, the run's is {fresh.dtype}"
+                             f"{fresh.shape}")
+    for name, fresh in zip(NBR_ARRAYS, state.nbr):
+        stored = np.asarray(arrays[name])
+        if stored.ndim != np.ndim(fresh) or stored.dtype != np.asarray(fresh).dtype or \
+                (name == "nbr_start" and stored.shape != np.shape(fresh)):
+            raise ValueError(f"its array {name} is {stored.dtype}{stored.shape}, the run's is "
+                             f"{np.asarray(fresh).dtype} of {np.ndim(fresh)} dimensions")
     for name in STATE_ARRAYS:
         setattr(state, name, np.ascontiguousarray(arrays[name]))
     state.nbr = tuple(np.ascontiguousarray(arrays[name]) for name in NBR_ARRAYS)

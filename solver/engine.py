@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from granval import __version__
+from granval.claim import claimed
 from granval.effects import Effects, effects_of
 from granval.integrity import DamagedFile, DamagedFileWarning, check_room, remove_with_partials, set_aside
 from granval.physics import INERTIA_FACTOR, TimeStep, particle_masses, time_step
@@ -403,8 +404,19 @@ def run_scene(scene: Scene, out, *, progress: bool = True, scene_path: str = "",
     own attributes (the settled bed's facts, `protocol.bed_attrs`).
     The returned and stored `run_seconds` time the frame loop only: the kernels are compiled (or loaded from the
     cache) and warmed on a copy of the state first, and that is `compile_seconds` (`warm_up`).
+    The run claims `out` first (`granval.claim`): a second writer of it, and of its frame log and checkpoint, is
+    refused with ClaimError before anything is touched.
     """
     out = Path(out)
+    with claimed(out):
+        return _run_claimed(scene, out, progress=progress, scene_path=scene_path,
+                            checkpoint_frames=checkpoint_frames, checkpoint_seconds=checkpoint_seconds,
+                            resume=resume, check_overlaps=check_overlaps, say=say, attrs=attrs)
+
+
+def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_frames, checkpoint_seconds, resume,
+                 check_overlaps, say, attrs) -> dict:
+    """run_scene's work, under the claim on `out`."""
     checkpointing = bool(checkpoint_frames) or bool(checkpoint_seconds)
     t0 = wallclock.perf_counter()
     model = build_model(scene)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import os
 import resource
 import statistics
@@ -288,6 +289,64 @@ def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 
     return result
 
 
+# --- what a step and a stored frame cost beyond the particle-steps (the plan's fixed costs, studies/cost.py) ------
+
+COST_ROWS = ("step-cost", "frame-cost")   # wall_s / steps: seconds per step; seconds per stored frame at `particles`
+
+
+def lattice_scene(count: int, *, steps_per_frame: int, frames: int, dt: float = 1.0e-6) -> Scene:
+    """`count` beads of 3 mm on a cubic lattice 1.2 D apart above a floor, falling (the switches of
+    scenes/bounce.toml: history friction, one plane, gravity), `frames` frames of `steps_per_frame` steps of dt."""
+    from granval.scene import parse_scene
+    side = max(1, int(math.ceil(count ** (1.0 / 3.0))))
+    lines = ["[material]", "density = 2600.0", "restitution = 0.97", "friction = 0.092", "[contact]",
+             "normal_stiffness = 1.0e5", 'tangential = "history"', "[time]", f"dt = {dt!r}",
+             f"output_interval = {steps_per_frame * dt!r}", f"duration = {frames * steps_per_frame * dt!r}",
+             "[gravity]", "acceleration = [0.0, -9.81, 0.0]",
+             "[[walls.plane]]", "point = [0.0, 0.0, 0.0]", "normal = [0.0, 1.0, 0.0]"]
+    for k in range(count):
+        i, j, m = k % side, (k // side) % side, k // (side * side)
+        lines += ["[[particles]]", f"position = [{0.0036 * i!r}, {0.0020 + 0.0036 * m!r}, {0.0036 * j!r}]",
+                  "radius = 0.0015"]
+    return parse_scene("\n".join(lines) + "\n", f"lattice-{count}.toml")
+
+
+def cost_rows(*, steps: int = 20000, frames: int = 2000, counts=(4, 1000), repeats: int = 3) -> list[dict]:
+    """The Numba engine's fixed cost of a step (4 beads: the loop, the guards, the list's checks) and the cost of a
+    stored frame at each bead count (the frame's energies, its record in the frame log, its share of the H5MD
+    written at the end): a run of `frames` frames against the same steps advanced without frames (medians)."""
+    from granval.solver.engine import advance, build_model, initial_state, run_scene
+    import numba
+    rows = []
+    threads = numba.config.NUMBA_NUM_THREADS
+    for count in counts:
+        n_steps = steps if count <= 10 else max(frames, steps // 20)
+        scene = lattice_scene(count, steps_per_frame=max(1, n_steps // frames), frames=min(frames, n_steps))
+        model = build_model(scene)
+        bare, framed = [], []
+        with tempfile.TemporaryDirectory(prefix="granval-bench-") as tmp:
+            for r in range(repeats):
+                state = initial_state(model)
+                advance(model, state, 2)
+                t0 = wallclock.perf_counter()
+                advance(model, state, model.timestep.total_steps)
+                bare.append(wallclock.perf_counter() - t0)
+                t0 = wallclock.perf_counter()
+                meta = run_scene(scene, Path(tmp) / f"run{r}.h5", progress=False, say=lambda *a: None)
+                framed.append(wallclock.perf_counter() - t0 - meta["compile_seconds"])
+        ts = model.timestep
+        step_s, run_s = statistics.median(bare), statistics.median(framed)
+        if count <= 10:
+            rows.append(dict(scene="step-cost", engine="numba", workers=threads, particles=count,
+                             steps=ts.total_steps, wall_s=step_s, particle_steps_per_s=count * ts.total_steps / step_s,
+                             repeats=repeats, note=f"seconds per step: {step_s / ts.total_steps:.3g}"))
+        extra = max(run_s - step_s, 0.0)
+        rows.append(dict(scene="frame-cost", engine="numba", workers=threads, particles=count, steps=ts.frames + 1,
+                         wall_s=extra, particle_steps_per_s=count * ts.total_steps / run_s, repeats=repeats,
+                         note=f"seconds per stored frame of {count} beads: {extra / (ts.frames + 1):.3g}"))
+    return rows
+
+
 # --- the whole bench -----------------------------------------------------------------------------------------
 
 def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Path("runs/bench/states"),
@@ -348,6 +407,8 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
             rows.append(dict(scene=key, engine="numba", workers=1, particles=scenes[name].particles.count, steps=1,
                              wall_s=seconds, particle_steps_per_s=scenes[name].particles.count / seconds,
                              repeats=1, note="seconds per step of this part"))
+    # what a step and a stored frame cost beyond the particle-steps (granval plan's fixed costs)
+    rows += cost_rows(steps=2000 if quick else 20000, frames=200 if quick else 2000, repeats=repeats)
     # compile time and memory
     for cold in ((False,) if quick else (True, False)):  # quick: no cold compile (a minute or more)
         info = start_up(cache, 1000 if quick else 10000, cold, quick)

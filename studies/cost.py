@@ -12,6 +12,12 @@ static, history or frictionless (mu = 0); failing that the same kind with anothe
 kind. Without a row of that worker count the nearest measured count is scaled linearly (ideal scaling: the time is
 then a lower bound). Without a bench CSV the rate is the nominal 5 M particle-steps/s per worker that the LIGGGHTS
 checkpoint cadence assumes, labelled as such.
+
+A step and a stored frame cost more than their particle-steps: each step has a fixed cost (the loop, the guards,
+the list's checks: what a 4-bead run is made of) and each frame its energies, its record and its share of the
+H5MD. The bench measures both (`step-cost`: seconds per step; `frame-cost`: seconds per frame at its bead count,
+linear in the count between its rows) and the time adds them: particle-steps / rate + steps x step cost + frames x
+frame cost. Without those rows the DEFAULT_STEP_S and DEFAULT_FRAME_S below are used, and said so.
 """
 from __future__ import annotations
 
@@ -24,6 +30,10 @@ from granval.scene import Scene, SceneError
 
 DEFAULT_BENCH = Path("reports/build/bench.csv")
 BENCH_KIND = re.compile(r"^(bed|channel)-(static|history|frictionless)$")
+COST_KIND = ("step-cost", "frame-cost")
+# without a bench's step-cost and frame-cost rows: one core of a 2-core machine, the Numba engine (granval bench)
+DEFAULT_STEP_S = 3.0e-5              # seconds per step of a 4-bead run
+DEFAULT_FRAME_S = (2.0e-3, 5.0e-5)   # seconds per stored frame: fixed, and per bead
 NEEDED = ("scene", "engine", "workers", "particle_steps_per_s")
 
 
@@ -35,6 +45,7 @@ class Stage:
     particles: int
     steps: int         # what the engine steps (settle: at most, the cap)
     kind: str          # the bench scene it resembles: bed-static, channel-history, ...
+    frames: int = 0    # frames stored (settle: none, it keeps the bed only)
 
     @property
     def particle_steps(self) -> int:
@@ -45,9 +56,13 @@ class Stage:
 class Estimate:
     rate: float        # particle-steps per second
     source: str        # which bench row, or the nominal rate, and how it was used
+    step_s: float = 0.0                 # fixed seconds per step
+    frame_s: tuple = (0.0, 0.0)         # seconds per stored frame: fixed, per bead
+    costs: str = ""                     # where step_s and frame_s come from
 
     def seconds(self, stage: Stage) -> float:
-        return stage.particle_steps / self.rate
+        return (stage.particle_steps / self.rate + stage.steps * self.step_s
+                + stage.frames * (self.frame_s[0] + self.frame_s[1] * stage.particles))
 
 
 def _tangential(scene: Scene) -> str:
@@ -64,8 +79,9 @@ def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1
         bed = settling_scene(scene)
         out.append(Stage("settle", "numba", threads, bed.particles.count, time_step(bed).total_steps,
                          f"bed-{_tangential(bed)}"))
+    ts = time_step(scene)
     out.append(Stage("run", engine, threads if engine == "numba" else ranks, scene.particles.count,
-                     time_step(scene).total_steps, f"channel-{_tangential(scene)}"))
+                     ts.total_steps, f"channel-{_tangential(scene)}", ts.frames + 1))
     return out
 
 
@@ -80,7 +96,7 @@ def read_bench(path: Path) -> list[dict]:
                 raise SceneError(f"--bench {path}: not a bench CSV of granval bench: it has no column {missing[0]!r}")
             rows = []
             for k, row in enumerate(reader, start=2):
-                if not BENCH_KIND.match(row["scene"] or ""):
+                if not BENCH_KIND.match(row["scene"] or "") and row["scene"] not in COST_KIND:
                     continue
                 try:
                     row = dict(row, workers=int(row["workers"]), rate=float(row["particle_steps_per_s"]))
@@ -89,6 +105,15 @@ def read_bench(path: Path) -> list[dict]:
                                      f"particle_steps_per_s {row['particle_steps_per_s']!r} must be numbers") from None
                 if not row["rate"] > 0 or row["workers"] < 1:
                     raise SceneError(f"--bench {path}, line {k}: particle_steps_per_s must be > 0 and workers >= 1")
+                if row["scene"] in COST_KIND:
+                    try:
+                        row.update(particles=int(row["particles"]), steps=int(row["steps"]),
+                                   wall_s=float(row["wall_s"]))
+                    except (KeyError, TypeError, ValueError):
+                        raise SceneError(f"--bench {path}, line {k}: a {row['scene']} row needs numbers in "
+                                         "particles, steps and wall_s") from None
+                    if row["steps"] < 1 or not row["wall_s"] >= 0:
+                        raise SceneError(f"--bench {path}, line {k}: steps must be >= 1 and wall_s >= 0")
                 rows.append(row)
     except (OSError, UnicodeDecodeError) as err:
         raise SceneError(f"--bench {path}: cannot be read ({getattr(err, 'strerror', None) or err})") from None
@@ -97,7 +122,36 @@ def read_bench(path: Path) -> list[dict]:
 
 def estimate(stage: Stage, rows: list[dict] | None, where: str = "") -> Estimate:
     """The rate for `stage` from the bench rows (see the module's rule), or the nominal rate without rows."""
+    rate = _rate(stage, [r for r in rows or () if r["scene"] not in COST_KIND], rows is not None, where)
+    step_s, frame_s, costs = fixed_costs(stage, rows, where)
+    return Estimate(rate.rate, rate.source, step_s, frame_s, costs)
+
+
+def fixed_costs(stage: Stage, rows: list[dict] | None, where: str = "") -> tuple[float, tuple, str]:
+    """(seconds per step, (seconds per frame, per bead in a frame), where from): the bench's step-cost and
+    frame-cost rows of the stage's engine (the frame's cost a line through its rows' bead counts), else the
+    defaults, said so."""
+    mine = [r for r in rows or () if r["engine"] == stage.engine]
+    steps = [r["wall_s"] / r["steps"] for r in mine if r["scene"] == "step-cost"]
+    frames = sorted((r["particles"], r["wall_s"] / r["steps"]) for r in mine if r["scene"] == "frame-cost")
+    if not steps or not frames:
+        why = f"no {stage.engine} step-cost and frame-cost rows in {where}" if rows is not None else \
+            f"no bench CSV{where}"
+        return DEFAULT_STEP_S, DEFAULT_FRAME_S, (f"DEFAULT costs of a step and a frame, not measured: {why}; "
+                                                 "`make bench` measures them")
+    if len(frames) == 1 or frames[-1][0] == frames[0][0]:
+        per_bead = 0.0
+        fixed = frames[0][1]
+    else:
+        (n0, s0), (n1, s1) = frames[0], frames[-1]
+        per_bead = max(0.0, (s1 - s0) / (n1 - n0))
+        fixed = max(0.0, s0 - per_bead * n0)
+    return min(steps), (fixed, per_bead), f"step-cost and frame-cost rows of {where}"
+
+
+def _rate(stage: Stage, rows: list[dict], have_rows: bool, where: str) -> Estimate:
     from granval.liggghts_inputs.runner import NOMINAL_RATE
+    rows = rows if have_rows else None
     engine_rows = [r for r in rows or () if r["engine"] == stage.engine]
     if not engine_rows:
         why = f"no {stage.engine} rows in {where}" if rows is not None else f"no bench CSV{where}"
@@ -117,6 +171,8 @@ def estimate(stage: Stage, rows: list[dict] | None, where: str = "") -> Estimate
 
 
 def human_time(seconds: float) -> str:
+    if seconds < 1:
+        return f"{seconds:.2g} s"
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:
@@ -126,14 +182,64 @@ def human_time(seconds: float) -> str:
     return f"{seconds / 86400:.1f} days"
 
 
+def bench_rows(bench: Path | None) -> tuple[list[dict] | None, str]:
+    """(rows, where) of `bench`, or of the default CSV if it exists (else None and where it was looked for)."""
+    path = Path(bench) if bench is not None else DEFAULT_BENCH
+    if bench is not None or path.exists():
+        return read_bench(path), str(path)
+    return None, f" at {path}"
+
+
+def run_seconds(scene: Scene, *, engine: str, threads: int, ranks: int = 1, bench: Path | None = None) -> float:
+    """The planned seconds of the run stage (not the settling): what `watch_rate` holds a run to."""
+    rows, where = bench_rows(bench)
+    run = stages(scene, engine, threads, ranks)[-1]
+    return estimate(run, rows, where).seconds(run)
+
+
+def watch_rate(progress, planned_s: float, total: int, *, after: float = 60.0, factor: float = 3.0, say=print,
+               clock=None, sleep=None):
+    """Start a daemon thread that, `after` seconds, compares the run's progress (`progress()`: units done of
+    `total`, None while it has not started) with the plan's `planned_s` for all of them and says so in one line
+    when the run is more than `factor` times slower or faster; returns the thread (its `.said` holds the line).
+    `clock` and `sleep`: time.monotonic and time.sleep, or a test's."""
+    import threading
+    import time as wallclock
+    clock, sleep = clock or wallclock.monotonic, sleep or wallclock.sleep
+
+    def watch():
+        start = None
+        while start is None:                 # the clock starts with the first unit (after the compile)
+            done = progress()
+            if done is not None and done > 0:
+                start, first = clock(), done
+            else:
+                sleep(0.5)
+        while clock() - start < after:
+            sleep(min(1.0, after / 10))
+        done = progress()
+        if done is None or done <= first:
+            return
+        elapsed = clock() - start
+        expected = planned_s * (done - first) / total
+        ratio = elapsed / expected if expected > 0 else float("inf")
+        if ratio > factor or ratio < 1.0 / factor:
+            left = (total - done) * elapsed / (done - first)
+            thread.said = (f"granval: note: the run is {ratio:.3g}x {'slower' if ratio > 1 else 'faster'} than "
+                           f"planned: {done - first} of {total} frames in {elapsed:.0f} s, the plan expected "
+                           f"{expected:.3g} s; at this rate it ends in about {human_time(left)}")
+            say(thread.said)
+
+    thread = threading.Thread(target=watch, daemon=True, name="granval-rate-watch")
+    thread.said = None
+    thread.start()
+    return thread
+
+
 def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Path | None) -> list[str]:
     """The cost part of `granval plan`: per stage particles x steps, its rate and time, and the total.
     `bench` None: the default CSV if it exists (else the nominal rate); a given path must exist."""
-    path = Path(bench) if bench is not None else DEFAULT_BENCH
-    rows = None
-    where = f" at {path}" if bench is None else ""
-    if bench is not None or path.exists():
-        rows, where = read_bench(path), str(path)
+    rows, where = bench_rows(bench)
     preset = f" at preset {scene.preset}" if scene.preset else ""
     lines = [f"cost of {scene.source}{preset} ({engine}, {threads} thread{'s' * (threads > 1)}"
              + (f", {ranks} rank{'s' * (ranks > 1)}" if engine == "liggghts" else "") + "):"]
@@ -147,6 +253,10 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
                      + (" (the [settle] cap; it stops once the bed is at rest)" if cap else ""))
         lines.append(f"    {cap}~{human_time(est.seconds(stage))} at {est.rate / 1e6:.3g} M particle-steps/s "
                      f"({est.source})")
+        lines.append(f"    with {est.step_s * 1e6:.3g} us a step ({human_time(stage.steps * est.step_s)}) and "
+                     f"{(est.frame_s[0] + est.frame_s[1] * stage.particles) * 1e3:.3g} ms a frame x {stage.frames} "
+                     f"frames ({human_time(stage.frames * (est.frame_s[0] + est.frame_s[1] * stage.particles))}) "
+                     f"({est.costs})")
         total_steps += stage.particle_steps
         total_s += est.seconds(stage)
     cap = "at most " if scene.settle is not None else ""

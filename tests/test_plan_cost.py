@@ -138,3 +138,109 @@ def test_make_paper_prints_the_cost_first(tmp_path):
     assert out.count("(liggghts, 1 thread, 2 ranks)") == 2 and "bench row channel-static, liggghts, 2 ranks" in out
     assert out.count(" days on this machine") == 4          # at these slow rates: days, each
     assert "make paper settles 3 x 3 beds" in out
+
+
+# --- the plan's time against measured runs: particle-steps at the bench's rate, a cost per step and per frame ---
+
+def _measured_bench(tmp_path, lattice_count: int):
+    """A bench CSV measured here and now by granval bench's own functions: the step-cost and frame-cost rows
+    (`cost_rows`) and the particle-step rate of a `lattice_count`-bead lattice at rest (`interleaved_rates`, as the
+    bench measures its bed-* rows; the bench bed itself takes minutes to settle)."""
+    import numba
+
+    from granval.overrides import timed
+    from granval.studies.bench import cost_rows, interleaved_rates, lattice_scene
+    threads = numba.config.NUMBA_NUM_THREADS
+    rows = cost_rows(steps=10000, frames=200, counts=(4, 1000), repeats=1)
+    lattice = lattice_scene(lattice_count, steps_per_frame=100, frames=1)
+    wall, rate, _ = interleaved_rates(timed(lattice, 100), 100, [threads], [], 1)["numba", threads]
+    for kind in ("bed-history", "channel-history"):
+        rows.append(dict(scene=kind, engine="numba", workers=threads, particles=lattice_count, steps=100,
+                         wall_s=wall, particle_steps_per_s=rate, repeats=1, note="the test's lattice"))
+    path = tmp_path / "bench.csv"
+    write_csv(rows, path)
+    return path, threads
+
+
+def _plan_and_run(scene, bench, threads, tmp_path):
+    import time
+
+    from granval.solver.engine import run_scene
+    from granval.studies.cost import run_seconds
+    planned = run_seconds(scene, engine="numba", threads=threads, bench=bench)
+    t0 = time.perf_counter()
+    meta = run_scene(scene, tmp_path / "measured.h5", progress=False, say=lambda *a: None)
+    measured = time.perf_counter() - t0 - meta["compile_seconds"]
+    return planned, measured
+
+
+def test_the_plan_is_within_2x_of_a_run_of_4_beads_and_of_10000(tmp_path, capsys):
+    """A 4-bead run (20,000 steps, 11 frames: the step's fixed cost is its time; particle-steps alone would put it
+    at a few ms) and a 10,000-bead run (200 steps, 5 frames: particle-steps are its time): the plan's time is
+    within 2x of the measured one (the frame loop and the H5MD written at the end; not the compile)."""
+    from granval.studies.bench import lattice_scene
+    from granval.studies.cost import estimate as estimate_of
+    bench, threads = _measured_bench(tmp_path, 10000)
+    ratios = {}
+    for name, scene in (("4 beads", lattice_scene(4, steps_per_frame=2000, frames=10)),
+                        ("10000 beads", lattice_scene(10000, steps_per_frame=40, frames=5))):
+        planned, measured = _plan_and_run(scene, bench, threads, tmp_path)
+        ratios[name] = planned / measured
+        run = stages(scene, "numba", threads)[-1]
+        e = estimate_of(run, read_bench(bench), str(bench))
+        print(f"{name}: planned {planned:.3f} s, measured {measured:.3f} s, ratio {planned / measured:.2f}; "
+              f"particle-steps alone {run.particle_steps / e.rate:.3f} s")
+        assert 0.5 <= planned / measured <= 2.0, (name, planned, measured)
+        if name == "4 beads":          # the old plan (particle-steps alone) was far short: this one is not
+            assert run.particle_steps / e.rate < 0.25 * measured
+    with capsys.disabled():
+        print(f"\nplan / measured: {ratios}")
+
+
+def test_without_cost_rows_the_defaults_are_used_and_said_so(short_scene, tmp_path, capsys):
+    from granval.studies.cost import DEFAULT_FRAME_S, DEFAULT_STEP_S
+    csv_path = tmp_path / "bench.csv"
+    write_csv([dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS], csv_path)
+    scene = load_scene(short_scene, "short")
+    run = stages(scene, "numba", threads=1)[-1]
+    e = estimate(run, read_bench(csv_path), str(csv_path))
+    assert (e.step_s, e.frame_s) == (DEFAULT_STEP_S, DEFAULT_FRAME_S) and "DEFAULT costs" in e.costs
+    assert run.frames == time_step(scene).frames + 1
+    assert e.seconds(run) == pytest.approx(run.particle_steps / 5.0e4 + run.steps * DEFAULT_STEP_S
+                                           + run.frames * (DEFAULT_FRAME_S[0] + DEFAULT_FRAME_S[1] * 100))
+    rows = [dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS] + [
+        dict(scene="step-cost", engine="numba", workers=1, particles=4, steps=1000, wall_s=0.05,
+             particle_steps_per_s=8e4, repeats=1, note=""),
+        dict(scene="frame-cost", engine="numba", workers=1, particles=4, steps=100, wall_s=0.5,
+             particle_steps_per_s=1.0, repeats=1, note=""),
+        dict(scene="frame-cost", engine="numba", workers=1, particles=1004, steps=100, wall_s=1.5,
+             particle_steps_per_s=1.0, repeats=1, note="")]
+    write_csv(rows, csv_path)
+    e = estimate(run, read_bench(csv_path), str(csv_path))
+    assert e.step_s == pytest.approx(5e-5) and e.frame_s == pytest.approx((0.005 - 4e-5, 1e-5))
+    assert cli.main(["plan", str(short_scene), "--preset", "short", "--threads", "1", "--bench", str(csv_path)]) == 0
+    assert "us a step" in capsys.readouterr().out
+
+
+def test_a_run_off_its_plan_says_so_after_its_first_minute():
+    """watch_rate on a clock it is given: a run 5x slower than planned is said in one line, one on plan is not."""
+
+    from granval.studies.cost import watch_rate
+    for speed, expect in ((0.2, "5x slower than planned"), (1.0, None), (4.0, "0.25x faster")):
+        now = [0.0]
+
+        def sleep(seconds):
+            now[0] += seconds
+
+        def progress(speed=speed):
+            return int(now[0] * speed)       # frames done: the plan is 1 frame a second
+        said = []
+        t = watch_rate(progress, planned_s=1000.0, total=1000, after=60.0, say=said.append, clock=lambda: now[0],
+                       sleep=sleep)
+        t.join(timeout=60)
+        assert not t.is_alive()
+        if expect is None:
+            assert said == [] and t.said is None
+        else:
+            assert len(said) == 1 and expect in said[0] and "\n" not in said[0], said
+            assert now[0] >= 60.0                  # said after the first minute, not before
