@@ -385,7 +385,7 @@ def accuracy_plan_lines(scene, path, *, engine: str, threads: int, ranks: int, b
         run = stages(setting, engine, threads, ranks)[-1]
         est = estimate(run, bench_rows, str(bench) if bench else "")
         simulated = setting.time.duration
-        hours = run.particle_steps / est.rate / simulated / 3600.0
+        hours = est.seconds(run) / simulated / 3600.0      # as `granval plan` times the run
         within = (f"within {float(r['limit_percent']):g} %" if r["within"] == "yes" else
                   f"no cheaper setting measured within {float(r['limit_percent']):g} % (the reference)")
         lines.append(f"  {r['tangential']}: k_n >= {k_n:g}, N >= {n:g}: {within} at {hours:.3g} h per simulated "
