@@ -185,12 +185,16 @@ def test_plan_prints_the_cheapest_setting_for_the_scene_it_plans(tmp_path):
     lines = accuracy_plan_lines(scene, path, engine="numba", threads=1, ranks=1, bench=bench)
     static = next(line for line in lines if line.strip().startswith("static"))
     assert "k_n >= 10000, N >= 30: within 5 % at" in static and "h per simulated second on this machine" in static
-    # the hours: this scene's particles x its steps at k_n = 1e4, N = 30 per simulated second, over 2e6 per second
+    # the hours: this scene's run at k_n = 1e4, N = 30 (its particles x steps over the bench's 2e6 per second, and
+    # the step and frame costs granval plan adds) per simulated second
     from granval.overrides import with_case
     from granval.physics import time_step
+    from granval.studies.cost import estimate, read_bench, stages
     s = with_case(scene, dict(k_n=1e4, N=30, integrator="verlet", tangential="static"))
-    hours = scene.particles.count * time_step(s).total_steps / s.time.duration / 2e6 / 3600
-    assert f"at {hours:.3g} h" in static
+    run = stages(s, "numba", 1, 1)[-1]
+    assert run.particle_steps == scene.particles.count * time_step(s).total_steps
+    hours = estimate(run, read_bench(bench), str(bench)).seconds(run) / s.time.duration / 3600
+    assert f"at {hours:.3g} h" in static and hours >= run.particle_steps / 2e6 / s.time.duration / 3600
     assert "no cheaper setting measured within 5 % (the reference)" in next(l for l in lines if "history" in l)
     other = load_scene(scene_path("curtain.toml"), "ci")
     assert "no measured setting for curtain" in accuracy_plan_lines(other, path, engine="numba", threads=1, ranks=1)[0]
