@@ -62,11 +62,31 @@ def exit_statistics(traj) -> dict:
     info = {key: _plain(attrs[key]) for key in COST_KEYS if key in attrs}
     info.update(normal_stiffness=scene.contact.normal_stiffness, steps_per_collision=scene.time.steps_per_collision,
                 angle=scene.hopper.angle, duration=scene.time.duration, free_particles=int((~traj.fixed).sum()),
-                preset=str(_plain(attrs.get("preset", "")) or ""), diameter=d)
+                preset=str(_plain(attrs.get("preset", "")) or ""), diameter=d,
+                bed_height=bed_height(traj, scene, slit_y, s.t_start))
     return dict(info=info, window=dict(x_range=list(x_range), y_window=list(y_window), slit_y=slit_y,
                                        t_start=s.t_start, depth=s.depth),
                 exit={q: dict(value=float(b.value.ravel()[0]), se=float(b.se.ravel()[0]), dof=int(b.dof.ravel()[0]),
                               plateau=bool(b.plateau.ravel()[0])) for q, b in estimates.items()})
+
+
+BED_QUANTILE = 0.95     # of the heights of the beads between the slit and the drag zone: the bed's top, less
+                        # the few in flight below the drag zone (a lower bound on the bed's height)
+
+
+def bed_height(traj, scene, slit_y: float, t_start: float) -> float:
+    """The bed's height above the slit while the channel flows (m): per frame from t_start the BED_QUANTILE of the
+    bead tops (centre + radius) among the free beads between the slit and the drag zone's lower edge (the box's
+    top without one), averaged over the frames; the critical height (Section 3.2) is judged against it."""
+    top = scene.drag.lo[1] if scene.drag is not None else float(traj.box_hi[1])
+    free = ~np.asarray(traj.fixed, bool)
+    heights = []
+    for k in np.flatnonzero(np.asarray(traj.time) >= t_start):
+        y = traj.position[k][free, 1] + traj.radius[free]
+        inside = (y > slit_y) & (y < top)
+        if inside.any():
+            heights.append(float(np.quantile(y[inside], BED_QUANTILE)) - slit_y)
+    return float(np.mean(heights)) if heights else math.nan
 
 
 def run_exit_statistics(run) -> dict:
@@ -308,12 +328,18 @@ def ladder_rows(reference: dict, runs: list[dict], level: float = LEVEL) -> list
                             compile_seconds=i.get("compile_seconds"), particle_steps_per_s=i.get("particle_steps_per_s"),
                             settled_at_rest=all(bool(s["info"].get("settled_at_rest", True)) for s in group),
                             settled_max_speed=max(float(s["info"].get("settled_max_speed") or 0.0) for s in group),
-                            model_reference=r["role"] == "reference")
+                            model_reference=r["role"] == "reference",
+                            bed_height=_finite_mean([s["info"].get("bed_height") for s in group]))
         q = r["quantity"]
         out[key].update({q: r["value"], f"{q}_se": r["value_se"], f"{q}_error": r["error_percent"],
                          f"{q}_error_se": r["error_se"],
                          f"{q}_error_lo": r["ci_low"], f"{q}_error_hi": r["ci_high"]})
     return sorted(out.values(), key=lambda row: not row["reference"])
+
+
+def _finite_mean(values) -> float:
+    finite = [float(v) for v in values if v is not None and np.isfinite(float(v))]
+    return float(np.mean(finite)) if finite else math.nan
 
 
 def parse_name_tag(run: str) -> tuple[str, str]:

@@ -40,6 +40,7 @@ CAPTIONS = {
                      "(the paper's Fig. 11; dotted: the unscaled profiles of Fig. 6), and the experiment's band.",
 }
 PAPER_SOFT = dict(mass_flow_rate=1.0, beta=0.38, v_mean=0.27, beta_exit_softest=0.60)   # Section 4.3
+PAPER_CRITICAL_HEIGHT = 0.2    # m: above it the paper's m-dot no longer depends on the bed height (Section 3.2)
 
 
 def _row_at(stats: dict, paper_y: float) -> dict | None:
@@ -249,6 +250,13 @@ def soft_findings(table: pd.DataFrame | None) -> str:
              f"beads, {replicas} replica{'s' * (replicas > 1)} per setting): " + "; ".join(said)
              + f". The exit &beta; of the softest run is {exit_beta:.1f} % against the paper's "
              f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} %."]
+    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
+    if len(heights):
+        low = float(heights.min())
+        lines.append(f"The bed stood at least {100 * low:.0f} cm above the slit in every run (the 95 % quantile of "
+                     f"the bead tops below the drag zone, a lower bound), "
+                     + ("above" if low > PAPER_CRITICAL_HEIGHT else "<b>not above</b>")
+                     + f" the paper's critical height of about {100 * PAPER_CRITICAL_HEIGHT:.0f} cm (Section 3.2).")
     lig = runs[runs["engine"] == "liggghts"] if "engine" in runs else runs.iloc[:0]
     if len(lig):
         r = lig.iloc[-1]

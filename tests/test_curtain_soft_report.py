@@ -39,6 +39,7 @@ def test_the_findings_say_where_the_measured_errors_disagree_with_the_papers(tab
     assert "exit &beta; of the softest run is 57.5 %" in text and "paper's 60 %" in text
     assert "LIGGGHTS' history model at k<sub>n</sub> = 2000 N/m" in text and "+13.0" in text and "+12.0" in text
     assert "2 replicas per setting" in text
+    assert "at least 37 cm above the slit in every run" in text and "above the paper's critical height" in text
 
 
 def test_the_two_models_resolution_is_shown_side_by_side(table):

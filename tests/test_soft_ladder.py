@@ -39,7 +39,7 @@ def channel_run(tag, replica, scale=1.0, *, k_n=1e5, n=50, se=0.002, case="chann
 
 def exit_run(tag, replica, scale=1.0, *, k_n=1e5, n=50, se=0.01):
     info = dict(normal_stiffness=k_n, steps_per_collision=n, free_particles=18000, steps=100, dt=1e-5, duration=1e-3,
-                run_seconds=10.0, angle=60.0, engine=tag.split("-")[0])
+                run_seconds=10.0, angle=60.0, engine=tag.split("-")[0], bed_height=0.37)
     ex = {q: dict(value=v * scale, se=abs(v * scale) * se, dof=30, plateau=True)
           for q, v in dict(mass_flow_rate=0.2, v_mean=-0.5, beta=0.5).items()}
     return dict(run=f"runs/tall/channel_smooth-a60.r{replica}.{tag}.exit.json", info=info, exit=ex)
@@ -279,3 +279,23 @@ def test_the_pipeline_step_writes_the_softening_csv_and_the_cheapest_table(tmp_p
     assert float(answer["history"]["normal_stiffness"]) == 2e3 and answer["history"]["within"] == "yes"
     assert main(["softening-errors", *paths, "--price", "bad", "--out", str(out)]) == 2
     assert "TAG=PRESET" in capsys.readouterr().err
+
+
+def test_the_bed_height_is_the_bead_tops_quantile_between_the_slit_and_the_drag_zone():
+    from types import SimpleNamespace
+
+    from granval.comparison.soft import BED_QUANTILE, bed_height
+    rng = np.random.default_rng(3)
+    n = 2000
+    frames = []
+    for _ in range(3):
+        y = rng.uniform(0.0, 0.4, n)                 # the bed, 0.4 m deep
+        y[:20] = rng.uniform(-0.06, 0.0, 20)         # below the slit: falling out
+        y[20:40] = rng.uniform(0.45, 0.8, 20)        # at and above the drag zone: in flight
+        frames.append(np.column_stack([np.zeros(n), y, np.zeros(n)]))
+    traj = SimpleNamespace(time=np.array([0.0, 1.0, 2.0]), position=np.array(frames), radius=np.full(n, 0.0015),
+                           fixed=np.zeros(n, bool), box_hi=np.array([0.0, 0.88, 0.0]))
+    scene = SimpleNamespace(drag=SimpleNamespace(lo=np.array([0.0, 0.45, 0.0])))
+    h = bed_height(traj, scene, 0.0, t_start=0.5)
+    expected = np.mean([np.quantile(f[40:, 1] + 0.0015, BED_QUANTILE) for f in frames[1:]])
+    assert h == pytest.approx(expected) and 0.37 < h < 0.4
