@@ -217,6 +217,14 @@ $(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
 	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
 $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 	$(GRANVAL) drain $< --out-dir $(R)
+#   make hopper-drain-a60 [PRESET=quick]   the same at Fig. 10's alpha = 60 deg: the critical height that Fig. 10's
+#                                          channel bed (the tall preset, docs/soft-particles.md) must stand above
+.PHONY: hopper-drain-a60
+hopper-drain-a60: $(R)/hopper_drain-a60.numba.drain.png
+$(R)/hopper_drain-a60.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
+	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --angle 60 --engine numba --out $@ --quiet
+$(R)/hopper_drain-a60.numba.drain.png: $(R)/hopper_drain-a60.numba.h5 $(STATS_CODE)
+	$(GRANVAL) drain $< --out-dir $(R)
 
 # --- Section 3.2, Fig. 2: mass flow rate against the hopper angle, Eq. 19 (Rose & Tanaka 1959) ----------------
 #   make rose-tanaka [PRESET=ci]   the smooth channel at four angles (each its own bed), Eq. 19 fitted to the two
