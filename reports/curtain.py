@@ -250,6 +250,20 @@ def soft_findings(table: pd.DataFrame | None) -> str:
              f"beads, {replicas} replica{'s' * (replicas > 1)} per setting): " + "; ".join(said)
              + f". The exit &beta; of the softest run is {exit_beta:.1f} % against the paper's "
              f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} %."]
+    if "tangential" in runs:
+        stiff = runs[(runs["engine"] == "numba") & ~runs["tag"].str.contains("law") & (runs["k_n"] == ref["k_n"])
+                     & (runs["N"] < ref["N"])]
+        s, h = stiff[stiff["tangential"] == "static"], stiff[stiff["tangential"] == "history"]
+        if len(s) and len(h):
+            s, h = s.iloc[0], h.iloc[0]
+            q = "mass_flow_rate"
+            d, sd = abs(s[q + "_error"]) - abs(h[q + "_error"]), np.hypot(s[q + "_error_se"], h[q + "_error_se"])
+            judged = ("the static model's first-order discretisation of Eq. 16 carries the larger resolution error"
+                      if d > 1.645 * sd else "the history model carries the larger resolution error"
+                      if d < -1.645 * sd else "the two models' resolution errors do not differ beyond their noise")
+            lines.append(f"At the reference's k<sub>n</sub> with N = {s['N']:g} (the time step alone) the static "
+                         f"model's m-dot is off by {_err(s, q)} %, the history model's by {_err(h, q)} %: {judged} "
+                         "(the two models side by side below).")
     heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
     if len(heights):
         low = float(heights.min())

@@ -39,6 +39,12 @@ def test_the_findings_say_where_the_measured_errors_disagree_with_the_papers(tab
     assert "exit &beta; of the softest run is 57.5 %" in text and "paper's 60 %" in text
     assert "LIGGGHTS' history model at k<sub>n</sub> = 2000 N/m" in text and "+13.0" in text and "+12.0" in text
     assert "2 replicas per setting" in text
+    assert "the static model's m-dot is off by +8.0 &plusmn;" in text and "the history model's by +1.0 &plusmn;" in text
+    assert "the static model's first-order discretisation of Eq. 16 carries the larger resolution error" in text
+    # the same errors for both models: no larger one is named
+    same = table.copy()
+    same.loc[same["tag"] == "numba-history-kn1e5-N15", "mass_flow_rate_error"] = 8.0
+    assert "do not differ beyond their noise" in soft_findings(same)
     assert "at least 37 cm above the slit in every run" in text and "above the paper's critical height" in text
 
 
