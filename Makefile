@@ -217,6 +217,13 @@ $(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
 	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
 $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
 	$(GRANVAL) drain $< --out-dir $(R)
+# the curtain's hopper (scenes/curtain_drain.toml, the slab preset's geometry): make curtain-drain PRESET=slab
+.PHONY: curtain-drain
+curtain-drain: $(R)/curtain_drain.numba.drain.png
+$(R)/curtain_drain.numba.h5: $(SCENES)/curtain_drain.toml $(SOLVER_CODE)
+	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
+$(R)/curtain_drain.numba.drain.png: $(R)/curtain_drain.numba.h5 $(STATS_CODE)
+	$(GRANVAL) drain $< --window 0.05 --t-start 0.1 --out-dir $(R)
 #   make hopper-drain-a60 [PRESET=quick]   the same at Fig. 10's alpha = 60 deg: the critical height that Fig. 10's
 #                                          channel bed (the tall preset, docs/soft-particles.md) must stand above
 .PHONY: hopper-drain-a60
@@ -243,8 +250,9 @@ $(R)/figures/fig2-rose-tanaka.png: $(ANGLE_STATS) $(STATS_CODE) $(REPORT_CODE)
 # Incremental like Appendix A: the beds, the runs, their statistics JSON (comparison/curtain.py, soft.py), the
 # figures and the report are file targets redone only when their scene, code or inputs change.
 # The runs: [curtain], [kn_study] (Fig. 9: the curtain at a periodic depth of 3 D at several k_n, all from its own
-# bed) and [soft] (Figs. 10-11: the smooth channel at alpha = 60 deg, a resolved reference and N = 15 runs at
-# decreasing k_n, each preset's own; quick's live in runs/ci/ on the ci channel's bed) of granval/matrix.toml, their
+# bed) and [soft] (Figs. 10-11: the smooth channel at alpha = 60 deg, resolved references and N = 15 runs at
+# decreasing k_n, both friction models, each preset's own; quick's live in runs/tall/ on the tall bed, above the
+# critical height) of granval/matrix.toml, their
 # statistics CURTAIN_STATS, KN_STATS, SOFT_REFERENCE_EXIT and SOFT_EXITS (in SOFT_R, the runs' folder).
 CURTAIN_REPORT := $(BUILD)/curtain-$(PRESET)
 SOFT_TABLE := $(R)/soft-errors.csv
@@ -252,6 +260,8 @@ SOFT_TABLE := $(R)/soft-errors.csv
 # a preset without a k_n study or a soft-particle sweep (none defined for it) leaves their figures out
 CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width $(if $(KN_STATS),fig9) $(if $(SOFT_REFERENCE_EXIT),fig10 fig11),\
   $(R)/figures/curtain-$(k).png)
+# the scene pictures of the curtain run (granval snapshot, rules from the matrix): side and top view, a strip
+CURTAIN_FIGURES += $(CURTAIN_PICTURES)
 SOFT_INPUTS := $(if $(SOFT_REFERENCE_EXIT),$(SOFT_TABLE))
 $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
