@@ -287,7 +287,7 @@ $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
 .PHONY: curtain kn-study soft publish-curtain
 curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
-# the published Section 4 report (make publish-curtain PRESET=quick: about an hour and a half on 2 cores)
+# the published Section 4 report (make publish-curtain PRESET=quick; its Fig. 10 ladder alone is 28 runs on the tall bed)
 publish-curtain: $(CURTAIN_REPORT).html $(CURTAIN_REPORT).pdf
 	@mkdir -p $(PUBLISHED)
 	cp $(CURTAIN_REPORT).html $(PUBLISHED)/curtain-$(PRESET).html
