@@ -130,7 +130,8 @@ def check_run_memory(scene, what: str = "the run"):
 SMALL_DT_FACTOR = 10.0     # dt more than this far below tau/N (or [time] dt) only because of output_interval: refused
 # bytes of the files a run writes (granval/trajectory.py's H5MD, granval/xdmf.py, solver/checkpoint.py's frame log,
 # LIGGGHTS' text dump), measured on runs of 1 to 10,000 beads: per stored frame and per bead in a frame
-H5MD_FRAME, H5MD_BEAD_FRAME, H5MD_BEAD = 2600.0, 84.0, 25.0   # the frame's views (/xdmf) and time series; each bead
+H5MD_FIXED = 300e3        # the layout and the first chunks of its 30 extensible datasets (1024 steps and times each)
+H5MD_FRAME, H5MD_BEAD_FRAME, H5MD_BEAD = 1200.0, 84.0, 25.0   # the frame's views (/xdmf) and time series; each bead
 XDMF_FRAME = 1000.0                                           # RUN.xdmf: one grid of text per frame
 LOG_FRAME, LOG_BEAD_FRAME = 56.0, 84.0                        # RUN.h5.frames: step, time, 5 energies; 4 vectors
 CHECKPOINT_BEAD = 1200.0                                      # RUN.h5.checkpoint: the State, the list and springs
@@ -145,7 +146,9 @@ def output_files(scene, out, *, engine: str = "numba", checkpointing: bool = Tru
     out = Path(out)
     frames = time_step(scene).frames + 1          # the initial state is a frame too
     n = scene.particles.count
-    files = [(out, OVERHEAD * (4096 + H5MD_BEAD * n + frames * (H5MD_FRAME + H5MD_BEAD_FRAME * n))),
+    chunk = max(1, min(64, int(4e6 // (24 * n))))   # trajectory.py's chunks of frames: whole ones are written
+    stored = math.ceil(frames / chunk) * chunk
+    files = [(out, OVERHEAD * (H5MD_FIXED + H5MD_BEAD * n + frames * H5MD_FRAME + stored * H5MD_BEAD_FRAME * n)),
              (out.with_suffix(".xdmf"), 2000 + frames * XDMF_FRAME)]
     if engine == "numba":
         files.append((out.with_name(out.name + ".frames"), frames * (LOG_FRAME + LOG_BEAD_FRAME * n)))

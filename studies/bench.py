@@ -291,7 +291,8 @@ def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 
 
 # --- what a step and a stored frame cost beyond the particle-steps (the plan's fixed costs, studies/cost.py) ------
 
-COST_ROWS = ("step-cost", "frame-cost")   # wall_s / steps: seconds per step; seconds per stored frame at `particles`
+# wall_s / steps: seconds per step; seconds a run costs once; seconds per stored frame at `particles`
+COST_ROWS = ("step-cost", "run-cost", "frame-cost")
 
 
 def lattice_scene(count: int, *, steps_per_frame: int, frames: int, dt: float = 1.0e-6) -> Scene:
@@ -318,32 +319,38 @@ def cost_rows(*, steps: int = 20000, frames: int = 2000, counts=(4, 1000), repea
     from granval.solver.engine import advance, build_model, initial_state, run_scene
     import numba
     rows = []
-    threads = numba.config.NUMBA_NUM_THREADS
+    threads = numba.get_num_threads()        # as the engine runs it (scenes below PARALLEL_FROM: one thread)
     for count in counts:
         n_steps = steps if count <= 10 else max(frames, steps // 20)
         scene = lattice_scene(count, steps_per_frame=max(1, n_steps // frames), frames=min(frames, n_steps))
         model = build_model(scene)
-        bare, framed = [], []
+        ts = model.timestep
+        single = lattice_scene(count, steps_per_frame=ts.total_steps, frames=1)   # the same steps, 2 frames
+        bare, framed, once = [], [], []
         with tempfile.TemporaryDirectory(prefix="granval-bench-") as tmp:
             for r in range(repeats):
                 state = initial_state(model)
                 advance(model, state, 2)
                 t0 = wallclock.perf_counter()
-                advance(model, state, model.timestep.total_steps)
+                advance(model, state, ts.total_steps)
                 bare.append(wallclock.perf_counter() - t0)
-                t0 = wallclock.perf_counter()
-                meta = run_scene(scene, Path(tmp) / f"run{r}.h5", progress=False, say=lambda *a: None)
-                framed.append(wallclock.perf_counter() - t0 - meta["compile_seconds"])
-        ts = model.timestep
-        step_s, run_s = statistics.median(bare), statistics.median(framed)
+                for sc, walls in ((scene, framed), (single, once)):
+                    t0 = wallclock.perf_counter()
+                    meta = run_scene(sc, Path(tmp) / f"run{r}.h5", progress=False, say=lambda *a: None)
+                    walls.append(wallclock.perf_counter() - t0 - meta["compile_seconds"])
+        step_s, run_s, once_s = statistics.median(bare), statistics.median(framed), statistics.median(once)
         if count <= 10:
             rows.append(dict(scene="step-cost", engine="numba", workers=threads, particles=count,
                              steps=ts.total_steps, wall_s=step_s, particle_steps_per_s=count * ts.total_steps / step_s,
                              repeats=repeats, note=f"seconds per step: {step_s / ts.total_steps:.3g}"))
-        extra = max(run_s - step_s, 0.0)
-        rows.append(dict(scene="frame-cost", engine="numba", workers=threads, particles=count, steps=ts.frames + 1,
+            rows.append(dict(scene="run-cost", engine="numba", workers=threads, particles=count, steps=1,
+                             wall_s=max(once_s - step_s, 1e-6), particle_steps_per_s=count * ts.total_steps / once_s,
+                             repeats=repeats, note="seconds a run costs once: its files opened, written, renamed "
+                                                   "(and its first and last frame)"))
+        extra = max(run_s - once_s, 1e-6)   # (a difference of medians: never below zero)
+        rows.append(dict(scene="frame-cost", engine="numba", workers=threads, particles=count, steps=ts.frames - 1,
                          wall_s=extra, particle_steps_per_s=count * ts.total_steps / run_s, repeats=repeats,
-                         note=f"seconds per stored frame of {count} beads: {extra / (ts.frames + 1):.3g}"))
+                         note=f"seconds per stored frame of {count} beads: {extra / (ts.frames - 1):.3g}"))
     return rows
 
 

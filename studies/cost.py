@@ -30,9 +30,10 @@ from granval.scene import Scene, SceneError
 
 DEFAULT_BENCH = Path("reports/build/bench.csv")
 BENCH_KIND = re.compile(r"^(bed|channel)-(static|history|frictionless)$")
-COST_KIND = ("step-cost", "frame-cost")
+COST_KIND = ("step-cost", "run-cost", "frame-cost")
 # without a bench's step-cost and frame-cost rows: one core of a 2-core machine, the Numba engine (granval bench)
 DEFAULT_STEP_S = 3.0e-5              # seconds per step of a 4-bead run
+DEFAULT_RUN_S = 0.3                  # seconds a run costs once (its files)
 DEFAULT_FRAME_S = (2.0e-3, 5.0e-5)   # seconds per stored frame: fixed, and per bead
 NEEDED = ("scene", "engine", "workers", "particle_steps_per_s")
 
@@ -58,10 +59,11 @@ class Estimate:
     source: str        # which bench row, or the nominal rate, and how it was used
     step_s: float = 0.0                 # fixed seconds per step
     frame_s: tuple = (0.0, 0.0)         # seconds per stored frame: fixed, per bead
-    costs: str = ""                     # where step_s and frame_s come from
+    costs: str = ""                     # where step_s, run_s and frame_s come from
+    run_s: float = 0.0                  # seconds a run costs once (its files), with frames only
 
     def seconds(self, stage: Stage) -> float:
-        return (stage.particle_steps / self.rate + stage.steps * self.step_s
+        return (stage.particle_steps / self.rate + stage.steps * self.step_s + (self.run_s if stage.frames else 0.0)
                 + stage.frames * (self.frame_s[0] + self.frame_s[1] * stage.particles))
 
 
@@ -123,22 +125,23 @@ def read_bench(path: Path) -> list[dict]:
 def estimate(stage: Stage, rows: list[dict] | None, where: str = "") -> Estimate:
     """The rate for `stage` from the bench rows (see the module's rule), or the nominal rate without rows."""
     rate = _rate(stage, [r for r in rows or () if r["scene"] not in COST_KIND], rows is not None, where)
-    step_s, frame_s, costs = fixed_costs(stage, rows, where)
-    return Estimate(rate.rate, rate.source, step_s, frame_s, costs)
+    step_s, run_s, frame_s, costs = fixed_costs(stage, rows, where)
+    return Estimate(rate.rate, rate.source, step_s, frame_s, costs, run_s)
 
 
-def fixed_costs(stage: Stage, rows: list[dict] | None, where: str = "") -> tuple[float, tuple, str]:
-    """(seconds per step, (seconds per frame, per bead in a frame), where from): the bench's step-cost and
-    frame-cost rows of the stage's engine (the frame's cost a line through its rows' bead counts), else the
-    defaults, said so."""
+def fixed_costs(stage: Stage, rows: list[dict] | None, where: str = "") -> tuple[float, float, tuple, str]:
+    """(seconds per step, seconds a run costs once, (seconds per frame, per bead in a frame), where from): the
+    bench's step-cost, run-cost and frame-cost rows of the stage's engine (the frame's cost a line through its
+    rows' bead counts), else the defaults, said so."""
     mine = [r for r in rows or () if r["engine"] == stage.engine]
     steps = [r["wall_s"] / r["steps"] for r in mine if r["scene"] == "step-cost"]
+    once = [r["wall_s"] / r["steps"] for r in mine if r["scene"] == "run-cost"]
     frames = sorted((r["particles"], r["wall_s"] / r["steps"]) for r in mine if r["scene"] == "frame-cost")
     if not steps or not frames:
         why = f"no {stage.engine} step-cost and frame-cost rows in {where}" if rows is not None else \
             f"no bench CSV{where}"
-        return DEFAULT_STEP_S, DEFAULT_FRAME_S, (f"DEFAULT costs of a step and a frame, not measured: {why}; "
-                                                 "`make bench` measures them")
+        return DEFAULT_STEP_S, DEFAULT_RUN_S, DEFAULT_FRAME_S, (f"DEFAULT costs of a step, a run and a frame, not "
+                                                                f"measured: {why}; `make bench` measures them")
     if len(frames) == 1 or frames[-1][0] == frames[0][0]:
         per_bead = 0.0
         fixed = frames[0][1]
@@ -146,7 +149,8 @@ def fixed_costs(stage: Stage, rows: list[dict] | None, where: str = "") -> tuple
         (n0, s0), (n1, s1) = frames[0], frames[-1]
         per_bead = max(0.0, (s1 - s0) / (n1 - n0))
         fixed = max(0.0, s0 - per_bead * n0)
-    return min(steps), (fixed, per_bead), f"step-cost and frame-cost rows of {where}"
+    return min(steps), (min(once) if once else DEFAULT_RUN_S), (fixed, per_bead), \
+        f"step-cost, run-cost and frame-cost rows of {where}"
 
 
 def _rate(stage: Stage, rows: list[dict], have_rows: bool, where: str) -> Estimate:
@@ -253,7 +257,9 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
                      + (" (the [settle] cap; it stops once the bed is at rest)" if cap else ""))
         lines.append(f"    {cap}~{human_time(est.seconds(stage))} at {est.rate / 1e6:.3g} M particle-steps/s "
                      f"({est.source})")
-        lines.append(f"    with {est.step_s * 1e6:.3g} us a step ({human_time(stage.steps * est.step_s)}) and "
+        lines.append(f"    with {est.step_s * 1e6:.3g} us a step ({human_time(stage.steps * est.step_s)}), "
+                     + (f"{est.run_s:.2g} s for the run's files, " if stage.frames else "") +
+                     f"and "
                      f"{(est.frame_s[0] + est.frame_s[1] * stage.particles) * 1e3:.3g} ms a frame x {stage.frames} "
                      f"frames ({human_time(stage.frames * (est.frame_s[0] + est.frame_s[1] * stage.particles))}) "
                      f"({est.costs})")

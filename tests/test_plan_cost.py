@@ -77,11 +77,15 @@ def test_the_time_is_particle_steps_over_the_closest_bench_rate(short_scene, tmp
     assert (settle.kind, run.kind) == ("bed-history", "channel-static")
     e = estimate(settle, rows, str(csv_path))
     assert e.rate == 4.0e4 and "bed-history" in e.source
-    assert e.seconds(settle) == pytest.approx(settle.particle_steps / 4.0e4)
+    # particle-steps at the rate, and the fixed costs of its steps (no cost rows here: the defaults); no frames
+    assert settle.frames == 0
+    assert e.seconds(settle) == pytest.approx(settle.particle_steps / 4.0e4 + settle.steps * e.step_s)
     assert estimate(run, rows, "").rate == 5.0e4
     assert estimate(stages(scene, "numba", threads=2)[1], rows, "").rate == 9.0e4
     lig = stages(scene, "liggghts", threads=1, ranks=2)[1]
-    assert estimate(lig, rows, "").seconds(lig) == pytest.approx(lig.particle_steps / 5.5e4)
+    e = estimate(lig, rows, "")
+    assert e.seconds(lig) == pytest.approx(lig.particle_steps / 5.5e4 + lig.steps * e.step_s + e.run_s
+                                           + lig.frames * (e.frame_s[0] + e.frame_s[1] * lig.particles))
     many = stages(scene, "liggghts", threads=1, ranks=8)[1]     # not measured: 2 ranks scaled, said so
     e = estimate(many, rows, "")
     assert e.rate == pytest.approx(4 * 5.5e4) and "ideal scaling" in e.source
@@ -90,7 +94,8 @@ def test_the_time_is_particle_steps_over_the_closest_bench_rate(short_scene, tmp
                      "--threads", "1", "--bench", str(csv_path)]) == 0
     text = capsys.readouterr().out
     assert "bench row bed-history, numba, 1 thread" in text and "bench row channel-static, liggghts, 2 ranks" in text
-    total = settle.particle_steps / 4.0e4 + lig.particle_steps / 5.5e4
+    total = estimate(settle, rows, "").seconds(settle) + estimate(lig, rows, "").seconds(lig)
+    assert total > settle.particle_steps / 4.0e4 + lig.particle_steps / 5.5e4
     assert total > 5 and f"~{total:.0f} s on this machine" in text
 
 
@@ -150,10 +155,10 @@ def _measured_bench(tmp_path, lattice_count: int):
 
     from granval.overrides import timed
     from granval.studies.bench import cost_rows, interleaved_rates, lattice_scene
-    threads = numba.config.NUMBA_NUM_THREADS
-    rows = cost_rows(steps=10000, frames=200, counts=(4, 1000), repeats=1)
-    lattice = lattice_scene(lattice_count, steps_per_frame=100, frames=1)
-    wall, rate, _ = interleaved_rates(timed(lattice, 100), 100, [threads], [], 1)["numba", threads]
+    threads = numba.get_num_threads()
+    rows = cost_rows(steps=10000, frames=200, counts=(4, 1000), repeats=3)
+    lattice = lattice_scene(lattice_count, steps_per_frame=200, frames=1)
+    wall, rate, _ = interleaved_rates(timed(lattice, 200), 200, [threads], [], 3)["numba", threads]
     for kind in ("bed-history", "channel-history"):
         rows.append(dict(scene=kind, engine="numba", workers=threads, particles=lattice_count, steps=100,
                          wall_s=wall, particle_steps_per_s=rate, repeats=1, note="the test's lattice"))
@@ -168,22 +173,37 @@ def _plan_and_run(scene, bench, threads, tmp_path):
     from granval.solver.engine import run_scene
     from granval.studies.cost import run_seconds
     planned = run_seconds(scene, engine="numba", threads=threads, bench=bench)
-    t0 = time.perf_counter()
-    meta = run_scene(scene, tmp_path / "measured.h5", progress=False, say=lambda *a: None)
-    measured = time.perf_counter() - t0 - meta["compile_seconds"]
-    return planned, measured
+    walls = []
+    for _ in range(3):                    # the median of three: the machine's two cores are shared
+        t0 = time.perf_counter()
+        meta = run_scene(scene, tmp_path / "measured.h5", progress=False, say=lambda *a: None)
+        walls.append(time.perf_counter() - t0 - meta["compile_seconds"])
+    return planned, sorted(walls)[1]
 
 
 def test_the_plan_is_within_2x_of_a_run_of_4_beads_and_of_10000(tmp_path, capsys):
     """A 4-bead run (20,000 steps, 11 frames: the step's fixed cost is its time; particle-steps alone would put it
-    at a few ms) and a 10,000-bead run (200 steps, 5 frames: particle-steps are its time): the plan's time is
+    at a few ms) and a 10,000-bead run (400 steps, 11 frames: particle-steps are its time): the plan's time is
     within 2x of the measured one (the frame loop and the H5MD written at the end; not the compile)."""
-    from granval.studies.bench import lattice_scene
+    import numba
+
     from granval.studies.cost import estimate as estimate_of
-    bench, threads = _measured_bench(tmp_path, 10000)
+    keep = numba.get_num_threads()
+    numba.set_num_threads(1)              # one thread, bench and runs alike: two would share two busy cores
+    try:
+        bench, threads = _measured_bench(tmp_path, 10000)
+        ratios = _compare(bench, threads, tmp_path, estimate_of)
+    finally:
+        numba.set_num_threads(keep)
+    with capsys.disabled():
+        print(f"\nplan / measured: {ratios}")
+
+
+def _compare(bench, threads, tmp_path, estimate_of):
+    from granval.studies.bench import lattice_scene
     ratios = {}
     for name, scene in (("4 beads", lattice_scene(4, steps_per_frame=2000, frames=10)),
-                        ("10000 beads", lattice_scene(10000, steps_per_frame=40, frames=5))):
+                        ("10000 beads", lattice_scene(10000, steps_per_frame=40, frames=10))):
         planned, measured = _plan_and_run(scene, bench, threads, tmp_path)
         ratios[name] = planned / measured
         run = stages(scene, "numba", threads)[-1]
@@ -193,12 +213,11 @@ def test_the_plan_is_within_2x_of_a_run_of_4_beads_and_of_10000(tmp_path, capsys
         assert 0.5 <= planned / measured <= 2.0, (name, planned, measured)
         if name == "4 beads":          # the old plan (particle-steps alone) was far short: this one is not
             assert run.particle_steps / e.rate < 0.25 * measured
-    with capsys.disabled():
-        print(f"\nplan / measured: {ratios}")
+    return ratios
 
 
 def test_without_cost_rows_the_defaults_are_used_and_said_so(short_scene, tmp_path, capsys):
-    from granval.studies.cost import DEFAULT_FRAME_S, DEFAULT_STEP_S
+    from granval.studies.cost import DEFAULT_FRAME_S, DEFAULT_RUN_S, DEFAULT_STEP_S
     csv_path = tmp_path / "bench.csv"
     write_csv([dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS], csv_path)
     scene = load_scene(short_scene, "short")
@@ -206,10 +225,12 @@ def test_without_cost_rows_the_defaults_are_used_and_said_so(short_scene, tmp_pa
     e = estimate(run, read_bench(csv_path), str(csv_path))
     assert (e.step_s, e.frame_s) == (DEFAULT_STEP_S, DEFAULT_FRAME_S) and "DEFAULT costs" in e.costs
     assert run.frames == time_step(scene).frames + 1
-    assert e.seconds(run) == pytest.approx(run.particle_steps / 5.0e4 + run.steps * DEFAULT_STEP_S
+    assert e.seconds(run) == pytest.approx(run.particle_steps / 5.0e4 + run.steps * DEFAULT_STEP_S + DEFAULT_RUN_S
                                            + run.frames * (DEFAULT_FRAME_S[0] + DEFAULT_FRAME_S[1] * 100))
     rows = [dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS] + [
         dict(scene="step-cost", engine="numba", workers=1, particles=4, steps=1000, wall_s=0.05,
+             particle_steps_per_s=8e4, repeats=1, note=""),
+        dict(scene="run-cost", engine="numba", workers=1, particles=4, steps=1, wall_s=0.25,
              particle_steps_per_s=8e4, repeats=1, note=""),
         dict(scene="frame-cost", engine="numba", workers=1, particles=4, steps=100, wall_s=0.5,
              particle_steps_per_s=1.0, repeats=1, note=""),
@@ -218,6 +239,7 @@ def test_without_cost_rows_the_defaults_are_used_and_said_so(short_scene, tmp_pa
     write_csv(rows, csv_path)
     e = estimate(run, read_bench(csv_path), str(csv_path))
     assert e.step_s == pytest.approx(5e-5) and e.frame_s == pytest.approx((0.005 - 4e-5, 1e-5))
+    assert e.run_s == 0.25 and "run-cost" in e.costs
     assert cli.main(["plan", str(short_scene), "--preset", "short", "--threads", "1", "--bench", str(csv_path)]) == 0
     assert "us a step" in capsys.readouterr().out
 
