@@ -89,7 +89,9 @@ TABLES = {t.name: t for t in (
                           _key("angles", NUMBERS, "hopper angles (deg), each its own case and bed", lo=0.0),
                           _key("tag", TAG, "the model"))),
     Table("curtain", CASE_KEYS + (_key("tag", TAG, "the model"),)),
-    Table("kn_study", CASE_KEYS + (_key("presets", "presets", "preset -> its runs' tags"),)),
+    Table("kn_study", CASE_KEYS + (_key("presets", "presets", "preset -> its runs' tags"),
+                                   _key("at_scene_depth", "names", "the presets whose scene is already at the "
+                                        "study's depth: their runs share the curtain's case and bed", ()))),
     Table("soft", CASE_KEYS + (_key("presets", "soft_presets", "preset -> its reference and runs"),)),
     Table("soft.presets", (
         _key("runs_in", SCENE, "the preset whose bed and runs folder it uses (default: its own)", OPTIONAL),
@@ -392,6 +394,10 @@ def _value(key: Key, value, where: str, table: str):
         check_keys(value, tuple(value) if isinstance(value, dict) else (), f"[{name}]")
         return {parse_tag(t, f"[{name}]").text: _value(Key(t, TEXT, "its label"), v, f"[{name}]", table)
                 for t, v in value.items()}
+    if kind == "names":        # a list of preset names
+        if not isinstance(value, list) or not all(isinstance(v, str) and SAFE_NAME.match(v) for v in value):
+            fail(where, name, value, f"a list of names of letters, digits and _ ({key.meaning})")
+        return tuple(value)
     if kind == "presets":      # preset -> a list of tags (kn_study) or of case names (moving_beds)
         check_keys(value, tuple(value) if isinstance(value, dict) else (), f"{where} {name}")
         if name == "moving_beds":
@@ -484,8 +490,14 @@ class Expansion:
                             for a in rt["angles"]]
         self.curtain_stats = [self._add(_scene_case(m.curtain), 1, curtain_tag, preset) + ".curtain.json"]
         kn = m.kn_study
-        self.kn_stats = [self._add(_scene_case(kn), 1, t, preset) + ".curtain.json"
-                         for t in kn["presets"].get(preset, ())]
+        # a preset whose scene already has the study's depth (slab: 3 D) runs it on the curtain's own case and bed
+        # (--depth-diameters would settle the same bed again); its k_n = 32 run is then the curtain run itself
+        kn_case = _scene_case(m.curtain) if preset in kn["at_scene_depth"] else _scene_case(kn)
+        self.kn_stats = [self._add(kn_case, 1, t, preset) + ".curtain.json" for t in kn["presets"].get(preset, ())]
+        # the curtain report's scene pictures (granval snapshot): its last frame, side and top, and a strip of frames
+        self.curtain_pictures = [(f"{preset}/figures/{kind}-{m.curtain['scene']}.png", self.curtain_stats[0]
+                                  .removesuffix(".curtain.json") + ".h5", strip)
+                                 for kind, strip in (("scene", ""), ("frames", " --strip 6"))]
         soft = m.soft["presets"].get(preset)
         self.soft_preset = (soft["runs_in"] or preset) if soft else preset
         self.soft_reference = self.soft_exits = None
@@ -541,7 +553,8 @@ def _words(paths) -> str:
 def make_rules(x: Expansion, made_with: str = "") -> str:
     """The makefile of a preset's runs: each bed's and run's rule (its scene, its engine's code, its bed; the
     command prefixed by $(RUN_LAUNCHER)), the profile and sweep figures' rules, and the lists the Makefile's own
-    rules read (MATRIX_STATS, MATRIX_FIGURES, MATRIX_CASES, ANGLE_STATS, CURTAIN_STATS, KN_STATS, SOFT_*)."""
+    rules read (MATRIX_STATS, MATRIX_FIGURES, MATRIX_CASES, ANGLE_STATS, CURTAIN_STATS, KN_STATS, CURTAIN_PICTURES,
+    SOFT_*), and the curtain's scene pictures."""
     lines = [f"# written by `granval matrix make {made_with}` from {x.matrix.path}: edit that file, not this one",
              f"MATRIX_MADE_WITH := {made_with}", ""]
 
@@ -556,6 +569,7 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
     var("ANGLE_STATS", _words(x.angle_stats))
     var("CURTAIN_STATS", _words(x.curtain_stats))
     var("KN_STATS", _words(x.kn_stats))
+    var("CURTAIN_PICTURES", _words(p for p, _, _ in x.curtain_pictures))
     var("SOFT_R", f"$(RUNS)/{x.soft_preset}")
     var("SOFT_REFERENCE_EXIT", _words([x.soft_reference] if x.soft_reference else []))
     var("SOFT_EXITS", _words(x.soft_exits or []))
@@ -585,6 +599,8 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
         for scene in scenes:
             lines += [f"$(RUNS)/{x.preset}/figures/accuracy-cost-{scene}.png: {table} $(REPORT_CODE)",
                       f"\t$(PIPELINE) accuracy-cost-figure $< --case {scene} --out $@"]
+    for picture, run, strip in x.curtain_pictures:
+        lines += [f"$(RUNS)/{picture}: $(RUNS)/{run} $(REPORT_CODE)", f"\t$(GRANVAL) snapshot $<{strip} --out $@"]
     for kind, figure, title, stats in x.figures:
         lines += [f"$(RUNS)/{x.preset}/figures/{figure}.png: {_words(stats)} $(STATS_CODE) $(REPORT_CODE) "
                   "$(EXPERIMENT)",
