@@ -277,6 +277,11 @@ def test_the_pipeline_step_writes_the_softening_csv_and_the_cheapest_table(tmp_p
     answer = {r["tangential"]: r for r in csv.DictReader(open(cheapest))}
     assert float(answer["static"]["normal_stiffness"]) == 1e4 and answer["static"]["within"] == "yes"
     assert float(answer["history"]["normal_stiffness"]) == 2e3 and answer["history"]["within"] == "yes"
+    figure = tmp_path / "figures" / "accuracy-cost-channel_smooth.png"
+    assert main(["accuracy-cost-figure", str(out), "--case", "channel_smooth", "--out", str(figure)]) == 0
+    assert figure.stat().st_size > 10_000
+    assert main(["accuracy-cost-figure", str(out), "--case", "curtain", "--out", str(figure)]) == 2
+    assert "no rows of case 'curtain'" in capsys.readouterr().err
     assert main(["softening-errors", *paths, "--price", "bad", "--out", str(out)]) == 2
     assert "TAG=PRESET" in capsys.readouterr().err
 
