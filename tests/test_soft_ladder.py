@@ -238,7 +238,7 @@ def test_the_softened_presets_are_priced_in_flows_window_and_made_into_the_table
             for tag in ("numba-static-kn1e5-N50", "numba-history-kn1e5-N50", "numba-static", "numba-history",
                         "numba-static-kn1e4-N30", "numba-history-kn1e5-N15"):
                 assert f"flow/{scene}.r{k}.{tag}.stats.json" in stats
-    assert len(stats) == 2 * 2 * 12
+    assert len(stats) == 2 * 2 * 14
     ref = x.runs["flow/channel_rough.r2.numba-history-kn1e5-N50"].command()
     for flag, value in (("--preset", "flow"), ("--tangential", "history"), ("--stiffness", "1e5"),
                         ("--steps-per-collision", "50"), ("--engine", "numba")):
