@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from granval import __version__
-from granval.reports.html import STYLE, _esc, _figure, _num, _table, provenance, write_page
+from granval.reports.html import STYLE, _esc, _figure, _num, _scene_pictures, _table, provenance, write_page
 
 MM = 1e3
 # The paper's run (Section 4.1-4.2) and its statements (Section 4.3), and the experiment as the paper quotes it.
@@ -27,11 +27,12 @@ CAPTIONS = {
     "curtain-fig7": "Mean velocities <u> (a) and <v> (b) on the 2 D x 10 D grid (the paper's Fig. 7); blank bins hold "
                     "fewer than 10 velocity samples.",
     "curtain-fig8": "Fluctuation velocities u' (a) and v' (b) on the same grid (the paper's Fig. 8).",
-    "curtain-width": "(a) the curtain's width, the full width at half maximum of beta(x), and (b) its centreline beta "
-                     "against y, with the paper's and the experiment's values at the curtain's midpoint where the "
-                     "domain reaches it.",
+    "curtain-width": "(a) the curtain's width from edge to edge (full width of beta(x) at 1/10 of its peak; dashed: "
+                     "the FWHM) and (b) its centreline beta against y, with the paper's and the experiment's values "
+                     "at the curtain's midpoint, drawn only where a whole row of the domain holds y = -38.1 mm.",
     "curtain-fig9": "Volume fraction beta against x for several k_n at a periodic depth of 3 D (the paper's Fig. 9), at "
-                    "the row holding y = -38.1 mm, else the lowest row of the domain (the title says which).",
+                    "the whole row holding y = -38.1 mm, else the lowest whole row of the domain (the title says "
+                    "which).",
     "curtain-fig10": "(a) Percent errors of m-dot, <v> and beta just below the hopper exit of the smooth channel at "
                      "alpha = 60 deg, N = 15 runs against the resolved reference (the paper's Fig. 10; bars: one "
                      "standard error, reference and run propagated); faint markers: the paper's values at its softest "
@@ -44,51 +45,118 @@ PAPER_CRITICAL_HEIGHT = 0.2    # m: above it the paper's m-dot no longer depends
 
 
 def _row_at(stats: dict, paper_y: float) -> dict | None:
-    """The grid row holding the paper's height paper_y below the slit, or None if the domain does not reach it."""
+    """The whole grid row holding the paper's height paper_y below the slit, or None where the domain does not
+    reach it (below the box, or only in the partial row at its bottom edge: comparison/curtain.py row_at)."""
+    from granval.comparison.curtain import row_at
+    return row_at(stats["rows"], stats["setting"]["slit_y"] + paper_y)
+
+
+def _whole(stats: dict) -> pd.DataFrame:
+    """The grid's whole rows (a partial row at the box's bottom edge left out), top first."""
     rows = pd.DataFrame(stats["rows"])
-    y = stats["setting"]["slit_y"] + paper_y
-    hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12)]
-    return hit.iloc[0].to_dict() if len(hit) else None
+    return rows[~rows["partial"].astype(bool)] if "partial" in rows else rows
 
 
 def _ends(stats: dict) -> tuple[dict, dict]:
-    rows = pd.DataFrame(stats["rows"])
-    return rows.iloc[0].to_dict(), rows.iloc[-1].to_dict()   # top (just below the slit), lowest
+    rows = _whole(stats)
+    return rows.iloc[0].to_dict(), rows.iloc[-1].to_dict()   # top (just below the slit), lowest whole row
 
 
 def _where(row: dict, slit_y: float) -> str:
     return f"row at y = {(row['y'] - slit_y) * MM:.2f} mm"
 
 
+def _not_reached(stats: dict, paper_y: float) -> str:
+    low = _ends(stats)[1]
+    return (f"not reached: y = {paper_y * MM:.1f} mm lies below this domain's whole rows (the lowest is at "
+            f"{(low['y'] - stats['setting']['slit_y']) * MM:.2f} mm)")
+
+
+def _edge_width(row: dict) -> float:
+    return row.get("edge_width", np.nan)
+
+
 def claims(stats: dict) -> list[list[str]]:
-    """Each of the paper's Section 4 statements, the experiment's value, and this run's number beside it."""
+    """Each of the paper's Section 4 statements, the experiment's value, and this run's number beside them at the
+    same height only: where the domain does not reach a height, the cell says "not reached"."""
     slit = stats["setting"]["slit_y"]
     top, low = _ends(stats)
     out = [["&beta; just below the slit (centreline)", "&asymp; 60 %, nearly uniform across the curtain", "&ndash;",
             f"{100 * top['beta_centre']:.1f} %, shape {top['shape']:.2f} ({_where(top, slit)})"]]
     gauss = _row_at(stats, PAPER["gaussian_y"])
-    shape_row, shape_note = (gauss, "") if gauss else (low, "; y = -19.3 mm lies below this domain: its lowest row")
     out.append(["shape of &beta;(x) (FWHM / 2.355&sigma;: 1 Gaussian, 1.47 uniform)",
                 "Gaussian-like by y = -19.3 mm", "&ndash;",
-                f"{shape_row['shape']:.2f} ({_where(shape_row, slit)}{shape_note})"])
+                f"{gauss['shape']:.2f} ({_where(gauss, slit)})" if gauss else _not_reached(stats, PAPER["gaussian_y"])])
     mid = _row_at(stats, PAPER["midpoint_y"])
-    mid_row, mid_note = (mid, "") if mid else (low, "; y = -38.1 mm lies below this domain: its lowest row")
     out.append(["centreline &beta; at the midpoint (y = -38.1 mm)", "43 %",
                 f"{100 * EXPERIMENT['beta']:.0f} &plusmn; {100 * EXPERIMENT['beta_err']:.0f} %",
-                f"{100 * mid_row['beta_centre']:.1f} % ({_where(mid_row, slit)}{mid_note})"])
-    out.append(["curtain width at the midpoint", "&asymp; 4 mm", "2 mm",
-                f"{_num(mid_row['width'] * MM, '{:.2f}')} mm FWHM ({_where(mid_row, slit)}{mid_note})"])
+                f"{100 * mid['beta_centre']:.1f} % ({_where(mid, slit)})" if mid
+                else _not_reached(stats, PAPER["midpoint_y"])])
+    out.append(["curtain width at the midpoint, edge to edge (full width at 1/10 of the peak &beta;)",
+                "&asymp; 4 mm (read off Fig. 6)", "2 mm (the curtain's observed width)",
+                f"{_num(_edge_width(mid) * MM, '{:.2f}')} mm (FWHM {_num(mid['width'] * MM, '{:.2f}')} mm; "
+                f"{_where(mid, slit)})" if mid else _not_reached(stats, PAPER["midpoint_y"])])
     flow = stats["flow"]
     out.append(["mass flow rate through the slit", "not given (the experiment's is about half of it)",
                 "about half the paper's simulated rate",
-                f"{flow['rate']:.4g} &plusmn; {flow['err']:.2g} kg/s ({flow['per_depth']:.4g} kg/s per m of depth)"])
+                f"{flow['rate']:.4g} &plusmn; {flow['err']:.2g} kg/s ({flow['per_depth']:.4g} kg/s per m of depth)"
+                + _supply(flow)])
     fall = (low["u_std"] ** 2 + low["v_std"] ** 2) ** 0.5 / (top["u_std"] ** 2 + top["v_std"] ** 2) ** 0.5 \
         if np.isfinite(top["u_std"]) and np.isfinite(low["u_std"]) else np.nan
     out.append(["fluctuations", "confined near the exit, decaying quickly as the particles fall", "&ndash;",
-                f"(u&prime;&sup2; + v&prime;&sup2;)<sup>1/2</sup> of the lowest row is {_num(fall, '{:.2f}')} of the "
-                f"top row's (u&prime; {_num(top['u_std'], '{:.3g}')} &rarr; {_num(low['u_std'], '{:.3g}')} m/s, "
-                f"v&prime; {_num(top['v_std'], '{:.3g}')} &rarr; {_num(low['v_std'], '{:.3g}')} m/s)"])
+                f"(u&prime;&sup2; + v&prime;&sup2;)<sup>1/2</sup> of the lowest whole row ({_where(low, slit)}) is "
+                f"{_num(fall, '{:.2f}')} of the top row's (u&prime; {_num(top['u_std'], '{:.3g}')} &rarr; "
+                f"{_num(low['u_std'], '{:.3g}')} m/s, v&prime; {_num(top['v_std'], '{:.3g}')} &rarr; "
+                f"{_num(low['v_std'], '{:.3g}')} m/s)"])
     return out
+
+
+STARVED = 0.2    # the hopper holds less than this share of the beads: the loop, not the hopper, sets m-dot
+
+
+def _supply(flow: dict) -> str:
+    """What sets m-dot: passages per bead and the hopper's share of the beads (comparison/curtain.py inventory)."""
+    if "passages_per_bead" not in flow:
+        return ""
+    starved = flow["hopper_share_min"] < STARVED
+    return (f"; {flow['passages_per_bead']:.3f} passages per bead, the hopper holding "
+            f"{100 * flow['hopper_share']:.0f} % of the beads on average (at least {100 * flow['hopper_share_min']:.0f} %)"
+            + (": <b>the hopper runs nearly empty, so the periodic loop sets this rate, not the discharge</b>"
+               if starved else ""))
+
+
+def findings(stats: dict) -> str:
+    """The sentences under the table: each reference against this run at its own height, by how much they agree or
+    not; heights the domain does not reach are named and given no number."""
+    slit, out = stats["setting"]["slit_y"], []
+    top = _ends(stats)[0]
+    exit_gap = 100 * (top["beta_centre"] - PAPER["beta_exit"])
+    out.append(f"Just below the slit ({_where(top, slit)}) the centreline &beta; is {100 * top['beta_centre']:.1f} %, "
+               f"{abs(exit_gap):.1f} points {'below' if exit_gap < 0 else 'above'} the paper's &asymp; 60 %.")
+    gauss = _row_at(stats, PAPER["gaussian_y"])
+    if gauss:
+        kind = ("Gaussian-like, as the paper says" if gauss["shape"] < 0.5 * (1.0 + UNIFORM_SHAPE) else
+                "nearer a uniform profile than a Gaussian, unlike the paper's")
+        out.append(f"At y = -19.3 mm the shape factor is {gauss['shape']:.2f} (1 Gaussian, 1.47 uniform): {kind}.")
+    mid = _row_at(stats, PAPER["midpoint_y"])
+    if mid is None:
+        out.append("This domain does not reach the curtain's midpoint, y = -38.1 mm, where the paper's 43 % and "
+                   "about 4 mm and the experiment's 21 &plusmn; 2 % and 2 mm were taken: no number of this run stands "
+                   "beside them.")
+    else:
+        beta, exp, err = 100 * mid["beta_centre"], 100 * EXPERIMENT["beta"], 100 * EXPERIMENT["beta_err"]
+        paper = 100 * PAPER["beta_midpoint"]
+        in_band = abs(beta - exp) <= err
+        out.append(f"At y = -38.1 mm the centreline &beta; is {beta:.1f} %: {abs(beta - paper):.1f} points "
+                   f"{'below' if beta < paper else 'above'} the paper's 43 % ({beta / paper:.2f} of it), and "
+                   + ("inside the experiment's 21 &plusmn; 2 %." if in_band else
+                      f"{abs(beta - exp):.1f} points {'below' if beta < exp else 'above'} the experiment's 21 % "
+                      f"({abs(beta - exp) / err:.1f} times its &plusmn; 2 %)."))
+        width = _edge_width(mid) * MM
+        out.append(f"Its edge-to-edge width is {width:.2f} mm: {width / (PAPER['width_midpoint'] * MM):.2f} of the "
+                   f"paper's &asymp; 4 mm and {width / (EXPERIMENT['width_midpoint'] * MM):.2f} of the experiment's "
+                   "2 mm.")
+    return "<p>" + " ".join(out) + "</p>"
 
 
 def scale_table(stats: dict) -> str:
@@ -138,27 +206,36 @@ def _bed(info: dict) -> str:
 
 def row_table(stats: dict) -> str:
     slit = stats["setting"]["slit_y"]
-    rows = [[f"{(r.y - slit) * MM:.2f}", _num(100 * r.beta_centre, "{:.1f}"), _num(100 * r.beta_max, "{:.1f}"),
-             _num(r.width * MM, "{:.2f}"), _num(r.shape, "{:.2f}"), _num(r.v_mean, "{:.3g}"),
-             _num(r.u_std, "{:.3g}"), _num(r.v_std, "{:.3g}"), _num(r.samples, "{:d}")]
-            for r in pd.DataFrame(stats["rows"]).itertuples()]
-    return _table(["y (mm)", "centreline &beta; (%)", "peak &beta; (%)", "FWHM (mm)", "shape", "&lang;v&rang; (m/s)",
-                   "u&prime; (m/s)", "v&prime; (m/s)", "samples"], rows, left=0)
+    rows = [[f"{(r['y'] - slit) * MM:.2f}" + (" (partial)" if r.get("partial") else ""),
+             _num(100 * r["beta_centre"], "{:.1f}"), _num(100 * r["beta_max"], "{:.1f}"),
+             _num(r["width"] * MM, "{:.2f}"), _num(r.get("edge_width", np.nan) * MM, "{:.2f}"), _num(r["shape"], "{:.2f}"),
+             _num(r["v_mean"], "{:.3g}"), _num(r["u_std"], "{:.3g}"), _num(r["v_std"], "{:.3g}"),
+             _num(int(r["samples"]), "{:d}")]
+            for r in pd.DataFrame(stats["rows"]).to_dict(orient="records")]
+    partial = [r for r in rows if r[0].endswith("(partial)")]
+    note = ("<p class=note>A row marked partial is cut short by the box's bottom edge: it holds fewer samples "
+            "than a whole row, so its width and shape are edge artefacts; the comparisons, Fig. 6's heights and "
+            "Fig. 9 leave it out.</p>" if partial else "")
+    return _table(["y (mm)", "centreline &beta; (%)", "peak &beta; (%)", "FWHM (mm)", "edge width (mm)", "shape",
+                   "&lang;v&rang; (m/s)", "u&prime; (m/s)", "v&prime; (m/s)", "samples"], rows, left=0) + note
 
 
 def _heights_note(stats: dict) -> str:
     st = stats["setting"]
     bottom = (st["y_range"][0] - st["slit_y"]) * MM
     if stats["heights_from"] == "paper":
-        return "<p>Fig. 6's heights are the paper's (y = 0 to -76.2 mm), each the grid row that contains it.</p>"
+        return ("<p>Fig. 6's heights are the paper's (y = 0 to -76.2 mm), each the whole grid row that contains it; "
+                "a height only the partial bottom row holds is not reached.</p>")
     return (f"<p class=note>This run's domain ends {abs(bottom):.2g} mm below the slit, above most of the paper's "
-            "heights (y = 0, -19.3, -38.1, -57.2, -76.2 mm): Fig. 6 here shows beta at grid rows spread from the "
-            "slit to the bottom (those of the paper's heights that fit are labelled with them), and a statement about a "
-            "height below the domain is answered at its lowest row (the table says so).</p>")
+            "heights (y = 0, -19.3, -38.1, -57.2, -76.2 mm; each lies below this domain where the table says not "
+            "reached): Fig. 6 here shows beta at whole grid rows spread from the slit to the bottom (those of the "
+            "paper's heights that fit are labelled with them). No number of this run stands beside a reference "
+            "taken at another height.</p>")
 
 
 def kn_section(runs: list[dict]) -> str:
-    """Fig. 9's table: per k_n the row it is taken at, centreline and peak beta, FWHM, sigma, m-dot, cost."""
+    """Fig. 9's table: per k_n the row it is taken at, centreline beta, FWHM, sigma, m-dot and what sets it, cost;
+    the sentences compare the stiffest and softest runs by sigma at that row, and say whether m-dot could move."""
     from granval.comparison.soft import kn_row
     if not runs:
         return "<p class=note>No k_n study in this report (make curtain builds it).</p>"
@@ -167,23 +244,47 @@ def kn_section(runs: list[dict]) -> str:
     for r in ordered:
         row, hit = kn_row(r)
         reached &= hit
+        f = r["flow"]
         rows.append([_num(r["scale"]["normal_stiffness"], "{:g}"), _num(r["scale"]["depth_diameters"], "{:.3g}"),
                      f"{(row['y'] - r['setting']['slit_y']) * MM:.2f}", _num(100 * row["beta_centre"], "{:.1f}"),
                      _num(row["width"] * MM, "{:.3f}"),
                      f"{_num(row['sigma'] * MM, '{:.3f}')} &plusmn; {_num(row['sigma_err'] * MM, '{:.3f}')}",
-                     f"{r['flow']['rate']:.4g} &plusmn; {r['flow']['err']:.2g}",
+                     f"{f['rate']:.4g} &plusmn; {f['err']:.2g}", _num(f.get("passages_per_bead", np.nan), "{:.3f}"),
+                     _num(100 * f.get("hopper_share_min", np.nan), "{:.0f}"),
                      _num(r["info"].get("run_seconds"), "{:.1f}")])
     soft, stiff = kn_row(ordered[0])[0], kn_row(ordered[-1])[0]
     ratio = stiff["sigma"] / soft["sigma"] if soft["sigma"] else np.nan
     z = (soft["sigma"] - stiff["sigma"]) / np.hypot(soft["sigma_err"], stiff["sigma_err"])
-    where = ("at y = -38.1 mm" if reached else
-             "at the lowest row of this domain (it does not reach y = -38.1 mm)")
+    where = ("at y = -38.1 mm, the paper's height" if reached else
+             "at the lowest whole row of this domain: it does not reach y = -38.1 mm, so this is no test of "
+             "the paper's Fig. 9 at its height")
+    trend = ("narrower, as the paper says" if z > 2 else "wider, against the paper" if z < -2 else
+             "no different within two standard errors: this study does not resolve the paper's trend")
     return ("<p>The paper (Fig. 9, depth 3 D, y = -38.1 mm): <b>as k<sub>n</sub> is increased the curtain becomes "
             "narrower</b>; with the correct stiffness it might approach the experiment's 2 mm. This study, "
-            f"{where}: the stiffest beads' curtain has {ratio:.3f} of the softest's width &sigma; "
-            f"(the difference is {z:.1f} standard errors).</p>"
+            f"{where}: the stiffest beads' curtain has {ratio:.3f} of the softest's width &sigma; (the difference "
+            f"is {z:.1f} standard errors): {trend}.</p>" + _kn_flow(ordered)
             + _table(["k<sub>n</sub> (N/m)", "depth (D)", "row y (mm)", "centreline &beta; (%)", "FWHM (mm)",
-                      "&sigma; (mm)", "m-dot (kg/s)", "run time (s)"], rows, left=0))
+                      "&sigma; (mm)", "m-dot (kg/s)", "passages per bead", "hopper share, least (%)",
+                      "run time (s)"], rows, left=0))
+
+
+def _kn_flow(ordered: list[dict]) -> str:
+    """Whether the runs' m-dot can show k_n: not where the hopper runs nearly empty (the loop sets it)."""
+    flows = [r["flow"] for r in ordered]
+    if not all("hopper_share_min" in f for f in flows):
+        return ""
+    starved = [f["hopper_share_min"] < STARVED for f in flows]
+    lo, hi = min(f["rate"] for f in flows), max(f["rate"] for f in flows)
+    spread = f"m-dot spans {lo:.4g} to {hi:.4g} kg/s ({100 * (hi / lo - 1):.1f} %)"
+    if any(starved):
+        return (f"<p>{spread}. In {sum(starved)} of the {len(flows)} runs the hopper holds less than "
+                f"{100 * STARVED:.0f} % of the beads at some time of the window (the table's least share): the bed is "
+                "nearly all in the periodic loop, and each bead passes the slit about once per loop (the passages "
+                "per bead), so m-dot is the beads' mass over the time of one loop (free fall and the drag zone), "
+                "not the hopper's discharge, and cannot show k<sub>n</sub>.</p>")
+    return (f"<p>{spread}; the hopper holds at least {100 * min(f['hopper_share_min'] for f in flows):.0f} % of the "
+            "beads throughout, so m-dot is the hopper's discharge.</p>")
 
 
 def _err(r, q) -> str:
@@ -274,10 +375,12 @@ def soft_findings(table: pd.DataFrame | None) -> str:
     lig = runs[runs["engine"] == "liggghts"] if "engine" in runs else runs.iloc[:0]
     if len(lig):
         r = lig.iloc[-1]
-        same = runs[(runs["engine"] == "numba") & (runs["tangential"] == r["tangential"]) & (runs["k_n"] == r["k_n"])
-                    & (runs["N"] == r["N"]) & ~runs["tag"].str.contains("law")]
-        numba = (f"; Numba's {r['tangential']} model at the same point: {_err(same.iloc[0], 'mass_flow_rate')} %"
-                 if len(same) else "")
+        point = runs[(runs["engine"] == "numba") & (runs["tangential"] == r["tangential"]) & (runs["k_n"] == r["k_n"])
+                     & (runs["N"] == r["N"])]
+        law, paper = point[point["tag"].str.contains("law")], point[~point["tag"].str.contains("law")]
+        numba = "".join(f"; Numba{name} at the same point: {_err(p.iloc[0], 'mass_flow_rate')} %"
+                        for name, p in ((" with LIGGGHTS' law (one law, two codes)", law),
+                                        (f"'s {r['tangential']} model (the paper's law)", paper)) if len(p))
         lines.append(f"LIGGGHTS' {r['tangential']} model at k<sub>n</sub> = {r['k_n']:g} N/m, N = {r['N']:g} (against "
                      f"Numba's resolved {r['tangential']} reference): m-dot {_err(r, 'mass_flow_rate')} %{numba}.")
     if ref["k_n"] < 1e5 or ref["N"] < 50:
@@ -435,15 +538,21 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
         "<h2>The paper's statements and this run's numbers</h2>",
         _table(["quantity", "the paper (DEM, k<sub>n</sub> = 32 N/m, N = 15)", "the experiment (Wagner et al. 2012)",
                 f"this run ({_esc(preset)})"], claims(stats), left=4),
+        findings(stats),
         _heights_note(stats),
         "<p class=note>Definitions: beta is the volume of the spheres whose centres lie in a 2 D x 10 D bin over "
         "the bin's volume, averaged over frames (Section 4.1); the centreline beta is beta(x) interpolated at the "
-        "centre line; the width is the full width at half maximum of beta(x) (half-maximum crossings interpolated "
-        "between bin centres); the shape factor is FWHM / (2.355 &sigma;), &sigma; the second moment of beta(x): "
-        "1 for a Gaussian, 1.47 for a uniform profile. Velocities: displacements between frames, "
+        "centre line. <b>Width</b>, in all three columns: the curtain's extent from edge to edge, here the full width "
+        "of beta(x) at 1/10 of its peak (crossings interpolated between bin centres). Neither source defines its "
+        "width: the paper's &asymp; 4 mm is read off its Fig. 6 (where the profile at -38.1 mm ends), the "
+        "experiment's 2 mm is the curtain's observed width in Wagner et al. (2012) as the paper quotes it; both are "
+        "edge-to-edge widths, not half-maximum ones (a Gaussian's FWHM is 0.55 of its width at 1/10). The FWHM is "
+        "given beside it and in the rows' table. The shape factor is FWHM / (2.355 &sigma;), &sigma; the second "
+        "moment of beta(x): 1 for a Gaussian, 1.47 for a uniform profile. Velocities: displacements between frames, "
         f"{_esc(rate)}, from t = {st['t_start']:g} s; {st['n_blocks']} blocks for the errors. The mass flow rate is "
         f"the net mass passing down through the slit plane y = {st['slit_y']:g} m ({flow['crossings']} passages in "
         f"{flow['duration']:.3g} s).</p>",
+        _scene_pictures(figures),
         "<h2>Preset and scale</h2>",
         f"<p>Preset <b>{_esc(preset)}</b> against the paper's run (Sections 4.1-4.2). The small presets shrink the "
         "hopper and the curtain below it, keeping the beads, their stiffness and N; their numbers show the code "

@@ -26,7 +26,8 @@ def table(tmp_path):
                  exit_run("numba-history-kn1e5-N15", k, 1.05 * 1.01, k_n=1e5, n=15),
                  exit_run("numba-static-kn2e3-N15", k, 1.15, k_n=2e3, n=15),
                  exit_run("numba-history-kn2e3-N15", k, 1.05 * 1.12, k_n=2e3, n=15),
-                 exit_run("liggghts-history-kn2e3-N15", k, 1.05 * 1.13, k_n=2e3, n=15)]
+                 exit_run("liggghts-history-kn2e3-N15", k, 1.05 * 1.13, k_n=2e3, n=15),
+                 exit_run("numba-history-liggghtslaw-kn2e3-N15", k, 1.05 * 1.14, k_n=2e3, n=15)]
     path = tmp_path / "soft-errors.csv"
     soft_table(ref, runs).to_csv(path, index=False)
     return read_soft_table(path)
@@ -38,6 +39,7 @@ def test_the_findings_say_where_the_measured_errors_disagree_with_the_papers(tab
     assert "m-dot +15.0 %" in text and text.count("is below the paper's") == 3
     assert "exit &beta; of the softest run is 57.5 %" in text and "paper's 60 %" in text
     assert "LIGGGHTS' history model at k<sub>n</sub> = 2000 N/m" in text and "+13.0" in text and "+12.0" in text
+    assert "Numba with LIGGGHTS' law (one law, two codes) at the same point: +14.0" in text
     assert "2 replicas per setting" in text
     assert "the static model's m-dot is off by +8.0 &plusmn;" in text and "the history model's by +1.0 &plusmn;" in text
     assert "the static model's first-order discretisation of Eq. 16 carries the larger resolution error" in text
@@ -92,7 +94,7 @@ def test_fig10_draws_each_model_and_leaves_the_other_references_out(table, tmp_p
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert any("numba history" in t for t in labels) and any("liggghts history" in t for t in labels)
-    # 3 quantities x 3 models; none at the history reference's k_n = 1e5 with N = 50 (its error is 0 by definition)
+    # 3 quantities x 4 models; none at the history reference's k_n = 1e5 with N = 50 (its error is 0 by definition)
     lines = [c for c in ax.containers]
-    assert len(lines) == 9
+    assert len(lines) == 12
     assert (tmp_path / "fig10.png").stat().st_size > 0
