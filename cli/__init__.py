@@ -589,7 +589,7 @@ def main(argv=None) -> int:
     warnings.formatwarning = lambda message, category, *rest, **kw: f"granval: warning: {message}\n"
     try:
         from granval.claim import claimed
-        with claimed(*_outputs(args)):   # one writer per output: a second is refused here, before any work
+        with claimed(*_outputs(args), where_writable=True):   # one writer per output: a second is refused here
             return args.func(args)
     except ClaimError as err:
         print(f"granval: error: {err}", file=sys.stderr)

@@ -154,12 +154,21 @@ def holds(output) -> bool:
 
 
 @contextmanager
-def claimed(*outputs):
-    """Hold the claims on `outputs` for the block (all or none: a refused one gives back those taken)."""
+def claimed(*outputs, where_writable: bool = False):
+    """Hold the claims on `outputs` for the block (all or none: a refused one gives back those taken). With
+    `where_writable`, an output whose lock file cannot be made (its folder under a file, not writable) is left
+    unclaimed: the command refuses it in its own words, and its writer would claim it again."""
     taken = []
     try:
         for output in outputs:
-            acquire(output)
+            try:
+                acquire(output)
+            except ClaimError:
+                raise
+            except OSError:
+                if not where_writable:
+                    raise
+                continue
             taken.append(output)
         yield
     finally:
