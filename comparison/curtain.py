@@ -9,11 +9,20 @@ carries (its preset, side walls, slit, periodic depth, [statistics] start):
   the grid row that contains it; heights below the run's domain are left out and, where fewer than
   MIN_PAPER_HEIGHTS of them lie inside it (the small presets), up to MAX_HEIGHTS rows spread evenly from the slit
   to the bottom join them and the result says so (`heights_from`);
-- per row: the centreline beta (beta(x) interpolated at the centre line), the curtain width and a shape factor;
-- the mass flow rate through the slit plane (`flow.mass_flow_rate`), also per unit depth.
+- per row: the centreline beta (beta(x) interpolated at the centre line), the curtain width and a shape factor, its
+  velocity samples and whether it is `partial`: a row cut short by the box's bottom (the grid runs down from the
+  slit in 10 D steps) holds fewer samples than a whole one and its width and shape are edge artefacts; the heights,
+  the figures and the report leave such a row out or mark it;
+- the mass flow rate through the slit plane (`flow.mass_flow_rate`), also per unit depth, with what sets it: the
+  passages per bead in the window and the share of the beads in the bed (`inventory`). Where the bed vanishes the
+  periodic loop starves the slit and m-dot is the beads' mass over the time of one loop (free fall and the drag
+  zone), not the hopper's discharge: it then cannot depend on k_n.
 
 Width: the full width at half maximum (FWHM) of beta(x), each half-maximum crossing interpolated linearly between
-bin centres, walking outwards from the highest bin. Shape: FWHM / (2 sqrt(2 ln 2) sigma), sigma the second moment of
+bin centres, walking outwards from the highest bin. Edge width: the same at EDGE_FRACTION (1/10) of the peak, the
+curtain's extent from edge to edge: the measure the report compares with the paper's "approximately 4 mm wide" (read
+off its Fig. 6) and the experiment's 2 mm (the curtain's visible thickness in Wagner et al. 2012), neither of which
+is a half-maximum width. Shape: FWHM / (2 sqrt(2 ln 2) sigma), sigma the second moment of
 beta(x) about its centroid: 1 for a Gaussian, 1.47 for a uniform (top-hat) profile; it says whether a profile is
 "Gaussian-like" (the paper, at -19.3 mm) or "nearly uniform" (just below the slit).
 
@@ -39,6 +48,9 @@ MIN_PAPER_HEIGHTS = 3    # fewer of the paper's heights inside the domain: every
 MAX_HEIGHTS = 6          # ... at most this many rows, spread evenly from the slit down
 MIN_PAIRS = 10           # fewer 30 fps frame pairs in the window: the velocities use every stored frame
 GAUSSIAN_FWHM = 2.0 * np.sqrt(2.0 * np.log(2.0))   # FWHM / sigma of a Gaussian
+EDGE_FRACTION = 0.1      # the edge width: full width at this fraction of the peak (2.15 sigma each side: 4.29 sigma)
+BED_SPEED = 0.1          # m/s: without a drag zone, a bead above the slit slower than half this is in the bed
+WHOLE_ROW = 1.0 - 1e-6   # a row lower than this fraction of the tallest is cut by the box: partial
 
 
 def frame_rate_for(traj: Trajectory, t_start: float) -> float:
@@ -52,11 +64,17 @@ def frame_rate_for(traj: Trajectory, t_start: float) -> float:
 def full_width_half_maximum(x: np.ndarray, beta: np.ndarray) -> float:
     """FWHM of a profile beta(x) (bin centres): half-maximum crossings interpolated linearly, walking outwards from
     the highest bin; a side that never drops to half the maximum ends at its outermost centre. NaN if beta <= 0."""
+    return full_width_at(x, beta, 0.5)
+
+
+def full_width_at(x: np.ndarray, beta: np.ndarray, fraction: float) -> float:
+    """The full width of beta(x) at `fraction` of its peak, crossings interpolated linearly between bin centres as
+    in `full_width_half_maximum` (fraction 0.5); `EDGE_FRACTION`: the edge width."""
     x, beta = np.asarray(x, float), np.asarray(beta, float)
     if not len(beta) or not np.nanmax(beta) > 0:
         return np.nan
     top = int(np.nanargmax(beta))
-    half = 0.5 * beta[top]
+    half = fraction * beta[top]
 
     def crossing(step):
         k = top
@@ -96,9 +114,11 @@ def spread(x: np.ndarray, beta: np.ndarray, beta_err: np.ndarray) -> tuple[float
 
 
 def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
-    """One line per grid row, top (the slit) first: y, centreline beta, peak beta, FWHM, shape factor, sigma (the
-    second moment, with its error) and the sample-weighted mean u', v' over the row's bins (Fig. 8)."""
+    """One line per grid row, top (the slit) first: y, centreline beta, peak beta, FWHM, edge width, shape factor,
+    sigma (the second moment, with its error), the velocity samples, `partial` (a row cut short by the box: fewer
+    samples, edge artefacts) and the sample-weighted mean u', v' over the row's bins (Fig. 8)."""
     centre = grid.attrs["x_centre"]
+    tallest = float((grid["y_hi"] - grid["y_lo"]).max())
     out = []
     for iy, row in sorted(grid.groupby("iy"), key=lambda item: -item[1]["y"].iloc[0]):
         row = row.sort_values("x")
@@ -110,7 +130,9 @@ def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
         out.append(dict(iy=int(iy), y=float(row["y"].iloc[0]), y_lo=float(row["y_lo"].iloc[0]),
                         y_hi=float(row["y_hi"].iloc[0]), beta_centre=float(np.interp(centre, x, beta)),
                         beta_max=float(beta.max()), width=full_width_half_maximum(x, beta),
+                        edge_width=full_width_at(x, beta, EDGE_FRACTION),
                         shape=shape_factor(x, beta), sigma=sigma, sigma_err=sigma_err, samples=int(row["n"].sum()),
+                        partial=bool(float(row["y_hi"].iloc[0] - row["y_lo"].iloc[0]) < WHOLE_ROW * tallest),
                         u_std=float((weights * row["u_std"][filled]).sum()) if filled.any() else np.nan,
                         v_std=float((weights * row["v_std"][filled]).sum()) if filled.any() else np.nan,
                         v_mean=float((weights * row["v_mean"][filled]).sum()) if filled.any() else np.nan))
@@ -120,21 +142,52 @@ def rows_of(grid: pd.DataFrame) -> pd.DataFrame:
 def heights_of(rows: pd.DataFrame, slit_y: float) -> tuple[list[dict], str]:
     """The heights beta(x) is shown at, top first, and where they come from: the paper's Fig. 6 heights that lie
     inside the grid ('paper'); or, where fewer than MIN_PAPER_HEIGHTS of them do, those joined by up to
-    MAX_HEIGHTS rows spread evenly from the top row to the lowest ('rows')."""
+    MAX_HEIGHTS rows spread evenly from the top row to the lowest whole one ('rows'). A partial row is none of
+    them: a height that only a partial row holds is not reached."""
     inside = {}
     for h in PAPER_HEIGHTS:
-        y = slit_y + h
-        hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12)]
-        if len(hit):
-            inside.setdefault(int(hit["iy"].iloc[0]), h)
+        row = row_at(rows, slit_y + h)
+        if row is not None:
+            inside.setdefault(int(row["iy"]), h)
     source = "paper" if len(inside) >= MIN_PAPER_HEIGHTS else "rows"
     picked = set(inside)
     if source == "rows":
-        spread = np.unique(np.linspace(0, len(rows) - 1, MAX_HEIGHTS).round().astype(int))
-        picked |= {int(rows["iy"].iloc[k]) for k in spread}
+        whole = rows[~_partial(rows)]
+        spread = np.unique(np.linspace(0, len(whole) - 1, MAX_HEIGHTS).round().astype(int))
+        picked |= {int(whole["iy"].iloc[k]) for k in spread}
     out = [dict(paper_y=inside.get(int(r.iy)), iy=int(r.iy), y=float(r.y)) for r in rows.itertuples()
            if int(r.iy) in picked]
     return out, source
+
+
+def _partial(rows) -> np.ndarray:
+    """The rows' `partial` flags (False for statistics written before rows carried them)."""
+    rows = pd.DataFrame(rows)
+    return rows["partial"].astype(bool).to_numpy() if "partial" in rows else np.zeros(len(rows), bool)
+
+
+def row_at(rows, y: float) -> dict | None:
+    """The whole grid row holding height y (absolute, m), or None where no whole row does: y lies below the domain,
+    or only in the partial row at its bottom edge (fewer samples: not a measurement at y)."""
+    rows = pd.DataFrame(rows)
+    hit = rows[(rows["y_lo"] <= y + 1e-12) & (y <= rows["y_hi"] + 1e-12) & ~_partial(rows)]
+    return hit.iloc[0].to_dict() if len(hit) else None
+
+
+def inventory(traj: Trajectory, slit_y: float, t_start: float, crossings: int, slow: float) -> dict:
+    """What sets the window's m-dot: the net passages per free bead, and the share of the free beads in the bed (above
+    the slit and slower than `slow`: half the drag zone's terminal velocity, which every bead falling from the zone
+    exceeds) over the window's frames, its mean and least. A bed that vanishes (least share near 0) means the loop
+    starves the slit: every bead is in free fall and passes about once per loop, and m-dot is the beads' mass times
+    the passages over the window, set by the loop's time (gravity, the box, the drag zone), not by k_n."""
+    free = ~traj.fixed
+    frames = traj.time >= t_start - 1e-9 * max(1.0, float(traj.time[-1]))
+    y, v = traj.position[frames][:, free, 1], traj.velocity[frames][:, free]
+    bed = (y >= slit_y) & (np.linalg.norm(v, axis=-1) < slow)
+    count = int(free.sum())
+    share = bed.mean(axis=1) if bed.size else np.array([np.nan])
+    return dict(free_particles=count, passages_per_bead=crossings / count if count else np.nan,
+                bed_share=float(share.mean()), bed_share_min=float(share.min()), bed_speed=float(slow))
 
 
 def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dict:
@@ -161,7 +214,9 @@ def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dic
         grid=grid.to_dict(orient="list"), grid_attrs={k: float(v) for k, v in grid.attrs.items()},
         rows=rows.to_dict(orient="list"), heights=heights, heights_from=source,
         flow=dict(rate=flow.rate, err=flow.err, per_depth=flow.rate / depth, per_depth_err=flow.err / depth,
-                  crossings=flow.crossings, duration=flow.duration),
+                  crossings=flow.crossings, duration=flow.duration,
+                  **inventory(traj, slit_y, s.t_start, flow.crossings,
+                              0.5 * (scene.drag.terminal_velocity if scene.drag is not None else BED_SPEED))),
         setting=dict(slit_y=slit_y, t_start=s.t_start, frame_rate=rate, pairs=pairs, n_blocks=blocks, depth=depth,
                      x_range=list(sides), y_range=[bottom, slit_y]),
         scale=dict(free_particles=int((~traj.fixed).sum()), normal_stiffness=scene.contact.normal_stiffness,

@@ -4,8 +4,10 @@
   standard errors);
 - Figs. 7-8: maps of <u>, <v> (7) and u', v' (8) on the 2 D x 10 D grid, bins with fewer than 10 velocity
   samples left blank as the paper does;
-- the curtain's width (FWHM of beta(x)) and its centreline beta against y, with the paper's values at the curtain's
-  midpoint (y = -38.1 mm: 43 %, about 4 mm) and the experiment's (Wagner et al. 2012: 21 +- 2 %, 2 mm).
+- the curtain's width (edge to edge: the full width at 1/10 of the peak, and the FWHM) and its centreline beta
+  against y, with the paper's values at the curtain's midpoint (y = -38.1 mm: 43 %, about 4 mm) and the
+  experiment's (Wagner et al. 2012: 21 +- 2 %, 2 mm), drawn only where a whole row holds that height; a partial row
+  at the box's bottom edge is left out.
 Lengths are drawn in mm, y = 0 at the slit (Fig. 5's frame).
 """
 from __future__ import annotations
@@ -109,24 +111,30 @@ def field_figure(stats: dict, quantities: tuple[str, ...], *, out=None, title: s
 
 
 def width_figure(stats: dict, *, out=None, title: str | None = None) -> plt.Figure:
-    """(a) the curtain's FWHM and (b) its centreline beta against y, with the paper's and the experiment's values
-    at the midpoint of the 76.2 mm curtain (drawn where the axis reaches them)."""
+    """(a) the curtain's edge-to-edge width and FWHM and (b) its centreline beta against y (whole rows), with the
+    paper's and the experiment's values at the midpoint of the 76.2 mm curtain where a whole row holds it."""
+    from granval.comparison.curtain import row_at
     rows, slit_y = pd.DataFrame(stats["rows"]), stats["setting"]["slit_y"]
+    if "partial" in rows:
+        rows = rows[~rows["partial"].astype(bool)]     # a row cut by the box's edge: fewer samples, edge artefacts
     y = (rows["y"] - slit_y) * MM
     fig, (ax_w, ax_b) = plt.subplots(1, 2, figsize=(9, 4.8), constrained_layout=True)
-    ax_w.plot(rows["width"] * MM, y, "-o", mfc="none", color="tab:blue", label="this run: FWHM of " r"$\beta(x)$")
+    if "edge_width" in rows:
+        ax_w.plot(rows["edge_width"] * MM, y, "-o", mfc="none", color="tab:blue",
+                  label="this run: edge to edge (width at 1/10 of the peak)")
+    ax_w.plot(rows["width"] * MM, y, "--", color="tab:blue", lw=0.9, label="this run: FWHM of " r"$\beta(x)$")
     ax_b.plot(100 * rows["beta_centre"], y, "-s", mfc="none", color="tab:red", label="this run")
     low = min(float(y.min()), 0.0)
-    if low <= PAPER_MIDPOINT["y"]:
+    if row_at(stats["rows"], slit_y + PAPER_MIDPOINT["y"] / MM) is not None:
         ax_w.plot(PAPER_MIDPOINT["width"], PAPER_MIDPOINT["y"], "k^", label="paper (k_n = 32 N/m)")
         ax_w.plot(EXPERIMENT_MIDPOINT["width"], EXPERIMENT_MIDPOINT["y"], "kD", mfc="none", label="Wagner et al. 2012")
         ax_b.plot(100 * PAPER_MIDPOINT["beta"], PAPER_MIDPOINT["y"], "k^", label="paper")
         ax_b.errorbar(100 * EXPERIMENT_MIDPOINT["beta"], EXPERIMENT_MIDPOINT["y"],
                       xerr=100 * EXPERIMENT_MIDPOINT["beta_err"], fmt="kD", mfc="none", label="Wagner et al. 2012")
     else:
-        fig.supxlabel(f"the paper's and the experiment's values at the midpoint (y = -38.1 mm) lie below this "
-                      f"domain (its lowest row: {low:.2f} mm)", fontsize=8, color="0.35")
-    ax_w.set_xlabel("curtain width, FWHM (mm)")
+        fig.supxlabel(f"the paper's and the experiment's values at the midpoint (y = -38.1 mm): not reached, below "
+                      f"this domain's whole rows (the lowest: {low:.2f} mm)", fontsize=8, color="0.35")
+    ax_w.set_xlabel("curtain width (mm)")
     ax_b.set_xlabel(r"centreline $\beta$ (%)")
     for name, ax in zip("ab", (ax_w, ax_b)):
         ax.set_ylabel("y (mm)")
@@ -156,7 +164,7 @@ def kn_figure(runs: list[dict], *, out=None, title: str | None = None) -> plt.Fi
         row, reached = kn_row(stats)
         grid = _grid(stats)
         slit = stats["setting"]["slit_y"]
-        where = "y = -38.1 mm" if reached else f"the lowest row, y = {(row['y'] - slit) * MM:.2f} mm"
+        where = "y = -38.1 mm" if reached else f"the lowest whole row, y = {(row['y'] - slit) * MM:.2f} mm"
         _beta_line(ax, grid[grid["iy"] == row["iy"]], stats["grid_attrs"]["x_centre"], k, len(ordered), shades,
                    f"k_n = {stats['scale']['normal_stiffness']:g} N/m: FWHM {row['width'] * MM:.2f} mm, "
                    f"sigma {row['sigma'] * MM:.3f} +- {row['sigma_err'] * MM:.3f} mm")

@@ -11,7 +11,7 @@
   (1 + e_v); further down the corrected, slower beads have dilated less:
       beta_c / beta = [1 / ((1 + e_beta)(1 + e_v))] sqrt(v0^2 + 2 g h) / sqrt(v0^2 / (1 + e_v)^2 + 2 g h),
   h = y0 - y: 1 / (1 + e_beta) at the exit, tending to 1 / ((1 + e_beta)(1 + e_v)) (the m-dot error) far below.
-- `kn_row`: Fig. 9's row of a curtain run (the one holding y = -38.1 mm, else the lowest the domain has).
+- `kn_row`: Fig. 9's row of a curtain run (the whole row holding y = -38.1 mm, else the lowest whole row).
 - `ladder_rows`, `softening_rows`: the errors of a ladder of runs (Fig. 10's exit statistics; the six Appendix A
   quantities of the softened presets) with the replicas of each tag pooled (`equivalence.pooled`: the within-run
   errors, widened where the beds scatter beyond them) and a 90 % interval (`relative_error`); each run against the
@@ -130,13 +130,15 @@ def scaled_curtain(stats: dict, e_beta: float, e_v: float, g: float = 9.81) -> d
 
 
 def kn_row(stats: dict) -> tuple[dict, bool]:
-    """The row of a curtain run's statistics at the midpoint y = -38.1 mm (True), else its lowest row (False)."""
+    """The whole row of a curtain run's statistics at the midpoint y = -38.1 mm (True), else its lowest whole row
+    (False): a partial row at the box's bottom edge is never read (curtain.row_at)."""
+    from granval.comparison.curtain import row_at
     rows, slit = stats["rows"], stats["setting"]["slit_y"]
-    y = slit + MIDPOINT
-    for k in range(len(rows["iy"])):
-        if rows["y_lo"][k] - 1e-12 <= y <= rows["y_hi"][k] + 1e-12:
-            return {key: rows[key][k] for key in rows}, True
-    return {key: rows[key][-1] for key in rows}, False
+    row = row_at(rows, slit + MIDPOINT)
+    if row is not None:
+        return row, True
+    whole = [k for k in range(len(rows["iy"])) if not rows.get("partial", [False] * len(rows["iy"]))[k]]
+    return {key: rows[key][whole[-1]] for key in rows}, False
 
 
 # --- ladders of runs against their resolved references ---------------------------------------------------------

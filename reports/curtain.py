@@ -111,18 +111,18 @@ def claims(stats: dict) -> list[list[str]]:
     return out
 
 
-STARVED = 0.2    # the hopper holds less than this share of the beads: the loop, not the hopper, sets m-dot
+STARVED = 0.05   # the bed holds less than this share of the beads at some time: the loop, not the hopper, sets m-dot
 
 
 def _supply(flow: dict) -> str:
-    """What sets m-dot: passages per bead and the hopper's share of the beads (comparison/curtain.py inventory)."""
+    """What sets m-dot: passages per bead and the bed's share of the beads (comparison/curtain.py inventory)."""
     if "passages_per_bead" not in flow:
         return ""
-    starved = flow["hopper_share_min"] < STARVED
-    return (f"; {flow['passages_per_bead']:.3f} passages per bead, the hopper holding "
-            f"{100 * flow['hopper_share']:.0f} % of the beads on average (at least {100 * flow['hopper_share_min']:.0f} %)"
-            + (": <b>the hopper runs nearly empty, so the periodic loop sets this rate, not the discharge</b>"
-               if starved else ""))
+    starved = flow["bed_share_min"] < STARVED
+    return (f"; {flow['passages_per_bead']:.3f} passages per bead, the bed in the hopper holding "
+            f"{100 * flow['bed_share']:.0f} % of the beads on average (at least {100 * flow['bed_share_min']:.0f} %)"
+            + (f": <b>the bed runs empty during the window (under {100 * STARVED:.0f} % of the beads): from then on "
+               "the periodic loop, not the hopper's discharge, sets the rate</b>" if starved else ""))
 
 
 def findings(stats: dict) -> str:
@@ -175,6 +175,19 @@ def scale_table(stats: dict) -> str:
     rows = [[name, _num(ours * unit, fmt), _num(paper * unit, fmt), _num(ours / paper, "{:.3g}")]
             for name, ours, paper, unit, fmt in items]
     return _table(["", "this run", "the paper", "ratio"], rows)
+
+
+def _scale_note(stats: dict) -> str:
+    s = stats["scale"]
+    paper_hopper = (abs(s["half_width"] - PAPER_RUN["half_width"]) < 1e-9 and abs(s["slit"] - PAPER_RUN["slit"]) < 1e-9
+                    and s["curtain_length"] >= PAPER_RUN["curtain_length"] - 1e-9)
+    if paper_hopper:
+        return (f"It keeps the paper's hopper, slit, angle, beads, k<sub>n</sub> and N and the whole 76.2 mm of curtain, "
+                f"in a periodic depth of {s['depth_diameters']:.3g} D (the paper's Fig. 9 slab; its Figs. 6-8 are at "
+                "10 D, and Section 3.4 finds u' and v' depend on the depth below 10 D).")
+    return ("The small presets shrink the hopper and the curtain below it, keeping the beads, their stiffness and N; "
+            "their numbers show the code path and the trends (beta falling and the curtain thinning as it falls), "
+            "not the paper's values.")
 
 
 def cost(stats: dict) -> str:
@@ -250,7 +263,7 @@ def kn_section(runs: list[dict]) -> str:
                      _num(row["width"] * MM, "{:.3f}"),
                      f"{_num(row['sigma'] * MM, '{:.3f}')} &plusmn; {_num(row['sigma_err'] * MM, '{:.3f}')}",
                      f"{f['rate']:.4g} &plusmn; {f['err']:.2g}", _num(f.get("passages_per_bead", np.nan), "{:.3f}"),
-                     _num(100 * f.get("hopper_share_min", np.nan), "{:.0f}"),
+                     _num(100 * f.get("bed_share_min", np.nan), "{:.0f}"),
                      _num(r["info"].get("run_seconds"), "{:.1f}")])
     soft, stiff = kn_row(ordered[0])[0], kn_row(ordered[-1])[0]
     ratio = stiff["sigma"] / soft["sigma"] if soft["sigma"] else np.nan
@@ -258,32 +271,35 @@ def kn_section(runs: list[dict]) -> str:
     where = ("at y = -38.1 mm, the paper's height" if reached else
              "at the lowest whole row of this domain: it does not reach y = -38.1 mm, so this is no test of "
              "the paper's Fig. 9 at its height")
-    trend = ("narrower, as the paper says" if z > 2 else "wider, against the paper" if z < -2 else
-             "no different within two standard errors: this study does not resolve the paper's trend")
+    trend = ("narrower" if z > 2 else "wider" if z < -2 else "no different within two standard errors")
+    if reached:
+        trend += (", as the paper says" if z > 2 else ", against the paper" if z < -2 else
+                  ": this study does not resolve the paper's trend")
     return ("<p>The paper (Fig. 9, depth 3 D, y = -38.1 mm): <b>as k<sub>n</sub> is increased the curtain becomes "
             "narrower</b>; with the correct stiffness it might approach the experiment's 2 mm. This study, "
             f"{where}: the stiffest beads' curtain has {ratio:.3f} of the softest's width &sigma; (the difference "
             f"is {z:.1f} standard errors): {trend}.</p>" + _kn_flow(ordered)
             + _table(["k<sub>n</sub> (N/m)", "depth (D)", "row y (mm)", "centreline &beta; (%)", "FWHM (mm)",
-                      "&sigma; (mm)", "m-dot (kg/s)", "passages per bead", "hopper share, least (%)",
+                      "&sigma; (mm)", "m-dot (kg/s)", "passages per bead", "bed's share, least (%)",
                       "run time (s)"], rows, left=0))
 
 
 def _kn_flow(ordered: list[dict]) -> str:
-    """Whether the runs' m-dot can show k_n: not where the hopper runs nearly empty (the loop sets it)."""
+    """Whether the runs' m-dot can show k_n: not where the bed runs empty (the periodic loop then sets it)."""
     flows = [r["flow"] for r in ordered]
-    if not all("hopper_share_min" in f for f in flows):
+    if not all("bed_share_min" in f for f in flows):
         return ""
-    starved = [f["hopper_share_min"] < STARVED for f in flows]
+    starved = [f["bed_share_min"] < STARVED for f in flows]
     lo, hi = min(f["rate"] for f in flows), max(f["rate"] for f in flows)
-    spread = f"m-dot spans {lo:.4g} to {hi:.4g} kg/s ({100 * (hi / lo - 1):.1f} %)"
+    spread = f"m-dot spans {lo:.4g} to {hi:.4g} kg/s ({100 * (hi / lo - 1):.2f} %)"
     if any(starved):
-        return (f"<p>{spread}. In {sum(starved)} of the {len(flows)} runs the hopper holds less than "
-                f"{100 * STARVED:.0f} % of the beads at some time of the window (the table's least share): the bed is "
-                "nearly all in the periodic loop, and each bead passes the slit about once per loop (the passages "
-                "per bead), so m-dot is the beads' mass over the time of one loop (free fall and the drag zone), "
-                "not the hopper's discharge, and cannot show k<sub>n</sub>.</p>")
-    return (f"<p>{spread}; the hopper holds at least {100 * min(f['hopper_share_min'] for f in flows):.0f} % of the "
+        return (f"<p>{spread}. In {sum(starved)} of the {len(flows)} runs the bed in the hopper vanishes during the "
+                f"window (less than {100 * STARVED:.0f} % of the beads at some time: the table's least share): every "
+                "bead is then in the periodic loop and passes the slit about once per loop (the passages per bead), "
+                "so m-dot is set, from then on, by the time of one loop (free fall, the box, the drag zone's terminal "
+                "velocity), not by the hopper's discharge: it is no measure of how the discharge depends on "
+                "k<sub>n</sub>.</p>")
+    return (f"<p>{spread}; the bed holds at least {100 * min(f['bed_share_min'] for f in flows):.0f} % of the "
             "beads throughout, so m-dot is the hopper's discharge.</p>")
 
 
@@ -554,9 +570,7 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
         f"{flow['duration']:.3g} s).</p>",
         _scene_pictures(figures),
         "<h2>Preset and scale</h2>",
-        f"<p>Preset <b>{_esc(preset)}</b> against the paper's run (Sections 4.1-4.2). The small presets shrink the "
-        "hopper and the curtain below it, keeping the beads, their stiffness and N; their numbers show the code "
-        "path and the trends (beta falling and the curtain thinning as it falls), not the paper's values.</p>",
+        f"<p>Preset <b>{_esc(preset)}</b> against the paper's run (Sections 4.1-4.2). " + _scale_note(stats) + "</p>",
         scale_table(stats),
         "<h2>Cost</h2>", cost(stats),
         "<h2>Volume fraction (Fig. 6)</h2>", *[_figure(f, CAPTIONS["curtain-fig6"]) for f in figures

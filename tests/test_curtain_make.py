@@ -15,6 +15,7 @@ import pytest
 from appendix_ci import ROOT, clean_env
 
 FIGURES = ("fig6", "fig7", "fig8", "width", "fig9", "fig10", "fig11")
+PICTURES = ("scene-curtain", "frames-curtain")     # granval snapshot of the curtain run, as Appendix A's
 
 
 def make(base, *targets, check=True):
@@ -45,6 +46,9 @@ def test_make_curtain_builds_every_figure_and_is_then_up_to_date(curtain):
     for name in FIGURES:
         png = curtain / f"runs/ci/figures/curtain-{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, png
+    for name in PICTURES:
+        png = curtain / f"runs/ci/figures/{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, png
     assert (curtain / "build/curtain-ci.pdf").read_bytes().startswith(b"%PDF")
     again = make(curtain, "-q", "curtain", check=False)
     assert again.returncode == 0, "a second `make curtain` must have nothing to redo"
@@ -54,9 +58,11 @@ def test_curtain_statistics_fall_and_thin_below_the_slit(curtain):
     s = stats_of(curtain)
     rows = pd.DataFrame(s["rows"])
     assert len(rows) == 3 and s["heights_from"] == "rows"          # the ci curtain is 3 mm: three 10 D rows
-    assert [h["iy"] for h in s["heights"]] == list(rows["iy"])
+    assert list(rows["partial"]) == [False, False, True]             # the third cut at the box's bottom, 0.6 of 10 D
+    assert rows["samples"].iloc[2] < rows["samples"].iloc[1]
+    assert [h["iy"] for h in s["heights"]] == list(rows["iy"].iloc[:2])   # the partial row is no height
     assert rows["y"].is_monotonic_decreasing and rows["y_hi"].iloc[0] == pytest.approx(s["setting"]["slit_y"])
-    top, low = rows.iloc[0], rows.iloc[-1]
+    top, low = rows.iloc[0], rows.iloc[1]                            # the lowest whole row
     assert top["beta_centre"] > low["beta_centre"] > 0.0            # dilation as the beads accelerate
     assert 0.1 < top["beta_centre"] < 0.74                           # a dense curtain, below close packing
     assert np.hypot(top["u_std"], top["v_std"]) > np.hypot(low["u_std"], low["v_std"])   # confined near the exit
@@ -73,7 +79,8 @@ def test_curtain_statistics_fall_and_thin_below_the_slit(curtain):
 def test_curtain_report_puts_the_run_next_to_the_paper_and_the_experiment(curtain):
     s = stats_of(curtain)
     text = (curtain / "build/curtain-ci.html").read_text()
-    assert len(re.findall(r'src="data:image/png;base64,', text)) == len(FIGURES)
+    assert len(re.findall(r'src="data:image/png;base64,', text)) == len(FIGURES) + len(PICTURES)
+    assert "<h2>The scenes</h2>" in text
     assert not re.search(r'(src|href)="(https?:|file:|/)', text), "the report must open offline, on its own"
     for paper in ("&asymp; 60 %", "Gaussian-like by y = -19.3 mm", "43 %", "&asymp; 4 mm", "21 &plusmn; 2 %",
                   "2 mm", "about half the paper's simulated rate", "confined near the exit"):
@@ -81,7 +88,8 @@ def test_curtain_report_puts_the_run_next_to_the_paper_and_the_experiment(curtai
     rows = pd.DataFrame(s["rows"])
     assert f"{100 * rows['beta_centre'].iloc[0]:.1f} %" in text      # this run's number beside the paper's
     assert f"{s['flow']['rate']:.4g} &plusmn;" in text
-    assert "preset <b>ci</b>" in text and "lies below this domain" in text
+    assert "preset <b>ci</b>" in text and "lies below this domain" in text and "not reached" in text
+    assert "does not reach the curtain's midpoint" in text
     assert f"<b>{s['info']['run_seconds']:.1f} s</b> of warm run time" in text and "(at rest)" in text
     assert "1.5e+06" in text or "1.5e6" in text                       # the paper's particle count in the scale table
     if shutil.which("pdftotext"):
@@ -99,7 +107,8 @@ def test_fig9_the_stiffest_curtain_is_narrower_than_the_softest(curtain):
     # ci's 2500 beads in 0.69 mm of depth, scaled to 3 D = 0.3465 mm: the bed keeps its height
     assert all(s["scale"]["free_particles"] == round(2500 * 3 * 115.5e-6 / 0.00069) for s in runs)
     (soft, reached), (stiff, _) = kn_row(runs[0]), kn_row(runs[-1])
-    assert not reached and soft["iy"] == pd.DataFrame(runs[0]["rows"])["iy"].iloc[-1]   # -38.1 mm: lowest row
+    # -38.1 mm lies below the domain: the lowest whole row (the partial one below it is never read)
+    assert not reached and soft["iy"] == pd.DataFrame(runs[0]["rows"])["iy"].iloc[-2] and not soft["partial"]
     assert stiff["sigma"] < soft["sigma"] and stiff["width"] < soft["width"]
     assert 0 < stiff["sigma_err"] < 0.2 * stiff["sigma"]
     text = (curtain / "build/curtain-ci.html").read_text()
