@@ -178,3 +178,77 @@ def test_the_k_n_table_shows_each_runs_own_rate_and_names_a_starved_loop():
     for rate in ("0.00013 &plusmn;", "0.00012 &plusmn;", "0.00011 &plusmn;"):
         assert rate in html                           # each row its own run's m-dot, not one number for all
     assert "vanishes" not in html and "is the hopper's discharge" in html and "at y = -38.1 mm, the paper's" in html
+
+
+# --- the slab preset at the paper's heights, its k_n study and its drain ---------------------------------------
+
+def test_the_slab_preset_is_the_papers_hopper_in_a_3_d_slab_down_past_the_curtains_end():
+    from granval.comparison.curtain import MIN_PAIRS
+    from granval.comparison.velocities import PAPER_FRAME_RATE
+    from granval.scene import load_scene
+    from granval.scenes import scene_path
+    s = load_scene(scene_path("curtain.toml"), preset="slab")
+    h = s.hopper
+    assert (2 * h.half_width, h.slit, h.angle) == pytest.approx((0.0178, 0.0032, 60.0))
+    assert s.contact.normal_stiffness == 32.0 and s.time.steps_per_collision == 15.0
+    depth = s.box.hi[2] - s.box.lo[2]
+    assert depth == pytest.approx(3 * D) and tuple(h.z_range) == pytest.approx((0.0, 3 * D))
+    assert s.box.periodic == (False, True, True)
+    assert s.box.lo[1] <= -0.0762 - ROW / 2          # the row holding -76.2 mm is whole: the box goes below it
+    assert len(s.particles.radius) == 360000
+    # the drag zone sits above the bed (the settled top: the beads' volume at ~0.55 packing over the hopper)
+    volume = (4 / 3 * np.pi * s.particles.radius ** 3).sum() / 0.55 / depth
+    plates = 0.5 * (2 * h.half_width + h.slit) * (h.half_width - h.slit / 2) * np.tan(np.radians(h.angle))
+    top = (h.half_width - h.slit / 2) * np.tan(np.radians(h.angle)) + (volume - plates) / (2 * h.half_width)
+    assert 0.0762 < top < s.drag.lo[1] < top + 0.01 and s.drag.hi[1] < s.box.hi[1]
+    # steady down to -76.2 mm by the statistics' start (free fall from the slit takes about 0.12 s), then at least
+    # MIN_PAIRS of the paper's 30 fps frame pairs
+    assert s.statistics.start >= np.sqrt(2 * 0.0762 / 9.81) + 0.05
+    assert (s.time.duration - s.statistics.start) * PAPER_FRAME_RATE >= MIN_PAIRS
+    assert (PAPER_FRAME_RATE * s.time.output_interval) == pytest.approx(1 / 3)   # 30 fps pairs: every third frame
+
+
+def test_the_slab_k_n_study_runs_on_the_curtains_own_bed_and_ci_is_unchanged():
+    from granval import matrix
+    m = matrix.load()
+    x = m.expand("slab")
+    curtain = "slab/curtain.r1.numba-static"
+    assert x.curtain_stats == [curtain + ".curtain.json"]
+    assert x.kn_stats == [curtain + ".curtain.json", curtain + "-kn10.curtain.json", curtain + "-kn3.2.curtain.json"]
+    kn_runs = {p: r for p, r in x.runs.items() if p.startswith("slab/curtain")}
+    assert set(kn_runs) == {curtain, curtain + "-kn10", curtain + "-kn3.2"}
+    assert {r.bed.name for r in kn_runs.values()} == {"curtain.r1.settled.h5"}          # one bed, settled once
+    assert not any("--depth-diameters" in r.command() for r in kn_runs.values())       # the scene is 3 D already
+    assert [r.command()[r.command().index("--stiffness") + 1] for r in kn_runs.values() if "--stiffness" in
+            r.command()] == ["10", "3.2"]
+    rules = matrix.make_rules(x)
+    assert f"$(RUNS)/slab/figures/scene-curtain.png: $(RUNS)/{curtain}.h5" in rules
+    assert "\t$(GRANVAL) snapshot $< --strip 6 --out $@" in rules
+    # ci keeps its own study at --depth-diameters 3 (the pinned commands: tests/test_pipeline_matrix.py)
+    ci = m.expand("ci")
+    assert all(p.startswith("ci/curtain-d3.") for p in ci.kn_stats)
+    assert [p for p, _, _ in ci.curtain_pictures] == ["ci/figures/scene-curtain.png", "ci/figures/frames-curtain.png"]
+
+
+def test_a_bad_at_scene_depth_is_one_error_naming_it(tmp_path):
+    from granval import matrix
+    from granval.schema import SceneError
+    bad = tmp_path / "matrix.toml"
+    bad.write_text(matrix.MATRIX_FILE.read_text().replace('at_scene_depth = ["slab"]', 'at_scene_depth = "slab"'))
+    with pytest.raises(SceneError, match="at_scene_depth"):
+        matrix.load(bad)
+
+
+def test_the_drain_scene_is_the_slab_hopper_without_recycling():
+    from granval.scene import load_scene
+    from granval.scenes import scene_path
+    drain = load_scene(scene_path("curtain_drain.toml"), preset="slab")
+    slab = load_scene(scene_path("curtain.toml"), preset="slab")
+    for a, b in ((drain.hopper.half_width, slab.hopper.half_width), (drain.hopper.slit, slab.hopper.slit),
+                 (drain.hopper.angle, slab.hopper.angle), (drain.contact.normal_stiffness, 32.0),
+                 (drain.box.hi[2] - drain.box.lo[2], slab.box.hi[2] - slab.box.lo[2])):
+        assert a == pytest.approx(b)
+    assert drain.box.periodic == (False, False, True) and drain.drag is None
+    floor = [p for p in drain.planes if p.normal[1] > 0.5]
+    heap = (4 / 3 * np.pi * drain.particles.radius ** 3).sum() / 0.5 / (2 * drain.hopper.half_width * 3 * D)
+    assert len(floor) == 1 and floor[0].point[1] + heap < -0.01 and floor[0].point[1] > drain.box.lo[1]
