@@ -328,17 +328,28 @@ def _open_run(path: Path) -> h5py.File:
 
 
 def check_objects(f: h5py.File):
-    """Open every object of the file, its header and attributes (and a dataset's shape and type): a damaged object
-    header raises here (h5py: KeyError, OSError, RuntimeError, ...), wherever it is, not later mid-analysis. Cheap:
-    headers only, no data."""
-    def touch(name, obj):
+    """Open every object of the run, its header and attributes (and a dataset's shape and type): a damaged object
+    header raises here (h5py: KeyError, OSError, RuntimeError, ...), not later mid-analysis. Headers only, no data.
+    Of /xdmf (ParaView's per-frame views, four virtual datasets a frame, which no reader of granval's opens and
+    which cost a millisecond each to open) the groups, not each view."""
+    def touch(obj):
         if isinstance(obj, h5py.Dataset):
             obj.shape, obj.dtype, obj.chunks   # noqa: B018
         dict(obj.attrs)
+
+    def visit(group):
+        for name in group:
+            obj = group[name]
+            touch(obj)
+            if isinstance(obj, h5py.Group) and obj.name != "/xdmf" and not obj.name.startswith("/xdmf/"):
+                visit(obj)
+            elif obj.name == "/xdmf":
+                for view in obj.values():          # the views' groups, one per element
+                    touch(view)
     dict(f.attrs)
     for name in REQUIRED:
-        touch(name, f[name])
-    f.visititems(touch)
+        touch(f[name])
+    visit(f)
 
 
 def hdf5_reason(err) -> str:

@@ -19,15 +19,14 @@ from test_robust_claim import four_beads
 from test_robust_damaged import a_state, small_bed_scene
 
 
-def object_headers(path, skip_views=True) -> list[tuple[str, int]]:
-    """(name, address of its object header) of every object of an HDF5 file, the root included; of the /xdmf
-    views (four per frame) only the first frame's."""
+def object_headers(path) -> list[tuple[str, int]]:
+    """(name, address of its object header) of every object of an HDF5 file, the root included, but ParaView's
+    per-frame views under /xdmf (virtual datasets no granval reader opens: `check_objects` opens their groups)."""
     found = []
     with h5py.File(path, "r") as f:
         found.append(("/", h5py.h5o.get_info(f.id).addr))
         f.visititems(lambda name, obj: found.append((name, h5py.h5o.get_info(obj.id).addr)))
-    return [(n, a) for n, a in found if not (skip_views and n.startswith("xdmf/") and n.count("/") > 1
-                                              and not n.endswith("/000000"))]
+    return [(n, a) for n, a in found if not (n.startswith("xdmf/") and n.count("/") > 1)]
 
 
 def damaged(good: bytes, address: int, width: int) -> bytes:
@@ -64,7 +63,7 @@ def test_a_damaged_header_in_a_run_is_one_line_from_every_command(a_run, tmp_pat
     good = a_run.read_bytes()
     run = tmp_path / "run.h5"
     headers = object_headers(a_run)
-    assert len(headers) > 40 and any(n == "particles/all/position/value" for n, _ in headers)
+    assert len(headers) > 40 and {"particles/all/position/value", "xdmf/position", "/"} <= {n for n, _ in headers}
     for name, address in headers:
         for width in (16, 64):
             run.write_bytes(damaged(good, address, width))
