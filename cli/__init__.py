@@ -417,22 +417,27 @@ FRACTION = _number(float, lo=0.0, lo_open=True, hi=1.0, hi_open=True)
 
 def _watch_rate(scene, out: Path):
     """Hold a Numba run to its plan (studies/cost.py, watch_rate): its progress is the frame log's length."""
+    import os
+
     import numba
 
+    from granval.limits import LOG_BEAD_FRAME, LOG_FRAME
     from granval.physics import time_step
     from granval.studies.cost import run_seconds, watch_rate
     try:
         planned = run_seconds(scene, engine="numba", threads=numba.config.NUMBA_NUM_THREADS)
     except SceneError:             # a default bench CSV that is not one: no plan to hold the run to
         return None
-    log, record = out.with_name(out.name + ".frames"), 56 + 84 * scene.particles.count   # checkpoint.FrameLog
+    after = float(os.environ.get("GRANVAL_RATE_CHECK_AFTER", 60.0))   # tests: a shorter first minute
+    log, record = out.with_name(out.name + ".frames"), int(LOG_FRAME + LOG_BEAD_FRAME * scene.particles.count)
 
     def progress():
         try:
             return log.stat().st_size // record
         except FileNotFoundError:
             return None
-    return watch_rate(progress, planned, time_step(scene).frames + 1, say=lambda line: print(line, file=sys.stderr))
+    return watch_rate(progress, planned, time_step(scene).frames + 1, after=after,
+                      say=lambda line: print(line, file=sys.stderr))
 
 
 def _work_options(parser):

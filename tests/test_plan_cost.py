@@ -266,3 +266,31 @@ def test_a_run_off_its_plan_says_so_after_its_first_minute():
         else:
             assert len(said) == 1 and expect in said[0] and "\n" not in said[0], said
             assert now[0] >= 60.0                  # said after the first minute, not before
+
+
+def test_granval_run_says_when_it_runs_far_off_its_plan(tmp_path):
+    """A run planned from a bench 1000x faster than this machine (reports/build/bench.csv where it runs): after its
+    first "minute" (GRANVAL_RATE_CHECK_AFTER shortens it) it says in one line that it is slower than planned,
+    and ends as it would have."""
+    import os
+    import subprocess
+    import sys
+    from test_robust_claim import four_beads
+    scene = four_beads(tmp_path, duration=0.1)
+    fast = [dict(scene="channel-history", engine="numba", workers=w, particles=4, steps=1, wall_s=1e-9,
+                 particle_steps_per_s=1e12, repeats=1, note="") for w in (1, 2)] + [
+        dict(scene="step-cost", engine="numba", workers=1, particles=4, steps=1000, wall_s=1e-8,
+             particle_steps_per_s=1e12, repeats=1, note=""),
+        dict(scene="run-cost", engine="numba", workers=1, particles=4, steps=1, wall_s=1e-6,
+             particle_steps_per_s=1e12, repeats=1, note=""),
+        dict(scene="frame-cost", engine="numba", workers=1, particles=4, steps=100, wall_s=1e-6,
+             particle_steps_per_s=1e12, repeats=1, note="")]
+    write_csv(fast, tmp_path / "reports/build/bench.csv")
+    done = subprocess.run([sys.executable, "-m", "granval.cli", "run", str(scene), "--out", "R.h5", "--quiet"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env=dict(os.environ, GRANVAL_RATE_CHECK_AFTER="0.3"))
+    assert done.returncode == 0, done.stderr
+    notes = [line for line in done.stderr.splitlines() if "than planned" in line]
+    assert len(notes) == 1 and notes[0].startswith("granval: note: the run is ") and "x slower than planned" in \
+        notes[0], done.stderr
+    assert done.stdout.startswith("wrote R.h5")
