@@ -19,7 +19,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-_held: dict[Path, list] = {}        # resolved lock path -> [fd, depth]
+_held: dict[Path, list] = {}        # resolved lock path -> [fd, depth, pid of the holder]
 _guard = threading.Lock()
 
 
@@ -100,6 +100,7 @@ def acquire(output) -> None:
     """Claim `output` for this process (ClaimError if a live process holds it); nested claims count up."""
     key = _key(output)
     with _guard:
+        _forget_inherited()
         if key in _held:
             _held[key][1] += 1
             return
@@ -125,13 +126,23 @@ def acquire(output) -> None:
         since = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid={os.getpid()} host={socket.gethostname()} since={since}\n".encode(), 0)
-        _held[key] = [fd, 1]
+        _held[key] = [fd, 1, os.getpid()]
+
+
+def _forget_inherited():
+    """A forked child inherits its parent's table of claims, not the claims: it holds none of them (its copies of
+    the descriptors are closed; the parent's lock stays, being the parent's open file)."""
+    for key, entry in list(_held.items()):
+        if entry[2] != os.getpid():
+            del _held[key]
+            os.close(entry[0])
 
 
 def release(output) -> None:
     """Give back one level of this process's claim on `output`; the last removes the lock file and unlocks."""
     key = _key(output)
     with _guard:
+        _forget_inherited()
         entry = _held.get(key)
         if entry is None:
             return
@@ -150,7 +161,8 @@ def release(output) -> None:
 
 def holds(output) -> bool:
     """Whether this process holds the claim on `output`."""
-    return _key(output) in _held
+    entry = _held.get(_key(output))
+    return entry is not None and entry[2] == os.getpid()
 
 
 @contextmanager

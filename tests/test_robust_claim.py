@@ -165,3 +165,28 @@ def test_two_runs_of_one_output_started_together(tmp_path, engine):
         assert traj.position.shape == (51, 4, 3) and traj.step[-1] == traj.attrs["steps"]
         left = sorted(p.name for p in tmp_path.iterdir() if p.name not in ("R.h5", "R.xdmf", "four.toml"))
         assert left == [], left
+
+
+def test_a_forked_child_does_not_inherit_its_parents_claim(tmp_path):
+    """A child forked while its parent holds a claim is refused like any other process, and its giving back what
+    it never held leaves the parent's claim (and its lock file) in place."""
+    path = tmp_path / "RUN.h5"
+    results = FORK.Queue()
+
+    def child():
+        claim.release(path)                          # not its claim: nothing happens to the parent's
+        try:
+            claim.acquire(path)
+            results.put("held")
+        except ClaimError as err:
+            results.put(str(err))
+        _leave(results)
+    with claimed(path):
+        p = FORK.Process(target=child)
+        p.start()
+        got = results.get(timeout=30)
+        p.join()
+        assert f"is being written by PID {os.getpid()} " in got, got
+        assert lock_path(path).exists() and claim.holds(path)
+        assert f"pid={os.getpid()}" in lock_path(path).read_text()
+    assert not lock_path(path).exists()
