@@ -182,9 +182,9 @@ def _scale_note(stats: dict) -> str:
     paper_hopper = (abs(s["half_width"] - PAPER_RUN["half_width"]) < 1e-9 and abs(s["slit"] - PAPER_RUN["slit"]) < 1e-9
                     and s["curtain_length"] >= PAPER_RUN["curtain_length"] - 1e-9)
     if paper_hopper:
-        return (f"It keeps the paper's hopper, slit, angle, beads, k<sub>n</sub> and N and the whole 76.2 mm of curtain, "
-                f"in a periodic depth of {s['depth_diameters']:.3g} D (the paper's Fig. 9 slab; its Figs. 6-8 are at "
-                "10 D, and Section 3.4 finds u' and v' depend on the depth below 10 D).")
+        return ("It keeps the paper's hopper, slit, angle, beads, k<sub>n</sub> and N and the whole 76.2 mm of "
+                f"curtain, in a periodic depth of {s['depth_diameters']:.3g} D (the paper's Fig. 9 slab; its Figs. 6-8 "
+                "are at 10 D, and Section 3.4 finds u' and v' depend on the depth below 10 D).")
     return ("The small presets shrink the hopper and the curtain below it, keeping the beads, their stiffness and N; "
             "their numbers show the code path and the trends (beta falling and the curtain thinning as it falls), "
             "not the paper's values.")
@@ -221,7 +221,8 @@ def row_table(stats: dict) -> str:
     slit = stats["setting"]["slit_y"]
     rows = [[f"{(r['y'] - slit) * MM:.2f}" + (" (partial)" if r.get("partial") else ""),
              _num(100 * r["beta_centre"], "{:.1f}"), _num(100 * r["beta_max"], "{:.1f}"),
-             _num(r["width"] * MM, "{:.2f}"), _num(r.get("edge_width", np.nan) * MM, "{:.2f}"), _num(r["shape"], "{:.2f}"),
+             _num(r["width"] * MM, "{:.2f}"), _num(r.get("edge_width", np.nan) * MM, "{:.2f}"),
+             _num(r["shape"], "{:.2f}"),
              _num(r["v_mean"], "{:.3g}"), _num(r["u_std"], "{:.3g}"), _num(r["v_std"], "{:.3g}"),
              _num(int(r["samples"]), "{:d}")]
             for r in pd.DataFrame(stats["rows"]).to_dict(orient="records")]
