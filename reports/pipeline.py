@@ -512,7 +512,7 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--bench", help="optional granval bench CSV: the rates of the cost per simulated second")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(softening_errors))
-    p = add_parser("cheapest-within", help="the cheapest setting within 5 % per case and friction model")
+    p = add_parser("cheapest-within", help="the cheapest setting within 5 %% per case and friction model")
     p.add_argument("table", help="softening-errors.csv")
     p.add_argument("--limit", type=float, default=5.0, help="percent (default 5, the paper's standard)")
     p.add_argument("--out", required=True)
