@@ -68,6 +68,7 @@ def test_many_racing_claims_are_held_by_one_at_a_time(tmp_path):
         outcomes["held"] += len(held)
         outcomes["refused"] += len(refused)
         assert not lock_path(path).exists() and holder_of(path) is None
+    print(f"200 rounds of 4 claimants: {outcomes}")
     assert outcomes["refused"] > 100 and outcomes["held"] >= 200, outcomes
 
 
