@@ -446,7 +446,8 @@ def write_csv(rows: list[dict], out: Path):
 def format_tables(rows: list[dict]) -> str:
     """Throughput per scene (M particle-steps/s) with the Numba/LIGGGHTS ratios, then the effect costs."""
     rate = {(r["scene"], r["engine"], r["workers"]): r["particle_steps_per_s"] for r in rows}
-    names = list(dict.fromkeys(r["scene"] for r in rows if not r["scene"].startswith(("compile", "profile"))))
+    names = list(dict.fromkeys(r["scene"] for r in rows
+                               if not r["scene"].startswith(("compile", "profile")) and r["scene"] not in COST_ROWS))
     lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS: its own loop time)",
              f"{'scene':22} {'particles':>9} {'numba 1':>8} {'numba 2':>8} {'lig 1':>7} {'lig 2':>7} "
              f"{'n1/l1':>6} {'n2/l2':>6} {'n2/n1':>6}"]
@@ -476,6 +477,12 @@ def format_tables(rows: list[dict]) -> str:
             parts = {r["scene"].split(":")[2]: r["wall_s"] for r in profiled if r["scene"].split(":")[1] == scene}
             lines.append(f"  {scene:18} " + "  ".join(
                 f"{k} {v * 1e9:.1f}" if k.startswith("pair_ns") else f"{k} {v * 1e3:.3f}" for k, v in parts.items()))
+    costs = [r for r in rows if r["scene"] in COST_ROWS]
+    if costs:
+        lines += ["", "what a step, a run and a stored frame cost besides their particle-steps (Numba; granval plan)"]
+        for r in costs:
+            lines.append(f"  {r['scene']:11} {r['particles']:6d} beads: {r['wall_s'] / r['steps'] * 1e3:.4g} ms "
+                         f"{'a step' if r['scene'] == 'step-cost' else 'once' if r['scene'] == 'run-cost' else 'a frame'}")
     for r in rows:
         if r["scene"].startswith("compile"):
             lines.append(f"{r['scene']}: start-up {r['wall_s']:.2f} s ({r['note']})")
