@@ -68,6 +68,10 @@ SLOW_FILES = (
 SLOW_TESTS = (
     "test_pipeline_matrix.py::test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_reported",
     "test_verify.py::test_cli_writes_curves_and_figures",   # granval verify whole, both engines
+    # a cold compile in a fresh process, by design (an empty kernel or Numba cache)
+    "test_protocol_rest.py::test_run_time_excludes_the_jit_compile",
+    "test_solver_neighbours.py::test_a_first_build_compiles_each_function_once",
+    "test_guards_pairs.py::test_the_guard_compiles_no_list_builder",
 )
 
 
