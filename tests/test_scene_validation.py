@@ -28,7 +28,7 @@ def test_minimal_scene_loads_as_written():
     ("friction = 0.092", "friction = 0.092\ncolour = 3", ["unknown key", "colour", "density"]),
     ("friction = 0.092", "friction = -1", ["friction", "[0.0, inf]"]),
     ('tangential = "history"', 'tangential = "spring"', ["tangential", '"none"', '"static"', '"history"']),
-    ('variant = "paper"', 'variant = "lammps"', ["variant", '"liggghts"']),
+    ('variant = "paper"', 'variant = "mercury"', ["variant", '"liggghts"', '"lammps"']),
     ('integrator = "verlet"', 'integrator = "euler"', ["integrator", '"rk2"']),
     ("normal_stiffness = 1.0e5", "normal_stiffness = 0", ["normal_stiffness", "(0.0, inf]"]),
     ("steps_per_collision = 50", "steps_per_collision = 2", ["steps_per_collision", "[4.0, inf]"]),
