@@ -73,10 +73,19 @@ def compare_replicas(runs: list[dict], i: int, k: int, margins=None) -> list[Jud
     return compare_cases(runs, runs, margins=margins, replicas=(i, k))
 
 
-def wall_bins(x_over_w) -> np.ndarray:
-    """The outermost bin on each side: the profile 'at the walls'."""
+def wall_bins(x_over_w, populated=None) -> np.ndarray:
+    """The outermost bin on each side (among the `populated` ones, a mask, where given): the profile 'at the
+    walls'."""
     x = np.asarray(x_over_w, float)
-    return (x == np.nanmin(x)) | (x == np.nanmax(x))
+    keep = np.ones(x.shape, bool) if populated is None else np.asarray(populated, bool)
+    if not keep.any():
+        return np.zeros(x.shape, bool)
+    return keep & ((x == np.nanmin(x[keep])) | (x == np.nanmax(x[keep])))
+
+
+def populated_bins(runs: list[dict], quantity: str) -> np.ndarray:
+    """The bins where every run has a finite value of `quantity`."""
+    return np.all([np.isfinite(np.asarray(r["estimates"][quantity]["value"], float)) for r in runs], axis=0)
 
 
 def plateau_fraction(runs: list[dict], quantity: str) -> float:

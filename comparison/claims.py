@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from granval.comparison.agreement import compare_cases, wall_bins
+from granval.comparison.agreement import compare_cases, populated_bins, wall_bins
 
 VELOCITIES = ("v_mean", "u_mean", "v_fluct", "u_fluct")
 COLUMNS = ["claim", "statement", "pair", "quantity", "rule", "measured", "ci_low", "ci_high", "verdict",
@@ -77,7 +77,9 @@ def _walls(runs, pair, quantity, margins, base_tag):
     a, b = _tags(pair, base_tag)
     if a not in runs or b not in runs:
         return None
-    found = compare_cases(runs[a], runs[b], quantities=(quantity,), margins=margins, where=wall_bins)
+    populated = populated_bins(runs[a] + runs[b], quantity)
+    found = compare_cases(runs[a], runs[b], quantities=(quantity,), margins=margins,
+                          where=lambda x: wall_bins(x, populated))
     return found[0] if found else None
 
 
@@ -173,8 +175,9 @@ def judge_claims(table: pd.DataFrame, runs_by_case: dict, margins: dict, *, mode
             else:
                 verdict = "inconclusive"
             with np.errstate(invalid="ignore", divide="ignore"):
-                far = max(judged or rows, key=lambda r: _distance(r["ci_low"], r["ci_high"])[1] / r["margin"])
-            name = f"{far['quantity']} (the furthest of " + ", ".join(r["quantity"] for r in judged or rows) + ")"
+                shown = judged or [r for r in rows if r["margin"] > 0] or rows
+                far = max(shown, key=lambda r: _distance(r["ci_low"], r["ci_high"])[1] / r["margin"])
+            name = f"{far['quantity']} (the furthest of " + ", ".join(r["quantity"] for r in shown) + ")"
             out.append(_row("C3", pair, name, "C3", far["difference"], far["ci_low"], far["ci_high"], verdict, prov))
     both = smooth in failing or rough in failing
     for pair in model_pairs:

@@ -11,9 +11,10 @@ from granval.comparison.equivalence import MARGINS, Estimate, judge, verdict_of
 from granval.comparison.margins import sensitivity_margins, slope
 from granval.reports.pipeline import agreement_table, claims_table
 
-BINS = 12
-X = np.linspace(-0.92, 0.92, BINS)
-WALL = np.abs(X) > 0.9
+BINS = 14
+X = np.linspace(-1.08, 1.08, BINS)
+EMPTY = np.abs(X) > 1.0              # outermost bins with no bead in them (NaN), as real profiles have
+WALL = (np.abs(X) > 0.9) & ~EMPTY    # the outermost populated bins
 
 
 def fake_run(rng, *, mu=0.092, e=0.97, v_shift=0.0, vf_shift=0.0, noise=0.0005, replica_shift=0.0):
@@ -28,8 +29,9 @@ def fake_run(rng, *, mu=0.092, e=0.97, v_shift=0.0, vf_shift=0.0, noise=0.0005, 
         "u_fluct": 0.0030 + 0.02 * (0.092 - mu) * WALL, "beta": np.full(BINS, 0.60 - 0.5 * (0.092 - mu))}
     rel = {"v_mean": noise, "u_mean": noise, "v_fluct": noise / 10, "u_fluct": noise / 10, "beta": noise}
     est = {"x_over_W": list(X)}
+    truth = {q: np.where(EMPTY, np.nan, v) for q, v in truth.items()}      # the bins at the walls hold no bead
     for q, value in truth.items():
-        se = np.full(BINS, rel[q])
+        se = np.where(EMPTY, np.nan, rel[q])
         est[q] = dict(value=list(value + se * rng.normal(size=BINS)), se=list(se), dof=[30] * BINS,
                       plateau=[True] * BINS)
     flow = 0.5 * plug / 0.094
@@ -59,7 +61,7 @@ def matrix_runs(rng, case, replicas=3, history_vf=0.0, **kw):
 @pytest.fixture(scope="module")
 def pipeline():
     rng = np.random.default_rng(2)
-    runs = sweep_runs(rng, noise=0.00015) + matrix_runs(rng, "channel_smooth", history_vf=0.0006) + \
+    runs = sweep_runs(rng, noise=0.0001) + matrix_runs(rng, "channel_smooth", history_vf=0.0006) + \
         matrix_runs(rng, "channel_rough")
     table = agreement_table(runs)
     return runs, table, claims_table(runs, table)
