@@ -1,4 +1,4 @@
-"""The curtain compared where the paper and the experiment measured (issue 40), on inputs of known form: a synthetic
+"""The curtain compared where the paper and the experiment measured, on inputs of known form: a synthetic
 2 D x 10 D grid whose lowest row the box cuts short (the `partial` flag, its fewer samples, left out of the heights,
 Fig. 9's row and the comparisons), the comparison table's "not reached" where the domain ends above y = -38.1 mm
 and its numbers at that height where it reaches it, the edge-to-edge width, and m-dot in a periodic loop whose bed

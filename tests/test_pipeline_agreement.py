@@ -40,7 +40,11 @@ def test_agreement_csv_has_the_fixed_interface(agreement):
         set(table.loc[table["kind"] == "sweep", "pair"])
     rows = table[table["kind"] != "replica"]
     assert (rows["ci_low"] <= rows["difference"]).all() and (rows["difference"] <= rows["ci_high"]).all()
-    assert (rows["margin"] > 0).all()
+    assert (rows["margin"] >= 0).all()
+    # a margin the sweep cannot tell from zero (<u> in a symmetric channel) never makes a row `equivalent`,
+    # and the quantity is named as one the budget cannot resolve
+    unset = rows[rows["margin"] == 0]
+    assert (unset["verdict"] != "equivalent").all() and not unset["resolvable"].astype(bool).any()
     assert (rows["run_seconds_a"] > 0).all() and (rows["run_seconds_b"] > 0).all()   # warm times, compile apart
     assert {"channel_smooth", "channel_rough", "channel_rough-a49.4"} == set(table["case"])
 

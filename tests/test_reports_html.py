@@ -9,6 +9,7 @@ import pytest
 
 from appendix_ci import appendix_ci, stats_names  # noqa: F401  (the session fixture)
 from granval.reports.pipeline import CHROMIUM_INSTALL, main
+from granval.reports.html import short_pair
 
 NUMBA = ("numba-static", "numba-history")
 
@@ -63,7 +64,7 @@ def test_html_is_self_contained_with_figures_and_the_agreement_table(report):
     assert len(model) == 2 * 6                        # static vs history, six quantities, per channel
     assert set(table["kind"]) == {"model", "replica"}
     for pair in set(model["pair"]):
-        assert pair in text
+        assert short_pair(pair) in text                # the report's short names (N static vs N full)
     assert "Does the static friction model change channel-flow statistics?" in text
     assert "What the paper reports" in text and "roughly equivalent" in text
     # no sweep among these runs: the margins say they are the fallback, and the claims table comes first
