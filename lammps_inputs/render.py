@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.external import deck_domain
 from granval.physics import STATIC_GAMMAT, lammps_gammas, time_step
 from granval.scene import Scene, SceneError
 
@@ -78,26 +79,6 @@ def _pair_style(scene: Scene) -> tuple[str, float]:
     if scene.contact.tangential == "static":
         return "gran/hooke", mu
     return "gran/hooke/history", mu
-
-
-def _domain(scene: Scene) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Box bounds and boundary styles: periodic axes from [box]; others shrink-wrapped ('m') around everything."""
-    p = scene.particles
-    pts = [p.position - p.radius[:, None], p.position + p.radius[:, None]]
-    pts += [pl.point[None, :] for pl in scene.planes]
-    for s in scene.segments:
-        pts.append(np.array([s.corner, s.corner + s.edge1, s.corner + s.edge2, s.corner + s.edge1 + s.edge2]))
-    if scene.box is not None:
-        pts += [scene.box.lo[None, :], scene.box.hi[None, :]]
-    pts = np.concatenate(pts)
-    margin = 4.0 * float(p.radius.max())
-    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
-    styles = ["m", "m", "m"]
-    if scene.box is not None:
-        for a in range(3):
-            if scene.box.periodic[a]:
-                lo[a], hi[a], styles[a] = scene.box.lo[a], scene.box.hi[a], "p"
-    return lo, hi, styles
 
 
 def processor_grid(position: np.ndarray, lo, hi, ranks: int) -> tuple[int, int, int]:
@@ -218,7 +199,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
     ts = time_step(scene)
     gamman, gammat = lammps_gammas(scene)
     style, mu = _pair_style(scene)
-    lo, hi, styles = _domain(scene)
+    lo, hi, styles = deck_domain(scene)
     grid = ("*", "*", "*") if ranks == 1 else processor_grid(scene.particles.position, lo, hi, ranks)
     differences = model_differences(scene)
     thickness = PLATE_THICKNESS * float(scene.particles.radius.min())

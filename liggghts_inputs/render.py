@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granval.external import deck_domain
 from granval.physics import STATIC_GAMMAT, liggghts_gammas, time_step
 from granval.scene import Scene, SceneError
 
@@ -70,26 +71,6 @@ def _liggghts_tangential(scene: Scene) -> tuple[str, float]:
     if scene.contact.tangential == "static":
         return "no_history", mu
     return "history", mu
-
-
-def _domain(scene: Scene) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Box bounds and boundary styles: periodic axes from [box]; others shrink-wrapped ('m') around everything."""
-    p = scene.particles
-    pts = [p.position - p.radius[:, None], p.position + p.radius[:, None]]
-    pts += [pl.point[None, :] for pl in scene.planes]
-    for s in scene.segments:
-        pts.append(np.array([s.corner, s.corner + s.edge1, s.corner + s.edge2, s.corner + s.edge1 + s.edge2]))
-    if scene.box is not None:
-        pts += [scene.box.lo[None, :], scene.box.hi[None, :]]
-    pts = np.concatenate(pts)
-    margin = 4.0 * float(p.radius.max())
-    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
-    styles = ["m", "m", "m"]
-    if scene.box is not None:
-        for a in range(3):
-            if scene.box.periodic[a]:
-                lo[a], hi[a], styles[a] = scene.box.lo[a], scene.box.hi[a], "p"
-    return lo, hi, styles
 
 
 # A grid whose busiest rank holds within this fraction of the best grid's busiest rank counts as balanced: among
@@ -274,7 +255,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
     tangential, mu = _liggghts_tangential(scene)
     if scene.contact.tangential == "static":
         gammat = np.array([STATIC_GAMMAT, STATIC_GAMMAT])
-    lo, hi, styles = _domain(scene)
+    lo, hi, styles = deck_domain(scene)
     grid = ("*", "*", "*") if ranks == 1 else processor_grid(scene.particles.position, lo, hi, ranks)
     differences = model_differences(scene)
     walls, stls = _walls_text(scene)
