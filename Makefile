@@ -107,7 +107,7 @@ export NUMBA_NUM_THREADS ?= 1
 # tests/test_architecture_floors.py holds these lists to the modules the bed key hashes
 SCENE_CODE := granval/scene.py granval/generators.py granval/overrides.py granval/physics.py granval/effects.py
 SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) $(SCENE_CODE) granval/rows.py
-LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) $(SCENE_CODE)
+LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) $(SCENE_CODE) granval/external.py
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
 
