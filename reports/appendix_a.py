@@ -25,6 +25,7 @@ MATRIX = load()
 LABELS = MATRIX.labels              # tag -> what the report calls it
 CASES = MATRIX.case_labels()        # case -> what the report calls it
 PAIRS = MATRIX.pairs                # the pairs each case compares where it has both runs
+MODEL_CASES = tuple(c.case.name for c in MATRIX.cases if not c.sweeps)   # the cases of the model table
 SWEEP_BASE = next((c.tags[0] for c in MATRIX.cases if c.sweeps), None)   # Fig. 12's base run
 
 PAPER_PAIR = "numba-static vs liggghts-history"

@@ -15,7 +15,7 @@ import pandas as pd
 from granval import __version__
 from granval.comparison.equivalence import FAMILY_ALPHA
 from granval.integrity import written_whole
-from granval.reports.appendix_a import CASES, LABELS, PAPER_FINDINGS
+from granval.reports.appendix_a import CASES, LABELS, MODEL_CASES, PAPER_FINDINGS
 
 STYLE = """
 body { font: 15px/1.45 "DejaVu Sans", "Helvetica Neue", Arial, sans-serif; color: #222; max-width: 1060px;
@@ -117,7 +117,7 @@ def _model_comparison(stats) -> str:
         if replica == 1:
             by_case.setdefault(case, {})[tag] = s
     rows = []
-    for case in ("channel_smooth", "channel_rough"):
+    for case in MODEL_CASES:
         runs = by_case.get(case, {})
         for tag in LABELS:
             if tag not in runs:
@@ -463,7 +463,7 @@ def _cost(stats, bench: str | None) -> str:
         if replica == 1:
             by[(case, tag)] = s["info"].get("run_seconds", np.nan)   # warm: the JIT compile is not in it
     rows = []
-    for case in ("channel_smooth", "channel_rough"):
+    for case in MODEL_CASES:
         for engine in ("numba", "liggghts"):
             static, history = by.get((case, f"{engine}-static")), by.get((case, f"{engine}-history"))
             if static and history:

@@ -117,11 +117,12 @@ def test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_repo
     assert f"--case {case}" in out
 
     # the report's steps read the file the Makefile names: its label, its cases
-    code = "from granval.reports.appendix_a import CASES; print(CASES[%r])" % case
+    code = ("from granval.reports.appendix_a import CASES, MODEL_CASES; print(CASES[%r]); print(%r in MODEL_CASES)"
+            % (case, case))
     label = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                            env=dict(os.environ, GRANVAL_MATRIX=str(held)))
     assert label.returncode == 0, label.stderr
-    assert label.stdout.strip() == "held-out case: the smooth channel at alpha = 65.5 deg"
+    assert label.stdout.split("\n")[:2] == ["held-out case: the smooth channel at alpha = 65.5 deg", "True"]   # and its model table rows
     assert "export GRANVAL_MATRIX" in (ROOT / "Makefile").read_text()
 
 
