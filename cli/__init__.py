@@ -152,18 +152,14 @@ def _run(args) -> int:
             return 3
         except OSError as err:
             return _write_failed(out, err, ckpt.checkpoint_path(out))
-    elif args.engine == "lammps":
-        from granval.lammps_inputs.runner import restart_folder, run_lammps
-        try:
-            meta = run_lammps(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
-                              checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
-                              resume=not args.fresh, attrs=attrs, launcher=args.launcher)
-        except OSError as err:
-            return _write_failed(out, err, restart_folder(out))
     else:
-        from granval.liggghts_inputs.runner import restart_folder, run_liggghts
+        # the external engines share one runner (granval/external.py) and so one call
+        if args.engine == "lammps":
+            from granval.lammps_inputs.runner import restart_folder, run_lammps as run_external
+        else:
+            from granval.liggghts_inputs.runner import restart_folder, run_liggghts as run_external
         try:
-            meta = run_liggghts(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
+            meta = run_external(scene, out, progress=not args.quiet, scene_path=str(args.scene), ranks=args.np,
                                 checkpoint_frames=args.checkpoint_frames, checkpoint_seconds=args.checkpoint_seconds,
                                 resume=not args.fresh, attrs=attrs, launcher=args.launcher)
         except OSError as err:
