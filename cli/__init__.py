@@ -182,7 +182,7 @@ def _settle(args) -> int:
     _check_writable(out)
     state = settle_to(scene, out, progress=not args.quiet, allow_moving=args.allow_moving_bed)
     print(f"wrote {out}: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
-          f"(fastest particle {state['max_speed']:.2e} m/s)")
+          f"(fastest particle {state['max_speed']:.2e} m/s; {state.get('quenches', 0)} quenches)")
     return 0
 
 

@@ -55,7 +55,7 @@ def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=pri
         state = settle(scene, progress=progress)
         save_state(path, state, dict(scene=scene.text, preset=scene.preset, key=state_key(scene)))
         log(f"settled bed: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
-            f"(fastest particle {state['max_speed']:.2e} m/s), saved to {path}")
+            f"(fastest particle {state['max_speed']:.2e} m/s; {state.get('quenches', 0)} quenches), saved to {path}")
     return _opened(scene, path, allow_moving)
 
 

@@ -10,6 +10,11 @@ from granval.physics import rest_frames
 from granval.scene import Scene, SceneError
 
 
+# A bed whose fastest bead is slower than this many rest_speeds is quenched: no bead is falling freely any more,
+# and what is left is a rattler rocking in its cage (rolling, or its undamped tangential springs) for ever.
+QUENCH_BELOW = 10.0
+
+
 class MovingBed(SceneError):
     """The settled bed is not at rest by the [settle] cap (and moving beds were not allowed)."""
 
@@ -17,14 +22,17 @@ class MovingBed(SceneError):
 def settle(scene: Scene, *, progress: bool = False) -> dict:
     """Run the settling stage with the Numba engine until the bed is at rest, at most [settle] duration (the cap).
 
-    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames.
+    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames. A frame above
+    rest_speed but below QUENCH_BELOW rest_speeds sets every free bead's velocity and spin to zero, and the watch
+    starts again: a bed that stays still from rest is at rest, whatever mode (a bead rolling in a pocket, a sticking
+    spring without damping) would otherwise keep one bead moving for ever. The springs keep their stretch.
     """
     from granval.solver.engine import advance, build_model, check_finite, initial_state
     model = build_model(settling_scene(scene))
     state = initial_state(model)
     ts = model.timestep
     free = ~model.fixed
-    needed, quiet = rest_frames(scene), 0
+    needed, quiet, quenches = rest_frames(scene), 0, 0
     max_speed = float("inf")
     bar = None
     if progress:
@@ -39,12 +47,17 @@ def settle(scene: Scene, *, progress: bool = False) -> dict:
         quiet = quiet + 1 if max_speed < scene.settle.rest_speed else 0
         if quiet >= needed:
             break
+        if quiet == 0 and max_speed < QUENCH_BELOW * scene.settle.rest_speed:
+            state.v[free] = 0.0
+            if model.effects.rotation:
+                state.w[free] = 0.0
+            quenches += 1
     if bar is not None:
         bar.close()
     w = state.w if model.effects.rotation else np.zeros_like(state.v)
     return dict(position=state.x.copy(), velocity=state.v.copy(), angular_velocity=w.copy(),
                 radius=model.radius.copy(), fixed=model.fixed.copy(), time=state.step * ts.dt,
-                max_speed=max_speed, rested=bool(quiet >= needed))
+                max_speed=max_speed, rested=bool(quiet >= needed), quenches=quenches)
 
 
 def check_at_rest(scene: Scene, state: dict, *, allow_moving: bool = False, where: str = ""):
