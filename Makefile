@@ -89,7 +89,6 @@ PRESET ?= ci
 EXPERIMENT ?=
 BENCH ?= $(wildcard reports/build/bench.csv)
 ACCURACY ?= $(wildcard reports/build/accuracy.csv)
-GRANVAL ?= $(VENV)/bin/granval
 SCENES ?= scenes
 R := $(RUNS)/$(PRESET)
 BUILD ?= reports/build
