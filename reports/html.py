@@ -15,7 +15,9 @@ import pandas as pd
 from granval import __version__
 from granval.comparison.equivalence import FAMILY_ALPHA
 from granval.integrity import written_whole
+from granval.matrix import LAWS, parse_tag
 from granval.reports.appendix_a import CASES, LABELS, MODEL_CASES, PAPER_FINDINGS
+from granval.schema import SceneError
 
 STYLE = """
 body { font: 15px/1.45 "DejaVu Sans", "Helvetica Neue", Arial, sans-serif; color: #222; max-width: 1060px;
@@ -145,9 +147,25 @@ KIND_TITLES = {"model": "Two friction models (the paper's question)", "same-law"
 # the report's units: velocities in mm/s, beta in % (of the volume), m-dot in g/s
 UNITS = {"mass_flow_rate": (1e3, "g/s"), "v_mean": (1e3, "mm/s"), "u_mean": (1e3, "mm/s"), "v_fluct": (1e3, "mm/s"),
          "u_fluct": (1e3, "mm/s"), "beta": (1e2, "%")}
-SHORT_TAGS = {"numba-static": "N static", "numba-history": "N full", "numba-static-liggghtslaw": "N static (L law)",
-              "numba-history-liggghtslaw": "N full (L law)", "liggghts-static": "L static",
-              "liggghts-history": "L full"}
+# the short words of the run matrix's tag grammar (granval/matrix.py's parse_tag): engines, law variants, models
+SHORT_WORDS = {"numba": "N", "liggghts": "L", "lammps": "LM", "history": "full"}
+
+
+def _tag_of(text: str):
+    """`text` read as a run matrix tag, or None where it is none."""
+    try:
+        return parse_tag(text)
+    except SceneError:
+        return None
+
+
+def short_tag(text: str) -> str:
+    """A tag's short name, word by word: N static (L law) mu0.05; a text that is no tag as it is."""
+    if _tag_of(text) is None:
+        return text
+    engine, tangential, *rest = text.split("-")
+    words = [SHORT_WORDS.get(engine, engine), SHORT_WORDS.get(tangential, tangential)]
+    return " ".join(words + [f"({SHORT_WORDS.get(LAWS[w], LAWS[w])} law)" if w in LAWS else w for w in rest])
 
 
 def short_pair(name: str) -> str:
@@ -158,8 +176,15 @@ def short_pair(name: str) -> str:
     a, b = parts
     if b == "base" or " r" in a:
         tag, _, rep = a.partition(" ")
-        return f"{SHORT_TAGS.get(tag, tag)} {rep} vs {b}".replace("  ", " ") if rep else name
-    return f"{SHORT_TAGS.get(a, a)} vs {SHORT_TAGS.get(b, b)}"
+        return f"{short_tag(tag)} {rep} vs {b}".replace("  ", " ") if rep else name
+    return f"{short_tag(a)} vs {short_tag(b)}"
+
+
+def regime_checked(tag: str) -> bool:
+    """Whether the regime table shows a tag's runs: Numba's (the paper's code) with the paper's laws and the
+    scene's own parameters (a tag of no words past its model)."""
+    t = _tag_of(tag)
+    return t is not None and t.engine == "numba" and not t.options
 
 
 def _unit(quantity: str):
@@ -369,7 +394,7 @@ def _regime(stats) -> str:
         groups.setdefault((case, tag), []).append(s)
     rows = []
     for (case, tag), runs in groups.items():
-        if tag not in ("numba-static", "numba-history") or "estimates" not in runs[0]:
+        if not regime_checked(tag) or "estimates" not in runs[0]:
             continue
         reg = channel_regime(pooled_profile(runs), runs[0]["statistics"]["y_window"], runs[0]["info"].get("hopper_top"))
         cell = {k: f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in ('plug', 'flat') else '&gt;'} "

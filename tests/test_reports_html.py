@@ -156,3 +156,42 @@ def test_the_bench_reads_as_rates_and_ratios_and_gives_the_models_cost():
     assert _model_cost(table[table["scene"] != "bed-history"]) == ""
     odd = _bench(pd.DataFrame(dict(scene=["x"], rate=[1.0])))  # not granval bench's columns: shown as it is
     assert "<table>" in odd and "rate" in odd
+
+
+HELD_OUT_TAGS = '''
+[[appendix_a.cases]]
+scene = "channel_smooth"
+angle = 65.5
+label = "held-out case"
+tags = ["numba-none", "liggghts-none-mu0.2", "numba-static-lammpslaw-kn8"]
+'''
+
+
+def test_a_held_out_tag_in_the_matrix_file_alone_gets_a_short_name_and_a_regime_row(tmp_path):
+    """The report's short names and its regime table read the matrix's tag grammar, not a list of tags: a case
+    whose models only a copy of the matrix file names gets both."""
+    import numpy as np
+
+    from granval import matrix
+    from granval.reports.html import _regime, short_tag
+    held = tmp_path / "matrix.toml"
+    held.write_text(matrix.MATRIX_FILE.read_text() + HELD_OUT_TAGS)
+    m = matrix.load(held)
+    tags = sorted({t for c in m.cases for t in c.all_tags()})
+    assert {"numba-none", "liggghts-none-mu0.2", "numba-static-lammpslaw-kn8"} <= set(tags)
+    assert len({short_tag(t) for t in tags}) == len(tags)                  # one short name per tag
+    assert [short_tag(t) for t in ("numba-none", "liggghts-none-mu0.2", "numba-static-lammpslaw-kn8")] == \
+        ["N none", "L none mu0.2", "N static (LM law) kn8"]
+    assert short_tag("numba-history-liggghtslaw") == "N full (L law)" and short_tag("mu0 vs base") == "mu0 vs base"
+
+    x = np.linspace(-0.9, 0.9, 7)
+    def estimate(value):
+        return dict(value=list(np.full_like(x, value)), se=list(np.full_like(x, 1e-4)), dof=list(np.full_like(x, 50)))
+    def stats(replica):   # a plug of dense beads, its window above the plates: the paper's channel flow
+        return dict(estimates=dict(x_over_W=list(x), u_mean=estimate(1e-4), v_mean=estimate(-0.3 - 1e-3 * replica),
+                                   u_fluct=estimate(0.01), v_fluct=estimate(0.02), beta=estimate(0.58)),
+                    statistics=dict(y_window=[0.1, 0.2]), info=dict(hopper_top=0.05))
+    case = m.cases[-1].case.name
+    html = _regime([((case, k, t), stats(k)) for k in (1, 2, 3) for t in m.cases[-1].tags])
+    rows = re.findall(r"<tr>.*?</tr>", html, re.S)[1:]
+    assert len(rows) == 1 and case in rows[0] and "numba-none" in rows[0] and ">channel flow<" in rows[0]
