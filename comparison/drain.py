@@ -4,12 +4,15 @@ it stops depending on the height, and the slot-discharge rate it should match.
 Without recycling the bed height H falls steadily while particles leave through the slit; `mass_flow_history`
 gives the rate and H in consecutive time windows. Above a critical height the walls carry the bed's weight
 (Janssen) and the rate is constant (the paper: H about 0.2 m); below it, once the bed is down to the hopper, the
-rate falls. The plateau is compared with Beverloo's slot form (Nedderman, "Statics and kinematics of granular
-materials", 1992, Eq. 10.33 for a rectangular orifice):
+rate falls. The plateau is compared with Beverloo's slot form (Beverloo, Leniger & van de Velde 1961; Nedderman,
+"Statics and kinematics of granular materials", 1992, Ch. 10, for a rectangular orifice of width b and length L):
 
     W = C rho_b sqrt(g) (L - k D) (b - k D)^1.5,   C about 1.03, k = 1.4-1.5 (1.5 for glass beads),
 
-with b the slit width, L its length (the channel depth), rho_b = phi rho the bulk density of the flowing bed.
+rho_b = phi rho the bulk density of the flowing bed. Both lengths lose the empty annulus k D / 2 at each edge of the
+orifice. A slot that is periodic along its length (the curtain's periodic depth) has no ends, so no annulus along
+L: its rate is the long slot's rate per length times L, W = C rho_b sqrt(g) L (b - k D)^1.5 (`periodic=True`). At a
+depth of 3 D with k = 1.5 the walled form's L - k D = 1.5 D would halve the rate of a slot that has no end walls.
 """
 from __future__ import annotations
 
@@ -30,20 +33,21 @@ FLOWING_PACKING = (0.58, 0.62)
 
 
 def beverloo_slot_rate(*, density: float, packing: float, gravity: float, slit_width: float, slit_length: float,
-                       diameter: float, c: float = 1.03, k: float = 1.5) -> float:
-    """W = C rho_b sqrt(g) (L - k D)(b - k D)^1.5 in kg/s (Beverloo's law for a slot of width b and length L)."""
-    if slit_width <= k * diameter or slit_length <= k * diameter:
+                       diameter: float, c: float = 1.03, k: float = 1.5, periodic: bool = False) -> float:
+    """W = C rho_b sqrt(g) (L - k D)(b - k D)^1.5 in kg/s (Beverloo's law for a slot of width b and length L between
+    end walls); `periodic`: a slot periodic along L, no ends, W = C rho_b sqrt(g) L (b - k D)^1.5."""
+    free_length = slit_length if periodic else slit_length - k * diameter
+    if slit_width <= k * diameter or free_length <= 0.0:
         raise ValueError(f"a slit {slit_width:g} x {slit_length:g} m is narrower than k D = {k * diameter:g} m: "
                          "Beverloo's law does not apply")
-    return (c * packing * density * math.sqrt(gravity) * (slit_length - k * diameter)
-            * (slit_width - k * diameter) ** 1.5)
+    return c * packing * density * math.sqrt(gravity) * free_length * (slit_width - k * diameter) ** 1.5
 
 
 def beverloo_band(*, density: float, gravity: float, slit_width: float, slit_length: float,
-                  diameter: float) -> tuple[float, float]:
+                  diameter: float, periodic: bool = False) -> tuple[float, float]:
     """(lowest, highest) Beverloo rate over the constants' published ranges (C, k, packing), kg/s."""
     rates = [beverloo_slot_rate(density=density, packing=phi, gravity=gravity, slit_width=slit_width,
-                                slit_length=slit_length, diameter=diameter, c=c, k=k)
+                                slit_length=slit_length, diameter=diameter, c=c, k=k, periodic=periodic)
              for c in BEVERLOO_C for k in BEVERLOO_K for phi in FLOWING_PACKING]
     return min(rates), max(rates)
 
@@ -71,6 +75,13 @@ def drain_analysis(traj: Trajectory, slit_y: float, *, window: float = 0.2, t_st
     if len(history) < 6:
         raise ValueError(f"only {len(history)} windows of {window:g} s after t = {t_start:g} s with a bed above "
                          "the slit: run longer or use a shorter window")
+    return drain_of_history(history, tolerance=tolerance)
+
+
+def drain_of_history(history: pd.DataFrame, *, tolerance: float = 0.05) -> Drain:
+    """The plateau and critical height of a history (time, mass_flow_rate, bed_height: `drain_analysis`'s windows,
+    or the RUN.drain.csv `granval drain` writes), as `drain_analysis` finds them."""
+    history = history[["time", "mass_flow_rate", "bed_height"]].reset_index(drop=True)
     history["smoothed_rate"] = history["mass_flow_rate"].rolling(3, center=True, min_periods=1).median()
     by_height = history.sort_values("bed_height", ascending=False)
     upper = by_height["bed_height"] >= by_height["bed_height"].median()
@@ -172,13 +183,15 @@ def _finish(fig, ax, title: str, out, legend: str = "best"):
 
 def expected_rates(scene, diameter: float) -> tuple[tuple[float, float], float | None]:
     """(Beverloo band, the paper's Eq. 19 rate or None) for a scene's slit: width from [hopper], length from the
-    hopper plates' extent in z (the plates are the scene's last two segments); the paper's rate only where the
-    slit and beads are the paper's (its A belongs to that channel)."""
+    hopper plates' extent in z (the plates are the scene's last two segments), with no end correction where the box
+    is periodic in z (no end walls); the paper's rate only where the slit and beads are the paper's (its A belongs
+    to that channel)."""
     plate = scene.segments[-1]
     z = [plate.corner[2] + a * plate.edge1[2] + b * plate.edge2[2] for a in (0, 1) for b in (0, 1)]
     width, length = scene.hopper.slit, max(z) - min(z)
+    periodic = scene.box is not None and bool(scene.box.periodic[2])
     band = beverloo_band(density=scene.material.density, gravity=float(np.linalg.norm(scene.gravity)),
-                         slit_width=width, slit_length=length, diameter=diameter)
+                         slit_width=width, slit_length=length, diameter=diameter, periodic=periodic)
     paper = None
     if np.allclose((width, length, diameter), PAPER_SLIT, rtol=0.02):
         paper = PAPER_A * float(rose_tanaka_factor(scene.hopper.angle))
