@@ -5,6 +5,11 @@ paper's channel (Section 3.3, Figs. 3-4: a flat plug moving down between the wal
   flat       <v> varies by at most 5 % of its mean over the core, |x/W| < 0.3
   dense      beta > 0.55 in the core (a packed flow, not a falling cloud)
   above      the window starts above the top of the hopper plates (outside the converging section)
+  landing    beads land on the bed at about the drag zone's terminal velocity v_t (Section 2.5: the zone slows
+             them "before impacting the top of the bed"): arrival speed (comparison/surface.py) at most 1.5 v_t,
+             2.25 times the kinetic energy of a bead at v_t, a free fall of 0.6 v_t^2 / g below the zone
+  above H_c  the bed's surface stays above the critical height that `granval drain` measures for the preset
+             (Section 3.2: m-dot is independent of the bed height only above it): its lowest frame above H_c
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ CORE = 0.3
 PLUG_RATIO = 0.1
 FLATNESS = 0.05
 DENSE_BETA = 0.55
+LANDING_RATIO = 1.5
 
 
 def hopper_top(y: float, half_width: float, slit: float, angle_deg: float) -> float:
@@ -41,4 +47,19 @@ def channel_regime(profile: pd.DataFrame, y_window, top: float | None) -> dict:
 
 
 def is_channel_flow(regime: dict) -> bool:
-    return all(met for _, _, met in regime.values())
+    """Every criterion met; one not measured (met None) is not met."""
+    return all(met is True for _, _, met in regime.values())
+
+
+def bed_regime(arrival_speed: float | None, terminal_velocity: float | None, surface_low: float | None,
+               critical_height: float | None) -> dict:
+    """{criterion: (measured, limit, met)} of the bed's top: `landing` (arrival speed / v_t against LANDING_RATIO)
+    and `above H_c` (the surface's lowest height against the drain's H_c, both above the slit, m); met is None
+    where an input is not measured (no drag zone, no drain run for the preset)."""
+    def judged(value, limit, test):
+        known = value is not None and limit is not None and math.isfinite(value) and math.isfinite(limit)
+        return (value, limit, bool(test(value, limit)) if known else None)
+    ratio = (arrival_speed / terminal_velocity if arrival_speed is not None and terminal_velocity
+             else None)
+    return {"landing": judged(ratio, LANDING_RATIO, lambda r, lim: r <= lim),
+            "above H_c": judged(surface_low, critical_height, lambda h, hc: h > hc)}

@@ -5,7 +5,8 @@ mass flow rate through the slit plane, the six compared quantities with their Fl
 what the report says about the run: engine, version, tangential model, mu, e, alpha, steps, particles; the warm run
 time (`run_seconds`) and the JIT compile and set-up before it (`compile_seconds`), apart; the settled bed's fastest
 speed when the slit opened, whether it was at rest (and if not, that --allow-moving-bed let it run) against the
-scene's [settle] rest_speed and cap. Where the [statistics] come from: the scene text stored in the run itself
+scene's [settle] rest_speed and cap; the bed's top (its surface and the beads' arrival speed on it, surface.py) and,
+for a Numba run, the engine's memory per particle for its model (granval/limits.py's estimate). Where the [statistics] come from: the scene text stored in the run itself
 (attrs['scene'], with the preset) and the overrides it ran with (attrs['overrides'], `overrides.overrides_of`), so a
 statistic depends on the run and on comparison/*.py only.
 """
@@ -21,7 +22,9 @@ from granval.comparison.flow import mass_flow_rate
 from granval.comparison.noise import channel_estimates, to_json
 from granval.comparison.profiles import channel_profile
 from granval.comparison.regime import hopper_top
+from granval.comparison.surface import trajectory_surface
 from granval.integrity import written_whole
+from granval.limits import bytes_per_particle
 from granval.overrides import overrides_of
 from granval.scene import parse_scene
 from granval.trajectory import read_trajectory
@@ -68,12 +71,32 @@ def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int 
     if "stiffness" in overrides:
         info["normal_stiffness"] = float(overrides["stiffness"])
     info["steps_per_collision"] = float(overrides.get("steps_per_collision", scene.time.steps_per_collision))
+    info.update(bed_top(traj, scene, stats))
+    if info.get("engine") == "numba":
+        info["numba_bytes_per_particle"] = bytes_per_particle(
+            rotation=info["friction"] > 0, history=info.get("tangential") == "history",
+            walls=len(scene.planes) + len(scene.segments), skin=scene.skin, rk2=info.get("integrator") == "rk2")
     return dict(run=str(run), info=info, statistics=dict(y_window=list(stats.y_window or ()), slit_y=stats.slit_y,
                                                          start=stats.start, n_blocks=blocks),
                 profile=profile.to_dict(orient="list"), profile_attrs={k: _plain(v) for k, v in profile.attrs.items()},
                 flow=None if flow is None else dict(rate=flow.rate, err=flow.err, mass=flow.mass,
                                                     duration=flow.duration, crossings=flow.crossings),
                 estimates=to_json(estimates, x_over_w))
+
+
+def bed_top(traj, scene, stats) -> dict:
+    """The bed's top while the window is averaged (comparison/surface.py), heights above the slit (m): the
+    surface's mean, lowest and highest frame (`bed_height` is the mean), the arrival speed of the beads landing on
+    it (m/s, with its block error and samples), the drag zone's terminal velocity and lower edge above the slit."""
+    base = stats.slit_y if stats.slit_y is not None else (scene.hopper.y if scene.hopper else 0.0)
+    if not stats.y_window:
+        return {}
+    s = trajectory_surface(traj, y_window=stats.y_window, t_start=stats.start, base=base)
+    drag = scene.drag
+    return dict(bed_height=s.mean, surface_low=s.low, surface_high=s.high, surface_frames=s.frames,
+                arrival_speed=s.arrival_speed, arrival_err=s.arrival_err, arrival_samples=s.arrival_samples,
+                terminal_velocity=drag.terminal_velocity if drag is not None else None,
+                drag_bottom=float(drag.lo[1]) - base if drag is not None else None)
 
 
 def write_statistics(stats: dict, out: str | Path) -> Path:

@@ -1,0 +1,115 @@
+"""The bed's surface and the speed beads land on it with (Section 2.5: the drag zone slows the re-entering beads
+"before impacting the top of the bed"; Section 3.2: the bed stays above the critical height H_c).
+
+Per stored frame from the statistics' start, the free beads' solid volume fraction in horizontal layers `LAYER` D
+thick across the whole channel (the box in x and z, as the profiles' beta). The bed's surface is where that
+fraction, going up from the statistics window's bottom, first falls below half its bulk value (the mean over the
+layers inside the window), interpolated between layer centres; the beads above it are the rain from the drag zone,
+which is dilute (its fraction is about the plug speed over the rain's speed times the bed's).
+
+The arrival speed is the mean downward speed of the beads whose centres lie `ARRIVAL_LAYER` D above the surface and
+move down: the rain just before it lands. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
+falls 11 D between two 30 fps frames). Its error is the block standard error over consecutive frames.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granval.comparison.blocks import block_index, blocks_for, standard_error_of_blocks
+
+LAYER = 1.0                 # D: layer thickness of the fraction profile along y
+HALF = 0.5                  # the surface: the fraction falls below HALF x its bulk value
+ARRIVAL_LAYER = (1.0, 3.0)  # D above the surface: past the top beads of the bed (within about 1 D of it)
+
+
+def layer_fractions(y: np.ndarray, volume: np.ndarray, edges: np.ndarray, layer_volume: float) -> np.ndarray:
+    """(F, L) solid volume fraction per layer [edges[i], edges[i+1]) of centres y (F, n) with sphere volumes (n,)."""
+    y = np.asarray(y, float)
+    layers = len(edges) - 1
+    fractions = np.empty((len(y), layers))
+    for k, frame in enumerate(y):
+        i = np.searchsorted(edges, frame, side="right") - 1
+        inside = (i >= 0) & (i < layers)
+        fractions[k] = np.bincount(i[inside], weights=volume[inside], minlength=layers) / layer_volume
+    return fractions
+
+
+def surface_heights(fractions: np.ndarray, centres: np.ndarray, bulk: float, start: int = 0) -> np.ndarray:
+    """(F,) height where each frame's fraction first falls below HALF * bulk going up from layer `start`, linearly
+    interpolated between the two layer centres around the crossing; NaN where it never does."""
+    level = HALF * bulk
+    out = np.full(len(fractions), np.nan)
+    for k, f in enumerate(np.asarray(fractions, float)):
+        below = np.flatnonzero(f[start:] < level)
+        if not len(below):
+            continue
+        i = start + int(below[0])
+        if i == 0 or f[i - 1] == f[i]:
+            out[k] = centres[i]
+            continue
+        w = (f[i - 1] - level) / (f[i - 1] - f[i])
+        out[k] = centres[i - 1] + w * (centres[i] - centres[i - 1])
+    return out
+
+
+def arrival_sums(y: np.ndarray, vy: np.ndarray, surface: np.ndarray, lo: float, hi: float):
+    """Per frame (count, sum of downward speeds) of the beads with centres in [surface + lo, surface + hi) moving
+    down (vy < 0); frames without a surface count none."""
+    y, vy = np.asarray(y, float), np.asarray(vy, float)
+    s = np.asarray(surface, float)[:, None]
+    with np.errstate(invalid="ignore"):
+        inside = (y >= s + lo) & (y < s + hi) & (vy < 0.0)
+    return inside.sum(axis=1), np.where(inside, -vy, 0.0).sum(axis=1)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The bed's surface over the averaging window (heights above `base`, m) and the arrival speed on it (m/s)."""
+    mean: float
+    low: float             # the lowest frame's surface: what the critical height is judged against
+    high: float
+    frames: int            # frames with a surface
+    arrival_speed: float
+    arrival_err: float
+    arrival_samples: int
+
+
+def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: float, cross_section: float,
+                y_window: tuple[float, float], y_top: float, base: float = 0.0) -> Surface:
+    """The surface and arrival speed of frames y, vy (F, n) of the free beads: layers from the window's bottom to
+    `y_top` (the box's top), the bulk fraction from those inside the window, heights measured above `base`."""
+    thickness = LAYER * diameter
+    edges = y_window[0] + thickness * np.arange(int(np.ceil((y_top - y_window[0]) / thickness)) + 1)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    fractions = layer_fractions(y, volume, edges, thickness * cross_section)
+    window = (centres > y_window[0]) & (centres < y_window[1])
+    bulk = float(fractions[:, window].mean()) if window.any() else float(fractions[:, 0].mean())
+    heights = surface_heights(fractions, centres, bulk)
+    count, speed = arrival_sums(y, vy, heights, ARRIVAL_LAYER[0] * diameter, ARRIVAL_LAYER[1] * diameter)
+    blocks = block_index(len(count), blocks_for(len(count))) if len(count) >= 2 else np.zeros(len(count), int)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_block = np.array([speed[blocks == b].sum() / count[blocks == b].sum() for b in np.unique(blocks)])
+    total = int(count.sum())
+    found = np.isfinite(heights)
+    return Surface(mean=float(np.nanmean(heights)) - base if found.any() else np.nan,
+                   low=float(np.nanmin(heights)) - base if found.any() else np.nan,
+                   high=float(np.nanmax(heights)) - base if found.any() else np.nan, frames=int(found.sum()),
+                   arrival_speed=float(speed.sum() / total) if total else np.nan,
+                   arrival_err=float(standard_error_of_blocks(per_block)) if len(per_block) > 1 else np.nan,
+                   arrival_samples=total)
+
+
+def trajectory_surface(traj, *, y_window, t_start: float, base: float, depth: float | None = None) -> Surface:
+    """`bed_surface` of a trajectory's free beads from `t_start` on, across its box in x (and z, or `depth`)."""
+    free = ~np.asarray(traj.fixed, bool)
+    frames = np.flatnonzero(np.asarray(traj.time) >= t_start - 1e-9)
+    width = float(traj.box_hi[0] - traj.box_lo[0])
+    depth = float(traj.box_hi[2] - traj.box_lo[2]) if depth is None else depth
+    if width <= 0 or depth <= 0:
+        raise ValueError("the trajectory has no box along x and z: the bed's surface needs the channel's section")
+    radius = traj.radius[free]
+    return bed_surface(traj.position[frames][:, free, 1], traj.velocity[frames][:, free, 1],
+                       4.0 / 3.0 * np.pi * radius ** 3, diameter=float(2.0 * radius.mean()),
+                       cross_section=width * depth, y_window=tuple(y_window), y_top=float(traj.box_hi[1]), base=base)
