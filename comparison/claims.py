@@ -6,7 +6,8 @@ The rules read agreement.csv's rows (each the deciding interval against the marg
 the walls, the outermost bins of the same statistics judged the same way (agreement.compare_cases with `wall_bins`).
 C1-C3 are judged on Fig. 12's sweep pairs, C4-C6 on each model pair: the paper's own pair and the within-engine
 pairs. C6's cost reads a bench CSV (granval bench): warm, idle-machine time per particle-step of each model, and
-memory per particle where the bench gives a `bytes_per_particle` column.
+memory per particle where the bench gives a `bytes_per_particle` column; without one, the Numba engine's memory is
+its own estimate (granval/limits.py, in each Numba run's statistics) and LIGGGHTS' is not measured.
 """
 from __future__ import annotations
 
@@ -44,7 +45,9 @@ RULES = {
           "equivalent; contradicted: another row different; measured: the share equivalent",
     "C6-time": "full / static time per particle-step (warm, idle machine, one core): supported above 1.05, "
                "contradicted below 0.95",
-    "C6-memory": "full / static memory per particle: supported above 1.05, contradicted below 0.95",
+    "C6-memory": "full / static memory per particle (the bench's bytes_per_particle, else the Numba engine's "
+                 "estimate of its arrays, granval/limits.py; LIGGGHTS' then not measured): supported above 1.05, "
+                 "contradicted below 0.95",
 }
 
 
@@ -139,6 +142,22 @@ def _ratio(bench: pd.DataFrame | None, engine: str, column: str):
     return np.nan
 
 
+def _memory_estimate(runs_by_case: dict, cases, engine: str) -> tuple[float, str]:
+    """(full / static, what) of memory per particle without a bench column: for Numba the engine's own estimate of
+    its arrays (granval/limits.py, stored per run as `numba_bytes_per_particle`: the history springs and their
+    copies cost more), from the first channel case with both models; LIGGGHTS' is not measured."""
+    if engine != "numba":
+        return np.nan, "memory per particle (not measured: the bench has no bytes_per_particle column)"
+    for case in cases:
+        runs = runs_by_case.get(case, {})
+        static, full = ([r["info"].get("numba_bytes_per_particle") for r in runs.get(tag, [])[:1]]
+                        for tag in ("numba-static", "numba-history"))
+        if static and full and static[0] and full[0]:
+            return (float(full[0] / static[0]), f"memory per particle (Numba's estimate, {case}: {full[0]:.0f} "
+                    f"against {static[0]:.0f} B)")
+    return np.nan, "memory per particle (no estimate among the runs)"
+
+
 def _cost_verdict(ratio: float) -> str:
     if not np.isfinite(ratio):
         return "inconclusive"
@@ -210,6 +229,8 @@ def judge_claims(table: pd.DataFrame, runs_by_case: dict, margins: dict, *, mode
         for key, column, what in (("C6-time", "rate", "time per particle-step"),
                                   ("C6-memory", "bytes_per_particle", "memory per particle")):
             ratio = _ratio(bench, engine, column)
+            if key == "C6-memory" and not np.isfinite(ratio):
+                ratio, what = _memory_estimate(runs_by_case, (smooth, rough), engine)
             out.append(_row("C6", f"{engine}-history vs {engine}-static", what, key, ratio, np.nan, np.nan,
                             _cost_verdict(ratio), False))
     table = pd.DataFrame(out, columns=COLUMNS)

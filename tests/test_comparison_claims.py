@@ -219,3 +219,24 @@ def test_a_margin_the_budget_cannot_resolve_is_named_not_counted(pipeline):
         assert res.loc[(case, "v_mean"), "half_width"] < res.loc[(case, "v_mean"), "margin"]
     assert set(table.loc[table["quantity"] == "u_mean", "resolvable"]) == {False}
     assert not claims["quantity"].str.contains("u_mean").any()
+
+
+def test_c6_memory_without_a_bench_column_is_numbas_own_estimate_and_liggghts_not_measured():
+    from granval.limits import bytes_per_particle
+    rng = np.random.default_rng(9)
+    runs = matrix_runs(rng, "channel_smooth") + matrix_runs(rng, "channel_rough")
+    per = {history: bytes_per_particle(rotation=True, history=history, walls=6, skin=0.2) for history in (False, True)}
+    for (_, _, tag), s in runs:
+        if tag.startswith("numba-"):
+            s["info"]["numba_bytes_per_particle"] = per[tag == "numba-history"]
+    assert per[True] > 1.05 * per[False]          # the springs (and their copies) in every list entry
+    table = agreement_table(runs)
+    bench = pd.DataFrame([dict(scene=s, engine="numba", workers=1, particle_steps_per_s=r)      # rates, no memory
+                          for s, r in (("channel-static", 6e6), ("channel-history", 4e6))])
+    claims = claims_table(runs, table, bench)
+    memory = claims[(claims["claim"] == "C6") & claims["quantity"].str.startswith("memory")].set_index("pair")
+    numba = memory.loc["numba-history vs numba-static"]
+    assert numba["measured"] == pytest.approx(per[True] / per[False])
+    assert numba["verdict"] == "supported" and "Numba's estimate, channel_smooth" in numba["quantity"]
+    ligg = memory.loc["liggghts-history vs liggghts-static"]
+    assert np.isnan(ligg["measured"]) and ligg["verdict"] == "inconclusive" and "not measured" in ligg["quantity"]
