@@ -14,7 +14,11 @@ from pathlib import Path
 from granval.claim import ClaimError
 from granval.limits import MemoryLimitError
 from granval.scene import SceneError, load_scene
-from granval.schema import TANGENTIAL_MODELS, VARIANTS
+from granval.schema import INTEGRATORS, TANGENTIAL_MODELS, VARIANTS
+
+# the integrators the external engines have (both step with fix nve/sphere, velocity Verlet): `run --integrator`
+# refuses any other for them, where a scene's own [time] integrator = "rk2" runs as Verlet with a note (render.py)
+EXTERNAL_INTEGRATORS = dict(liggghts=("verlet",), lammps=("verlet",))
 
 
 def _plan(args) -> int:
@@ -97,8 +101,13 @@ def _run(args) -> int:
     from granval.physics import time_step
     time_step(scene)               # an unusable dt is refused before the bed settles
     if args.stiffness is None and args.steps_per_collision is None and args.restitution is None \
-            and args.duration is None:
+            and args.duration is None and args.integrator is None:
         _check_work(scene, out, args, args.engine)   # as is work no machine can do (checked again below)
+    if args.engine in EXTERNAL_INTEGRATORS and args.integrator not in (None, *EXTERNAL_INTEGRATORS[args.engine]):
+        # an external engine has only its own integrators: refused before the bed settles, not run with another
+        raise SceneError(f"--integrator {args.integrator}: engine {args.engine} has "
+                         f"{', '.join(EXTERNAL_INTEGRATORS[args.engine])} only (fix nve/sphere); use --integrator "
+                         f"{' or '.join(EXTERNAL_INTEGRATORS[args.engine])} or --engine numba")
     if args.engine == "liggghts":
         from granval.liggghts_inputs.runner import find_liggghts, launcher_command
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
@@ -126,7 +135,7 @@ def _run(args) -> int:
     # the model overrides come after opening: settling used the [settle] values, so they share the bed
     scene = with_model(scene, tangential=args.tangential, friction=args.friction, restitution=args.restitution,
                        variant=args.variant, stiffness=args.stiffness, steps_per_collision=args.steps_per_collision,
-                       duration=args.duration, settled=info.get("settled_state"))
+                       duration=args.duration, integrator=args.integrator, settled=info.get("settled_state"))
     # the run's attributes: the bed's facts and the overrides (one structured attribute), in either engine
     attrs = dict(bed, **run_attributes(scene))
     from granval.solver import checkpoint as ckpt
@@ -289,10 +298,11 @@ def _snapshot(args) -> int:
 
 
 def _bench(args) -> int:
-    """Throughput of both engines on the bench scenes, effect costs, compile time, memory (granval.studies.bench)."""
+    """Throughput of every engine on the bench scenes, effect costs, compile time, memory (granval.studies.bench)."""
     from granval.studies.bench import run_bench
     run_bench(quick=args.quick, out=Path(args.out) if args.out else None, cache=Path(args.states),
-              steps=args.steps, repeats=args.repeats, liggghts=not args.numba_only)
+              steps=args.steps, repeats=args.repeats, liggghts=not args.numba_only,
+              lammps=not (args.numba_only or args.no_lammps))
     return 0
 
 
@@ -326,9 +336,16 @@ def _write_failed(out: Path, err: OSError, kept: Path) -> int:
 
 
 def _verify(args) -> int:
-    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.studies.verify)."""
+    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.studies.verify),
+    and the grazing wall-impact sweep in every engine (granval.studies.grazing: energy gained is named, not failed)."""
+    from granval.studies.grazing import RUNS, run_grazing
     from granval.studies.verify import run_verify
+    runs = [r for r in RUNS if r[0] == "numba" or not args.numba_only]
+    if args.grazing_only:
+        run_grazing(Path(args.out_dir), runs=runs)
+        return 0
     bad = run_verify(Path(args.out_dir), n=args.n, psi_count=args.points, liggghts=not args.numba_only)
+    run_grazing(Path(args.out_dir), runs=runs)
     for line in bad:
         print(f"granval: off the closed form: {line}", file=sys.stderr)
     return 1 if bad else 0
@@ -515,6 +532,9 @@ def main(argv=None) -> int:
     run.add_argument("--steps-per-collision", type=_number(float, lo=4.0), metavar="N",
                      help="override [time] steps_per_collision N (dt = tau/N, Eq. 17)")
     run.add_argument("--duration", type=POSITIVE, metavar="T", help="override [time] duration: seconds after opening")
+    run.add_argument("--integrator", choices=INTEGRATORS,
+                     help="override [time] integrator: velocity Verlet or the paper's RK2 (Heun); numba only, "
+                          "LIGGGHTS and LAMMPS have verlet alone")
     run.set_defaults(func=_run)
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     _bed_options(settle)
@@ -558,7 +578,8 @@ def main(argv=None) -> int:
     bench.add_argument("--quick", action="store_true", help="a small, fast version (1,000 particles, few steps)")
     bench.add_argument("--steps", type=_number(int, lo=1), help="steps per measurement (default 2000; quick 200)")
     bench.add_argument("--repeats", type=_number(int, lo=1), help="measurements per number, the median is kept (default 3)")
-    bench.add_argument("--numba-only", action="store_true", help="skip LIGGGHTS")
+    bench.add_argument("--numba-only", action="store_true", help="skip LIGGGHTS and LAMMPS")
+    bench.add_argument("--no-lammps", action="store_true", help="skip LAMMPS")
     bench.add_argument("--states", default="runs/bench/states", help="folder of the cached settled bench bed")
     bench.set_defaults(func=_bench)
     accuracy = sub.add_parser("accuracy", help="accuracy vs cost: N, k_n, integrator, friction model (Fig. 10)")
@@ -571,7 +592,9 @@ def main(argv=None) -> int:
     verify.add_argument("--out-dir", default="reports/build/verify", help="oblique.csv, normal.csv and figures")
     verify.add_argument("--n", type=float, default=50.0, help="steps per contact (default 50)")
     verify.add_argument("--points", type=int, default=9, help="impacts per sweep (default 9)")
-    verify.add_argument("--numba-only", action="store_true", help="skip the LIGGGHTS points")
+    verify.add_argument("--numba-only", action="store_true", help="skip the LIGGGHTS and LAMMPS points")
+    verify.add_argument("--grazing-only", action="store_true",
+                        help="only the grazing wall-impact sweep (grazing.csv, grazing.png; every engine)")
     verify.set_defaults(func=_verify)
     matrix = sub.add_parser("matrix", help="the run matrix of a preset: its runs' commands, or the pipeline's make rules")
     matrix.add_argument("what", choices=["runs", "make"], help="runs: one command line per run; make: the makefile")

@@ -7,9 +7,10 @@ two moments of the settle-then-open protocol (`granval.protocol`):
 - geometry (`with_angle`, `with_depth`): the hopper angle alpha moves the plates, a periodic depth (in mean
   diameters) changes the box and the number of beads, so the bed must settle again. They are applied BEFORE
   settling, so such a run gets its own bed (keyed by the scene as it settles: `protocol.state_key`).
-- model (`with_model`): tangential model, law variant, mu, e, k_n, N and the run's duration. Settling uses the
-  scene's own values (and [settle]'s), so every model shares the bed; they are applied AFTER opening. A k_n or N
-  override recomputes dt = tau/N (Eq. 17) for the new contact (an explicit [time] dt is dropped).
+- model (`with_model`): tangential model, law variant, mu, e, k_n, N, the integrator (`with_time`) and the run's
+  duration. Settling uses the scene's own values (and [settle]'s), so every model shares the bed; they are applied
+  AFTER opening. A k_n or N override recomputes dt = tau/N (Eq. 17) for the new contact (an explicit [time] dt is
+  dropped); the integrator keeps dt = tau/N and is held to its own stability limit (`physics.time_step`).
 Each override is noted in `scene.overrides` ((name, value) pairs); a run stores them as one structured attribute,
 attrs['overrides'] (JSON, `run_attributes`), beside the scene text as written (attrs['scene']), so a run says what
 it was run with. Runs written before that carry them as `# overrides: ...` comment lines in their scene text, which
@@ -32,8 +33,8 @@ from granval.generators import GeneratorError, hopper_segments
 from granval.limits import lattice_capacity
 from granval.scene import (DragZone, Material, Particles, Plane, Scene, SceneError, Sections, Segment, build,
                            parse_scene, parse_sections)
+from granval.schema import INTEGRATORS, VARIANTS
 from granval.schema import TANGENTIAL_MODELS as TANGENTIAL
-from granval.schema import VARIANTS
 
 
 def note(scene: Scene, **items) -> Scene:
@@ -142,9 +143,11 @@ def periodic_depth(sections: Sections, diameters: float) -> Sections:
 def with_model(scene: Scene, *, tangential: str | None = None, friction: float | None = None,
                restitution: float | None = None, variant: str | None = None, settled: str | None = None,
                stiffness: float | None = None, steps_per_collision: float | None = None,
-               duration: float | None = None) -> Scene:
-    """The scene with another tangential model, mu, e, law variant, normal stiffness k_n, steps per collision N or
-    run duration (and the settled bed it started from noted)."""
+               duration: float | None = None, integrator: str | None = None) -> Scene:
+    """The scene with another tangential model, mu, e, law variant, normal stiffness k_n, steps per collision N,
+    integrator (velocity Verlet or RK2, `with_time`) or run duration (and the settled bed it started from noted)."""
+    if integrator is not None and integrator not in INTEGRATORS:
+        raise SceneError(f"--integrator {integrator!r}: use one of {', '.join(INTEGRATORS)}")
     if tangential is not None and tangential not in TANGENTIAL:
         raise SceneError(f"--tangential {tangential!r}: use one of {', '.join(TANGENTIAL)}")
     if variant is not None and variant not in VARIANTS:
@@ -175,7 +178,9 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
     if duration is not None:
         time = dataclasses.replace(time, duration=float(duration))
     changed = dataclasses.replace(scene, material=material, contact=contact, time=time)
-    return note(changed, tangential=tangential, variant=variant, friction=None if friction is None else f"{friction:g}",
+    if integrator is not None:
+        changed = with_time(changed, integrator=integrator)
+    return note(changed, tangential=tangential, integrator=integrator, variant=variant, friction=None if friction is None else f"{friction:g}",
                 restitution=None if restitution is None else f"{restitution:g}",
                 stiffness=None if stiffness is None else f"{stiffness:g}",
                 steps_per_collision=None if steps_per_collision is None else f"{steps_per_collision:g}",
@@ -195,8 +200,8 @@ def overrides_of(attrs: dict) -> dict:
 
 def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
     """The scene a run was made from: the text and preset stored in it, its geometry overrides (periodic depth,
-    alpha) and its k_n, N and duration applied again, so walls, plates, slit, drag zone, [statistics] and the
-    contact are those the engine ran with. None without a scene (synthetic trajectories)."""
+    alpha) and its k_n, N, integrator and duration applied again, so walls, plates, slit, drag zone, [statistics],
+    the contact and the time step are those the engine ran with. None without a scene (synthetic trajectories)."""
     text = attrs.get("scene")
     if not text:
         return None
@@ -209,6 +214,8 @@ def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
     ran = {key: float(done[name]) for key, name in (("stiffness", "stiffness"),
                                                    ("steps_per_collision", "steps_per_collision"),
                                                    ("duration", "duration")) if name in done}
+    if done.get("integrator") is not None:
+        ran["integrator"] = str(done["integrator"])
     return with_model(scene, **ran) if ran else scene
 
 
