@@ -1,5 +1,6 @@
 """The report's Verification section: granval verify's impact tests (Chung & Ooi 2011, tests 1-6) against the
-linear model's closed forms, both engines (docs/verification-benchmarks.md). Self-contained: one folder in, HTML out."""
+linear model's closed forms, both engines, and the grazing wall-impact sweep in every engine, which names any engine
+that gains energy (docs/verification-benchmarks.md). Self-contained: one folder in, HTML out."""
 from __future__ import annotations
 
 import base64
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from granval.studies.grazing import gain_tolerance, gains, law_differences
 from granval.studies.verify import check, normal_tolerance, tolerance
 
 
@@ -17,10 +19,65 @@ def _figure(path: Path, caption: str) -> str:
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
+def grazing_part(folder: Path) -> str:
+    """HTML of the grazing sweep (grazing.csv, grazing.png): which engine gains energy, by how much, its version;
+    each peer against its own documented laws; the energy ratios per engine, model and angle."""
+    table = pd.read_csv(folder / "grazing.csv")
+    found = gains(table)
+    n = float(table.N.iloc[0])
+    angles = sorted(table.angle_deg.unique())
+    verdict = ("<p class=verdict>Energy gained: " + "; ".join(html.escape(line) for line in found) + ".</p>"
+               if found else
+               f"<p class=verdict>No engine gains energy: every after/before is at most 1 + "
+               f"{gain_tolerance(n):.1e} (largest {table.energy_ratio.max():.4f}).</p>")
+    versions = "; ".join(f"{html.escape(e)}: {html.escape(str(v))}" for e, v in
+                         table.groupby("engine", sort=False).engine_version.first().items())
+    law_rows = "".join(
+        f"<tr><td class=l>{html.escape(d['engine'])} {html.escape(str(d['version']))}</td>"
+        f"<td class=l>{html.escape(d['tangential'])}</td><td>{d['largest']:.2e}</td><td>{d['angle_deg']:g}</td>"
+        f"<td>{d['ratio']:.4f}</td><td>{d['ratio_numba']:.4f}</td></tr>" for d in law_differences(table))
+    head_cells = "".join(f"<th>{a:g}&deg;</th>" for a in angles)
+    ratio_rows = []
+    for (engine, variant, tangential), g in table.groupby(["engine", "variant", "tangential"], sort=False):
+        by = dict(zip(g.angle_deg, g.energy_ratio))
+        # a gain in bold
+        cells = "".join((f"<td><b>{by[a]:.4f}</b></td>" if by[a] > 1 + gain_tolerance(n) else f"<td>{by[a]:.4f}</td>")
+                        if a in by else "<td>-</td>" for a in angles)
+        ratio_rows.append(f"<tr><td class=l>{html.escape(engine)}</td><td class=l>{html.escape(variant)}</td>"
+                          f"<td class=l>{html.escape(tangential)}</td>{cells}</tr>")
+    row = table.iloc[0]
+    parts = [
+        "<h3>Grazing wall impacts: energy before and after</h3>",
+        f"<p>One bead striking a flat wall at {row.speed:g} m/s, &mu; = {row.mu:g}, e = {row.e:g}, N = {n:g}, "
+        f"60-85&deg; from the normal, history-free (static) and history friction: its kinetic energy "
+        "(translational + rotational) after the impact over before. A wall at rest can give a bead no energy, so a "
+        "ratio above 1 (beyond Verlet's 6/N&sup2;) is the engine's fault. Upstream LAMMPS pull request #5007 "
+        "(merged May 2026, after the LAMMPS wheel used here was built) reports fix wall/gran hooke/history gaining "
+        f"up to +34 % at &mu; = 0.5 near 76&deg;. Versions: {versions}.</p>",
+        verdict,
+        "<p>Each peer against the Numba engine running that peer's documented laws (the same variant): the "
+        "largest difference of after/before over the angles. A difference beyond round-off is the peer not doing "
+        "what its documentation says; LAMMPS' history wall scales its tangential spring by the contact radius "
+        "(docs/lammps.md), so it keeps the bead's tangential speed (a wall nearly without friction) where its "
+        "documented law takes energy out.</p>",
+        "<table><tr><th class=l>peer</th><th class=l>friction</th><th>largest |&Delta; after/before|</th>"
+        "<th>at (deg)</th><th>peer</th><th>Numba, same laws</th></tr>" + law_rows + "</table>",
+        "<table><tr><th class=l>engine</th><th class=l>laws</th><th class=l>friction</th>" + head_cells + "</tr>"
+        + "".join(ratio_rows) + "</table>",
+    ]
+    if (folder / "grazing.png").exists():
+        parts.append(_figure(folder / "grazing.png", "Kinetic energy after / before against the impact angle, "
+                                                      "one line per engine and laws; left static, right history "
+                                                      "friction."))
+    return "\n".join(parts)
+
+
 def section(folder: str | Path | None) -> str:
     """HTML of the Verification section from a `granval verify --out-dir` folder (a note when it is missing)."""
     head = "<h2>Verification</h2>"
     folder = Path(folder) if folder else None
+    if folder is not None and not (folder / "oblique.csv").exists() and (folder / "grazing.csv").exists():
+        return head + grazing_part(folder)
     if folder is None or not (folder / "oblique.csv").exists():
         return head + "<p class=note>No verification run given (make verify writes reports/build/verify).</p>"
     oblique = pd.read_csv(folder / "oblique.csv", dtype={"test": str})
@@ -67,4 +124,6 @@ def section(folder: str | Path | None) -> str:
         parts.append(_figure(path, f"{'Sphere-wall' if geometry == 'wall' else 'Sphere-sphere'} impacts, "
                                    f"{captions.get(tangential, tangential)}: Psi2 (left) and the spin change "
                                    "(right) against Psi1; lines closed form, points both engines."))
+    if (folder / "grazing.csv").exists():
+        parts.append(grazing_part(folder))
     return "\n".join(parts)

@@ -69,12 +69,13 @@ def _vec(v) -> str:
 
 
 def impact_scene(impacts: list[Impact], geometry: str, tangential: str, variant: str, n: float,
-                 e: float = 1.0) -> str:
+                 e: float = 1.0, mu: float = MU) -> str:
     """TOML text: each impact of a sphere on the plane y = 0 ("wall") or of two equal spheres ("pair", the plane far
     below), side by side along x, contact a few steps after the start, run until all have separated.
 
     Pair impacts: sphere i above j with velocities +-(vt, -vn)/2 and both spins `spin`, so that the relative
     approach is (vt, -vn) and the spin sum 2 R spin. N is that of the impact's own m* (m on a wall, m/2 in a pair).
+    `mu`: the friction coefficient (the grazing sweep, studies/grazing.py, takes 0.5).
     """
     m_star = MASS if geometry == "wall" else MASS / 2.0
     tau = contact_time_closed(e, m_star)
@@ -83,7 +84,7 @@ def impact_scene(impacts: list[Impact], geometry: str, tangential: str, variant:
     vn_max = max(i.vn for i in impacts)
     gap = 3.0 * vn_max * tau / n  # three steps before the first contact
     duration = gap / min(i.vn for i in impacts) + 1.6 * tau
-    lines = ["[material]", f"density = {DENSITY!r}", f"restitution = {e!r}", f"friction = {MU!r}",
+    lines = ["[material]", f"density = {DENSITY!r}", f"restitution = {e!r}", f"friction = {mu!r}",
              "[contact]", f"normal_stiffness = {K_N!r}", f'tangential = "{tangential}"',
              f"tangential_stiffness = {KAPPA * K_N!r}", "tangential_damping = 0.0", f'variant = "{variant}"',
              "[time]", f"steps_per_collision = {n_scene!r}", 'integrator = "verlet"', f"duration = {duration!r}",
