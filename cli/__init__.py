@@ -489,10 +489,12 @@ def main(argv=None) -> int:
                                        "cost: particle-steps and time on this machine (from the bench)")
     plan.add_argument("scene")
     plan.add_argument("--preset", help="a [presets.NAME] of the scene (e.g. ci, quick, paper)")
-    plan.add_argument("--engine", choices=["numba", "liggghts"], default="numba", help="the engine of the run")
+    plan.add_argument("--engine", choices=["numba", "liggghts", "lammps"], default="numba",
+                      help="the engine of the run")
     plan.add_argument("--threads", type=_number(int, lo=1),
                       help="Numba threads (the run; the settling always; default: NUMBA_NUM_THREADS)")
-    plan.add_argument("--ranks", type=_number(int, lo=1), default=1, help="LIGGGHTS MPI ranks (--np of the run)")
+    plan.add_argument("--ranks", type=_number(int, lo=1), default=1,
+                      help="LIGGGHTS' or LAMMPS' MPI ranks (--np of the run)")
     plan.add_argument("--bench", metavar="BENCH.csv",
                       help="measured rates of granval bench (default reports/build/bench.csv if it exists, else a "
                            "nominal rate, labelled so)")
