@@ -77,9 +77,9 @@ accuracy-quick:
 
 # --- Appendix A: friction-model comparison runs, parameter sweeps, statistics, figures, report ----------------
 # Every run, statistic and figure is a file target: make redoes a target only when its scene, its engine's code
-# (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs) or comparison/ changed,
-# and an interrupted `make` resumes (trajectories are renamed into place when complete; numba runs also resume
-# from their checkpoints). The preset is part of every path: runs/<preset>/... `make -j2` runs two at a time.
+# (solver/ for numba runs and for the settled beds, liggghts_inputs/ for LIGGGHTS runs, lammps_inputs/ for LAMMPS
+# runs, granval/external.py for both) or comparison/ changed, and an interrupted `make` resumes (trajectories are
+# renamed into place when complete; runs also resume from their checkpoints). The preset is part of every path: runs/<preset>/... `make -j2` runs two at a time.
 #   make appendix-a [PRESET=ci|flow]   runs, statistics, figures, agreement.csv, claims.csv (ci: minutes on 2 cores)
 #   make report [PRESET=...]           reports/build/appendix-a-<preset>.html and .pdf
 #   make publish PRESET=flow           the channel-flow report into reports/published/ (hours: resumable)
@@ -107,6 +107,7 @@ export NUMBA_NUM_THREADS ?= 1
 SCENE_CODE := granval/scene.py granval/generators.py granval/overrides.py granval/physics.py granval/effects.py
 SOLVER_CODE := $(wildcard solver/*.py protocol/*.py) $(SCENE_CODE) granval/rows.py
 LIGGGHTS_CODE := $(wildcard liggghts_inputs/*.py liggghts_inputs/*.in) $(SCENE_CODE) granval/external.py
+LAMMPS_CODE := $(wildcard lammps_inputs/*.py lammps_inputs/*.in) $(SCENE_CODE) granval/external.py
 STATS_CODE := $(wildcard comparison/*.py)
 REPORT_CODE := $(wildcard reports/*.py)
 
@@ -128,6 +129,9 @@ export GRANVAL_MATRIX := $(abspath $(MATRIX_FILE))
 # LIGGGHTS runs on LIGGGHTS_NP MPI ranks (started by $$GRANVAL_MPI_LAUNCHER, default mpirun; srun in an allocation)
 LIGGGHTS_NP ?= 1
 LIGGGHTS_RANKS = $(if $(filter-out 1,$(LIGGGHTS_NP)),--np $(LIGGGHTS_NP))
+# LAMMPS runs on LAMMPS_NP MPI ranks (the same launcher template; by default the mpich wheel's mpiexec)
+LAMMPS_NP ?= 1
+LAMMPS_RANKS = $(if $(filter-out 1,$(LAMMPS_NP)),--np $(LAMMPS_NP))
 # make remakes an included makefile before anything else (with -n too), then starts again: here when the matrix
 # file or its reader changed, or the arguments it was written with differ. Writing it needs granval: a fresh clone
 # installs first (even for make -n), an installed one is not installed again (not even by make -B). The goals that
@@ -188,11 +192,12 @@ report: $(REPORT).html $(REPORT).pdf
 paper: paper-plan
 	$(MAKE) report PRESET=paper
 paper-plan:
-	@for case in channel_smooth channel_rough; do for engine in numba liggghts; do \
-	  $(GRANVAL) plan $(SCENES)/$$case.toml --preset paper --engine $$engine --ranks $(LIGGGHTS_NP) --cost-only \
+	@for case in channel_smooth channel_rough; do for engine in numba liggghts lammps; do \
+	  ranks=$(LIGGGHTS_NP); [ $$engine = lammps ] && ranks=$(LAMMPS_NP); \
+	  $(GRANVAL) plan $(SCENES)/$$case.toml --preset paper --engine $$engine --ranks $$ranks --cost-only \
 	    $(if $(BENCH),--bench $(BENCH)) || exit 2; done; done
-	@echo "make paper settles $(words $(CASES)) x $(words $(MATRIX_REPLICAS)) beds and runs $(words $(filter numba%,$(MATRIX_TAGS))) Numba and \
-	$(words $(filter liggghts%,$(MATRIX_TAGS))) LIGGGHTS tags x $(words $(MATRIX_REPLICAS)) replicas of each case and $(words $(SWEEP_TAGS)) \
+	@echo "make paper settles $(words $(CASES)) x $(words $(MATRIX_REPLICAS)) beds and runs $(words $(filter numba%,$(MATRIX_TAGS))) Numba, \
+	$(words $(filter liggghts%,$(MATRIX_TAGS))) LIGGGHTS and $(words $(filter lammps%,$(MATRIX_TAGS))) LAMMPS tags x $(words $(MATRIX_REPLICAS)) replicas of each case and $(words $(SWEEP_TAGS)) \
 	Numba sweep tags x $(words $(MATRIX_REPLICAS)) replicas: about that many times the costs above"
 # the published channel-flow report: built like `make report`, then copied with its agreement table
 PUBLISHED := reports/published
@@ -298,13 +303,23 @@ soft: $(R)/figures/curtain-fig10.png
 #   make softening PRESET=flow   the Appendix A scenes at each published preset's (k_n, N) and at k_n = 1e5 N/m,
 #                                N = 50, both friction models: runs/flow/softening-errors.csv (the six quantities'
 #                                errors, 90 % intervals from the replicas), cheapest-within-5.csv (granval plan
-#                                --accuracy reads it), figures/accuracy-cost-<scene>.png; publish-softening copies them
+#                                --accuracy reads it), figures/accuracy-cost-<scene>.png, resolved-n.csv (the N at
+#                                which each model's error falls below the Appendix A margins: those of the preset's
+#                                agreement.csv where make appendix-a has written it, else the fallback, labelled);
+#                                publish-softening copies them
+SOFTENING_RESOLVED := $(if $(SOFTENING_TABLE),$(dir $(SOFTENING_TABLE))resolved-n.csv)
+SOFTENING_AGREEMENT := $(if $(SOFTENING_TABLE),$(wildcard $(dir $(SOFTENING_TABLE))agreement.csv))
+ifneq ($(SOFTENING_RESOLVED),)
+$(SOFTENING_RESOLVED): $(SOFTENING_TABLE) $(SOFTENING_AGREEMENT) $(STATS_CODE) $(REPORT_CODE)
+	$(PIPELINE) resolved-n $< $(if $(SOFTENING_AGREEMENT),--agreement $(SOFTENING_AGREEMENT)) --out $@
+endif
 .PHONY: softening publish-softening
-softening: $(SOFTENING_TABLE) $(SOFTENING_CHEAPEST) $(SOFTENING_FIGURES)
+softening: $(SOFTENING_TABLE) $(SOFTENING_CHEAPEST) $(SOFTENING_FIGURES) $(SOFTENING_RESOLVED)
 publish-softening: softening
 	@mkdir -p $(PUBLISHED)
 	cp $(SOFTENING_TABLE) $(PUBLISHED)/softening-errors-$(PRESET).csv
 	cp $(SOFTENING_CHEAPEST) $(PUBLISHED)/cheapest-within-5-$(PRESET).csv
+	cp $(SOFTENING_RESOLVED) $(PUBLISHED)/resolved-n-$(PRESET).csv
 
 # --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
 # (docs/verification-benchmarks.md); the report shows them in its Verification section when made.

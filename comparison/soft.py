@@ -61,7 +61,7 @@ def exit_statistics(traj) -> dict:
     attrs = traj.attrs
     info = {key: _plain(attrs[key]) for key in COST_KEYS if key in attrs}
     info.update(normal_stiffness=scene.contact.normal_stiffness, steps_per_collision=scene.time.steps_per_collision,
-                angle=scene.hopper.angle, duration=scene.time.duration, free_particles=int((~traj.fixed).sum()),
+                integrator=scene.time.integrator, angle=scene.hopper.angle, duration=scene.time.duration, free_particles=int((~traj.fixed).sum()),
                 preset=str(_plain(attrs.get("preset", "")) or ""), diameter=d,
                 bed_height=bed_height(traj, scene, slit_y, s.t_start))
     return dict(info=info, window=dict(x_range=list(x_range), y_window=list(y_window), slit_y=slit_y,

@@ -56,8 +56,8 @@ def figure(args):
         else:
             runs = _load(args.stats)
             tags = by_tag(runs)
-            if args.kind == "matrix":
-                profiles = {f"{LABELS.get(tag, tag)} ({len(r)} repl.)": pooled_profile(r) for tag, r in tags.items()}
+            if args.kind in ("matrix", "matrix-all"):
+                profiles = matrix_profiles(tags, paper_only=args.kind == "matrix")
                 fig = profile_figure(profiles, experiment=args.experiment, out=partial, title=args.title, dodge=0.02)
             elif args.kind == "sweep":
                 profiles = {sweep_label(tag, r[0]["info"]): pooled_profile(r) for tag, r in tags.items()}
@@ -66,6 +66,18 @@ def figure(args):
                 fig = rose_tanaka(runs, out=partial, title=args.title)
         plt.close(fig)
     print(f"wrote {args.out}")
+
+
+def matrix_profiles(tags: dict[str, list[dict]], *, paper_only: bool) -> dict:
+    """Legend label -> replica-pooled profile of each tag: Figs. 13-14 as the paper draws them (`paper_only`: its
+    two series, the paper's code with its static law and LIGGGHTS with the full linear model, PAPER_PAIR), or
+    every engine and law (the report's appendix figure)."""
+    from granval.comparison.agreement import pooled_profile
+    chosen = [t for t in PAPER_PAIR.split(" vs ") if t in tags] if paper_only else list(tags)
+    if not chosen:
+        raise ValueError(f"none of the paper's pair ({PAPER_PAIR}) is among the statistics given: "
+                         f"{', '.join(tags) or 'none'}")
+    return {f"{LABELS.get(tag, tag)} ({len(tags[tag])} repl. pooled)": pooled_profile(tags[tag]) for tag in chosen}
 
 
 def rose_tanaka(runs, *, out, title=None):
@@ -103,7 +115,7 @@ AGREEMENT_COLUMNS = ["case", "pair", "kind", "quantity", "difference", "ci_low",
                      "x_over_W", "bins", "dof", "more_data", "replicas_a", "replicas_b", "run_seconds_a",
                      "run_seconds_b", "compile_seconds_a", "compile_seconds_b", "plateau", "question", "nonzero",
                      "level", "margin_low", "margin_high", "zero_coverage", "half_width", "margin_origin",
-                     "resolvable"]
+                     "resolvable", "margin_fraction", "margin_scale"]
 
 
 def agreement_table(stats_by_run: list) -> pd.DataFrame:
@@ -132,7 +144,8 @@ def agreement_table(stats_by_run: list) -> pd.DataFrame:
                              plateau=0.5 * (plateau_fraction(a, j.quantity) + plateau_fraction(b, j.quantity)),
                              question=question, nonzero=j.nonzero, level=j.level, margin_low=j.margin_low,
                              margin_high=j.margin_high, zero_coverage=j.zero_coverage, half_width=j.half_width,
-                             margin_origin=margins[j.quantity].origin))
+                             margin_origin=margins[j.quantity].origin,
+                             margin_fraction=margins[j.quantity].fraction, margin_scale=margins[j.quantity].scale))
 
     for case, runs in by_case.items():
         for pair in list(PAIRS) + sweep_pairs(runs):
@@ -383,6 +396,27 @@ def cheapest_within(args):
     print(f"wrote {args.out}")
 
 
+def resolved_n(args):
+    """resolved-n.csv: per case, friction model, quantity and k_n the smallest N from which on the error's interval
+    lies inside the Appendix A margin (agreement.csv's, else the fallback), or "not reached" (comparison/resolved.py)."""
+    from granval.comparison.resolved import RESOLVED_COLUMNS, margin_percents
+    from granval.comparison.resolved import resolved_n as resolve
+    agreement = (pd.read_csv(args.agreement, keep_default_na=False, na_values=["nan", "NaN"]).to_dict(orient="records")
+                 if args.agreement else None)
+    rows = resolve(read_softening(args.table), margin_percents(agreement))
+    table = pd.DataFrame(rows, columns=list(RESOLVED_COLUMNS))
+    # N is a number or "not reached": written as 50, not 50.0, in its mixed column
+    table["steps_per_collision"] = [n if isinstance(n, str) else f"{n:g}" for n in table["steps_per_collision"]]
+    with written_whole(args.out) as partial:
+        table.to_csv(partial, index=False, float_format="%.6g")
+    for r in rows:
+        n = r["steps_per_collision"]
+        print(f"  {r['case']} {r['model']} {r['quantity']} k_n = {r['normal_stiffness']:g}: "
+              f"{'N >= ' + format(n, 'g') if r['within'] == 'yes' else n} (error {r['error']:+.2f} % "
+              f"[{r['ci_low']:+.2f}, {r['ci_high']:+.2f}] at N = {r['error_at']:g}, margin {r['margin']:.3g} %)")
+    print(f"wrote {args.out}")
+
+
 def accuracy_cost_figure(args):
     """Error against cost per simulated second for one scene of softening-errors.csv."""
     from granval.studies.accuracy import accuracy_cost_figure as draw
@@ -438,9 +472,10 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--preset", default="")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(stats))
-    p = add_parser("figure", help="Fig. 13/14 (matrix), Fig. 12 (sweep), Fig. 2 (rose-tanaka) from stats; the "
-                                      "verdicts' intervals (verdicts) from agreement.csv")
-    p.add_argument("kind", choices=["matrix", "sweep", "verdicts", "rose-tanaka"])
+    p = add_parser("figure", help="Fig. 13/14 (matrix: the paper's pair; matrix-all: every engine and law), "
+                                  "Fig. 12 (sweep), Fig. 2 (rose-tanaka) from stats; the verdicts' intervals "
+                                  "(verdicts) from agreement.csv")
+    p.add_argument("kind", choices=["matrix", "matrix-all", "sweep", "verdicts", "rose-tanaka"])
     p.add_argument("stats", nargs="+")
     p.add_argument("--experiment", help="digitized Natarajan et al. (1995) points (comparison/figures.py)")
     p.add_argument("--title")
@@ -517,6 +552,12 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--limit", type=float, default=5.0, help="percent (default 5, the paper's standard)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(cheapest_within))
+    p = add_parser("resolved-n", help="resolved-n.csv: the N at which each model's error falls below the Appendix A "
+                                      "margins, per quantity and k_n")
+    p.add_argument("table", help="softening-errors.csv")
+    p.add_argument("--agreement", help="agreement.csv of the Appendix A runs (its margins; default: the fallback)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_step(resolved_n))
     p = add_parser("accuracy-cost-figure", help="error against cost per simulated second for one scene")
     p.add_argument("table", help="softening-errors.csv")
     p.add_argument("--case", required=True)
