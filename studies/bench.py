@@ -1,4 +1,4 @@
-"""`granval bench`: the same scenes in both engines, particle-steps per second, what each effect costs.
+"""`granval bench`: the same scenes in every engine, particle-steps per second, what each effect costs.
 
 Scenes (all from one settled bed of scenes/bench_bed.toml, 10,000 beads of 3 mm, k_n = 1e5, dt = tau/50):
   bed-*        the bed with the slit closed by the settling floor (Section 2.4), a dense packing at rest
@@ -8,7 +8,10 @@ The effect table varies one thing at a time on the bed (frictionless < static < 
 bed; no walls; fixed particles), so a scene's cost can be read as "what it uses".
 
 Throughput is particle-steps per second of the time stepping alone: the Numba engine's `advance` (after a warm-up
-call, so compilation is excluded) and LIGGGHTS' own "Loop time" (start-up and reading the data file excluded).
+call, so compilation is excluded) and the peers' own "Loop time" (start-up and reading the data file excluded):
+LIGGGHTS on 1 and 2 processes, LAMMPS on 1 process and, where the build has the OPENMP package's
+`gran/hooke/history/omp` (`lmp -h`), on 1 process of 2 OpenMP threads (engine `lammps-omp`). The ratios are read
+against the faster peer at each worker count.
 Every number is the median of `repeats` measurements, taken in rounds that run each engine and worker count
 of a scene once (`interleaved_rates`): the machine's 2 cores are shared, and a slow minute then weighs on every
 column of a ratio, not on one.
@@ -143,11 +146,13 @@ def numba_run(model, steps: int, threads: int) -> tuple[float, dict]:
                       contacts_first=first / count, contacts_last=contacts_now(model, state) / count)
 
 
-def interleaved_rates(scene: Scene, steps: int, threads: list[int], ranks: list[int], repeats: int) -> dict:
-    """{("numba", threads) or ("liggghts", ranks): (median wall s, median particle-steps/s, info)}, from `repeats`
-    rounds, each running every engine and worker count once, one after the other: the machine's 2 cores are
-    shared, and a neighbour that slows them for a minute then slows every column of a ratio alike, not only the
-    one measured back to back in that minute."""
+def interleaved_rates(scene: Scene, steps: int, threads: list[int], ranks: list[int], repeats: int,
+                      lammps=()) -> dict:
+    """{("numba", threads), ("liggghts", ranks) or `lammps`'s (engine, workers): (median wall s, median
+    particle-steps/s, info)}, from `repeats` rounds, each running every engine and worker count once, one after
+    the other: the machine's 2 cores are shared, and a neighbour that slows them for a minute then slows every
+    column of a ratio alike, not only the one measured back to back in that minute. `lammps`: ("lammps", 1) for
+    one process, ("lammps-omp", T) for one process of T OpenMP threads."""
     from granval.solver.engine import build_model
     model = build_model(scene)
     walls: dict = {}
@@ -160,6 +165,10 @@ def interleaved_rates(scene: Scene, steps: int, threads: list[int], ranks: list[
             for k in ranks:
                 wall, infos["liggghts", k] = liggghts_run(scene, Path(tmp) / f"run{r}-{k}.h5", k)
                 walls.setdefault(("liggghts", k), []).append(wall)
+            for engine, workers in lammps:
+                wall, infos[engine, workers] = lammps_run(scene, Path(tmp) / f"lmp{r}-{engine}-{workers}.h5",
+                                                          workers if engine == "lammps-omp" else 0)
+                walls.setdefault((engine, workers), []).append(wall)
     count = scene.particles.count
     return {key: (statistics.median(w), steps * count / statistics.median(w), infos[key]) for key, w in walls.items()}
 
@@ -178,6 +187,42 @@ def liggghts_run(scene: Scene, out: Path, ranks: int) -> tuple[float, dict]:
     meta = run_liggghts(scene, out, progress=False, ranks=ranks)
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
     return meta["wall_s"], dict(peak_rss_children=peak, processors=meta["processors"])
+
+
+def lammps_omp_available() -> bool:
+    """Whether this LAMMPS build has the OPENMP package's granular pair styles (`lmp -h` lists
+    gran/hooke/history/omp)."""
+    from granval.lammps_inputs.runner import find_lmp
+    listing = subprocess.run([find_lmp(), "-h"], capture_output=True, text=True, stdin=subprocess.DEVNULL).stdout
+    return "gran/hooke/history/omp" in listing.split()
+
+
+def _omp_render(threads: int):
+    """LAMMPS' deck renderer with `package omp T` and `suffix omp` put first: every style that has an /omp
+    version (the pair styles under hybrid, nve/sphere) runs it on T threads of one process."""
+    from granval.lammps_inputs.render import render_scene
+
+    def render(scene, folder, **options):
+        rendered = render_scene(scene, folder, **options)
+        deck = Path(folder) / rendered.deck
+        deck.write_text(f"package omp {threads}\nsuffix omp\n" + deck.read_text())
+        return rendered
+    return render
+
+
+def lammps_run(scene: Scene, out: Path, omp_threads: int = 0) -> tuple[float, dict]:
+    """(LAMMPS' own loop time, info) of one run of the scene on one process, with `omp_threads` OpenMP threads
+    (the /omp styles) or without the OPENMP package (0)."""
+    from granval import external
+    from granval.lammps_inputs.runner import ENGINE, run_lammps
+    if omp_threads:
+        meta = external.run_external(ENGINE, _omp_render(omp_threads), scene, out, progress=False, scene_path="",
+                                     ranks=1, keep_folder=None, checkpoint_frames=None, checkpoint_seconds=None,
+                                     resume=False, say=lambda *a: None, attrs=None, launcher=None)
+    else:
+        meta = run_lammps(scene, out, progress=False)
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return meta["wall_s"], dict(peak_rss_children=peak, omp_threads=omp_threads)
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
@@ -356,9 +401,23 @@ def cost_rows(*, steps: int = 20000, frames: int = 2000, counts=(4, 1000), repea
 
 # --- the whole bench -----------------------------------------------------------------------------------------
 
+def lammps_refuses(scene: Scene) -> str:
+    """Why LAMMPS' deck cannot express the scene (its renderer's one-line refusal), or "" when it can."""
+    from granval.lammps_inputs.render import LammpsError, render_scene
+    with tempfile.TemporaryDirectory(prefix="granval-bench-") as folder:
+        try:
+            render_scene(scene, folder)
+        except LammpsError as err:
+            return str(err)
+    return ""
+
+
 def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Path("runs/bench/states"),
-              steps: int | None = None, repeats: int | None = None, liggghts: bool = True, say=print) -> list[dict]:
-    """Measure everything, print the tables, write `out` (CSV, one row per measurement); returns the rows."""
+              steps: int | None = None, repeats: int | None = None, liggghts: bool = True, lammps: bool = True,
+              say=print) -> list[dict]:
+    """Measure everything, print the tables, write `out` (CSV, one row per measurement); returns the rows.
+    `liggghts`, `lammps`: run that peer too (LAMMPS on one process, and of 2 OpenMP threads where LIGGGHTS runs
+    2 ranks and the build has the /omp styles)."""
     import numba
     steps = steps or (200 if quick else 2000)
     repeats = repeats or (1 if quick else 3)
@@ -373,11 +432,26 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
 
     steps_of = {name: steps for name in scenes}
     threads = [1, 2] if numba.config.NUMBA_NUM_THREADS >= 2 else [1]
+    omp = lammps and lammps_omp_available()
+
+    def lammps_runs(name, scene, both):
+        """LAMMPS' (engine, workers) for a scene: one process, and 2 OpenMP threads with `both`; none where its
+        deck cannot express the scene (said)."""
+        if not lammps:
+            return []
+        why = lammps_refuses(scene)
+        if why:
+            say(f"bench: {name}: LAMMPS left out ({why})")
+            return []
+        return [("lammps", 1)] + ([("lammps-omp", 2)] if both and omp else [])
+
     for name, scene in scenes.items():
         scene = timed(scene, steps)
         # the effect-table scenes (bed-static-*) with one process only: the time is spent where it matters
-        ranks = ([1] if quick or name.startswith("bed-static-") else [1, 2]) if liggghts else []
-        measured = interleaved_rates(scene, steps, threads, ranks, repeats)
+        both = not (quick or name.startswith("bed-static-"))
+        ranks = ([1, 2] if both else [1]) if liggghts else []
+        peers = lammps_runs(name, scene, both)
+        measured = interleaved_rates(scene, steps, threads, ranks, repeats, peers)
         for t in threads:
             wall, rate, info = measured["numba", t]
             add(name, "numba", t, scene, wall, rate,
@@ -387,6 +461,9 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
             wall, rate, info = measured["liggghts", k]
             # the deck's processors grid: the one that balances the beads (render.processor_grid)
             add(name, "liggghts", k, scene, wall, rate, f"processors {info['processors']}" if k > 1 else "")
+        for engine, workers in peers:
+            wall, rate, _ = measured[engine, workers]
+            add(name, engine, workers, scene, wall, rate, LAMMPS_NOTES[engine].format(workers=workers))
     # cost growth with the particle count: 1k and 10k beds cut from the bed, 100k as ten beds side by side
     sizes = {"1k": None} if quick else {"1k": 1000, "10k": None, "100k": 10}
     static = closed(bed)
@@ -396,13 +473,17 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
         name = f"size-{label}"
         steps_of[name] = n_steps
         scene = timed(scene, n_steps)
-        measured = interleaved_rates(scene, n_steps, threads, [1] if liggghts else [], repeats)
+        peers = lammps_runs(name, scene, False)
+        measured = interleaved_rates(scene, n_steps, threads, [1] if liggghts else [], repeats, peers)
         for t in threads:
             wall, rate, _ = measured["numba", t]
             add(name, "numba", t, scene, wall, rate)
         if liggghts:
             wall, rate, _ = measured["liggghts", 1]
             add(name, "liggghts", 1, scene, wall, rate)
+        for engine, workers in peers:
+            wall, rate, _ = measured[engine, workers]
+            add(name, engine, workers, scene, wall, rate, LAMMPS_NOTES[engine].format(workers=workers))
     # where a step's time goes (1 thread): the profile behind the throughput numbers
     for name in ("bed-static", "bed-history", "channel-history"):
         if name not in scenes:
@@ -433,6 +514,10 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
     return rows
 
 
+LAMMPS_NOTES = {"lammps": "1 process, gran/hooke(/history)",
+                "lammps-omp": "1 process x {workers} OpenMP threads, gran/hooke(/history)/omp"}
+
+
 def write_csv(rows: list[dict], out: Path):
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -443,31 +528,47 @@ def write_csv(rows: list[dict], out: Path):
             writer.writerow({k: row.get(k, "") for k in COLUMNS})
 
 
+def best_peer(rate: dict, scene: str, workers: int) -> tuple[float | None, str]:
+    """(rate, letter) of the faster peer of `scene` at `workers`: LIGGGHTS (L) on that many ranks, LAMMPS (M) on
+    one process (1) or of that many OpenMP threads (2 and more); (None, "") when neither ran."""
+    lammps = ("lammps", 1) if workers == 1 else ("lammps-omp", workers)
+    found = [(r, letter) for r, letter in ((rate.get((scene, "liggghts", workers)), "L"),
+                                           (rate.get((scene, *lammps)), "M")) if r]
+    return max(found) if found else (None, "")
+
+
 def format_tables(rows: list[dict]) -> str:
-    """Throughput per scene (M particle-steps/s) with the Numba/LIGGGHTS ratios, then the effect costs."""
+    """Throughput per scene (M particle-steps/s) with the Numba/best-peer ratios, then the effect costs."""
     rate = {(r["scene"], r["engine"], r["workers"]): r["particle_steps_per_s"] for r in rows}
     names = list(dict.fromkeys(r["scene"] for r in rows
                                if not r["scene"].startswith(("compile", "profile")) and r["scene"] not in COST_ROWS))
-    lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS: its own loop time)",
+    lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS and LAMMPS: their own loop time); "
+                 "n/p: Numba over the faster peer at the same workers (L LIGGGHTS, M LAMMPS; 2 workers: 2 ranks "
+                 "or 2 OpenMP threads)",
              f"{'scene':22} {'particles':>9} {'numba 1':>8} {'numba 2':>8} {'lig 1':>7} {'lig 2':>7} "
-             f"{'n1/l1':>6} {'n2/l2':>6} {'n2/n1':>6}"]
+             f"{'lmp 1':>7} {'omp 2':>7} {'n1/p1':>7} {'n2/p2':>7} {'n2/n1':>6}"]
     count = {r["scene"]: r["particles"] for r in rows}
     fmt = lambda x: f"{x / 1e6:.2f}" if x else "-"
     ratio = lambda a, b: f"{a / b:.2f}" if a and b else "-"
     for name in names:
         n1, n2 = rate.get((name, "numba", 1)), rate.get((name, "numba", 2))
         l1, l2 = rate.get((name, "liggghts", 1)), rate.get((name, "liggghts", 2))
+        m1, m2 = rate.get((name, "lammps", 1)), rate.get((name, "lammps-omp", 2))
+        (p1, w1), (p2, w2) = best_peer(rate, name, 1), best_peer(rate, name, 2)
         lines.append(f"{name:22} {count[name]:9d} {fmt(n1):>8} {fmt(n2):>8} {fmt(l1):>7} {fmt(l2):>7} "
-                     f"{ratio(n1, l1):>6} {ratio(n2, l2):>6} {ratio(n2, n1):>6}")
+                     f"{fmt(m1):>7} {fmt(m2):>7} {ratio(n1, p1) + w1 * bool(n1):>7} "
+                     f"{ratio(n2, p2) + w2 * bool(n2):>7} "
+                     f"{ratio(n2, n1):>6}")
     base = rate.get(("bed-static", "numba", 1))
     effects = [n for n in names if n.startswith("bed-")]
     if base and len(effects) > 1:
         lines += ["", "what each effect costs (Numba, 1 thread; time per particle-step relative to bed-static)"]
         for name in effects:
             r = rate.get((name, "numba", 1))
-            lig = rate.get((name, "liggghts", 1))
-            lig_base = rate.get(("bed-static", "liggghts", 1))
-            extra = f"   LIGGGHTS: {lig_base / lig:.2f}" if lig and lig_base else ""
+            extra = ""
+            for engine, label in (("liggghts", "LIGGGHTS"), ("lammps", "LAMMPS")):
+                peer, peer_base = rate.get((name, engine, 1)), rate.get(("bed-static", engine, 1))
+                extra += f"   {label}: {peer_base / peer:.2f}" if peer and peer_base else ""
             lines.append(f"  {name:22} {base / r:5.2f}{extra}")
     profiled = [r for r in rows if r["scene"].startswith("profile:")]
     if profiled:
