@@ -322,7 +322,8 @@ publish-softening: softening
 	cp $(SOFTENING_RESOLVED) $(PUBLISHED)/resolved-n-$(PRESET).csv
 
 # --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
-# (docs/verification-benchmarks.md); the report shows them in its Verification section when made.
+# (docs/verification-benchmarks.md), and the grazing wall-impact sweep in every engine (grazing.csv, grazing.png:
+# an engine that gains energy is named); the report shows them in its Verification section when made.
 .PHONY: verify
 VERIFY ?= $(if $(wildcard reports/build/verify/oblique.csv),reports/build/verify)
 verify:
