@@ -57,3 +57,71 @@ def pair_name(pair: Pair) -> str:
 def sweep_label(tag: str, info: dict) -> str:
     """Legend label of a sweep run: the parameter it varies, with the base run's value where it varies none."""
     return MATRIX.sweep_label(tag, info)
+
+
+# --- the bed's top (the regime check's landing and critical-height criteria) --------------------------------------
+
+DRAIN_CSV = "hopper_drain.numba.drain.csv"   # `make hopper-drain PRESET=<preset>`: granval drain's windows
+
+
+def critical_height(stats) -> tuple[float | None, str]:
+    """(H_c in m or None, where from): the critical height `granval drain` measured for the preset, read from
+    DRAIN_CSV beside the runs (comparison/drain.py's analysis of its windows); None where no drain ran."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from granval.comparison.drain import drain_of_history
+    folders = sorted({Path(s["run"]).parent for _, s in stats if s.get("run")})
+    for folder in folders:
+        path = folder / DRAIN_CSV
+        if path.exists():
+            return drain_of_history(pd.read_csv(path)).critical_height, str(path)
+    return None, f"not measured (no {DRAIN_CSV} beside the runs: make hopper-drain PRESET=<preset>)"
+
+
+def bed_top(runs: list[dict], critical: float | None) -> dict:
+    """One case's bed top over its replicas (each run's statistics `info`, comparison/runstats.bed_top): the mean
+    arrival speed and its error, the terminal velocity and the drag zone's bottom, the surface's mean and its lowest
+    frame over all replicas, and the regime's two criteria on them (comparison/regime.bed_regime)."""
+    import math
+
+    import numpy as np
+
+    from granval.comparison.regime import bed_regime
+
+    def values(key):
+        return [float(r["info"][key]) for r in runs if r["info"].get(key) is not None
+                and math.isfinite(float(r["info"][key]))]
+    arrival, err, low, mean = values("arrival_speed"), values("arrival_err"), values("surface_low"), \
+        values("bed_height")
+    terminal, bottom = values("terminal_velocity"), values("drag_bottom")
+    top = dict(arrival=float(np.mean(arrival)) if arrival else None,
+               arrival_err=float(np.sqrt(np.sum(np.square(err)))) / len(err) if err else None,
+               terminal=terminal[0] if terminal else None, drag_bottom=bottom[0] if bottom else None,
+               surface=float(np.mean(mean)) if mean else None, surface_low=min(low) if low else None,
+               critical=critical)
+    top["regime"] = bed_regime(top["arrival"], top["terminal"], top["surface_low"], critical)
+    return top
+
+
+def bed_line(case: str, top: dict, critical_source: str) -> str:
+    """One sentence per case: where the beads land, how fast against v_t, and the surface against H_c."""
+    def mm(v):
+        return f"{1e3 * v:.0f}" if v is not None else "?"
+    if top["arrival"] is None:
+        return f"{case}: no bed surface measured in these statistics (statistics made before the surface was)."
+    landing, above = top["regime"]["landing"], top["regime"]["above H_c"]
+    speed = (f"beads land at {mm(top['arrival'])} +- {mm(top['arrival_err'])} mm/s"
+             + (f", {landing[0]:.2g} x the drag zone's terminal velocity {mm(top['terminal'])} mm/s "
+                f"({'within' if landing[2] else 'beyond'} the {landing[1]:g} x allowed)" if landing[0] is not None
+                else " (no drag zone)"))
+    where = (f"; the zone's bottom is {100 * (top['drag_bottom'] - top['surface']):.1f} cm above the mean surface"
+             if top["drag_bottom"] is not None and top["surface"] is not None else "")
+    if top["critical"] is None:
+        hc = f"H_c {critical_source}"
+    else:
+        hc = (f"{'above' if above[2] else 'NOT above'} H_c = {100 * top['critical']:.1f} cm (granval drain, "
+              f"{critical_source})")
+    return (f"{case}: {speed}{where}. The bed surface (half the bulk volume fraction) is {100 * top['surface']:.1f} "
+            f"cm above the slit on average, {100 * top['surface_low']:.1f} cm at its lowest frame: {hc}.")

@@ -44,10 +44,14 @@ QUANTITY_NAMES = {"u_mean": "&lang;u&rang;", "v_mean": "&lang;v&rang;", "u_std":
                   "beta": "&beta;"}
 
 CAPTIONS = {
-    "fig13": "Smooth-walled channel: the friction-model matrix, each case the mean of its independent replicas (the "
-             "paper's Fig. 13). Blue: transverse u, red: streamwise v; (a) means, (b) fluctuations; error bars are "
-             "the pooled standard errors (Flyvbjerg-Petersen blocks within runs, scatter between replicas).",
+    "fig13": "Smooth-walled channel (the paper's Fig. 13): its two series, the paper's code with the static model "
+             "(Numba) and LIGGGHTS with the full linear model, each the mean of its independent replicas. Blue: "
+             "transverse u, red: streamwise v, in mm/s; (a) means, (b) fluctuations; error bars are the pooled "
+             "standard errors (Flyvbjerg-Petersen blocks within runs, scatter between replicas). Every other engine "
+             "and law: the appendix figure.",
     "fig14": "Rough-walled channel (alpha = 54.2 deg), as Fig. 13 (the paper's Fig. 14).",
+    "fig13-channel_smooth-all": "Smooth-walled channel, every engine and law of the matrix, as Fig. 13.",
+    "fig14-channel_rough-all": "Rough-walled channel, every engine and law of the matrix, as Fig. 14.",
     "fig12-friction": "Friction sweep on the rough channel at alpha = 49.4 deg (the paper's Fig. 12), Numba with the "
                       "static model; darker shades are larger mu.",
     "fig12-restitution": "Restitution sweep, same set-up; darker shades are larger e.",
@@ -82,7 +86,7 @@ def _table(header: list[str], rows: list[list[str]], left: int = 1) -> str:
 def _figure(path: str | Path, caption: str | None = None) -> str:
     path = Path(path)
     data = base64.b64encode(path.read_bytes()).decode()
-    key = next((k for k in CAPTIONS if path.stem.startswith(k)), "")
+    key = max((k for k in CAPTIONS if path.stem.startswith(k)), key=len, default="")   # the most specific
     return (f'<figure><img alt="{_esc(path.stem)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{_esc(caption or CAPTIONS.get(key, path.stem))}</figcaption></figure>")
 
@@ -390,25 +394,37 @@ def _regime(stats) -> str:
     from granval.comparison.agreement import pooled_profile
     from granval.comparison.regime import channel_regime, is_channel_flow
     groups: dict[tuple, list] = {}
+    from granval.reports.appendix_a import bed_line, bed_top, critical_height
     for (case, replica, tag), s in stats:
         groups.setdefault((case, tag), []).append(s)
-    rows = []
+    critical, source = critical_height(stats)
+    rows, lines = [], []
     for (case, tag), runs in groups.items():
         if not regime_checked(tag) or "estimates" not in runs[0]:
             continue
         reg = channel_regime(pooled_profile(runs), runs[0]["statistics"]["y_window"], runs[0]["info"].get("hopper_top"))
-        cell = {k: f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in ('plug', 'flat') else '&gt;'} "
-                   f"{limit:.3g})" for k, (value, limit, ok) in reg.items()}
+        top = bed_top(runs, critical)
+        reg.update(top["regime"] if top["arrival"] is not None else {})
+        cell = {k: (f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in ('plug', 'flat', 'landing') "
+                    f"else '&gt;'} {limit:.3g})" if ok is not None else "not measured")
+                for k, (value, limit, ok) in reg.items()}
         rows.append([_esc(case), _esc(LABELS.get(tag, tag)), cell.get("plug", ""), cell.get("flat", ""),
-                     cell.get("dense", ""), cell.get("above", ""),
+                     cell.get("dense", ""), cell.get("above", ""), cell.get("landing", ""), cell.get("above H_c", ""),
                      "<span class=agree>channel flow</span>" if is_channel_flow(reg)
-                     else "<span class=differ>not the paper's channel flow</span>"])
+                     else "<span class=differ>not the paper's channel flow</span>"
+                     if any(ok is False for _, _, ok in reg.values()) else "not established (a criterion not measured)"])
+        lines.append(f"<li>{_esc(bed_line(case, top, source))}</li>")
     if not rows:
         return ""
     return ("<p>Before its numbers stand for the paper's channel, each window must show channel flow: a plug "
             "(max |&lang;u&rang;| / plug speed &lt; 0.1), flat (&lang;v&rang; within 5 % over |x/W| &lt; 0.3), dense "
-            "(core &beta; &gt; 0.55), and above the hopper plates (window bottom &gt; plate top, m).</p>"
-            + _table(["case", "run", "plug", "flat", "dense", "above the hopper", "verdict"], rows, left=2))
+            "(core &beta; &gt; 0.55), above the hopper plates (window bottom &gt; plate top, m), beads landing at "
+            "about the drag zone's terminal velocity (arrival speed / v<sub>t</sub> &lt; 1.5: the drag zone ends "
+            "just above the bed, Section 2.5) and the bed's surface above the critical height H<sub>c</sub> that "
+            "granval drain measures (its lowest frame, m above the slit, Section 3.2).</p>"
+            + _table(["case", "run", "plug", "flat", "dense", "above the hopper", "landing (v / v_t)",
+                      "surface above H_c", "verdict"], rows, left=2)
+            + "<ul>" + "".join(lines) + "</ul>")
 
 
 def _beds(stats) -> str:
@@ -630,7 +646,9 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
     from granval.comparison.calibration import failing_cases
     from granval.reports.verification import section as verification_section
     figures = [Path(f) for f in figures]
-    pick = {k: [f for f in figures if f.stem.startswith(k)] for k in ("fig13", "fig14", "fig12", "fig2-", "verdicts-")}
+    pick = {k: [f for f in figures if f.stem.startswith(k) and not f.stem.endswith("-all")]
+            for k in ("fig13", "fig14", "fig12", "fig2-", "verdicts-")}
+    every_model = [f for f in figures if f.stem.startswith(("fig13", "fig14")) and f.stem.endswith("-all")]
     experiment_note = (f"Experimental points: {_esc(Path(experiment).name)} (Natarajan et al. 1995, digitized)."
                        if experiment else "No digitized experimental CSV was given (--experiment / EXPERIMENT=): "
                        "the figures show the simulations only.")
@@ -679,6 +697,8 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "</body></html>",
     ]
+        *(["<h2>Appendix: every engine and law (Figs. 13 and 14)</h2>"] + [_figure(f) for f in every_model]
+          if every_model else []),
     return write_page(out, parts)
 
 
