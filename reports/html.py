@@ -393,8 +393,8 @@ def _regime(stats) -> str:
     """Is each case's window the paper's channel flow (comparison/regime.py), from the pooled replicas."""
     from granval.comparison.agreement import pooled_profile
     from granval.comparison.regime import channel_regime, is_channel_flow
-    groups: dict[tuple, list] = {}
     from granval.reports.appendix_a import bed_line, bed_top, critical_height
+    groups: dict[tuple, list] = {}
     for (case, replica, tag), s in stats:
         groups.setdefault((case, tag), []).append(s)
     critical, source = critical_height(stats)
@@ -405,8 +405,9 @@ def _regime(stats) -> str:
         reg = channel_regime(pooled_profile(runs), runs[0]["statistics"]["y_window"], runs[0]["info"].get("hopper_top"))
         top = bed_top(runs, critical)
         reg.update(top["regime"] if top["arrival"] is not None else {})
-        cell = {k: (f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in ('plug', 'flat', 'landing') "
-                    f"else '&gt;'} {limit:.3g})" if ok is not None else "not measured")
+        below = ("plug", "flat", "landing")       # criteria met below their limit; the others above it
+        cell = {k: (f"{'&#10003;' if ok else '&#10007;'} {value:.3g} ({'&lt;' if k in below else '&gt;'} "
+                    f"{limit:.3g})" if ok is not None else "not measured")
                 for k, (value, limit, ok) in reg.items()}
         rows.append([_esc(case), _esc(LABELS.get(tag, tag)), cell.get("plug", ""), cell.get("flat", ""),
                      cell.get("dense", ""), cell.get("above", ""), cell.get("landing", ""), cell.get("above H_c", ""),
@@ -693,12 +694,12 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         "straddles the margin; the factor says about how much more replicas or flow time would decide). "
         "<b>nonzero</b>: the interval excludes 0, whatever its size. The full table is agreement.csv.</p>",
         _agreement(agreement, provisional), *[_figure(f) for f in pick["verdicts-"]],
+        *(["<h2>Appendix: every engine and law (Figs. 13 and 14)</h2>"] + [_figure(f) for f in every_model]
+          if every_model else []),
         "<h2>Runs</h2>", _runs(stats),
         "<h2>Scenes</h2><ul>" + cases + "</ul>", _scenes(stats),
         "</body></html>",
     ]
-        *(["<h2>Appendix: every engine and law (Figs. 13 and 14)</h2>"] + [_figure(f) for f in every_model]
-          if every_model else []),
     return write_page(out, parts)
 
 
