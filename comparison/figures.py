@@ -1,7 +1,9 @@
 """Velocity-profile figures in the style of the paper's Figs. 3-4 and 12-14.
 
-Panel (a): mean velocities <u>, <v>; panel (b): fluctuations u', v'; both against x/W from -1 to 1. One marker
-style per run (open symbols, block-averaging error bars), one colour per component (u transverse, v streamwise).
+Panel (a): mean velocities <u>, <v>; panel (b): fluctuations u', v'; both against x/W from -1 to 1, in mm/s. One
+marker style per run (open symbols, block-averaging error bars), one colour per component (u transverse, v
+streamwise). Figs. 13-14 as the paper draws them hold two series, the paper's code (Numba, static model) and
+LIGGGHTS (full linear model), replicas pooled; the report's appendix figure holds every engine and law.
 A profile that covers only half the channel (all x/W >= 0) is mirrored about the centre line, as the paper does
 with the experiment's half-channel data (Section 3.3).
 
@@ -29,6 +31,7 @@ QUANTITIES = ("u_mean", "v_mean", "u_std", "v_std")
 COLOURS = {"u": "tab:blue", "v": "tab:red"}
 MARKERS = ("s", "o", "^", "D", "v", "P", "X", "<", ">")
 LABELS = {"u_mean": r"$\langle u \rangle$", "v_mean": r"$\langle v \rangle$", "u_std": r"$u'$", "v_std": r"$v'$"}
+MM = 1e3            # the figures draw velocities in mm/s (the profiles and the experiment's CSV are in m/s)
 
 
 def read_experiment(path: str | Path) -> pd.DataFrame:
@@ -66,8 +69,8 @@ def profile_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path 
     for k, (label, table) in enumerate(profiles.items()):
         marker = MARKERS[k % len(MARKERS)]
         for quantity in QUANTITIES:
-            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), table[quantity].to_numpy(float),
-                                      table[f"{quantity}_err"].to_numpy(float))
+            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), MM * table[quantity].to_numpy(float),
+                                      MM * table[f"{quantity}_err"].to_numpy(float))
             x = x + dodge * (k - 0.5 * (len(profiles) - 1))
             component, kind = quantity.split("_")
             panels[kind].errorbar(x, value, yerr=err, fmt=marker, mfc="none", ms=6, capsize=2,
@@ -97,8 +100,8 @@ def sweep_figure(profiles: dict[str, pd.DataFrame], *, experiment: str | Path | 
         shade = 0.35 + 0.6 * (k / max(1, count - 1))
         marker = MARKERS[k % len(MARKERS)]
         for quantity in QUANTITIES:
-            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), table[quantity].to_numpy(float),
-                                      table[f"{quantity}_err"].to_numpy(float))
+            x, value, err = _mirrored(table["x_over_W"].to_numpy(float), MM * table[quantity].to_numpy(float),
+                                      MM * table[f"{quantity}_err"].to_numpy(float))
             component, kind = quantity.split("_")
             colour = maps[component](shade)
             panels[kind].errorbar(x, value, yerr=err, fmt=f"-{marker}", mfc="none", ms=5, capsize=2, lw=1.0,
@@ -112,14 +115,14 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out, keys=None):
     if experiment is not None:
         data = read_experiment(experiment)
         for quantity, rows in data.groupby("quantity"):
-            x, value, err = _mirrored(rows["x_over_W"].to_numpy(float), rows["value"].to_numpy(float),
-                                      rows["error"].to_numpy(float))
+            x, value, err = _mirrored(rows["x_over_W"].to_numpy(float), MM * rows["value"].to_numpy(float),
+                                      MM * rows["error"].to_numpy(float))
             component, kind = quantity.split("_")
             panels[kind].errorbar(x, value, yerr=err, fmt="o" if component == "u" else "s", ms=6, capsize=2,
                                   color=COLOURS[component], mec="black",
                                   label=f"{LABELS[quantity]} Natarajan et al. (1995)")
-    ax_mean.set_ylabel(r"mean velocity $\langle u \rangle$, $\langle v \rangle$ (m/s)")
-    ax_fluct.set_ylabel(r"fluctuation velocity $u'$, $v'$ (m/s)")
+    ax_mean.set_ylabel(r"mean velocity $\langle u \rangle$, $\langle v \rangle$ (mm/s)")
+    ax_fluct.set_ylabel(r"fluctuation velocity $u'$, $v'$ (mm/s)")
     for name, ax in zip("ab", (ax_mean, ax_fluct)):
         ax.set_xlabel("x / W")
         ax.set_xlim(-1.05, 1.05)
@@ -147,6 +150,12 @@ def _finish(fig, panels, ax_mean, ax_fluct, experiment, title, out, keys=None):
     return fig
 
 
+def clipped_label(centre: float, lo: float, hi: float) -> str:
+    """What the verdict figure writes at its edge for a row beyond the axis: the difference and its interval, in
+    margins."""
+    return f"{centre:+.3g} [{lo:+.3g}, {hi:+.3g}]"
+
+
 VERDICT_COLOURS = {"equivalent": "tab:green", "different": "tab:red", "inconclusive": "0.55"}
 QUANTITY_LABELS = {"mass_flow_rate": "m-dot", "v_mean": "<v>", "u_mean": "<u>", "v_fluct": "v'", "u_fluct": "u'",
                    "beta": "beta"}
@@ -156,7 +165,8 @@ def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title:
                    limit: float = 4.0) -> plt.Figure:
     """Each verdict's difference and 90 % interval in units of its margin (the +-1 band shaded): what was compared,
     how far apart, how sure. One row per pair and quantity (replica pairs left out: the report counts them), one
-    colour per verdict; intervals beyond +-`limit` margins are cut with an arrow."""
+    colour per verdict. Nothing is cut silently: a row reaching beyond +-`limit` margins ends in an arrow at the
+    axis's edge, and its difference and interval (in margins) are written there."""
     rows = table[table["kind"] != "replica"].reset_index(drop=True)
     fig, ax = plt.subplots(figsize=(7.5, 0.8 + 0.19 * max(len(rows), 1)), constrained_layout=True)
     ax.axvspan(-1, 1, color="0.92", zorder=0, label="inside the margin")
@@ -169,16 +179,22 @@ def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title:
         colour = VERDICT_COLOURS.get(row["verdict"], "k")
         a, b = np.clip([lo[k], hi[k]], -limit, limit)
         ax.plot([a, b], [y, y], color=colour, lw=2.2, solid_capstyle="butt")
-        ax.plot(np.clip(centre[k], -limit, limit), y, "o", color=colour, ms=3.5)
+        if abs(centre[k]) <= limit:
+            ax.plot(centre[k], y, "o", color=colour, ms=3.5)
         for end, raw in ((a, lo[k]), (b, hi[k])):
             if abs(raw) > limit:
-                ax.annotate("", xy=(end + 0.25 * np.sign(raw), y), xytext=(end, y),
+                ax.annotate("", xy=(end + 0.35 * np.sign(raw), y), xytext=(end, y),
                             arrowprops=dict(arrowstyle="->", color=colour, lw=1.2))
+        beyond = [v for v in (lo[k], centre[k], hi[k]) if np.isfinite(v) and abs(v) > limit]
+        if beyond:   # written in a column right of the axis (left of it stand the row names)
+            arrow = "\u2192" if beyond[0] > 0 else "\u2190"
+            ax.text(limit + 0.6, y, f"{arrow} {clipped_label(centre[k], lo[k], hi[k])}", color=colour,
+                    fontsize=6, va="center", ha="left", clip_on=False)
     ax.set_yticks(range(len(rows)))
     one_case = rows["case"].nunique() == 1
     ax.set_yticklabels([("" if one_case else f"{r.case}: ") + f"{r.pair}  {QUANTITY_LABELS.get(r.quantity, r.quantity)}"
                         for r in rows.iloc[::-1].itertuples()], fontsize=6.5)
-    ax.set_xlim(-limit - 0.5, limit + 0.5)
+    ax.set_xlim(-limit - 0.5, limit + 0.5)    # the written values of the rows beyond stand outside the axis
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("difference / margin (90 % interval)")
     for verdict, colour in VERDICT_COLOURS.items():
@@ -189,5 +205,5 @@ def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title:
         ax.set_title(title, fontsize=10)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=130)
+        fig.savefig(out, dpi=130, bbox_inches="tight")   # the values written beside the axis, whole
     return fig
