@@ -267,6 +267,12 @@ CURTAIN_FIGURES := $(foreach k,fig6 fig7 fig8 width $(if $(KN_STATS),fig9) $(if 
 # the scene pictures of the curtain run (granval snapshot, rules from the matrix): side and top view, a strip
 CURTAIN_FIGURES += $(CURTAIN_PICTURES)
 SOFT_INPUTS := $(if $(SOFT_REFERENCE_EXIT),$(SOFT_TABLE))
+# where they exist, the critical height of Fig. 10's hopper (make hopper-drain-a60: granval drain's RUN.drain.json)
+# beside the ladder's bed, and the softening study's resolved-n.csv (make softening PRESET=$(SOFTENING_PRESET));
+# without them the report says "not measured"
+SOFTENING_PRESET ?= flow
+SOFT_DRAIN := $(wildcard $(R)/hopper_drain-a60.numba.drain.json)
+CURTAIN_RESOLVED := $(wildcard $(RUNS)/$(SOFTENING_PRESET)/resolved-n.csv)
 $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
 $(SOFT_R)/%.exit.json: $(SOFT_R)/%.h5 $(STATS_CODE)
@@ -284,9 +290,11 @@ $(R)/figures/curtain-fig10.png: $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig10 $< --out $@
 $(R)/figures/curtain-fig11.png: $(CURTAIN_STATS) $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig11 $(CURTAIN_STATS) $(SOFT_TABLE) --out $@
-$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(CURTAIN_FIGURES) $(REPORT_CODE)
+$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(SOFT_DRAIN) $(CURTAIN_RESOLVED) $(CURTAIN_FIGURES) \
+  $(REPORT_CODE)
 	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< $(if $(KN_STATS),--kn $(KN_STATS)) \
-	  $(if $(SOFT_INPUTS),--soft $(SOFT_INPUTS)) --figures $(CURTAIN_FIGURES) --out $@
+	  $(if $(SOFT_INPUTS),--soft $(SOFT_INPUTS)) $(if $(SOFT_DRAIN),--drain $(SOFT_DRAIN)) \
+	  $(if $(CURTAIN_RESOLVED),--resolved $(CURTAIN_RESOLVED)) --figures $(CURTAIN_FIGURES) --out $@
 $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
 .PHONY: curtain kn-study soft publish-curtain

@@ -240,10 +240,14 @@ def _stats(args) -> int:
 
 def _drain(args) -> int:
     """Mass flow rate against bed height of a draining-hopper run (Section 3.2): plateau, critical height,
-    Beverloo band; writes RUN.drain.csv and RUN.drain.png next to the run (or into --out-dir)."""
+    Beverloo band; writes RUN.drain.csv, RUN.drain.json (the result, for the reports) and RUN.drain.png next to
+    the run (or into --out-dir)."""
+    import json
+
     import numpy as np
 
-    from granval.comparison.drain import BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, expected_rates
+    from granval.comparison.drain import (BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, drain_summary,
+                                          expected_rates)
     from granval.overrides import scene_of_run
     from granval.trajectory import read_trajectory
     try:
@@ -262,6 +266,10 @@ def _drain(args) -> int:
         from granval.integrity import written_whole
         with written_whole(folder / f"{run.stem}.drain.csv") as partial:
             result.history.to_csv(partial, index=False, float_format="%.9g")
+        summary = drain_summary(result, band=band, paper_rate=paper, angle=scene.hopper.angle, run=str(run),
+                                scene_name=Path(str(traj.attrs.get("scene_path") or run.stem.split(".")[0])).stem)
+        with written_whole(folder / f"{run.stem}.drain.json") as partial:
+            Path(partial).write_text(json.dumps(summary, indent=1) + "\n")
         drain_figure(result, band=band, paper_rate=paper,
                      title=f"{run.stem}: mass flow rate against bed height (Section 3.2)",
                      out=folder / f"{run.stem}.drain.png")
@@ -274,7 +282,8 @@ def _drain(args) -> int:
         if paper is not None:
             print(f"the paper's DEM (Eq. 19, A = {PAPER_A} kg/s) at alpha = {scene.hopper.angle:g} deg: {paper:.4g} "
                   f"kg/s; the plateau is {100 * (result.plateau_rate / paper - 1):+.1f} % from it")
-        print(f"wrote {folder / (run.stem + '.drain.csv')} and {folder / (run.stem + '.drain.png')}")
+        print(f"wrote {folder / (run.stem + '.drain.csv')}, {folder / (run.stem + '.drain.json')} and "
+              f"{folder / (run.stem + '.drain.png')}")
     except (OSError, ValueError) as err:
         print(f"granval: error: {_os_error(err) if isinstance(err, OSError) else err}", file=sys.stderr)
         return 2

@@ -99,6 +99,18 @@ def drain_of_history(history: pd.DataFrame, *, tolerance: float = 0.05) -> Drain
                  critical_height=critical, slope=slope, tolerance=tolerance)
 
 
+def drain_summary(drain: Drain, *, band: tuple[float, float], paper_rate: float | None, scene_name: str,
+                  angle: float, run: str = "") -> dict:
+    """The result as RUN.drain.json keeps it (JSON-ready), for the reports that set a bed beside its critical height:
+    the plateau, the critical height and the tallest bed the drain started from (it places H_c only below that)."""
+    heights = drain.history["bed_height"]
+    return dict(run=run, scene=scene_name, angle=float(angle), critical_height=drain.critical_height,
+                tallest_bed_height=float(heights.max()), lowest_bed_height=float(heights.min()),
+                plateau_rate=drain.plateau_rate, plateau_err=drain.plateau_err, slope=drain.slope,
+                tolerance=drain.tolerance, windows=int(len(drain.history)), beverloo_low=float(band[0]),
+                beverloo_high=float(band[1]), paper_rate=paper_rate)
+
+
 def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, paper_rate: float | None = None,
                  title: str = "", out=None):
     """Mass flow rate against bed height (the paper's Section 3.2 test): windows, plateau, critical height, the

@@ -340,9 +340,10 @@ def _versus(measured_lo: float, measured_hi: float, paper: float) -> str:
     return "is below the paper's" if measured_hi < paper else "is above the paper's"
 
 
-def soft_findings(table: pd.DataFrame | None) -> str:
+def soft_findings(table: pd.DataFrame | None, drain: dict | None = None) -> str:
     """Where Fig. 10's measurements and the paper's agree and disagree, in a few sentences (the report's first
-    lines): the softest point's errors and exit beta against the paper's, LIGGGHTS' point, the replicas."""
+    lines): the softest point's errors and exit beta against the paper's, LIGGGHTS' point, the replicas, and the
+    bed against the critical height (`drain`: RUN.drain.json of the draining hopper, or None)."""
     if table is None or not len(table):
         return ""
     runs = _runs_of(table)
@@ -382,13 +383,7 @@ def soft_findings(table: pd.DataFrame | None) -> str:
             lines.append(f"At the reference's k<sub>n</sub> with N = {s['N']:g} (the time step alone) the static "
                          f"model's m-dot is off by {_err(s, q)} %, the history model's by {_err(h, q)} %: {judged} "
                          "(the two models side by side below).")
-    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
-    if len(heights):
-        low = float(heights.min())
-        lines.append(f"The bed stood at least {100 * low:.0f} cm above the slit in every run (the 95 % quantile of "
-                     f"the bead tops below the drag zone, a lower bound), "
-                     + ("above" if low > PAPER_CRITICAL_HEIGHT else "<b>not above</b>")
-                     + f" the paper's critical height of about {100 * PAPER_CRITICAL_HEIGHT:.0f} cm (Section 3.2).")
+    lines.append(critical_height_sentence(table, drain))
     lig = runs[runs["engine"] == "liggghts"] if "engine" in runs else runs.iloc[:0]
     if len(lig):
         r = lig.iloc[-1]
@@ -404,6 +399,85 @@ def soft_findings(table: pd.DataFrame | None) -> str:
         lines.append(f"This preset's reference is not the paper's (k<sub>n</sub> = 10<sup>5</sup> N/m, N = 50): its "
                      "numbers check the code path and the sign of the effect, not the paper's magnitudes.")
     return "<p>" + " ".join(lines) + "</p>"
+
+
+def _measured_critical(drain: dict | None, angle: float) -> tuple[float, str]:
+    """(H_c in m or nan, what to say of it): the drain's critical height where it drained a hopper at the
+    ladder's alpha, else nan and why not."""
+    if drain is None:
+        return np.nan, "not measured (no draining-hopper result: make hopper-drain-a60 measures it)"
+    if not np.isfinite(angle) or abs(float(drain["angle"]) - angle) > 0.5:
+        return np.nan, (f"not measured at &alpha; = {angle:g} deg (the draining hopper given ran at "
+                        f"{float(drain['angle']):g} deg)")
+    h = float(drain["critical_height"])
+    return h, (f"{100 * h:.1f} cm, measured by granval drain on the draining hopper at &alpha; = "
+               f"{float(drain['angle']):g} deg (its bed drained from {100 * float(drain['tallest_bed_height']):.0f} "
+               f"cm, so it places H<sub>c</sub> only below that; plateau {float(drain['plateau_rate']):.4g} kg/s)")
+
+
+def critical_height_sentence(table: pd.DataFrame, drain: dict | None) -> str:
+    """The runs' bed beside the measured critical height (`drain`, or "not measured") and the paper's about 0.2 m
+    (Section 3.2): a bed above H_c is one whose m-dot no longer depends on its height."""
+    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
+    ref = table[table["reference"]].iloc[0]
+    h_c, said = _measured_critical(drain, float(ref.get("angle", np.nan)))
+    if not len(heights):
+        return f"The runs record no bed height; the critical height H<sub>c</sub> is {said}."
+    low = float(heights.min())
+    measured = ("" if not np.isfinite(h_c) else
+                (" above" if low > h_c else " <b>not above</b>") + " the measured H<sub>c</sub> and")
+    return (f"The bed stood at least {100 * low:.0f} cm above the slit in every run (the 95 % quantile of the bead "
+            f"tops below the drag zone, a lower bound),{measured} "
+            + ("above" if low > PAPER_CRITICAL_HEIGHT else "<b>not above</b>")
+            + f" the paper's critical height of about {100 * PAPER_CRITICAL_HEIGHT:.0f} cm (Section 3.2); the "
+            f"critical height of this hopper is {said}.")
+
+
+def critical_height_table(table: pd.DataFrame, drain: dict | None) -> str:
+    """Bed height and critical heights side by side: the runs' least and mean bed, H_c measured (or "not
+    measured"), the paper's."""
+    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
+    ref = table[table["reference"]].iloc[0]
+    h_c, said = _measured_critical(drain, float(ref.get("angle", np.nan)))
+    rows = [["bed height above the slit, least over the runs (a lower bound)",
+             _num(100 * heights.min(), "{:.1f}") if len(heights) else "not recorded"],
+            ["bed height above the slit, mean over the runs",
+             _num(100 * heights.mean(), "{:.1f}") if len(heights) else "not recorded"],
+            [f"critical height H<sub>c</sub> of this hopper at &alpha; = {float(ref.get('angle', np.nan)):g} deg "
+             "(granval drain)", _num(100 * h_c, "{:.1f}") if np.isfinite(h_c) else "not measured"],
+            ["the paper's critical height (Section 3.2, its channel)", f"&asymp; {100 * PAPER_CRITICAL_HEIGHT:.0f}"]]
+    note = "" if np.isfinite(h_c) else f"<p class=note>H<sub>c</sub>: {said}.</p>"
+    return _table(["height", "cm"], rows) + note
+
+
+def resolved_section(resolved: pd.DataFrame | None) -> str:
+    """resolved-n.csv of the softening study (Appendix A's window): per case, model, quantity and k_n the
+    smallest N from which on the error's interval lies inside the Appendix A margin, or "not reached"."""
+    if resolved is None or not len(resolved):
+        return ("<p class=note>The N at which each model's error falls below the Appendix A margins: not measured "
+                "here (make softening writes resolved-n.csv).</p>")
+    lines, rows = [], []
+    for (case, model), group in resolved.groupby(["case", "model"], sort=False):
+        reached = group[group["within"] == "yes"]
+        lines.append(f"{_esc(case)}, {_esc(model)}: {len(reached)} of {len(group)} (quantity, k<sub>n</sub>) "
+                     "series inside their margin at some N tried")
+        for _, r in group.iterrows():
+            n = r["steps_per_collision"]
+            rows.append([_esc(case), _esc(model), _esc(r["quantity"]), _num(float(r["normal_stiffness"]), "{:g}"),
+                         f"N &ge; {float(n):g}" if r["within"] == "yes" else "not reached",
+                         f"{float(r['error']):+.2f} [{float(r['ci_low']):+.2f}, {float(r['ci_high']):+.2f}] at "
+                         f"N = {float(r['error_at']):g}", f"{float(r['margin']):.3g}", _esc(r["tried"]),
+                         _esc(r["margin_origin"])])
+    origins = set(resolved["margin_origin"])
+    fallback = any(str(o).startswith("fallback") for o in origins)
+    return (f"<p><b>Resolution against the Appendix A margins</b> (the softening study, in Appendix A's window): "
+            "for each friction model, quantity and k<sub>n</sub>, the smallest N tried from which on the error's "
+            "90 % interval against that model's resolved reference (k<sub>n</sub> = 10<sup>5</sup> N/m, N = 50) "
+            "lies wholly inside the quantity's Appendix A margin, or \"not reached\". " + "; ".join(lines) + "."
+            + (" Some margins are the explicit 5 % fallback (no agreement.csv margin for them), labelled in the "
+               "table." if fallback else "") + "</p>"
+            + _table(["case", "model", "quantity", "k<sub>n</sub> (N/m)", "inside the margin from",
+                      "error (%) [90 %]", "margin (%)", "N tried", "margin from"], rows, left=3))
 
 
 def resolution_table(table: pd.DataFrame) -> str:
@@ -443,10 +517,12 @@ def resolution_table(table: pd.DataFrame) -> str:
     return text + _table(head, rows, left=0)
 
 
-def soft_section(table: pd.DataFrame | None) -> str:
-    """Fig. 10's table and what accuracy costs: errors against the reference, each run's time."""
+def soft_section(table: pd.DataFrame | None, drain: dict | None = None, resolved: pd.DataFrame | None = None) -> str:
+    """Fig. 10's table and what accuracy costs: errors against the reference, each run's time; the bed beside the
+    critical height (`drain`), and each model's N within the Appendix A margins (`resolved`, resolved-n.csv)."""
     if table is None or not len(table):
-        return "<p class=note>No soft-particle study in this report (make curtain builds it).</p>"
+        return ("<p class=note>No soft-particle study in this report (make curtain builds it).</p>"
+                + (resolved_section(resolved) if resolved is not None else ""))
     ref = table[table["reference"]].iloc[0]
     runs = _runs_of(table)
     multi = "tangential" in table and (table["tangential"].nunique() > 1 or table["engine"].nunique() > 1)
@@ -470,7 +546,7 @@ def soft_section(table: pd.DataFrame | None) -> str:
     pooled = (f" Each setting's {replicas} replicas (each its own bed) are pooled; the interval in brackets is 90 % "
               "from the replicas (their within-run errors, widened where the beds scatter beyond them)."
               if replicas > 1 else "")
-    return (soft_findings(table)
+    return (soft_findings(table, drain)
             + f"<p>The smooth channel at &alpha; = {ref['angle']:g} deg ({int(ref['free_particles'])} beads): the "
             f"reference k<sub>n</sub> = {ref['k_n']:g} N/m, N = {ref['N']:g} (the paper's: 10<sup>5</sup> N/m, N = 50), "
             f"then N = 15 at decreasing k<sub>n</sub>; each friction model against its own reference. Errors are "
@@ -481,7 +557,8 @@ def soft_section(table: pd.DataFrame | None) -> str:
             f"{softest['mass_flow_rate_error']:+.1f} %, &lang;v&rang; by {softest['v_mean_error']:+.1f} %, &beta; by "
             f"{softest['beta_error']:+.1f} % (the paper: m-dot nearly double, &beta; +38 %, &lang;v&rang; +27 %, and "
             "&beta; = 60 % at the exit).</p>"
-            + _table(head, rows + paper, left=0) + resolution_table(table) + _bed_status(table))
+            + _table(head, rows + paper, left=0) + resolution_table(table) + resolved_section(resolved)
+            + critical_height_table(table, drain) + _bed_status(table))
 
 
 def _bed_status(table: pd.DataFrame) -> str:
@@ -539,7 +616,10 @@ def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
 
 
 def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, kn_study: list | None = None,
-                         soft: pd.DataFrame | None = None) -> Path:
+                         soft: pd.DataFrame | None = None, drain: dict | None = None,
+                         resolved: pd.DataFrame | None = None) -> Path:
+    """The report; `drain`: RUN.drain.json of the draining hopper at Fig. 10's alpha (its critical height beside
+    the ladder's bed; "not measured" without it), `resolved`: the softening study's resolved-n.csv."""
     figures = [Path(f) for f in figures]
     st, flow = stats["setting"], stats["flow"]
     rate = "the paper's 30 frames/s" if abs(st["frame_rate"] - 30.0) < 1e-6 else \
@@ -551,7 +631,7 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
         f"<p class=sub>Goetsch &amp; Regele (2015), the curtain of Wagner et al. (2012), preset <b>{_esc(preset)}</b>; "
         f"granval {_esc(__version__)}; generated {datetime.date.today().isoformat()}.<br>"
         f"{provenance([(None, stats)])}.</p>",
-        soft_findings(soft),       # where Fig. 10's measurements disagree with the paper: the first lines
+        soft_findings(soft, drain),   # where Fig. 10's measurements disagree with the paper: the first lines
         "<h2>The paper's statements and this run's numbers</h2>",
         _table(["quantity", "the paper (DEM, k<sub>n</sub> = 32 N/m, N = 15)", "the experiment (Wagner et al. 2012)",
                 f"this run ({_esc(preset)})"], claims(stats), left=4),
@@ -584,7 +664,7 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
           if f.stem.startswith(key)],
         "<h2>Stiffness and the curtain's width (Fig. 9)</h2>", kn_section(kn_study or []),
         *[_figure(f, CAPTIONS["curtain-fig9"]) for f in figures if f.stem.startswith("curtain-fig9")],
-        "<h2>Soft-particle errors and what accuracy costs (Fig. 10)</h2>", soft_section(soft),
+        "<h2>Soft-particle errors and what accuracy costs (Fig. 10)</h2>", soft_section(soft, drain, resolved),
         *[_figure(f, CAPTIONS["curtain-fig10"]) for f in figures if f.stem.startswith("curtain-fig10")],
         "<h2>The volume fraction scaled by the errors (Fig. 11)</h2>", scaled_section(stats, soft),
         *[_figure(f, CAPTIONS["curtain-fig11"]) for f in figures if f.stem.startswith("curtain-fig11")],

@@ -9,6 +9,7 @@ redone. Runs are named runs/<preset>/<case>.<tag>.h5 (reports/appendix_a.py).
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -267,7 +268,9 @@ def curtain_report(args):
     from granval.reports.curtain import write_curtain_report
     out = write_curtain_report(Path(args.out), preset=args.preset, stats=read_statistics(args.stats),
                                figures=args.figures, kn_study=[read_statistics(p) for p in args.kn or []],
-                               soft=read_soft_table(args.soft) if args.soft else None)
+                               soft=read_soft_table(args.soft) if args.soft else None,
+                               drain=json.loads(Path(args.drain).read_text()) if args.drain else None,
+                               resolved=pd.read_csv(args.resolved, keep_default_na=False) if args.resolved else None)
     print(f"wrote {out}")
 
 
@@ -529,6 +532,9 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--figures", nargs="+", default=[])
     p.add_argument("--kn", nargs="+", help="curtain statistics of the Fig. 9 k_n study")
     p.add_argument("--soft", help="soft-errors.csv of the Fig. 10 channel (soft-errors)")
+    p.add_argument("--drain", help="RUN.drain.json of the draining hopper at Fig. 10's alpha (granval drain): its "
+                                   "critical height beside the ladder's bed")
+    p.add_argument("--resolved", help="resolved-n.csv of the softening study (resolved-n)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(curtain_report))
     p = add_parser("soft-stats", help="m-dot, <v>, beta just below the hopper exit of a run to JSON (Section 4.3)")
