@@ -61,12 +61,14 @@ def sweep_label(tag: str, info: dict) -> str:
 
 # --- the bed's top (the regime check's landing and critical-height criteria) --------------------------------------
 
-DRAIN_CSV = "hopper_drain.numba.drain.csv"   # `make hopper-drain PRESET=<preset>`: granval drain's windows
+DRAIN_RUN = "hopper_drain.numba"   # `make hopper-drain PRESET=<preset>`: granval drain's RUN.drain.json / .csv
 
 
 def critical_height(stats) -> tuple[float | None, str]:
-    """(H_c in m or None, where from): the critical height `granval drain` measured for the preset, read from
-    DRAIN_CSV beside the runs (comparison/drain.py's analysis of its windows); None where no drain ran."""
+    """(H_c in m or None, where from): the critical height `granval drain` measured for the preset, beside the
+    runs: its RUN.drain.json's `critical_height`, else comparison/drain.py's analysis of the windows in its
+    RUN.drain.csv; None where no drain ran for the preset."""
+    import json
     from pathlib import Path
 
     import pandas as pd
@@ -74,10 +76,12 @@ def critical_height(stats) -> tuple[float | None, str]:
     from granval.comparison.drain import drain_of_history
     folders = sorted({Path(s["run"]).parent for _, s in stats if s.get("run")})
     for folder in folders:
-        path = folder / DRAIN_CSV
-        if path.exists():
-            return drain_of_history(pd.read_csv(path)).critical_height, str(path)
-    return None, f"not measured (no {DRAIN_CSV} beside the runs: make hopper-drain PRESET=<preset>)"
+        summary, windows = folder / f"{DRAIN_RUN}.drain.json", folder / f"{DRAIN_RUN}.drain.csv"
+        if summary.exists():
+            return float(json.loads(summary.read_text())["critical_height"]), summary.name
+        if windows.exists():
+            return drain_of_history(pd.read_csv(windows)).critical_height, windows.name
+    return None, f"not measured (no {DRAIN_RUN}.drain.csv beside the runs: make hopper-drain PRESET=<preset>)"
 
 
 def bed_top(runs: list[dict], critical: float | None) -> dict:

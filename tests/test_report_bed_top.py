@@ -1,0 +1,61 @@
+"""The report's bed top (reports/appendix_a.py, reports/html.py's regime table): the arrival speed against the
+drag zone's terminal velocity, the surface against the critical height granval drain measured beside the runs
+(or 'not measured'), on made-up statistics."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from test_comparison_claims import fake_run
+from granval.reports.appendix_a import bed_line, bed_top, critical_height
+from granval.reports.html import _regime
+
+
+def runs_with_top(tmp_path, rng, *, arrival=0.12, low=0.18):
+    out = []
+    for k in (1, 2):
+        s = fake_run(rng)
+        s["run"] = str(tmp_path / f"channel_smooth.r{k}.numba-static.h5")
+        s["statistics"] = dict(y_window=[0.04, 0.12])
+        s["info"].update(hopper_top=0.02, bed_height=low + 0.01, surface_low=low + 0.002 * k,
+                         arrival_speed=arrival + 0.002 * k, arrival_err=0.003, terminal_velocity=0.1,
+                         drag_bottom=0.25)
+        out.append((("channel_smooth", k, "numba-static"), s))
+    return out
+
+
+def drain_csv(path, critical=0.166):
+    heights = np.linspace(0.30, 0.02, 40)
+    rates = np.where(heights >= critical, 0.05, 0.05 * (heights / critical) ** 2)
+    pd.DataFrame(dict(time=np.arange(40) * 0.2, mass_flow_rate=rates, bed_height=heights)).to_csv(path, index=False)
+
+
+def test_no_drain_for_the_preset_is_not_measured_and_the_verdict_not_established(tmp_path):
+    rng = np.random.default_rng(1)
+    stats = runs_with_top(tmp_path, rng)
+    critical, source = critical_height(stats)
+    assert critical is None and source.startswith("not measured")
+    top = bed_top([s for _, s in stats], critical)
+    assert top["arrival"] == pytest.approx(0.123) and top["surface_low"] == pytest.approx(0.182)
+    assert top["regime"]["landing"][2] is True and top["regime"]["above H_c"][2] is None
+    line = bed_line("channel_smooth", top, source)
+    assert "123 +- 2 mm/s" in line and "1.2 x the drag zone's terminal velocity 100 mm/s" in line
+    assert "H_c not measured" in line and "6.0 cm above the mean surface" in line
+    html = _regime(stats)
+    assert "landing (v / v_t)" in html and "not measured" in html and "channel flow</span>" not in html
+
+
+def test_the_drains_critical_height_beside_the_runs_judges_the_surface(tmp_path):
+    rng = np.random.default_rng(2)
+    drain_csv(tmp_path / "hopper_drain.numba.drain.csv")
+    stats = runs_with_top(tmp_path, rng, arrival=1.0, low=0.15)
+    critical, source = critical_height(stats)
+    assert critical == pytest.approx(0.166, abs=0.008) and source == "hopper_drain.numba.drain.csv"
+    top = bed_top([s for _, s in stats], critical)
+    assert top["regime"]["landing"][2] is False          # 10 x v_t: beads fall 8 cm below the zone
+    assert top["regime"]["above H_c"][2] is False        # 15.2 cm at the lowest frame
+    line = bed_line("channel_smooth", top, source)
+    assert "beyond the 1.5 x allowed" in line and "NOT above H_c" in line
+    assert "not the paper's channel flow" in _regime(stats)
+    # the drain's own summary, where granval drain wrote one, is read first
+    (tmp_path / "hopper_drain.numba.drain.json").write_text('{"critical_height": 0.14}')
+    assert critical_height(stats) == (0.14, "hopper_drain.numba.drain.json")
