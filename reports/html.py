@@ -57,7 +57,7 @@ CAPTIONS = {
     "fig12-restitution": "Restitution sweep, same set-up; darker shades are larger e.",
     "verdicts": "Each pair's difference and the interval that decided its verdict, in units of its margin (grey "
                 "band: inside the margin); green equivalent, red different, grey inconclusive. Arrows: the "
-                "interval runs beyond the axis.",
+                "interval runs beyond the axis; its difference and interval, in margins, are written right of it.",
     "fig2": "Mass flow rate against the hopper angle (the paper's Fig. 2), Eq. 19 fitted to the two largest angles.",
     "accuracy": "Accuracy against cost (the paper's Fig. 10 with the cost axis it lacks): relative error of e, the "
                 "mass flow rate, <v> and beta below the slit against one core's time for the run; the dashed line "
