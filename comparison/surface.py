@@ -102,14 +102,18 @@ def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: 
 
 
 def trajectory_surface(traj, *, y_window, t_start: float, base: float, depth: float | None = None) -> Surface:
-    """`bed_surface` of a trajectory's free beads from `t_start` on, across its box in x (and z, or `depth`)."""
+    """`bed_surface` of a trajectory's free beads from `t_start` on, across its box in x (without one, the beads'
+    extent, as the profiles take it) and z (or `depth`)."""
     free = ~np.asarray(traj.fixed, bool)
     frames = np.flatnonzero(np.asarray(traj.time) >= t_start - 1e-9)
-    width = float(traj.box_hi[0] - traj.box_lo[0])
-    depth = float(traj.box_hi[2] - traj.box_lo[2]) if depth is None else depth
-    if width <= 0 or depth <= 0:
-        raise ValueError("the trajectory has no box along x and z: the bed's surface needs the channel's section")
     radius = traj.radius[free]
+    width = float(traj.box_hi[0] - traj.box_lo[0])
+    if width <= 0:
+        x = traj.position[:, free, 0]
+        width = float(x.max() - x.min()) + 2.0 * float(radius.max())
+    depth = float(traj.box_hi[2] - traj.box_lo[2]) if depth is None else depth
+    if depth <= 0:
+        raise ValueError("the trajectory has no box along z: give the domain depth for the bed's surface")
     return bed_surface(traj.position[frames][:, free, 1], traj.velocity[frames][:, free, 1],
                        4.0 / 3.0 * np.pi * radius ** 3, diameter=float(2.0 * radius.mean()),
                        cross_section=width * depth, y_window=tuple(y_window), y_top=float(traj.box_hi[1]), base=base)
