@@ -402,13 +402,16 @@ def cost_rows(*, steps: int = 20000, frames: int = 2000, counts=(4, 1000), repea
 # --- the whole bench -----------------------------------------------------------------------------------------
 
 def lammps_refuses(scene: Scene) -> str:
-    """Why LAMMPS' deck cannot express the scene (its renderer's one-line refusal), or "" when it can."""
-    from granval.lammps_inputs.render import LammpsError, render_scene
+    """Why LAMMPS cannot run the scene, or "" when it can: its renderer's one-line refusal, else the ERROR line of
+    one step run (e.g. `fix wall/gran` refuses a plane across a periodic axis: the closed bed's floor)."""
+    from granval.lammps_inputs.render import LammpsError
+    from granval.lammps_inputs.runner import run_lammps
     with tempfile.TemporaryDirectory(prefix="granval-bench-") as folder:
         try:
-            render_scene(scene, folder)
+            run_lammps(timed(scene, 1), Path(folder) / "probe.h5", progress=False, say=lambda *a: None)
         except LammpsError as err:
-            return str(err)
+            errors = [line for line in str(err).splitlines() if "ERROR" in line]
+            return (errors or str(err).splitlines())[0]
     return ""
 
 

@@ -1,4 +1,5 @@
-"""granval bench --quick: the CSV has the documented columns and every number is positive (no timing asserted)."""
+"""granval bench --quick: the CSV has the documented columns, rows of every engine (LAMMPS beside LIGGGHTS) and
+every number is positive (no timing asserted)."""
 import csv
 
 from granval.cli import main
@@ -11,7 +12,13 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
         rows = list(csv.DictReader(f))
     for column in ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s"):
         assert column in rows[0]
-    assert {r["engine"] for r in rows} == {"numba", "liggghts"}
+    assert {r["engine"] for r in rows} == {"numba", "liggghts", "lammps"}
+    # LAMMPS beside LIGGGHTS on every scene it can run (quick: one process each); the closed beds' settling floor
+    # lies across the periodic axis, which LAMMPS' fix wall/gran refuses (studies/bench.py: lammps_refuses)
+    for scene in ("bed-static", "bed-frictionless", "channel-history", "size-1k"):
+        peers = {(r["engine"], r["workers"]) for r in rows if r["scene"] == scene}
+        assert ("liggghts", "1") in peers, (scene, peers)
+        assert (("lammps", "1") in peers) == scene.startswith("channel-"), (scene, peers)
     assert {"bed-static", "bed-frictionless", "channel-history", "size-1k", "compile-warm",
             "profile:bed-static:pairs", "profile:bed-static:body_and_walls", "profile:bed-static:pair_ns_per_entry",
             "profile:bed-static:pair_ns_per_contact"} <= {r["scene"] for r in rows}

@@ -49,3 +49,14 @@ def test_a_scene_lammps_cannot_express_is_left_out_with_its_reason():
     plate = "[[walls.segment]]\ncorner = [0.0, 0.05, 0.0]\nedge1 = [0.01, 0.01, 0.003]\nedge2 = [0.0, 0.003, 0.01]\n"
     why = bench.lammps_refuses(parse_scene(scene.text + plate, "oblique-plate.toml"))
     assert why.startswith("segment at [0.0, 0.05, 0.0]"), why
+
+
+def test_a_scene_lammps_refuses_at_its_start_is_left_out_with_its_error_line():
+    """The deck renders a floor across a periodic axis (a closed bed's) as fix wall/gran, which LAMMPS refuses when
+    it starts: the bench names that ERROR line and leaves LAMMPS out of the scene."""
+    from granval.scene import parse_scene
+    box = "[box]\nlo = [-0.01, -0.02, -0.01]\nhi = [0.03, 0.03, 0.03]\nperiodic = [false, true, false]\n"
+    text = tiny(8).text.replace("[[walls.plane]]", box + "[[walls.plane]]", 1)
+    assert bench.lammps_refuses(parse_scene(text, "periodic-floor.toml")) == \
+        "ERROR: Cannot use wall in periodic dimension (src/src/GRANULAR/fix_wall_gran.cpp:227)"
+
