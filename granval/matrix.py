@@ -5,7 +5,8 @@ the make rules that run them, and the pairs Appendix A compares.
 `Matrix.expand(preset)` gives a preset's beds, runs and the statistics each figure reads; `make_rules` writes them
 as the makefile the Makefile includes (`granval matrix make --preset P`). The names are fixed (other tools read
 them): runs/<preset>/<case>.r<K>.<tag>.h5, the case `<scene>[-a<angle>][-d<depth>]`, the tag
-`<engine>-<tangential>[-liggghtslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]` (matrix.toml's header).
+`<engine>-<tangential>[-liggghtslaw|-lammpslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]` (matrix.toml's
+header). A preset may run some tags in fewer cases and replicas (`[appendix_a.restricted.<preset>]`: CI's budget).
 """
 from __future__ import annotations
 
@@ -21,8 +22,9 @@ from granval.schema import TANGENTIAL_MODELS, VARIANTS, Key, SceneError, Table, 
 
 MATRIX_FILE = Path(__file__).with_name("matrix.toml")
 MATRIX_VARIABLE = "GRANVAL_MATRIX"    # another matrix file, for the pipeline's steps (the Makefile's MATRIX_FILE)
-ENGINES = ("numba", "liggghts")
-KINDS = ("same-law", "model", "variant", "replica", "sweep")
+ENGINES = ("numba", "liggghts", "lammps")
+EXTERNAL = {"liggghts": "LIGGGHTS", "lammps": "LAMMPS"}   # the external engines: their make variables' prefixes
+KINDS = ("same-law", "model", "reference", "variant", "replica", "sweep")
 # a tag's option words: prefix -> the run's option (values applied after settling)
 OPTIONS = {"mu": "--friction", "e": "--restitution", "kn": "--stiffness", "N": "--steps-per-collision",
            "t": "--duration"}
@@ -31,8 +33,9 @@ SWEPT = {"friction": "mu", "restitution": "e"}     # a sweep's parameter -> its 
 SUFFIXES = (".stats.json", ".curtain.json", ".exit.json", ".settled.h5", ".h5")
 
 # kinds of value (beside schema.py's): text, a scene's file name, a tag, lists of these or of numbers
-TEXT, SCENE, SCENES, TAG, TAGS, NUMBER, NUMBERS, WHOLES, CHOICE = ("text", "scene", "scenes", "tag", "tags", "number",
-                                                                   "numbers", "wholes", "choice")
+TEXT, SCENE, SCENES, TAG, TAGS, NUMBER, NUMBERS, WHOLES, CHOICE, CASES = ("text", "scene", "scenes", "tag", "tags",
+                                                                          "number", "numbers", "wholes", "choice",
+                                                                          "case names")
 OPTIONAL = None       # an absent key is None
 IN_NAMES = ("angle", "depth", "angles", "values")   # numbers a run's name spells (number_text)
 
@@ -64,6 +67,11 @@ TABLES = {t.name: t for t in (
         _key("tags", TAGS, "the models every case runs unless it names its own"),
         _key("cases", "cases", "the cases"),
         _key("pairs", "pairs", "the pairs every case compares"),
+        _key("restricted", "restricted", "preset -> tag -> the only cases and replicas that preset runs it in", {}),
+    )),
+    Table("appendix_a.restricted", (
+        _key("cases", CASES, "the cases (their names, <scene>[-a<angle>][-d<depth>]) it runs in; [] for none"),
+        _key("replicas", WHOLES, "the replicas it runs on (default: the case's)", OPTIONAL, lo=1.0),
     )),
     Table("appendix_a.cases", CASE_KEYS + (
         _key("label", TEXT, "what the report calls the case"),
@@ -222,19 +230,20 @@ class Run:
     def preset(self) -> str:
         return self.bed.preset
 
-    def args(self, *, scene: str, settled: str, out: str, ranks: list[str] = ()) -> list[str]:
-        """`granval run`'s arguments (`ranks`: LIGGGHTS' --np, for its runs only)."""
+    def args(self, *, scene: str, settled: str, out: str, ranks: dict | None = None) -> list[str]:
+        """`granval run`'s arguments (`ranks`: engine -> its --np words, for the external engines' runs)."""
         b = self.bed
         return (["run", scene, "--preset", b.preset, *b.case.geometry(), "--replica", str(b.replica),
                  "--engine", self.tag.engine, "--tangential", self.tag.tangential, *self.tag.options,
-                 *(ranks if self.tag.engine == "liggghts" else ())]
+                 *(ranks or {}).get(self.tag.engine, ())]
                 + (["--allow-moving-bed"] if b.moving else []) + ["--settled", settled, "--out", out, "--quiet"])
 
     def command(self, granval=("granval",), runs="runs", scenes="scenes", ranks: int = 1) -> list[str]:
-        """The whole command line of this run, as the pipeline starts it."""
+        """The whole command line of this run, as the pipeline starts it (`ranks`: an external engine's)."""
         folder = f"{runs}/{self.preset}"
+        np_words = {e: ["--np", str(ranks)] for e in EXTERNAL} if ranks > 1 else {}
         return [*granval, *self.args(scene=f"{scenes}/{self.bed.case.scene}.toml", settled=f"{folder}/{self.bed.name}",
-                                     out=f"{folder}/{self.name}.h5", ranks=["--np", str(ranks)] if ranks > 1 else [])]
+                                     out=f"{folder}/{self.name}.h5", ranks=np_words)]
 
 
 # --- the file ---------------------------------------------------------------------------------------------------
@@ -294,6 +303,14 @@ class Matrix:
     soft: dict
     softening: dict = field(default_factory=dict)
     path: Path = field(default=MATRIX_FILE)
+    restricted: dict = field(default_factory=dict)   # preset -> tag -> {cases, replicas}: where alone it runs
+
+    def runs_in(self, preset: str, case: str, tag: str, replica: int) -> bool:
+        """Whether `preset` runs `tag` in `case` on `replica`: everywhere, unless [appendix_a.restricted.<preset>]
+        names the tag, then only in its cases and replicas."""
+        where = self.restricted.get(preset, {}).get(tag)
+        return where is None or (case in where["cases"] and (where["replicas"] is None
+                                                              or replica in where["replicas"]))
 
     def case_labels(self) -> dict[str, str]:
         return {c.case.name: c.label for c in self.cases}
@@ -404,6 +421,20 @@ def _value(key: Key, value, where: str, table: str):
             return {p: tuple(_value(Key(p, TEXT, "case names"), c, f"[{name}]", table) for c in _list(v, name, p))
                     for p, v in value.items()}
         return {p: _value(Key(p, TAGS, "the preset's runs"), v, f"{where} {name}", table) for p, v in value.items()}
+    if kind == CASES:          # case names, checked against the matrix's cases once all are read (load)
+        if not isinstance(value, list) or not all(isinstance(v, str) and SAFE_TEXT.match(v) for v in value):
+            fail(where, name, value, f"a list of case names ({key.meaning})")
+        return tuple(value)
+    if kind == "restricted":   # preset -> tag -> [appendix_a.restricted] table
+        check_keys(value, tuple(value) if isinstance(value, dict) else (), f"{where} {name}")
+        out = {}
+        for p, tags in value.items():
+            if not SAFE_NAME.match(p) or not isinstance(tags, dict):
+                fail(where, name, p, "a table [appendix_a.restricted.<preset>] of tag = { cases = [...] }")
+            out[p] = {parse_tag(t, f"[appendix_a.restricted.{p}]").text:
+                      _read(TABLES["appendix_a.restricted"], v, f"[appendix_a.restricted.{p}] {t}")
+                      for t, v in tags.items()}
+        return out
     if kind == "soft_presets":
         check_keys(value, tuple(value) if isinstance(value, dict) else (), f"{where} {name}")
         return {p: _read(TABLES["soft.presets"], v, f"[soft.presets.{p}]") for p, v in value.items()}
@@ -453,10 +484,16 @@ def load(path: str | Path | None = None) -> Matrix:
             dup = next(n for n in names if names.count(n) > 1)
             fail("[[appendix_a.cases]]", "scene", dup, "each case (scene, angle, depth) once")
         pairs = tuple(Pair(p["a"], p["b"], p["kind"], p["question"]) for p in a["pairs"])
+        for preset, tags in a["restricted"].items():
+            for tag, where in tags.items():
+                unknown = [c for c in where["cases"] if c not in names]
+                if unknown:
+                    fail(f"[appendix_a.restricted.{preset}] {tag}", "cases", unknown[0],
+                         "the name of a case of [[appendix_a.cases]]: " + ", ".join(names))
     except SceneError as err:
         raise SceneError(f"{path}: {err}") from None
     return Matrix(top["labels"], a["replicas"], a["tags"], tuple(cases), pairs, top["moving_beds"], top["rose_tanaka"],
-                  top["curtain"], top["kn_study"], top["soft"], top["softening"], path)
+                  top["curtain"], top["kn_study"], top["soft"], top["softening"], path, a["restricted"])
 
 
 # --- a preset's runs --------------------------------------------------------------------------------------------
@@ -474,15 +511,17 @@ class Expansion:
         self.sweep_tags: list[str] = []
         for c in m.cases:
             tags = c.all_tags()
-            names = [self._add(c.case, k, t, preset) + ".stats.json" for k in replicas for t in tags]
+            here = [(k, t) for k in replicas for t in tags if m.runs_in(preset, c.case.name, t, k)]
+            names = [self._add(c.case, k, t, preset) + ".stats.json" for k, t in here]
             self.stats += sorted(set(names)) if c.sweeps else names
             if c.figure:
-                stats = [self._path(preset, c.case, k, t) + ".stats.json" for k in replicas for t in c.tags]
+                stats = [self._path(preset, c.case, k, t) + ".stats.json" for k, t in here if t in c.tags]
                 self.figures.append(("matrix", c.figure, c.title, stats))
             for s in c.sweeps:
                 order = sorted([(v, s.tag(c.tags[0], v)) for v in s.values] + [(s.base_value, c.tags[0])])
                 self.figures.append(("sweep", s.figure, s.title, [self._path(preset, c.case, k, t) + ".stats.json"
-                                                                  for k in replicas for _, t in order]))
+                                                                  for k in replicas for _, t in order
+                                                                  if m.runs_in(preset, c.case.name, t, k)]))
             if c.sweeps:
                 self.sweep_tags += [t for t in tags if t not in self.sweep_tags]
         rt = m.rose_tanaka
@@ -551,7 +590,8 @@ def _words(paths) -> str:
 
 
 def make_rules(x: Expansion, made_with: str = "") -> str:
-    """The makefile of a preset's runs: each bed's and run's rule (its scene, its engine's code, its bed; the
+    """The makefile of a preset's runs: each bed's and run's rule (its scene, its engine's code: SOLVER_CODE,
+    LIGGGHTS_CODE or LAMMPS_CODE, its bed; an external engine's ranks: LIGGGHTS_RANKS, LAMMPS_RANKS; the
     command prefixed by $(RUN_LAUNCHER)), the profile and sweep figures' rules, and the lists the Makefile's own
     rules read (MATRIX_STATS, MATRIX_FIGURES, MATRIX_CASES, ANGLE_STATS, CURTAIN_STATS, KN_STATS, CURTAIN_PICTURES,
     SOFT_*), and the curtain's scene pictures."""
@@ -585,10 +625,10 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
                   "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(bed.args(scene="$<", out="$@"))]
     for path, run in x.runs.items():
         bed = f"$(RUNS)/{run.preset}/{run.bed.name}"
-        code = "$(LIGGGHTS_CODE)" if run.tag.engine == "liggghts" else "$(SOLVER_CODE)"
+        code = f"$({EXTERNAL[run.tag.engine]}_CODE)" if run.tag.engine in EXTERNAL else "$(SOLVER_CODE)"
         lines += [f"$(RUNS)/{path}.h5: $(SCENES)/{run.bed.case.scene}.toml {bed} {code}",
-                  "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(run.args(scene="$<", settled=bed, out="$@",
-                                                                     ranks=["$(LIGGGHTS_RANKS)"]))]
+                  "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(run.args(scene="$<", settled=bed, out="$@", ranks={
+                      e: [f"$({prefix}_RANKS)"] for e, prefix in EXTERNAL.items()}))]
     if table:
         prices = " ".join(f"--price {t}={p}" for t, p in x.softening_prices.items())
         lines += [f"{table}: {_words(x.softening_stats)} $(STATS_CODE) $(REPORT_CODE) $(BENCH)",

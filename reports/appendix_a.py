@@ -2,14 +2,16 @@
 
 Runs are files `<case>.r<K>.<tag>.h5` under runs/<preset>/: the case is a scene, with `-a<alpha>` where the hopper
 angle was changed; K numbers the independent replica (its own bed, settled from another sample seed); the tag is
-`<engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>]`. The run matrix (granval/matrix.toml, expanded by
+`<engine>-<tangential>[-liggghtslaw|-lammpslaw][-mu<MU>|-e<E>]`. The run matrix (granval/matrix.toml, expanded by
 granval/matrix.py) lists the runs, the tags' labels, the cases and the pairs; this module reads them from it for the
 report and the pipeline's steps. Every pair is judged by the same margins (comparison/margins.py), fixed
 by a rule written before the runs; what differs between pairs is only the kind of question:
-  same-law  one contact law in two codes (Numba with LIGGGHTS' laws against LIGGGHTS): no real difference
-            (`different` only as a false alarm)
-  model     static (Eq. 16) against history (Eqs. 12-15): within one code, and the paper's own pair (Numba static
-            against LIGGGHTS history, `PAPER_PAIR`)
+  same-law  one contact law in two codes (Numba with LIGGGHTS' or LAMMPS' laws against that code): no real
+            difference (`different` only as a false alarm)
+  model     static (Eq. 16) against history (Eqs. 12-15): within one code, the paper's own pair (Numba static
+            against LIGGGHTS history, `PAPER_PAIR`), and Numba static against LAMMPS history
+  reference two codes that claim the same model but implement it differently (LIGGGHTS history against LAMMPS
+            gran/hooke/history): `different` says the references' documented differences matter here
   variant   the paper's laws against LIGGGHTS' laws in one code (Numba): what the documented law differences do
   replica   one case, two independent replicas: must not be different (beyond the false-alarm rate)
   sweep     Fig. 12: a friction or restitution value against the base case

@@ -146,6 +146,7 @@ VERDICT_CLASS = {"equivalent": "agree", "different": "differ", "inconclusive": "
 QUANTITY_HTML = {"mass_flow_rate": "m&#775;", "v_mean": "&lang;v&rang;", "u_mean": "&lang;u&rang;",
                  "v_fluct": "v&prime;", "u_fluct": "u&prime;", "beta": "&beta;"}
 KIND_TITLES = {"model": "Two friction models (the paper's question)", "same-law": "One law, two codes",
+               "reference": "Two references, one claimed model (LIGGGHTS against LAMMPS)",
                "variant": "The paper's laws against LIGGGHTS' laws (Numba)", "sweep": "Fig. 12 sweeps against the base",
                "replica": "Independent replicas of one case"}
 # the report's units: velocities in mm/s, beta in % (of the volume), m-dot in g/s
@@ -237,7 +238,7 @@ def _verdict_rows(rows: pd.DataFrame, provisional: set = frozenset()) -> str:
 def _agreement(table: pd.DataFrame, provisional: set = frozenset()) -> str:
     """Every verdict, grouped by the kind of question (replica pairs summarised by the calibration)."""
     out = []
-    for kind in ("model", "same-law", "variant", "sweep"):
+    for kind in ("model", "same-law", "reference", "variant", "sweep"):
         rows = table[table["kind"] == kind]
         if len(rows):
             out.append(f"<h3>{_esc(KIND_TITLES[kind])}</h3>" + _verdict_rows(rows, provisional))
@@ -316,7 +317,7 @@ def _answer(table: pd.DataFrame) -> str:
            "the full linear model requires additional computational expense and memory.&rdquo;</i> Each statement "
            "of its Appendix A is a test above (rules in docs/appendix-a-verdicts.md), judged on the paper's own pair "
            "(Numba with the static model against LIGGGHTS with the full linear model) and on the within-engine "
-           "pairs. N = Numba, L = LIGGGHTS, static = Eq. 16, full = Eqs. 12-15.</p>"]
+           "pairs. N = Numba, L = LIGGGHTS, LM = LAMMPS, static = Eq. 16, full = Eqs. 12-15.</p>"]
     sens = table[(table["kind"] == "sweep") & (table["pair"] == "mu0 vs base") & (table["quantity"] == "v_mean")]
     for r in sens.itertuples():
         out.append(f"<p>Can the test see a difference? mu = 0 against mu = 0.092 on &lang;v&rang; (the paper: mu has "
@@ -463,7 +464,7 @@ def _runs(stats) -> str:
     moving = [f"{case} r{replica} {tag}" for (case, replica, tag), s in stats
               if s["info"].get("settled_at_rest") is False]
     notes = (f"<p class=note>Run (s): the warm time stepping alone; compile (s): the JIT compile or cache load of "
-             f"the kernels and the set-up before it (0 for LIGGGHTS, compiled ahead of time). Bed: the fastest "
+             f"the kernels and the set-up before it (0 for LIGGGHTS and LAMMPS, compiled ahead of time). Bed: the fastest "
              f"free particle of the settled bed when the slit opened (at rest: {_esc(criterion or 'no [settle]')}"
              f").</p>")
     if moving:
@@ -475,9 +476,12 @@ def _runs(stats) -> str:
 
 
 def _engine(info: dict) -> str:
-    """'LIGGGHTS-PUBLIC 3.8.0' as LIGGGHTS names itself; our engine as 'granval <version>'."""
+    """'LIGGGHTS-PUBLIC 3.8.0' as LIGGGHTS names itself, 'LAMMPS 22 Jul 2025 - Update 4'; our engine as
+    'granval <version>'."""
     if info.get("engine") == "liggghts":
         return str(info.get("engine_version", "LIGGGHTS"))
+    if info.get("engine") == "lammps":
+        return f"LAMMPS {info.get('engine_version', '')}"
     return f"granval {info.get('engine_version', '')}"
 
 

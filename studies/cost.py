@@ -10,8 +10,9 @@ the row of the same engine and worker count (threads or ranks) whose scene is cl
 rest (`bed-<tangential>`), the run a discharging channel (`channel-<tangential>`), the tangential model being
 static, history or frictionless (mu = 0); failing that the same kind with another tangential model, then the other
 kind. Without a row of that worker count the nearest measured count is scaled linearly (ideal scaling: the time is
-then a lower bound). Without a bench CSV the rate is the nominal 5 M particle-steps/s per worker that the LIGGGHTS
-checkpoint cadence assumes, labelled as such.
+then a lower bound). Without a bench CSV, or without a row of the engine (numba, liggghts, lammps: LAMMPS' MPI
+ranks, not its `lammps-omp` threads), the rate is the nominal 5 M particle-steps/s per worker that the external
+engines' checkpoint cadence assumes (granval/external.py), labelled as such.
 
 A step and a stored frame cost more than their particle-steps: each step has a fixed cost (the loop, the guards,
 the list's checks: what a 4-bead run is made of) and each frame its energies, its record and its share of the
@@ -41,8 +42,8 @@ NEEDED = ("scene", "engine", "workers", "particle_steps_per_s")
 @dataclass(frozen=True)
 class Stage:
     name: str          # "settle" or "run"
-    engine: str        # "numba" or "liggghts"
-    workers: int       # threads (numba) or MPI ranks (liggghts)
+    engine: str        # "numba", "liggghts" or "lammps"
+    workers: int       # threads (numba) or MPI ranks (liggghts, lammps)
     particles: int
     steps: int         # what the engine steps (settle: at most, the cap)
     kind: str          # the bench scene it resembles: bed-static, channel-history, ...
@@ -154,7 +155,7 @@ def fixed_costs(stage: Stage, rows: list[dict] | None, where: str = "") -> tuple
 
 
 def _rate(stage: Stage, rows: list[dict], have_rows: bool, where: str) -> Estimate:
-    from granval.liggghts_inputs.runner import NOMINAL_RATE
+    from granval.external import NOMINAL_RATE
     rows = rows if have_rows else None
     engine_rows = [r for r in rows or () if r["engine"] == stage.engine]
     if not engine_rows:
@@ -246,7 +247,7 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
     rows, where = bench_rows(bench)
     preset = f" at preset {scene.preset}" if scene.preset else ""
     lines = [f"cost of {scene.source}{preset} ({engine}, {threads} thread{'s' * (threads > 1)}"
-             + (f", {ranks} rank{'s' * (ranks > 1)}" if engine == "liggghts" else "") + "):"]
+             + (f", {ranks} rank{'s' * (ranks > 1)}" if engine != "numba" else "") + "):"]
     total_steps, total_s = 0, 0.0
     for stage in stages(scene, engine, threads, ranks):
         est = estimate(stage, rows, where)

@@ -1,6 +1,7 @@
 """CI check of Appendix A's verdicts on the ci preset (`make appendix-a PRESET=ci`): agreement.csv has its fixed
-columns and `nonzero`, the paper's own pair is there, every `different` row's interval lies beyond its margin and
-every `equivalent` one inside it, the check can fail (mu = 0 against mu = 0.092 is `different` on <v>), replica
+columns and `nonzero`, the paper's own pair is there (and, in the smooth channel, the two references' pair and the
+paper's against LAMMPS), every `different` row's interval lies beyond its margin and every `equivalent` one inside
+it, the check can fail (mu = 0 against mu = 0.092 is `different` on <v>), replica
 pairs judged with the pooled estimator stay within the false-alarm bound in every case, nor does one law in two
 codes cry wolf, claims.csv has its fixed columns, and the report shows the claims, intervals, margins and verdicts.
 The ci preset's verdicts test the machinery, not the paper: its beds are small and short."""
@@ -17,7 +18,7 @@ from granval.comparison.noise import QUANTITIES
 COLUMNS = ["case", "pair", "kind", "quantity", "difference", "ci_low", "ci_high", "margin", "verdict", "x_over_W",
            "bins", "dof", "more_data", "replicas_a", "replicas_b", "run_seconds_a", "run_seconds_b",
            "compile_seconds_a", "compile_seconds_b", "plateau", "question"]
-KINDS = {"same-law", "model", "variant", "replica", "sweep"}
+KINDS = {"same-law", "model", "reference", "variant", "replica", "sweep"}
 
 
 @pytest.fixture
@@ -34,6 +35,12 @@ def test_agreement_csv_has_the_fixed_interface(agreement):
     for case in ("channel_smooth", "channel_rough"):              # the paper's own pair in each channel
         pair = table[(table["case"] == case) & (table["pair"] == "numba-static vs liggghts-history")]
         assert set(pair["kind"]) == {"model"} and set(pair["quantity"]) == set(QUANTITIES)
+    # the two references, and the paper's pair against LAMMPS, where ci runs LAMMPS (the smooth channel)
+    for name, kind in (("liggghts-history vs lammps-history", "reference"),
+                       ("numba-static vs lammps-history", "model")):
+        pair = table[table["pair"] == name]
+        assert set(pair["kind"]) == {kind} and set(pair["case"]) == {"channel_smooth"}
+        assert set(pair["quantity"]) == set(QUANTITIES)
     assert set(table["quantity"]) == set(QUANTITIES)
     assert set(table["verdict"]) <= set(VERDICTS)
     assert {"mu0 vs base", "mu0.05 vs base", "mu0.15 vs base", "e0.9 vs base", "e0.95 vs base", "e1 vs base"} <= \
@@ -89,7 +96,7 @@ def test_one_law_in_two_codes_is_no_more_different_than_two_replicas(agreement):
     time in ten by chance)."""
     table, _ = agreement
     rows = table[table["kind"] == "same-law"]
-    assert len(rows) == 2 * 2 * len(QUANTITIES)           # two laws x two channels
+    assert len(rows) == (2 * 2 + 1) * len(QUANTITIES)     # LIGGGHTS' two laws x two channels, LAMMPS' history law
     wrong = int((rows["verdict"] == "different").sum())
     assert wrong <= stats.binom.ppf(0.99, len(rows), FAMILY_ALPHA), rows[rows["verdict"] == "different"].to_string()
 

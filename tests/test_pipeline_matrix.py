@@ -57,8 +57,11 @@ def test_the_ci_expansion_gives_the_pinned_runs_and_commands():
     got = {" ".join(r.command()) for r in x.runs.values()} | {" ".join(b.command()) for b in x.beds().values()}
     want = {line for line in pinned() if re.match(r"^granval (run|settle) ", line)}
     assert got == want
-    assert len(x.runs) == 2 * 3 * 6 + 3 * 7 + 4 + 1 + 3 + 4        # Figs. 13-14, Fig. 12, Fig. 2, curtain, k_n, soft
-    assert all(re.fullmatch(r"ci/[\w.-]+\.r[123]\.(numba|liggghts)-[\w.-]+", path) for path in x.runs)
+    # Figs. 13-14, the LAMMPS history pair in the smooth channel, Fig. 12, Fig. 2, curtain, k_n, soft
+    assert len(x.runs) == 2 * 3 * 6 + 3 * 2 + 3 * 7 + 4 + 1 + 3 + 4
+    assert all(re.fullmatch(r"ci/[\w.-]+\.r[123]\.(numba|liggghts|lammps)-[\w.-]+", path) for path in x.runs)
+    assert {p for p, r in x.runs.items() if r.tag.engine == "lammps"} == \
+        {f"ci/channel_smooth.r{k}.lammps-history" for k in (1, 2, 3)}
 
 
 def test_the_makefile_runs_the_pinned_commands(tmp_path):
@@ -69,12 +72,14 @@ def test_the_makefile_runs_the_pinned_commands(tmp_path):
 
 def test_liggghts_ranks_and_the_launcher_reach_the_generated_rules(tmp_path):
     runs = tmp_path / "runs"
-    done = make("-n", "appendix-a", "PRESET=ci", "LIGGGHTS_NP=4", "RUN_LAUNCHER=launch", runs=runs)
+    done = make("-n", "appendix-a", "PRESET=ci", "LIGGGHTS_NP=4", "LAMMPS_NP=3", "RUN_LAUNCHER=launch", runs=runs)
     lines = [" ".join(line.split()) for line in done.stdout.splitlines() if re.search(r"granval\.cli (run|settle) ",
                                                                                       line)]
-    assert len(lines) == 2 * 3 * 6 + 3 * 7 + 3 * 3 and all(line.startswith(f"launch {GRANVAL} ") for line in lines)
+    assert len(lines) == 2 * 3 * 6 + 3 * 2 + 3 * 7 + 3 * 3 and all(line.startswith(f"launch {GRANVAL} ")
+                                                                   for line in lines)
     assert {("--np 4" in line) for line in lines if "--engine liggghts" in line} == {True}
-    assert not [line for line in lines if "--np" in line and "--engine liggghts" not in line]
+    assert {("--np 3" in line) for line in lines if "--engine lammps" in line} == {True}
+    assert not [line for line in lines if "--np" in line and not re.search("--engine (liggghts|lammps)", line)]
 
 
 def test_the_include_is_remade_only_when_its_file_or_arguments_change(tmp_path):
@@ -95,11 +100,14 @@ def test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_repo
     m = matrix.load(held)
     x = m.expand("ci")
     names = {p.split("/", 1)[1] for p in x.runs if case in p}
-    assert names == {f"{case}.r{k}.{t}" for k in (1, 2, 3) for t in m.tags}
+    # every model the file gives, but those ci runs elsewhere only ([appendix_a.restricted.ci]: LAMMPS)
+    tags = [t for t in m.tags if t not in m.restricted["ci"]]
+    assert names == {f"{case}.r{k}.{t}" for k in (1, 2, 3) for t in tags} and len(tags) == 6
     assert {p.split("/", 1)[1] for p in x.runs if case not in p} == \
         {p.split("/", 1)[1] for p in matrix.load().expand("ci").runs}
     kinds = {p.kind for p in x.pairs(case, m.tags)}
-    assert kinds == {"model", "same-law", "variant"} and len(x.pairs(case, m.tags)) == len(m.pairs)
+    assert kinds == {"model", "same-law", "reference", "variant"} and len(x.pairs(case, m.tags)) == len(m.pairs)
+    assert {p.kind for p in x.pairs(case, tags)} == {"model", "same-law", "variant"}   # what ci compares there
 
     # the Makefile, given that file: its beds at the case's angle, its runs, statistics, verdicts and pictures
     runs = tmp_path / "runs"
@@ -107,10 +115,11 @@ def test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_repo
     for k in (1, 2, 3):
         assert re.search(rf"settle \S+channel_smooth\.toml --preset ci --angle 65\.5 --replica {k} .*"
                          rf"--out {runs}/ci/{case}\.r{k}\.settled\.h5", out)
-        for tag in m.tags:
+        for tag in tags:
             assert f"--out {runs}/ci/{case}.r{k}.{tag}.h5" in out
+    assert f"{case}.r1.lammps-history" not in out
     agreement = next(line for line in out.splitlines() if " agreement " in line)
-    assert all(f"{runs}/ci/{case}.r{k}.{t}.stats.json" in agreement for k in (1, 2, 3) for t in m.tags)
+    assert all(f"{runs}/ci/{case}.r{k}.{t}.stats.json" in agreement for k in (1, 2, 3) for t in tags)
     report = next(line for line in out.splitlines() if " report --preset ci " in line)
     for picture in ("verdicts", "scene", "frames"):
         assert f"{runs}/ci/figures/{picture}-{case}.png" in report
@@ -134,6 +143,10 @@ def test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_repo
     (('"numba-static-kn32", "numba-static-kn0.5"', '"numba-static-kn32", "numba-static-k0.5"'), "'k0.5'"),
     (('kind = "same-law"', 'kind = "same"'), "kind = 'same'"),
     (("replicas = [1, 2, 3]", "replicas = [1, 2.5]"), "whole numbers"),
+    (('"lammps-history" = { cases = ["channel_smooth"] }', '"lammps-history" = { cases = ["channel_smoth"] }'),
+     "cases = 'channel_smoth'"),
+    (('"lammps-static" = { cases = [] }', '"lammps-static" = { case = [] }'), "unknown key 'case'"),
+    (('"lammps-static" = { cases = [] }', '"lammps-stat" = { cases = [] }'), "tangential model"),
     (('[rose_tanaka]\nscene = "channel_smooth"\n', '[rose_tanaka]\n'), "missing key 'scene'"),
 ])
 def test_a_bad_key_is_one_error_naming_it(tmp_path, edit, named):

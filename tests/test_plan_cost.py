@@ -128,20 +128,22 @@ def test_plan_errors_are_one_line(short_scene, tmp_path, monkeypatch, capsys, ar
 
 
 def test_make_paper_prints_the_cost_first(tmp_path):
-    """`make paper` starts with `make paper-plan`: each case's cost in both engines, hours at the bench's rates."""
+    """`make paper` starts with `make paper-plan`: each case's cost in every engine, days at the bench's rates
+    (LAMMPS, with no row in this bench, at the labelled nominal rate, on LAMMPS_NP ranks)."""
     import subprocess
     import sys
     csv_path = tmp_path / "bench.csv"
     write_csv([dict(r, particles=10000, steps=2000, wall_s=1.0, repeats=3, note="") for r in ROWS], csv_path)
     done = subprocess.run(["make", "-s", "-C", str(ROOT), "paper-plan", f"BENCH={csv_path}", "LIGGGHTS_NP=2",
-                           "NUMBA_NUM_THREADS=1", f"GRANVAL={sys.executable} -m granval.cli"],
+                           "LAMMPS_NP=3", "NUMBA_NUM_THREADS=1", f"GRANVAL={sys.executable} -m granval.cli"],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     out = done.stdout
     for case in ("channel_smooth", "channel_rough"):
         assert f"cost of scenes/{case}.toml at preset paper (numba, 1 thread)" in out
     assert out.count("(liggghts, 1 thread, 2 ranks)") == 2 and "bench row channel-static, liggghts, 2 ranks" in out
-    assert out.count(" days on this machine") == 4          # at these slow rates: days, each
+    assert out.count("(lammps, 1 thread, 3 ranks)") == 2 and "NOMINAL 5 M per worker, not measured: no lammps rows" in out
+    assert out.count(" days on this machine") == 6          # at these slow rates (the settling's): days, each
     assert "make paper settles 3 x 3 beds" in out
 
 
