@@ -464,8 +464,8 @@ def _runs(stats) -> str:
     moving = [f"{case} r{replica} {tag}" for (case, replica, tag), s in stats
               if s["info"].get("settled_at_rest") is False]
     notes = (f"<p class=note>Run (s): the warm time stepping alone; compile (s): the JIT compile or cache load of "
-             f"the kernels and the set-up before it (0 for LIGGGHTS and LAMMPS, compiled ahead of time). Bed: the fastest "
-             f"free particle of the settled bed when the slit opened (at rest: {_esc(criterion or 'no [settle]')}"
+             f"the kernels and the set-up before it (0 for LIGGGHTS and LAMMPS, compiled ahead of time). Bed: the "
+             f"fastest free particle of the settled bed when the slit opened (at rest: {_esc(criterion or 'no [settle]')}"
              f").</p>")
     if moving:
         notes += (f"<p class=differ>Started from a bed NOT at rest (allowed by --allow-moving-bed): "
