@@ -74,3 +74,7 @@ def test_cli_writes_curves_and_figures(tmp_path):
     assert set(oblique.test) == {4, 5, 6} and set(oblique.geometry) == {"wall", "pair"}
     assert (tmp_path / "verify-wall-history.png").stat().st_size > 10_000
     assert len(pd.read_csv(tmp_path / "normal.csv")) == 10
+    # the grazing wall-impact sweep comes with it (studies/grazing.py; Numba only here)
+    grazing = pd.read_csv(tmp_path / "grazing.csv")
+    assert set(grazing.engine) == {"numba"} and not grazing.gains.any()
+    assert (tmp_path / "grazing.png").exists()
