@@ -510,7 +510,7 @@ def _cost(stats, bench: str | None) -> str:
             by[(case, tag)] = s["info"].get("run_seconds", np.nan)   # warm: the JIT compile is not in it
     rows = []
     for case in MODEL_CASES:
-        for engine in ("numba", "liggghts"):
+        for engine in ("numba", "liggghts", "lammps"):
             static, history = by.get((case, f"{engine}-static")), by.get((case, f"{engine}-history"))
             if static and history:
                 rows.append([_esc(case), engine, _num(static, "{:.1f}"), _num(history, "{:.1f}"),
