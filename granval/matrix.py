@@ -517,6 +517,8 @@ class Expansion:
             if c.figure:
                 stats = [self._path(preset, c.case, k, t) + ".stats.json" for k, t in here if t in c.tags]
                 self.figures.append(("matrix", c.figure, c.title, stats))
+                # the report's appendix figure: every engine and law of the case (Figs. 13-14 hold the paper's pair)
+                self.figures.append(("matrix-all", f"{c.figure}-all", f"{c.title}: every engine and law", stats))
             for s in c.sweeps:
                 order = sorted([(v, s.tag(c.tags[0], v)) for v in s.values] + [(s.base_value, c.tags[0])])
                 self.figures.append(("sweep", s.figure, s.title, [self._path(preset, c.case, k, t) + ".stats.json"
