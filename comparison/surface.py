@@ -3,12 +3,12 @@
 
 Per stored frame from the statistics' start, the free beads' solid volume fraction in horizontal layers `LAYER` D
 thick across the whole channel (the box in x and z, as the profiles' beta). The bed's surface is where that
-fraction, going up from the statistics window's bottom, first falls below half its bulk value (the mean over the
-layers inside the window), interpolated between layer centres; the beads above it are the rain from the drag zone,
+fraction, going up from the statistics window's bottom, first falls below half its bulk value (the time-averaged
+fraction of the window's densest layer), interpolated between layer centres; the beads above it are the rain from the drag zone,
 which is dilute (its fraction is about the plug speed over the rain's speed times the bed's).
 
-The arrival speed is the mean downward speed of the beads whose centres lie `ARRIVAL_LAYER` D above the surface and
-move down: the rain just before it lands. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
+The arrival speed is the mean downward speed of the beads whose centres lie `ARRIVAL_LAYER` (2-4) D above the
+surface and move down: the rain just before it lands. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
 falls 11 D between two 30 fps frames). Its error is the block standard error over consecutive frames.
 """
 from __future__ import annotations
@@ -21,7 +21,8 @@ from granval.comparison.blocks import block_index, blocks_for, standard_error_of
 
 LAYER = 1.0                 # D: layer thickness of the fraction profile along y
 HALF = 0.5                  # the surface: the fraction falls below HALF x its bulk value
-ARRIVAL_LAYER = (1.0, 3.0)  # D above the surface: past the top beads of the bed (within about 1 D of it)
+ARRIVAL_LAYER = (2.0, 4.0)  # D above the surface: past the bed's top beads (their fraction falls to the rain's
+                            # about 2 D above the half-fraction height), below where the rain still falls freely
 
 
 def layer_fractions(y: np.ndarray, volume: np.ndarray, edges: np.ndarray, layer_volume: float) -> np.ndarray:
@@ -85,7 +86,10 @@ def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: 
     centres = 0.5 * (edges[:-1] + edges[1:])
     fractions = layer_fractions(y, volume, edges, thickness * cross_section)
     window = (centres > y_window[0]) & (centres < y_window[1])
-    bulk = float(fractions[:, window].mean()) if window.any() else float(fractions[:, 0].mean())
+    # the bulk: the densest layer of the window, time-averaged (a window reaching the surface holds dilute layers
+    # too, and a short bed's fraction still rises through it: the mean would put the surface too high)
+    mean = fractions.mean(axis=0)
+    bulk = float(mean[window].max()) if window.any() else float(mean[0])
     heights = surface_heights(fractions, centres, bulk)
     count, speed = arrival_sums(y, vy, heights, ARRIVAL_LAYER[0] * diameter, ARRIVAL_LAYER[1] * diameter)
     blocks = block_index(len(count), blocks_for(len(count))) if len(count) >= 2 else np.zeros(len(count), int)
