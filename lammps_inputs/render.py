@@ -140,9 +140,10 @@ def segment_prism(seg, beads_side: np.ndarray, thickness: float) -> tuple[np.nda
                       "use a plane or an axis-aligned segment")
 
 
-def _walls_text(scene: Scene, thickness: float) -> str:
-    """walls.in: axis-aligned planes as `fix wall/gran ... Xplane`, others as plane regions, segments as thin
-    prism regions (`fix wall/gran/region`); each with the particle-wall coefficients."""
+def _walls_text(scene: Scene, thickness: float, periodic=(False, False, False)) -> str:
+    """walls.in: axis-aligned planes as `fix wall/gran ... Xplane`, except across a periodic axis (which
+    `fix wall/gran` refuses: "Cannot use wall in periodic dimension"), and other planes as plane regions,
+    segments as thin prism regions (`fix wall/gran/region`); each with the particle-wall coefficients."""
     lines = ["# walls of the scene, rendered by granval; the particle-wall coefficients (_pw)", ""]
     law = "${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} ${mu} 1"
     free = scene.particles.position[~scene.particles.fixed]
@@ -150,7 +151,7 @@ def _walls_text(scene: Scene, thickness: float) -> str:
     for k, plane in enumerate(scene.planes):
         name = f"plane_{k + 1}"
         axis = np.flatnonzero(np.abs(plane.normal) > 0.0)
-        if len(axis) == 1:
+        if len(axis) == 1 and not periodic[int(axis[0])]:
             a = int(axis[0])
             at = _num(plane.point[a])
             bounds = f"{at} NULL" if plane.normal[a] > 0.0 else f"NULL {at}"
@@ -203,7 +204,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
     grid = ("*", "*", "*") if ranks == 1 else processor_grid(scene.particles.position, lo, hi, ranks)
     differences = model_differences(scene)
     thickness = PLATE_THICKNESS * float(scene.particles.radius.min())
-    walls = _walls_text(scene, thickness)
+    walls = _walls_text(scene, thickness, [style == "p" for style in styles])
     g = float(np.linalg.norm(scene.gravity))
     if thermo_every is None:
         thermo_every = ts.steps_per_frame * max(1, ts.frames // 100)

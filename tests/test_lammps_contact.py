@@ -1,17 +1,20 @@
 """Like-for-like: the Numba engine's "lammps" variant against LAMMPS itself (gran/hooke, gran/hooke/history and
 their wall fixes), frame by frame: head-on, oblique with spin (sticking and sliding), static friction, wall
-impacts on an axis-aligned plane, a tilted plane and a plate. Every scene is tiny (one or two particles, a few
-hundred steps); all share gravity and a floor so that the Numba kernels compile for two switch sets only.
+impacts on an axis-aligned plane, the same plane across a periodic axis (a plane region), a tilted plane and a
+plate. Every scene is tiny (one or two particles, a few hundred steps); all share gravity and a floor so that the
+Numba kernels compile for few switch sets (the periodic axis adds one).
 
 One wall law is not the one LAMMPS documents: its `fix wall/gran hooke/history` (22 Jul 2025, update 4) scales the
-tangential spring by the contact radius sqrt(d R) (the Hertz/Mindlin path). `test_wall_history_spring_fault`
-holds that exact law (written out step by step here) and that the two engines differ by it.
+tangential spring by the contact radius sqrt(d R) (the Hertz/Mindlin path), and `fix wall/gran/region` with a
+plane region does the same. `test_wall_history_spring_fault` holds that exact law (written out step by step here)
+for both fixes and that the two engines differ by it.
 """
 import math
 
 import numpy as np
 import pytest
 
+from granval.lammps_inputs.render import render_scene
 from granval.lammps_inputs.runner import find_lmp, run_lammps
 from granval.physics import lammps_gammas, particle_masses, time_step
 from granval.scene import parse_scene
@@ -119,6 +122,20 @@ radius = 0.0015
 """
 
 
+PERIODIC_Z = """
+[box]
+lo = [-0.01, -0.01, -0.01]
+hi = [0.01, 0.01, 0.02]
+periodic = [false, false, true]
+"""
+
+
+def on_periodic_floor(tangential="static", mu=0.3, **kw):
+    """The floor z = 0 lying across the periodic z axis (a closed bed's floor): fix wall/gran refuses a wall in a
+    periodic dimension, so the deck has it as a plane region with fix wall/gran/region."""
+    return on_floor(tangential, mu, **kw).replace("[[walls.plane]]", PERIODIC_Z + "[[walls.plane]]", 1)
+
+
 def on_tilted(tangential="static", mu=0.3, **kw):
     """A bead striking a plane tilted 30 degrees about y (fix wall/gran/region, region plane), floor far below."""
     c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
@@ -165,8 +182,8 @@ def test_oblique_with_spin(mu, tmp_path):
     assert_like_for_like(numba, lammps)
 
 
-@pytest.mark.parametrize("scene", [oblique, on_floor, on_tilted, on_plate],
-                         ids=["pair", "floor", "tilted-plane", "plate"])
+@pytest.mark.parametrize("scene", [oblique, on_floor, on_periodic_floor, on_tilted, on_plate],
+                         ids=["pair", "floor", "periodic-floor", "tilted-plane", "plate"])
 def test_sliding_static_friction(scene, tmp_path):
     numba, lammps = run_both(scene(tangential="static", mu=0.3), tmp_path)
     assert np.abs(lammps.angular_velocity[-1] - lammps.angular_velocity[0]).max() > 1.0
@@ -236,10 +253,25 @@ def radius_scaled_wall_history(scene):
     return [np.array(q)[:, None, :] for q in zip(*frames)]
 
 
-def test_wall_history_spring_fault(tmp_path):
-    """LAMMPS' history wall (fix wall/gran hooke/history) runs the radius-scaled spring above, to 1e-8 per frame,
-    and so differs from the classic law (the variant) by far more than the like-for-like tolerance."""
-    text = on_floor(tangential="history", mu=0.3)
+def test_a_plane_across_a_periodic_axis_is_a_plane_region(tmp_path):
+    """Only the plane across the periodic axis leaves fix wall/gran: the others keep their Xplane walls."""
+    text = on_periodic_floor().replace("[[walls.plane]]", "[[walls.plane]]\npoint = [-0.01, 0.0, 0.0]\n"
+                                       "normal = [1.0, 0.0, 0.0]\n[[walls.plane]]", 1)
+    render_scene(parse_scene(text), tmp_path)
+    walls = [line for line in (tmp_path / "walls.in").read_text().splitlines() if line and line[0] != "#"]
+    assert walls == ["fix plane_1 free wall/gran ${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} ${mu} 1 "
+                     "xplane -0.01 NULL",
+                     "region plane_2 plane 0.0 0.0 0.0 0.0 0.0 1.0 side in units box",
+                     "fix plane_2 free wall/gran/region ${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} "
+                     "${mu} 1 region plane_2"]
+
+
+@pytest.mark.parametrize("scene", [on_floor, on_periodic_floor], ids=["wall-gran", "wall-gran-region"])
+def test_wall_history_spring_fault(scene, tmp_path):
+    """LAMMPS' history walls (fix wall/gran hooke/history, and fix wall/gran/region with a plane region: the same
+    fault) run the radius-scaled spring above, to 1e-8 per frame, and so differ from the classic law (the variant)
+    by far more than the like-for-like tolerance."""
+    text = scene(tangential="history", mu=0.3)
     numba, lammps = run_both(text, tmp_path)
     x, v, w = radius_scaled_wall_history(parse_scene(text))
     for name, ref in (("position", x), ("velocity", v), ("angular_velocity", w)):
