@@ -199,7 +199,7 @@ def verdict_figure(table: pd.DataFrame, *, out: str | Path | None = None, title:
     ax.set_xlabel("difference / margin (90 % interval)")
     for verdict, colour in VERDICT_COLOURS.items():
         ax.plot([], [], color=colour, lw=2.2, label=verdict)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.5 / max(len(rows), 8)), ncol=4, frameon=False)
+    fig.legend(fontsize=7, loc="outside lower center", ncol=4, frameon=False)   # below the axis label, apart
     ax.grid(axis="x", alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
