@@ -80,7 +80,9 @@ def critical_height(stats) -> tuple[float | None, str]:
     for folder in folders:
         summary, windows = folder / f"{DRAIN_RUN}.drain.json", folder / f"{DRAIN_RUN}.drain.csv"
         if summary.exists():
-            return float(json.loads(summary.read_text())["critical_height"]), summary.name
+            found = json.loads(summary.read_text())
+            angle = f", alpha = {found['angle']:g} deg" if found.get("angle") is not None else ""
+            return float(found["critical_height"]), summary.name + angle
         if windows.exists():
             return drain_of_history(pd.read_csv(windows)).critical_height, windows.name
     return None, f"not measured (no {DRAIN_RUN}.drain.csv beside the runs: make hopper-drain PRESET=<preset>)"

@@ -57,5 +57,5 @@ def test_the_drains_critical_height_beside_the_runs_judges_the_surface(tmp_path)
     assert "beyond the 1.5 x allowed" in line and "NOT above H_c" in line
     assert "not the paper's channel flow" in _regime(stats)
     # the drain's own summary, where granval drain wrote one, is read first
-    (tmp_path / "hopper_drain.numba.drain.json").write_text('{"critical_height": 0.14}')
-    assert critical_height(stats) == (0.14, "hopper_drain.numba.drain.json")
+    (tmp_path / "hopper_drain.numba.drain.json").write_text('{"critical_height": 0.14, "angle": 49.4}')
+    assert critical_height(stats) == (0.14, "hopper_drain.numba.drain.json, alpha = 49.4 deg")
