@@ -45,18 +45,16 @@ def test_the_published_presets_run_every_lammps_model_in_every_channel(preset):
     assert not [line for line in rules.splitlines() if "$(LAMMPS_RANKS)" in line and "--engine lammps" not in line]
 
 
-def test_ci_runs_the_lammps_history_pair_in_one_case_only():
-    """CI's budget: ci tests the machinery (rules, statistics, each kind of LAMMPS row) in the smooth channel."""
+def test_ci_runs_lammps_history_in_one_case_only():
+    """CI's budget: ci tests the LAMMPS machinery (its rule, its statistics, the reference row, the paper's pair
+    against LAMMPS, its replica pairs) in the smooth channel."""
     m = matrix.load()
     x = m.expand("ci")
     lammps = {p.split("/", 1)[1] for p, r in x.runs.items() if "lammps" in r.tag.text}
-    assert lammps == {f"channel_smooth.r{k}.{t}" for k in m.replicas
-                      for t in ("lammps-history", "numba-history-lammpslaw")}
+    assert lammps == {f"channel_smooth.r{k}.lammps-history" for k in m.replicas}
     smooth = {p.split("/", 1)[1].split(".", 2)[2] for p in x.runs if p.startswith("ci/channel_smooth.r")}
-    kinds = {(p.name, p.kind) for p in x.pairs("channel_smooth", smooth)}
-    assert {("liggghts-history vs lammps-history", "reference"), ("numba-static vs lammps-history", "model"),
-            ("numba-history-lammpslaw vs lammps-history", "same-law")} <= kinds
-    assert not [n for n, _ in kinds if "lammps-static" in n]
+    kinds = {(p.name, p.kind) for p in x.pairs("channel_smooth", smooth) if "lammps" in p.name}
+    assert kinds == {("liggghts-history vs lammps-history", "reference"), ("numba-static vs lammps-history", "model")}
     assert m.runs_in("ci", "channel_rough", "lammps-history", 1) is False
     assert m.runs_in("flow", "channel_rough", "lammps-history", 1) is True
     assert m.runs_in("ci", "channel_rough", "numba-static", 1) is True    # tags it names not: everywhere

@@ -96,7 +96,7 @@ def test_one_law_in_two_codes_is_no_more_different_than_two_replicas(agreement):
     time in ten by chance)."""
     table, _ = agreement
     rows = table[table["kind"] == "same-law"]
-    assert len(rows) == (2 * 2 + 1) * len(QUANTITIES)     # LIGGGHTS' two laws x two channels, LAMMPS' history law
+    assert len(rows) == 2 * 2 * len(QUANTITIES)           # LIGGGHTS' two laws x two channels (ci runs no LAMMPS pair)
     wrong = int((rows["verdict"] == "different").sum())
     assert wrong <= stats.binom.ppf(0.99, len(rows), FAMILY_ALPHA), rows[rows["verdict"] == "different"].to_string()
 

@@ -57,8 +57,8 @@ def test_the_ci_expansion_gives_the_pinned_runs_and_commands():
     got = {" ".join(r.command()) for r in x.runs.values()} | {" ".join(b.command()) for b in x.beds().values()}
     want = {line for line in pinned() if re.match(r"^granval (run|settle) ", line)}
     assert got == want
-    # Figs. 13-14, the LAMMPS history pair in the smooth channel, Fig. 12, Fig. 2, curtain, k_n, soft
-    assert len(x.runs) == 2 * 3 * 6 + 3 * 2 + 3 * 7 + 4 + 1 + 3 + 4
+    # Figs. 13-14, LAMMPS' history run in the smooth channel, Fig. 12, Fig. 2, curtain, k_n, soft
+    assert len(x.runs) == 2 * 3 * 6 + 3 + 3 * 7 + 4 + 1 + 3 + 4
     assert all(re.fullmatch(r"ci/[\w.-]+\.r[123]\.(numba|liggghts|lammps)-[\w.-]+", path) for path in x.runs)
     assert {p for p, r in x.runs.items() if r.tag.engine == "lammps"} == \
         {f"ci/channel_smooth.r{k}.lammps-history" for k in (1, 2, 3)}
@@ -75,8 +75,7 @@ def test_liggghts_ranks_and_the_launcher_reach_the_generated_rules(tmp_path):
     done = make("-n", "appendix-a", "PRESET=ci", "LIGGGHTS_NP=4", "LAMMPS_NP=3", "RUN_LAUNCHER=launch", runs=runs)
     lines = [" ".join(line.split()) for line in done.stdout.splitlines() if re.search(r"granval\.cli (run|settle) ",
                                                                                       line)]
-    assert len(lines) == 2 * 3 * 6 + 3 * 2 + 3 * 7 + 3 * 3 and all(line.startswith(f"launch {GRANVAL} ")
-                                                                   for line in lines)
+    assert len(lines) == 2 * 3 * 6 + 3 + 3 * 7 + 3 * 3 and all(line.startswith(f"launch {GRANVAL} ") for line in lines)
     assert {("--np 4" in line) for line in lines if "--engine liggghts" in line} == {True}
     assert {("--np 3" in line) for line in lines if "--engine lammps" in line} == {True}
     assert not [line for line in lines if "--np" in line and not re.search("--engine (liggghts|lammps)", line)]
