@@ -112,7 +112,7 @@ def test_without_a_bench_the_rate_is_nominal_and_said_so(short_scene, tmp_path, 
     (["--bench", "broken.csv"], "line 2: workers 'two'"),
     (["--threads", "0"], "--threads"),
     (["--ranks", "1.5"], "--ranks"),
-    (["--engine", "lammps"], "--engine"),
+    (["--engine", "mercury"], "--engine"),          # no such engine (numba, liggghts and lammps are)
 ])
 def test_plan_errors_are_one_line(short_scene, tmp_path, monkeypatch, capsys, args, named):
     monkeypatch.chdir(tmp_path)
