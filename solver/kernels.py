@@ -7,7 +7,7 @@ fixed particles never asks whether a partner is one) and caches the machine code
 it is, the template has every effect switched on.
 
 Integrators: velocity Verlet as LIGGGHTS' fix nve/sphere (half kick, drift, forces, half kick) and the paper's RK2
-(Heun). The neighbour list is rebuilt whenever a particle has moved 0.45 skin; periodic coordinates are wrapped and
+(Heun). The neighbour list is rebuilt whenever a particle has moved 0.45 skin (LIGGGHTS' laws: 0.5, as LIGGGHTS); periodic coordinates are wrapped and
 image counts kept. Between rebuilds Verlet's overlap test reads only the entries that can touch (`nearer`).
 
 The energy budget: every force evaluation also fills `energy` (per particle: the elastic energy of its own
@@ -54,6 +54,12 @@ RK2 = INTEGRATOR == 1
 # entry for the pair (`contacts.mirror`, searched at every rebuild: `neighbours.twin_entries`), by RK2's
 # evaluations and by Verlet's `advance` (`mirror_springs`). The other laws keep no springs and need no search
 MIRROR = HISTORY
+# LIGGGHTS 3.8 keeps a pair's spring when its contact ends and zeroes it only at the next neighbour-list rebuild
+# if the pair did not touch at the last evaluation: a pair that parts and touches again in between starts from
+# the old spring (measured against LIGGGHTS: docs/liggghts.md). The "liggghts" laws do the same under Verlet, and
+# rebuild when LIGGGHTS does (a particle moved half the skin). The other laws zero a spring as its contact ends.
+STALE = VARIANT == LIGGGHTS and HISTORY and not RK2
+REBUILD_AT = 0.5 if STALE else 0.45   # of the skin: the displacement that makes a rebuild due
 
 
 # budget: dissipated energy (cumulative), dissipation rate of the last force evaluation, elastic energy at it
@@ -332,11 +338,13 @@ def release_ended(i0, i1, x, v, w, bodies, contacts, pair_in, pair_out, law, fie
                 v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], ci * w[i, 0] + cj * w[j, 0],
                 ci * w[i, 1] + cj * w[j, 1], ci * w[i, 2] + cj * w[j, 2], dt_shear)
             released[i - i0] += lost
-            pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
+            if not STALE:  # LIGGGHTS' spring waits for the rebuild (`drop_parted`); its energy is booked here
+                pair_out[k, 0] = pair_out[k, 1] = pair_out[k, 2] = 0.0
             if scattered(i, j, i1, bodies.inv_mass, twin, k):
                 released[j - i0] += lost
                 m = twin[k]
-                pair_out[m, 0] = pair_out[m, 1] = pair_out[m, 2] = 0.0
+                if not STALE:
+                    pair_out[m, 0] = pair_out[m, 1] = pair_out[m, 2] = 0.0
 
 
 @njit(cache=True)
@@ -717,7 +725,7 @@ def walls_for(x_built, bodies, planes, segments, skin):
 def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wall_shear, planes, segments,
             field, law, skin, scratch, budget, drifted=False):
     """Advance up to n_steps; returns (the steps done, whether the list is due for a rebuild). A step that finds a
-    particle moved 0.45 skin since the list was built stops the call: Verlet's after its kick and drift (they
+    particle moved REBUILD_AT skin since the list was built stops the call: Verlet's after its kick and drift (they
     are done, its forces are not), Heun's before it begins. The caller rebuilds the list (`engine.rebuild`) and
     calls again, with `drifted` for Verlet, whose first step then goes on from its forces. Done here, the rebuild
     would link the whole list builder into this function, which compiles last and on one core at a cold start.
@@ -726,13 +734,16 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
     resumed run sees the very lists an uninterrupted one did. `budget` (DISSIPATED, RATE, ELASTIC) is carried
     in the State too: Verlet's trapezoid needs the dissipation rate of the step before.
     """
-    trigger = (0.45 * skin) ** 2
+    trigger = (REBUILD_AT * skin) ** 2
     v_eval, w_eval = scratch[0], scratch[1]
     no_slip = np.empty((0, 3), np.float64)
     no_wall_slip = np.empty((0, 0, 3), np.float64)
     walls = walls_for(x_built, bodies, planes, segments, skin)
     energy = np.empty((x.shape[0], 3), np.float64)  # every evaluation writes each row (`particle_sums`)
-    held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
+    if STALE:  # a spring may outlive its contact: what counts is whether the entry touches where forces last were
+        held = touching_entries(x, bodies.radius, field.box_len, nbr[0], nbr[1])
+    else:
+        held = held_springs(nbr[2]) if not RK2 else np.empty(0, np.uint8)  # Heun's stages read the springs
     gap = list_gaps(x_built, bodies.radius, field.box_len, nbr[0], nbr[1])
     contacts = contacts_for(nbr[0], nbr[1], bodies.fixed, gap)
     # Verlet's overlap test reads only the entries that can touch (`nearer`); Heun's second stage is evaluated
@@ -752,6 +763,8 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
                                    step > 0)
                 if worst > trigger:
                     done, due = step, True
+                    if STALE:
+                        drop_parted(nbr[2], held)
                     break
                 moved = math.sqrt(worst)
                 if filtering and 2.0 * moved + NEAR_MARGIN * skin >= contacts.reach:
@@ -831,6 +844,33 @@ def mirror_springs(contacts, springs):
                 springs[mu, 2] = -springs[k, 2]
             else:  # not -0.0
                 springs[mu, 0] = springs[mu, 1] = springs[mu, 2] = 0.0
+
+
+@njit(cache=True)
+def touching_entries(x, radius, box_len, start, index):
+    """`Springs.pair_held` of the "liggghts" laws: 1 where an entry's pair touches at x (the test of
+    `overlap_test`), which at the start of `advance` are the positions of the last evaluation or of the rebuild."""
+    held = np.empty(index.shape[0], np.uint8)
+    for i in range(start.shape[0] - 1):
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            dx, dy, dz = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+            if PERIODIC:
+                dx = minimum_image(dx, box_len[0])
+                dy = minimum_image(dy, box_len[1])
+                dz = minimum_image(dz, box_len[2])
+            rsum = radius[i] + radius[j]
+            held[k] = (dx * dx + dy * dy + dz * dz) < rsum * rsum
+    return held
+
+
+@njit(cache=True)
+def drop_parted(springs, held):
+    """Before a rebuild, LIGGGHTS' way: the springs of entries that did not touch at the last evaluation are
+    zeroed (their energy was booked as the contact ended), those that did are carried into the new list."""
+    for k in range(held.shape[0]):
+        if held[k] == 0:
+            springs[k, 0] = springs[k, 1] = springs[k, 2] = 0.0
 
 
 @njit(cache=True)

@@ -178,6 +178,70 @@ def test_tilted_segment_like_for_like(where, tmp_path):
     assert_like_for_like(numba, liggghts)
 
 
+# --- a contact that parts and touches again ---------------------------------------------------------
+
+REBOUND = """
+[material]
+density = 2500.0
+restitution = 0.5
+friction = {mu}
+[contact]
+normal_stiffness = 1.0e4
+tangential = "history"
+variant = "liggghts"
+[time]
+steps_per_collision = 50
+duration = {duration}
+output_interval = 1.0e-4
+[gravity]
+acceleration = [0.0, 0.0, -9.81]
+[[particles]]
+position = [0.0, 0.0, 0.0]
+radius = 0.002
+fixed = true
+[[particles]]
+position = {position}
+velocity = {velocity}
+angular_velocity = [5.0, -3.0, 2.0]
+radius = 0.002
+"""
+
+
+def touches(traj):
+    """Per frame, whether the free bead touches the frozen one."""
+    return np.linalg.norm(traj.position[:, 1] - traj.position[:, 0], axis=1) < 0.004
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.8])
+def test_a_pair_that_parts_and_touches_before_the_rebuild_keeps_its_spring(mu, tmp_path):
+    """A spinning bead bounces on a frozen one and lands again 14 ms later, 0.25 mm up and down, less than half
+    the skin: LIGGGHTS keeps the first contact's spring for the second (the variant too, to round-off), where
+    a spring zeroed at parting gives 0.3-0.8 rad/s more spin within three frames of the landing."""
+    text = REBOUND.format(mu=mu, duration=1.6e-2, position=[0.0004, 0.0001, 0.00397], velocity=[0.02, -0.01, -0.05])
+    numba, liggghts = run_both(text, tmp_path)
+    parts = np.flatnonzero(np.diff(touches(liggghts).astype(int)))
+    assert len(parts) >= 3                       # it touched, parted and touched again
+    assert_like_for_like(numba, liggghts)
+    # the same state just before the second landing, started afresh (no spring): the landing differs
+    k = int(parts[1]) - 5
+    restart = REBOUND.format(mu=mu, duration=1.0e-3, position=[float(c) for c in liggghts.position[k, 1]],
+                             velocity=[float(c) for c in liggghts.velocity[k, 1]])
+    restart = restart.replace("[5.0, -3.0, 2.0]", str([float(c) for c in liggghts.angular_velocity[k, 1]]))
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    _, afresh = run_both(restart, fresh)
+    n = len(afresh.time)
+    assert np.abs(afresh.angular_velocity[:, 1] - liggghts.angular_velocity[k:k + n, 1]).max() > 0.1
+
+
+def test_a_pair_that_parts_beyond_the_skin_starts_afresh(tmp_path):
+    """Bounced 6.8 mm up, beyond the skin, the list is rebuilt in flight: the spring is gone at the landing."""
+    text = REBOUND.format(mu=0.1, duration=9.0e-2, position=[0.00002, 0.0, 0.00397], velocity=[0.0, 0.0, -0.5])
+    numba, liggghts = run_both(text, tmp_path)
+    assert len(np.flatnonzero(np.diff(touches(liggghts).astype(int)))) >= 3
+    assert_like_for_like(numba, liggghts)
+
+
 # --- head-on restitution against every kind of partner -----------------------------------------------
 
 HEAD_ON = """
