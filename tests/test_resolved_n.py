@@ -99,3 +99,27 @@ def test_the_pipeline_step_writes_resolved_n_csv(tmp_path, capsys):
     pd.DataFrame(dict(x=[1])).to_csv(tmp_path / "bad.csv", index=False)
     assert main(["resolved-n", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "r2.csv")]) == 2
     assert not (tmp_path / "r2.csv").exists()
+
+
+def test_agreement_csv_records_the_margin_fraction_the_verdicts_used():
+    """agreement.csv's margin_fraction and margin_scale are the Margin each row was judged with (the sweep's
+    sensitivity margins here), so resolved-n's margins are Appendix A's own."""
+    import numpy as np
+
+    from granval.comparison.margins import sensitivity_margins
+    from granval.reports.pipeline import agreement_table
+    from test_comparison_claims import matrix_runs, sweep_runs
+    rng = np.random.default_rng(2)
+    sweep = sweep_runs(rng, noise=0.0001)
+    table = agreement_table(sweep + matrix_runs(rng, "channel_smooth"))
+    by_tag = {}
+    for (_, _, tag), s in sweep:
+        by_tag.setdefault(tag, []).append(s)
+    margins = sensitivity_margins(by_tag, case=sweep[0][0][0])
+    assert set(table["margin_origin"]) == {"sensitivity"}
+    for q, m in margins.items():
+        rows = table[table["quantity"] == q]
+        assert len(rows) and np.allclose(rows["margin_fraction"], m.fraction) and set(rows["margin_scale"]) == {m.scale}
+    percents = margin_percents(table.to_dict(orient="records"))
+    assert percents[("channel_smooth", "beta")][0] == pytest.approx(100 * margins["beta"].fraction)
+    assert percents[("channel_smooth", "beta")][1] == "sensitivity"
