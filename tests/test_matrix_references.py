@@ -130,3 +130,20 @@ def test_the_report_lists_the_reference_rows():
     assert f"<h3>{KIND_TITLES['reference']}</h3>" in html
     assert short_pair("liggghts-history vs lammps-history") == "L full vs LM full" and "L full vs LM full" in html
     assert html.count("<h3>") == len(set(table["kind"]) - {"replica"})     # every kind's rows, none left out
+
+
+def test_a_lammps_run_depends_on_the_lammps_code_and_the_external_runner():
+    """The Makefile's LAMMPS_CODE, which every LAMMPS run's rule names: the deck and its renderer and runner, the
+    shared external-engine runner and the scene as data (make -pn: the database printed, nothing run)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+    if shutil.which("make") is None:
+        pytest.fail("make is not installed: the pipeline needs it")
+    root = Path(__file__).parent.parent
+    out = subprocess.run(["make", "-pn", "clean"], cwd=root, capture_output=True, text=True, check=True).stdout
+    lists = {line.split(" := ", 1)[0]: set(line.split(" := ", 1)[1].split()) for line in out.splitlines()
+             if line.startswith(("LAMMPS_CODE := ", "SCENE_CODE := "))}
+    lammps = {f"lammps_inputs/{p.name}" for p in (root / "lammps_inputs").iterdir() if p.suffix in (".py", ".in")}
+    assert {"lammps_inputs/explicit.in", "lammps_inputs/runner.py", "lammps_inputs/render.py"} <= lammps
+    assert lammps | {"granval/external.py"} | lists["SCENE_CODE"] <= lists["LAMMPS_CODE"], lists["LAMMPS_CODE"]
