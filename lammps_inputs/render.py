@@ -23,6 +23,11 @@ FREE_TYPE, FROZEN_TYPE = 1, 2
 # A segment is a prism region this thin (a fraction of the smallest radius) behind the scene's plate: the Numba
 # engine's plate has no thickness; the prism's rim is this far from the plate's edge.
 PLATE_THICKNESS = 1e-3
+# LAMMPS' wall fixes (GranularModel::define_classic_model) store the tangential damping as gammat / gamman, so a
+# wall of restitution 1 (gamman = 0) computes 0/0 and its forces are NaN. Such a wall takes this rate instead: its
+# normal dashpot (m* gamman v_n, under 1e-200 N) is below the round-off of any contact force, and gammat / gamman
+# stays finite for every gammat up to 1e100.
+WALL_GAMMAN_FLOOR = 1e-200
 
 
 class LammpsError(SceneError):
@@ -144,8 +149,9 @@ def _walls_text(scene: Scene, thickness: float, periodic=(False, False, False)) 
     """walls.in: axis-aligned planes as `fix wall/gran ... Xplane`, except across a periodic axis (which
     `fix wall/gran` refuses: "Cannot use wall in periodic dimension"), and other planes as plane regions,
     segments as thin prism regions (`fix wall/gran/region`); each with the particle-wall coefficients."""
-    lines = ["# walls of the scene, rendered by granval; the particle-wall coefficients (_pw)", ""]
-    law = "${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} ${mu} 1"
+    lines = ["# walls of the scene, rendered by granval; the particle-wall coefficients (_pw; gamman_wall is "
+             f"gamman_pw, or {WALL_GAMMAN_FLOOR:g} where that is 0: the fixes divide gammat by it)", ""]
+    law = "${pair_style_wall} ${k_n} ${k_t} ${gamman_wall} ${gammat_pw} ${mu} 1"
     free = scene.particles.position[~scene.particles.fixed]
     centre = free.mean(axis=0) if len(free) else np.zeros(3)
     for k, plane in enumerate(scene.planes):
@@ -218,6 +224,7 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
         "pair_style": style, "pair_style_wall": style.replace("gran/", ""),
         "k_n": _num(scene.contact.normal_stiffness), "k_t": _num(scene.contact.tangential_stiffness),
         "gamman_pp": _num(gamman[0]), "gamman_pw": _num(gamman[1]),
+        "gamman_wall": _num(gamman[1] if gamman[1] > 0.0 else WALL_GAMMAN_FLOOR),
         "gammat_pp": _num(gammat[0]), "gammat_pw": _num(gammat[1]), "mu": _num(mu),
         "dt": _num(ts.dt), "steps": str(ts.total_steps), "steps_per_frame": str(ts.steps_per_frame),
         "thermo_every": str(thermo_every),

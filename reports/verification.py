@@ -1,6 +1,7 @@
 """The report's Verification section: granval verify's impact tests (Chung & Ooi 2011, tests 1-6) against the
-linear model's closed forms, both engines, and the grazing wall-impact sweep in every engine, which names any engine
-that gains energy (docs/verification-benchmarks.md). Self-contained: one folder in, HTML out."""
+linear model's closed forms in every engine, each peer beside the Numba engine running its documented laws, and the
+grazing wall-impact sweep in every engine, which names any engine that gains energy
+(docs/verification-benchmarks.md). Self-contained: one folder in, HTML out."""
 from __future__ import annotations
 
 import base64
@@ -10,7 +11,13 @@ from pathlib import Path
 import pandas as pd
 
 from granval.studies.grazing import gain_tolerance, gains, law_differences
-from granval.studies.verify import check, normal_tolerance, tolerance
+from granval.studies.verify import (SAME_LAW_TOLERANCE, check, fault_line, normal_same_law, normal_tolerance,
+                                    peer_faults, same_law, tolerance)
+
+# the engines' columns, in this order (Numba with each peer's laws beside that peer)
+COLUMNS = (("numba", "paper", "Numba, paper laws"), ("numba", "liggghts", "Numba, LIGGGHTS laws"),
+           ("liggghts", "liggghts", "LIGGGHTS"), ("numba", "lammps", "Numba, LAMMPS laws"),
+           ("lammps", "lammps", "LAMMPS"))
 
 
 def _figure(path: Path, caption: str) -> str:
@@ -72,6 +79,57 @@ def grazing_part(folder: Path) -> str:
     return "\n".join(parts)
 
 
+def engines_table(oblique: pd.DataFrame) -> str:
+    """Largest |Psi2 error| (|chi2 error|) per friction model and impact (rows) and engine with its laws (columns:
+    every engine that ran, LAMMPS' among them)."""
+    present = [c for c in COLUMNS if ((oblique.engine == c[0]) & (oblique.variant == c[1])).any()]
+    head = "".join(f"<th>{html.escape(label)}</th>" for _, _, label in present)
+    rows = []
+    for (tangential, geometry), g in oblique.groupby(["tangential", "geometry"], sort=False):
+        cells = []
+        for engine, variant, _ in present:
+            p = g[(g.engine == engine) & (g.variant == variant)]
+            cells.append("<td>-</td>" if p.empty else
+                         f"<td>{(p.psi2 - p.psi2_closed).abs().max():.4f} "
+                         f"({(p.chi2 - p.chi2_closed).abs().max():.4f})</td>")
+        rows.append(f"<tr><td class=l>{html.escape(tangential)}</td><td class=l>{html.escape(geometry)}</td>"
+                    + "".join(cells) + "</tr>")
+    return ("<table><tr><th class=l>friction</th><th class=l>impact</th>" + head + "</tr>" + "".join(rows)
+            + "</table>")
+
+
+def same_law_part(oblique: pd.DataFrame, normal: pd.DataFrame) -> str:
+    """Each peer against the Numba engine running that peer's documented laws, impact by impact, and the peers'
+    groups that are off their closed form where that law is on it (the peer not running its documented law)."""
+    both = same_law(oblique)
+    if both.empty:
+        return ""
+    normal_both = normal_same_law(normal)
+    rows = []
+    for (engine, tangential, geometry), g in both.groupby(["engine", "tangential", "geometry"], sort=False):
+        rows.append(f"<tr><td class=l>{html.escape(engine)}</td><td class=l>{html.escape(tangential)}</td>"
+                    f"<td class=l>{html.escape(geometry)}</td><td>{len(g)}</td><td>{g.law_difference.max():.1e}"
+                    "</td></tr>")
+    for (engine, geometry), g in (normal_both.groupby(["engine", "geometry"], sort=False)
+                                  if not normal_both.empty else []):
+        largest = max(g.contact_time_difference.max(), g.e_difference.max())
+        rows.append(f"<tr><td class=l>{html.escape(engine)}</td><td class=l>normal (t<sub>c</sub>, e)</td>"
+                    f"<td class=l>{html.escape(geometry)}</td><td>{len(g)}</td><td>{largest:.1e}</td></tr>")
+    faults = peer_faults(oblique)
+    verdict = ("<p class=verdict>Not the documented law: " + "; ".join(html.escape(fault_line(f)) for f in faults)
+               + ". These points are named, not counted as off the closed form.</p>" if faults else
+               "<p class=verdict>Every peer runs its documented law wherever that law is on its closed form.</p>")
+    return ("<h3>Each peer against its own documented laws</h3>"
+            "<p>The Numba engine runs each peer's laws as the peer documents them (variants \"liggghts\" and "
+            "\"lammps\"); the peer and that variant on the same impacts: the largest difference of &Psi;<sub>2"
+            "</sub> and &chi;<sub>2</sub> over max(1, |&Psi;<sub>1</sub>|), and of t<sub>c</sub> and e (relative), "
+            f"against like for like's {SAME_LAW_TOLERANCE:g}. A peer off its closed form where the Numba engine "
+            "running its documented law is on it, and apart from that law, does not run that law there.</p>"
+            + verdict
+            + "<table><tr><th class=l>peer</th><th class=l>friction</th><th class=l>impact</th><th>points</th>"
+            "<th>largest difference</th></tr>" + "".join(rows) + "</table>")
+
+
 def section(folder: str | Path | None) -> str:
     """HTML of the Verification section from a `granval verify --out-dir` folder (a note when it is missing)."""
     head = "<h2>Verification</h2>"
@@ -92,12 +150,17 @@ def section(folder: str | Path | None) -> str:
         rows.append(f"<tr><td class=l>{html.escape(engine)}</td><td class=l>{html.escape(variant)}</td>"
                     f"<td class=l>{html.escape(tangential)}</td><td class=l>{html.escape(geometry)}</td>"
                     f"<td>{len(g)}</td><td>{err:.4f}</td><td>{spin:.4f}</td><td>{tol:.3f}</td></tr>")
+    if "engine" not in normal:     # a table written before the engines were named: the Numba engine's
+        normal = normal.assign(engine="numba", variant="paper")
     normal_rows = "".join(
-        f"<tr><td class=l>{r.test}</td><td class=l>{html.escape(r.geometry)}</td><td>{r.e:g}</td>"
+        f"<tr><td class=l>{html.escape(r.engine)} ({html.escape(r.variant)})</td><td class=l>{r.test}</td>"
+        f"<td class=l>{html.escape(r.geometry)}</td><td>{r.e:g}</td>"
         f"<td>{r.e_measured:.5f}</td><td>{r.contact_time:.6e}</td><td>{r.contact_time_closed:.6e}</td>"
-        f"<td>{abs(r.contact_time / r.contact_time_closed - 1):.1e}</td></tr>" for r in normal.itertuples())
+        f"<td>{abs(r.contact_time / r.contact_time_closed - 1):.1e}</td>"
+        f"<td>{normal_tolerance(r.N, r.e, r.variant):.1e}</td></tr>" for r in normal.itertuples())
     n = float(oblique.N.iloc[0])
-    verdict = ("Every impact sits on its closed form within its tolerance." if not bad else
+    named = " (the peers' groups named below aside: not their documented law)" if peer_faults(oblique) else ""
+    verdict = (f"Every impact sits on its closed form within its tolerance{named}." if not bad else
                f"{len(bad)} points are off their closed form: " + "; ".join(html.escape(b) for b in bad[:5]))
     parts = [
         head,
@@ -107,23 +170,28 @@ def section(folder: str | Path | None) -> str:
         "tangential speed, and with initial spin), sphere-wall and sphere-sphere, for the history spring "
         "(&kappa; = 2/7) and static friction, e = 1. &Psi; = &kappa; V<sub>c</sub> / (&mu; V<sub>n</sub>) is the "
         "normalised sliding speed of the contact point, &chi; = &kappa; R&omega; / (&mu; V<sub>n</sub>) the spin. "
-        "Lines: closed forms (di Maio &amp; di Renzo 2004); points: the Numba engine with the paper's and with "
-        "LIGGGHTS' laws, and LIGGGHTS (open markers: test 6, with spin).</p>",
+        "Lines: closed forms (di Maio &amp; di Renzo 2004); points: the Numba engine with the paper's, LIGGGHTS' "
+        "and LAMMPS' laws, LIGGGHTS and LAMMPS (open markers: test 6, with spin).</p>",
         f"<p class=verdict>{verdict}</p>",
+        engines_table(oblique),
+        same_law_part(oblique, normal),
         "<table><tr><th class=l>engine</th><th class=l>laws</th><th class=l>friction</th><th class=l>impact</th>"
         "<th>points</th><th>max |&Psi;<sub>2</sub> error|</th><th>max |&chi;<sub>2</sub> error|</th>"
         f"<th>tolerance (N = {n:g})</th></tr>" + "".join(rows) + "</table>",
-        "<table><tr><th class=l>test</th><th class=l>impact</th><th>e</th><th>e measured</th><th>t<sub>c</sub> (s)"
-        "</th><th>Eq. 17</th><th>relative error</th></tr>" + normal_rows + "</table>",
+        "<table><tr><th class=l>engine (laws)</th><th class=l>test</th><th class=l>impact</th><th>e</th>"
+        "<th>e measured</th><th>t<sub>c</sub> (s)</th><th>Eq. 17</th><th>relative error</th><th>tolerance</th></tr>"
+        + normal_rows + "</table>",
         f"<p class=note>Tolerances from N: 8/N in &Psi; (O(1/N) at the stick-slip kinks), +0.02 for lever arms "
-        f"R &minus; d/2; {normal_tolerance(n):.1e} relative for t<sub>c</sub> and e (3/N&sup2;).</p>",
+        f"R &minus; d/2; {normal_tolerance(n):.1e} relative for t<sub>c</sub> (3/N&sup2;), plus |ln e|/2N for "
+        "the laws whose dashpot sees Verlet's half-step velocity (LIGGGHTS', LAMMPS': the dashpot lags by dt/2 "
+        "and shortens t<sub>c</sub> at first order); e within &minus;ln e (1 + 1/e)/N + 3/N&sup2;.</p>",
     ]
     captions = {"history": "history spring", "static": "static friction (Eq. 16)"}
     for path in sorted(folder.glob("verify-*.png")):
         _, geometry, tangential = path.stem.split("-")
         parts.append(_figure(path, f"{'Sphere-wall' if geometry == 'wall' else 'Sphere-sphere'} impacts, "
                                    f"{captions.get(tangential, tangential)}: Psi2 (left) and the spin change "
-                                   "(right) against Psi1; lines closed form, points both engines."))
+                                   "(right) against Psi1; lines closed form, points every engine."))
     if (folder / "grazing.csv").exists():
         parts.append(grazing_part(folder))
     return "\n".join(parts)

@@ -259,11 +259,27 @@ def test_a_plane_across_a_periodic_axis_is_a_plane_region(tmp_path):
                                        "normal = [1.0, 0.0, 0.0]\n[[walls.plane]]", 1)
     render_scene(parse_scene(text), tmp_path)
     walls = [line for line in (tmp_path / "walls.in").read_text().splitlines() if line and line[0] != "#"]
-    assert walls == ["fix plane_1 free wall/gran ${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} ${mu} 1 "
+    assert walls == ["fix plane_1 free wall/gran ${pair_style_wall} ${k_n} ${k_t} ${gamman_wall} ${gammat_pw} ${mu} 1 "
                      "xplane -0.01 NULL",
                      "region plane_2 plane 0.0 0.0 0.0 0.0 0.0 1.0 side in units box",
-                     "fix plane_2 free wall/gran/region ${pair_style_wall} ${k_n} ${k_t} ${gamman_pw} ${gammat_pw} "
+                     "fix plane_2 free wall/gran/region ${pair_style_wall} ${k_n} ${k_t} ${gamman_wall} ${gammat_pw} "
                      "${mu} 1 region plane_2"]
+
+
+@pytest.mark.parametrize("tangential", ["static", "history"])
+def test_an_elastic_wall(tangential, tmp_path):
+    """Restitution 1: gamman = 0, which LAMMPS' wall fixes divide gammat by (NaN forces); the deck gives the walls
+    WALL_GAMMAN_FLOOR instead, and LAMMPS equals the variant (gamman = 0) per frame. Straight down for history
+    (its wall spring is the radius-scaled one: test_wall_history_spring_fault)."""
+    text = on_floor(tangential=tangential, e=1.0)
+    if tangential == "history":
+        text = text.replace("velocity = [0.4, 0.15, -0.6]", "velocity = [0.0, 0.0, -0.6]")
+        text = text.replace("angular_velocity = [30.0, -20.0, 10.0]", "angular_velocity = [0.0, 0.0, 0.0]")
+    params = render_scene(parse_scene(text), tmp_path / "deck").folder / "params.in"
+    assert "variable gamman_wall index 1e-200" in params.read_text().splitlines()
+    numba, lammps = run_both(text, tmp_path)
+    assert abs(lammps.velocity[-1, 0, 2] - 0.6) < 5e-3      # it bounced elastically (e = 0.8: 0.48)
+    assert_like_for_like(numba, lammps)
 
 
 @pytest.mark.parametrize("scene", [on_floor, on_periodic_floor], ids=["wall-gran", "wall-gran-region"])
