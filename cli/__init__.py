@@ -345,7 +345,7 @@ def _write_failed(out: Path, err: OSError, kept: Path) -> int:
 
 
 def _verify(args) -> int:
-    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, both engines (granval.studies.verify),
+    """Chung & Ooi (2011) tests 1-6 against the linear model's closed forms, every engine (granval.studies.verify),
     and the grazing wall-impact sweep in every engine (granval.studies.grazing: energy gained is named, not failed)."""
     from granval.studies.grazing import RUNS, run_grazing
     from granval.studies.verify import run_verify
@@ -353,7 +353,8 @@ def _verify(args) -> int:
     if args.grazing_only:
         run_grazing(Path(args.out_dir), runs=runs)
         return 0
-    bad = run_verify(Path(args.out_dir), n=args.n, psi_count=args.points, liggghts=not args.numba_only)
+    bad = run_verify(Path(args.out_dir), n=args.n, psi_count=args.points, liggghts=not args.numba_only,
+                     lammps=not args.numba_only)
     run_grazing(Path(args.out_dir), runs=runs)
     for line in bad:
         print(f"granval: off the closed form: {line}", file=sys.stderr)
@@ -599,7 +600,7 @@ def main(argv=None) -> int:
     accuracy.add_argument("--states", default="runs/accuracy/states", help="folder of the cached settled bed")
     accuracy.add_argument("--from-csv", metavar="ACCURACY.csv", help="errors and figure again from a saved study")
     accuracy.set_defaults(func=_accuracy)
-    verify = sub.add_parser("verify", help="Chung & Ooi impact tests 1-6 against the closed forms, both engines")
+    verify = sub.add_parser("verify", help="Chung & Ooi impact tests 1-6 against the closed forms, every engine")
     verify.add_argument("--out-dir", default="reports/build/verify", help="oblique.csv, normal.csv and figures")
     verify.add_argument("--n", type=float, default=50.0, help="steps per contact (default 50)")
     verify.add_argument("--points", type=int, default=9, help="impacts per sweep (default 9)")
