@@ -13,3 +13,9 @@ class Count(event.Listener):
         pass
 event.register("numba:compile", Count())
 """
+
+
+def digest(state) -> str:
+    """SHA-256 of a state's positions, velocities, spins and neighbour list."""
+    import hashlib
+    return hashlib.sha256(b"".join(a.tobytes() for a in (state.x, state.v, state.w, *state.nbr))).hexdigest()

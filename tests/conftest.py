@@ -51,7 +51,8 @@ HEAVY_FIRST = ("appendix-ci", "test_curtain_make.py", "test_scenes_ci_runs.py")
 
 # The slow tier: `make test` runs every test, `make test-fast` (pytest -m "not slow", pyproject's marker) leaves out
 # the tests that build a pipeline through make or run whole scenes: those that use one of these fixtures, every test
-# of these files, and those marked @pytest.mark.slow in their own file.
+# of these files, those named here (FILE::TEST, or FILE::TEST[ID] for one case), and those marked
+# @pytest.mark.slow in their own file.
 SLOW_FIXTURES = {
     None: ("appendix_ci",                        # the ci matrix of the Appendix A pipeline, built through make
            "ci_runs"),                           # every paper scene's ci preset, settled and run in both engines
@@ -64,6 +65,7 @@ SLOW_FILES = (
     "test_liggghts_resume.py",                   # LIGGGHTS runs killed and resumed
     "test_solver_startup.py",                    # kernel sets compiled cold in fresh processes
     "test_bench.py",                             # granval bench --quick in both engines, with a cold compile
+    "test_solver_objectivity.py",                # a quarter turn stepped from Python: 47,000 kernel calls a case
 )
 SLOW_TESTS = (
     "test_pipeline_matrix.py::test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_reported",
@@ -72,13 +74,29 @@ SLOW_TESTS = (
     "test_protocol_rest.py::test_run_time_excludes_the_jit_compile",
     "test_solver_neighbours.py::test_a_first_build_compiles_each_function_once",
     "test_guards_pairs.py::test_the_guard_compiles_no_list_builder",
+    # long runs, in fresh processes or through make
+    "test_plan_cost.py::test_the_plan_is_within_2x_of_a_run_of_4_beads_and_of_10000",   # granval bench and 10,000 beads
+    "test_plan_cost.py::test_make_paper_prints_the_cost_first",                        # make paper-plan
+    "test_plan_cost.py::test_granval_run_says_when_it_runs_far_off_its_plan",          # a run past its first minute
+    "test_solver_conservation.py::test_one_and_two_threads_give_the_same_bits",        # 1,331 beads, two processes
+    "test_solver_springs_parallel.py::test_threaded_springs_are_written_and_the_same_on_one_and_two_threads",
+    "test_robust_stability.py::test_elastic_bouncing_bed_keeps_kinetic_plus_potential_energy",
+    "test_lammps_runner.py::test_two_ranks_under_the_default_launcher",                # LAMMPS under mpiexec
+    "test_robust_damaged.py::test_stats_on_a_damaged_trajectory_is_one_line",          # a run, then granval stats
+    "test_robust_damaged.py::test_a_bed_that_cannot_be_written_is_one_line_and_leaves_nothing",
+    "test_robust_input.py::test_liggghts_failing",                                     # LIGGGHTS runs that fail
+    # one case each stays in the fast tier: the first command, the bad scenes but the one that runs
+    "test_robust_headers.py::test_a_damaged_header_in_a_run_is_one_line_from_every_command[stats-json]",
+    "test_robust_headers.py::test_a_damaged_header_in_a_run_is_one_line_from_every_command[snapshot]",
+    "test_robust_headers.py::test_a_damaged_header_in_a_run_is_one_line_from_every_command[drain]",
+    "test_robust_input.py::test_bad_scenes_through_the_cli_exit_2_with_one_line[mutations5-pass through]",
 )
 
 
 def is_slow(item) -> bool:
     name = item.path.name
     fixtures = SLOW_FIXTURES[None] + SLOW_FIXTURES.get(name, ())
-    return (name in SLOW_FILES or f"{name}::{item.originalname}" in SLOW_TESTS
+    return (name in SLOW_FILES or {f"{name}::{item.originalname}", f"{name}::{item.name}"} & set(SLOW_TESTS)
             or any(f in item.fixturenames for f in fixtures))
 
 
@@ -86,6 +104,11 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if is_slow(item):
             item.add_marker(pytest.mark.slow)
+    files = {item.path.name for item in items}
+    names = {f"{item.path.name}::{n}" for item in items for n in (item.originalname, item.name)}
+    stale = [t for t in SLOW_TESTS if t.split("::")[0] in files and t not in names]
+    if stale:   # a renamed test would otherwise leave the slow tier silently
+        raise pytest.UsageError(f"tests/conftest.py names slow tests that do not exist: {stale}")
     shared = {item.path.name for item in items if "appendix_ci" in item.fixturenames}
     group = {id(item): "appendix-ci" if item.path.name in shared else item.path.name for item in items}
     first = {name: rank for rank, name in enumerate(HEAVY_FIRST)}

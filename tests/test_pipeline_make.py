@@ -12,28 +12,10 @@ from pathlib import Path
 import pytest
 
 from appendix_ci import clean_env
+from tiny_preset import TINY
 
 ROOT = Path(__file__).parent.parent
 
-TINY = """
-[presets.tiny]            # the pipeline test: a few hundred beads in the hopper, a quarter of a second
-contact.normal_stiffness = 2.0e3
-time.steps_per_collision = 20
-time.duration = 0.25
-time.output_interval = 0.011111111111111111
-box.lo = [-0.025, -0.015, 0.0]
-box.hi = [0.025, 0.07, 0.0218]
-hopper.slit = 0.009
-sample.count = 300
-sample.region_hi = [{x_hi}, 0.065, 0.0218]
-drag.lo = [-0.025, 0.05, 0.0]
-drag.hi = [0.025, 0.07, 0.0218]
-drag.terminal_velocity = 0.3
-settle.duration = 0.5       # the cap: these beds come to rest by about 0.27 s
-settle.rest_speed = 0.05
-statistics.y_window = [0.005, 0.03]
-statistics.start = 0.05
-"""
 ROUGH_WALLS = ("rough_wall = [{ point = [-0.025, 0.0257, 0.0], normal = [1.0, 0.0, 0.0], u = [0.0, 1.0, 0.0], "
                "v = [0.0, 0.0, 1.0], u_range = [0.0, 0.04], v_range = [0.0015, 0.0203], diameter = 0.003 }, "
                "{ point = [0.025, 0.0257, 0.0], normal = [-1.0, 0.0, 0.0], u = [0.0, 1.0, 0.0], "

@@ -1,4 +1,6 @@
 """`granval plan`: the particle-steps a run takes (as a real run takes them) and its time from the bench's rates."""
+from pathlib import Path
+
 import pytest
 
 from granval import cli
@@ -8,7 +10,9 @@ from granval.overrides import settling_scene
 from granval.scene import load_scene
 from granval.physics import time_step
 from granval.trajectory import read_trajectory
-from test_pipeline_make import ROOT, TINY
+from tiny_preset import TINY
+
+ROOT = Path(__file__).parent.parent
 
 # the make pipeline test's bed with 100 beads, stopped after 0.05 s of settling (still falling: the settling runs to
 # its cap) and run for 0.03 s: a short real ci-like run whose every step is counted

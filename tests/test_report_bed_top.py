@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from test_comparison_claims import fake_run
+from fake_stats import fake_run
 from granval.reports.appendix_a import bed_line, bed_top, critical_height
 from granval.reports.html import _regime
 

@@ -6,6 +6,7 @@ import random
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -13,7 +14,8 @@ from granval import claim
 from granval.claim import ClaimError, claimed, holder_of, lock_path
 from granval.integrity import written_whole
 from granval.trajectory import read_trajectory
-from test_pipeline_make import ROOT
+
+ROOT = Path(__file__).parent.parent
 
 FORK = multiprocessing.get_context("fork")
 
@@ -40,13 +42,14 @@ def _leave(results):
     os._exit(0)
 
 
-def test_many_racing_claims_are_held_by_one_at_a_time(tmp_path):
-    """200 rounds of 4 processes claiming one name within a few ms of each other: the holds never overlap, every
+@pytest.mark.parametrize("rounds", [20, pytest.param(200, marks=pytest.mark.slow)])   # the fast tier: 20
+def test_many_racing_claims_are_held_by_one_at_a_time(tmp_path, rounds):
+    """Rounds of 4 processes claiming one name within a few ms of each other: the holds never overlap, every
     refusal names a live holder's PID in one line, and nothing is left behind."""
     rng = random.Random(43)
     path = tmp_path / "RUN.h5"
     outcomes = {"held": 0, "refused": 0}
-    for trial in range(200):
+    for trial in range(rounds):
         barrier, results = FORK.Barrier(4), FORK.Queue()
         hold = rng.choice([0.0, 0.001, 0.005, 0.02])
         procs = [FORK.Process(target=_contender, args=(path, None, barrier, rng.uniform(0, 0.01), hold, results))
@@ -68,8 +71,8 @@ def test_many_racing_claims_are_held_by_one_at_a_time(tmp_path):
         outcomes["held"] += len(held)
         outcomes["refused"] += len(refused)
         assert not lock_path(path).exists() and holder_of(path) is None
-    print(f"200 rounds of 4 claimants: {outcomes}")
-    assert outcomes["refused"] > 100 and outcomes["held"] >= 200, outcomes
+    print(f"{rounds} rounds of 4 claimants: {outcomes}")
+    assert outcomes["refused"] > rounds // 2 and outcomes["held"] >= rounds, outcomes
 
 
 def test_a_claim_whose_holder_is_gone_is_taken_over(tmp_path):
@@ -140,14 +143,16 @@ def _granval_run(scene, out, engine, delay):
                              "--engine", engine], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize("engine", ["numba", "liggghts"])
-def test_two_runs_of_one_output_started_together(tmp_path, engine):
+@pytest.mark.parametrize("engine, delays", [
+    ("numba", (0.0, 0.2)),                                                         # the fast tier's two
+    pytest.param("numba", (0.0, 0.0, 0.05, 0.1, 0.2, 0.4), marks=pytest.mark.slow),
+    pytest.param("liggghts", (0.0, 0.2), marks=pytest.mark.slow)])
+def test_two_runs_of_one_output_started_together(tmp_path, engine, delays):
     """`granval run` twice on one --out, the second 0 to 0.4 s after the first (each holds the claim from before the
     scene is read until its file is renamed into place, over a second): every time one run writes a whole,
     readable trajectory and the other is refused in one line naming the holder, and no scratch file is left."""
     scene = four_beads(tmp_path)
     out = tmp_path / "R.h5"
-    delays = [0.0, 0.0, 0.05, 0.1, 0.2, 0.4] if engine == "numba" else [0.0, 0.2]
     for delay in delays:
         for leftover in tmp_path.glob("R.*"):
             leftover.unlink()

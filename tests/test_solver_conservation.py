@@ -9,6 +9,7 @@ from granval.scene import parse_scene
 from granval.solver.engine import build_model, initial_state
 from granval.solver.data import Springs
 from granval.solver.neighbours import list_gaps
+from clusters import cluster
 from scene_text import scene_toml
 
 R = 0.0015
@@ -38,19 +39,6 @@ def test_rk2_gains_energy_as_documented(run_numba, n, low, high):
     traj = run_numba(rattle("rk2", n))
     gain = traj.kinetic_energy[-1] / traj.kinetic_energy[0] - 1
     assert low < gain < high
-
-
-def cluster(variant, tangential, n=60, seed=3, box=None, spacing=2.6):
-    """A dense random cloud of polydisperse beads with random velocities and spins, no gravity."""
-    rng = np.random.default_rng(seed)
-    per_side = int(math.ceil(n ** (1 / 3)))
-    lattice = np.array([(a, b, c) for a in range(per_side) for b in range(per_side) for c in range(per_side)])[:n]
-    pos = 0.0005 + (lattice + 0.5) * spacing * R + rng.uniform(-0.1, 0.1, (n, 3)) * R
-    rad = rng.uniform(0.8, 1.2, n) * R
-    particles = [dict(position=p, velocity=rng.normal(0, 0.3, 3), angular_velocity=rng.normal(0, 100, 3), radius=r)
-                 for p, r in zip(pos, rad)]
-    return scene_toml(particles=particles, variant=variant, tangential=tangential, restitution=0.9, friction=0.3,
-                      box=box, duration=3e-3, output_interval=3e-4)
 
 
 @pytest.mark.parametrize("tangential", ["none", "static", "history"])
@@ -105,7 +93,7 @@ THREADS_SCRIPT = """
 import hashlib, sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from test_solver_conservation import cluster
+from clusters import cluster
 from granval.scene import parse_scene
 from granval.solver.engine import advance, build_model, initial_state
 model = build_model(parse_scene(cluster("paper", "history", n=1331, spacing=2.1)))

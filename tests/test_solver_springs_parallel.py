@@ -15,7 +15,7 @@ import sys
 import numba
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from test_solver_conservation import cluster
+from clusters import cluster
 import granval.solver.engine as engine
 from granval.scene import parse_scene
 from granval.solver.parallel import PARALLEL_FROM, threads_for

@@ -3,7 +3,6 @@ jobs, each job is compiled by one of them, the helper's work is really loaded, n
 are bitwise those of kernels compiled in one process.
 
 The probe is a fresh process with empty kernel and Numba caches, so nothing is loaded from an earlier test."""
-import hashlib
 import json
 import os
 import subprocess
@@ -15,7 +14,7 @@ import numba
 import numpy as np
 import pytest
 
-from compile_count import COUNTING
+from compile_count import COUNTING, digest
 from energy_scenes import discharging_channel
 from granval.scene import parse_scene
 from granval.solver import startup
@@ -29,7 +28,7 @@ from energy_scenes import discharging_channel
 from granval.scene import parse_scene
 from granval.solver import startup
 from granval.solver.engine import advance, build_model, initial_state
-from test_solver_startup import digest
+from compile_count import digest
 out = {}
 for integrator in sys.argv[2:]:
     compiled.clear()
@@ -51,11 +50,6 @@ def helper():
             pytest.fail("CI is set but no compile helper is possible here (needs Linux and two cores, "
                         f"{startup.SWITCH} not 0)")
         pytest.skip("no compile helper here (needs Linux and two cores)")
-
-
-def digest(state) -> str:
-    """SHA-256 of a state's positions, velocities, spins and neighbour list."""
-    return hashlib.sha256(b"".join(a.tobytes() for a in (state.x, state.v, state.w, *state.nbr))).hexdigest()
 
 
 def probe(tmp_path, name, aside, integrators):
