@@ -212,3 +212,19 @@ def test_mdanalysis_and_meshio_read_a_lammps_run(tmp_path):
         t, point_data, _ = series.read_data(series.num_steps - 1)
         assert t == traj.time[-1]
         np.testing.assert_array_equal(point_data["velocity"], traj.velocity[-1])
+
+
+def test_the_bench_closed_bed_runs_in_lammps(tmp_path):
+    """The bench's closed beds (bed-*, size-*: the settling floor y = 0 across the periodic y axis) are no longer
+    left out: the floor is a plane region (fix wall/gran/region), the side and glass walls stay fix wall/gran, and
+    the bench's one-step probe finds nothing to refuse (studies/bench.py: lammps_refuses)."""
+    from granval.overrides import closed, lowest, timed, with_contact
+    from granval.studies import bench
+    scene = timed(closed(lowest(load_scene(bench.BENCH_SCENE), 300)), 5)
+    render_scene(scene, tmp_path)
+    walls = (tmp_path / "walls.in").read_text()
+    assert walls.count("wall/gran/region") == 1 + len(scene.segments)   # the floor and the hopper plates
+    assert "region plane_5 plane 0.0 0.0 0.0 0.0 1.0 0.0 side in units box" in walls
+    assert "yplane" not in walls and walls.count(" xplane ") == 2 and walls.count(" zplane ") == 2
+    for tangential in ("static", "history"):
+        assert bench.lammps_refuses(with_contact(scene, tangential=tangential)) == ""
