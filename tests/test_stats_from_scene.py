@@ -124,17 +124,23 @@ def test_unreadable_runs_beds_and_csvs_are_named_in_one_line(hopper, tmp_path):
 
 
 def test_one_command_line_the_pipeline_steps_are_granval_subcommands(appendix_ci, hopper, tmp_path):  # noqa: F811
-    """`granval stats --json` is the pipeline's statistics step (the same file), every other step is a `granval`
-    subcommand, and the Makefile calls them through `granval`, not through a second command line."""
+    """`granval stats --json` is the pipeline's statistics step (the same file); a run without a box along z is
+    refused in one line (the steps as subcommands: the next test)."""
     import json
 
-    from granval.cli import main
     run = appendix_ci("channel_smooth.r1.numba-static.h5") / "channel_smooth.r1.numba-static.h5"
     granval("stats", run, "--preset", "ci", "--json", tmp_path / "a.json", check=True)
     subprocess.run([sys.executable, "-m", "granval.reports.pipeline", "stats", run, "--preset", "ci", "--out",
                     tmp_path / "b.json"], check=True, capture_output=True)
     a, b = (json.loads((tmp_path / f"{k}.json").read_text()) for k in "ab")
     assert a == b and a["estimates"]
+    one_line_error(granval("stats", hopper[2], "--json", tmp_path / "c.json"), "no box along z")
+
+
+def test_every_pipeline_step_is_a_granval_subcommand_and_the_makefile_calls_granval(tmp_path):
+    """Every step of the pipeline is a `granval` subcommand, and the Makefile calls them through `granval`, not
+    through a second command line; a missing input is one line (no run needed: the fast tier has it)."""
+    from granval.cli import main
     steps = ("figure", "verdicts", "agreement", "report", "pdf", "curtain-stats", "curtain-figure", "curtain-report",
              "soft-stats", "soft-errors", "section43-figure")
     for step in steps:
@@ -145,4 +151,3 @@ def test_one_command_line_the_pipeline_steps_are_granval_subcommands(appendix_ci
     assert "granval.reports.pipeline" not in makefile and "PIPELINE := $(GRANVAL)" in makefile
     one_line_error(granval("figure", "matrix", tmp_path / "missing.json", "--out", tmp_path / "f.png"),
                    "missing.json")
-    one_line_error(granval("stats", hopper[2], "--json", tmp_path / "c.json"), "no box along z")
