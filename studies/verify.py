@@ -487,8 +487,10 @@ def run_verify(out_dir: Path, *, n: float = 50.0, psi_count: int = 9, liggghts: 
     worst = normal.assign(t=(normal.contact_time / normal.contact_time_closed - 1).abs(),
                           e_err=(normal.e_measured / normal.e - 1).abs())
     for (engine, variant), g in worst.groupby(["engine", "variant"], sort=False):
-        say(f"verify: tests 1-3, {engine} ({variant}): largest relative error of t_c {g.t.max():.2e}, of e "
-            f"{g.e_err.max():.2e} (N = {n:g}, tolerance of t_c {normal_tolerance(n):.2e})")
+        at = g.t.idxmax()
+        say(f"verify: tests 1-3, {engine} ({variant}): largest relative error of t_c {g.t.max():.2e} (e = "
+            f"{g.e[at]:g}, tolerance there {normal_tolerance(n, g.e[at], variant):.2e}), of e {g.e_err.max():.2e} "
+            f"(N = {n:g})")
     for (engine, variant), g in same_law(oblique).groupby(["engine", "variant"], sort=False):
         say(f"verify: tests 4-6, {engine} against the Numba engine with its laws: largest difference "
             f"{g.law_difference.max():.2e} (like for like: {SAME_LAW_TOLERANCE:g})")
