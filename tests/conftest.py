@@ -5,7 +5,12 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
+# tests/ mirrors the package's folders (tests/solver/, tests/comparison/, ...); the shared helpers live in tests/
+# itself (scene_text.py, synthetic.py, appendix_ci.py, ...), and a test file may import another's helpers by its
+# module name (each test file's name is unique), wherever it lives
+TESTS = Path(__file__).parent
+sys.path[:0] = [str(TESTS)] + sorted(str(p) for p in TESTS.iterdir()
+                                     if p.is_dir() and p.name not in ("data", "__pycache__"))
 
 from granval.scene import parse_scene  # noqa: E402
 from granval.solver.engine import run_scene  # noqa: E402

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from granval.trajectory import read_trajectory
-from test_robust_resume import bed
+from clusters import bed
 
 DURATION = 0.04
 FIELDS = ("position", "velocity", "angular_velocity", "image")

@@ -14,26 +14,11 @@ import numpy as np
 import pytest
 
 from granval.trajectory import read_trajectory
+from clusters import bed
 from scene_text import scene_toml
 
 R = 0.0015
 FIELDS = ("step", "time", "position", "image", "velocity", "angular_velocity", "kinetic_energy")
-
-
-def bed(duration):
-    """300 frictional beads (history springs) falling onto a floor in a box periodic in x and z: every part of
-    the State is in use (particle and wall springs, image counts, neighbour rebuilds)."""
-    rng = np.random.default_rng(1)
-    side = 10
-    length = side * 2.4 * R
-    particles = []
-    for k in range(300):
-        a, b, c = k % side, (k // side) % side, k // (side * side)
-        particles.append(dict(position=((a + 0.5) * 2.4 * R, 1.2 * R + c * 2.4 * R, (b + 0.5) * 2.4 * R),
-                              velocity=rng.normal(0, 0.2, 3), radius=R * rng.uniform(0.85, 1.0)))
-    return scene_toml(particles=particles, planes=[((0, 0, 0), (0, 1, 0))],
-                      box=((0, 0, 0), (length, 1.0, length), (True, False, True)), gravity=(0, -9.81, 0),
-                      restitution=0.7, friction=0.3, tangential="history", duration=duration, output_interval=1e-3)
 
 
 DURATION = 0.08  # about 2 s of stepping at 16 M particle-steps/s, 80 frames
