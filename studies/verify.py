@@ -288,8 +288,8 @@ def contact_times(geometry: str, e: float, n: float, variant: str = "paper",
 
 def normal_rows(n: float = 50.0, restitutions=(1.0, 0.9, 0.7, 0.5, 0.3), engines=("numba",)) -> list[dict]:
     """Tests 1-3: normal impacts sphere-sphere and sphere-wall, elastic and damped: the Numba engine with the
-    paper's laws, and with LAMMPS' beside LAMMPS itself where it runs."""
-    runs = [("numba", "paper")] + [r for r in RUNS if "lammps" in engines and r[1] == "lammps"]
+    paper's laws, and with each peer's beside that peer where it runs."""
+    runs = [("numba", "paper")] + [r for r in RUNS if r[1] != "paper" and r[1] in engines]
     rows = []
     for engine, variant in runs:
         for geometry in ("pair", "wall"):
