@@ -67,6 +67,19 @@ def test_liggghts_on_the_same_impacts(liggghts):
         assert np.abs(psi2 - v.psi2_closed(psi1, "history")).max() < v.tolerance(50.0, "liggghts", "liggghts"), psi2
 
 
+def test_liggghts_normal_impacts_are_its_laws(liggghts):
+    """Tests 1-3 in LIGGGHTS: t_c and e those of the Numba engine with LIGGGHTS' laws, inside the suite's tolerances
+    (t_c's with the half-step dashpot's |ln e|/2N: beyond 3/N^2 at e = 0.5)."""
+    rows = pd.DataFrame(v.normal_rows(50.0, restitutions=(1.0, 0.5), engines=("numba", "liggghts")))
+    assert set(zip(rows.engine, rows.variant)) == {("numba", "paper"), ("numba", "liggghts"), ("liggghts", "liggghts")}
+    peers = v.normal_same_law(rows)
+    assert len(peers) == 4
+    assert peers.contact_time_difference.max() <= 1e-12 and peers.e_difference.max() <= 1e-12
+    assert v.check(pd.DataFrame(columns=["N"]), rows) == []
+    damped = rows[(rows.engine == "liggghts") & (rows.e == 0.5)]
+    assert (np.abs(damped.contact_time / damped.contact_time_closed - 1) > 3.0 / 50.0 ** 2).all()
+
+
 def test_cli_writes_curves_and_figures(tmp_path):
     from granval.cli import main
     assert main(["verify", "--out-dir", str(tmp_path), "--points", "3", "--numba-only"]) == 0
