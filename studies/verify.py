@@ -415,8 +415,8 @@ def check(oblique: pd.DataFrame, normal: pd.DataFrame) -> list[str]:
                                          ("e", r.e_measured, r.e, restitution_tolerance(r.N, r.e))):
             if abs(value / closed - 1.0) > tol:
                 engine = f" {r.engine} ({r.variant})" if hasattr(r, "engine") else ""
-                bad.append(f"test {r.test} {r.geometry}{engine} e = {r.e}: {name} = {value:.6g}, closed form {closed:.6g} "
-                           f"(relative tolerance {tol:.3g})")
+                bad.append(f"test {r.test} {r.geometry}{engine} e = {r.e}: {name} = {value:.6g}, closed form "
+                           f"{closed:.6g} (relative tolerance {tol:.3g})")
     return bad
 
 
