@@ -212,12 +212,16 @@ def _setting(info: dict) -> tuple[float, float]:
 
 def _references(groups: dict, resolved: tuple[float, float] | None) -> dict[tuple[str, str], tuple[str, str]]:
     """(case, tangential) -> the (case, tag) of its resolved reference: Numba's run at `resolved` (k_n, N) with that
-    friction model; a case's other models (LIGGGHTS', law variants) are judged against it too."""
-    out = {}
+    friction model, velocity Verlet's where an RK2 run shares the setting (the scenes' integrator; RK2 is a point
+    judged against it); a case's other models (LIGGGHTS', law variants) are judged against it too."""
+    candidates = []
     for (case, tag), runs in groups.items():
-        engine, tangential, _ = _model(tag, runs[0]["info"])
+        engine, tangential, integrator = _model(tag, runs[0]["info"])
         if engine == "numba" and "law" not in tag and (resolved is None or _setting(runs[0]["info"]) == resolved):
-            out.setdefault((case, tangential), (case, tag))
+            candidates.append((integrator != "verlet", case, tangential, tag))
+    out = {}
+    for _, case, tangential, tag in sorted(candidates, key=lambda c: c[0]):    # stable: Verlet's first
+        out.setdefault((case, tangential), (case, tag))
     return out
 
 
@@ -322,7 +326,8 @@ def ladder_rows(reference: dict, runs: list[dict], level: float = LEVEL) -> list
             group = [s for s in [reference, *runs] if parse_name_tag(s["run"]) == key]
             i = group[0]["info"]
             out[key] = dict(run=group[0]["run"], reference=r["role"] == "reference" and key == first, tag=r["tag"],
-                            engine=r["engine"], tangential=r["tangential"], judged_against=r["reference"],
+                            engine=r["engine"], tangential=r["tangential"], integrator=r["integrator"],
+                            judged_against=r["reference"],
                             replicas=r["replicas"], k_n=r["normal_stiffness"], N=r["steps_per_collision"],
                             angle=i.get("angle"), free_particles=i.get("free_particles"), steps=i.get("steps"),
                             dt=i.get("dt"), run_seconds=float(np.mean([float(s["info"].get("run_seconds") or np.nan)

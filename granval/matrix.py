@@ -5,8 +5,8 @@ the make rules that run them, and the pairs Appendix A compares.
 `Matrix.expand(preset)` gives a preset's beds, runs and the statistics each figure reads; `make_rules` writes them
 as the makefile the Makefile includes (`granval matrix make --preset P`). The names are fixed (other tools read
 them): runs/<preset>/<case>.r<K>.<tag>.h5, the case `<scene>[-a<angle>][-d<depth>]`, the tag
-`<engine>-<tangential>[-liggghtslaw|-lammpslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]` (matrix.toml's
-header). A preset may run some tags in fewer cases and replicas (`[appendix_a.restricted.<preset>]`: CI's budget).
+`<engine>-<tangential>[-liggghtslaw|-lammpslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>][-rk2]`
+(matrix.toml's header). A preset may run some tags in fewer cases and replicas (`[appendix_a.restricted.<preset>]`: CI's budget).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from granval.schema import TANGENTIAL_MODELS, VARIANTS, Key, SceneError, Table, check_keys, fail
+from granval.schema import INTEGRATORS, TANGENTIAL_MODELS, VARIANTS, Key, SceneError, Table, check_keys, fail
 
 MATRIX_FILE = Path(__file__).with_name("matrix.toml")
 MATRIX_VARIABLE = "GRANVAL_MATRIX"    # another matrix file, for the pipeline's steps (the Makefile's MATRIX_FILE)
@@ -30,6 +30,9 @@ OPTIONS = {"mu": "--friction", "e": "--restitution", "kn": "--stiffness", "N": "
            "t": "--duration"}
 LAWS = {f"{v}law": v for v in VARIANTS if v != "paper"}   # a tag's word for a law variant: liggghtslaw, ...
 SWEPT = {"friction": "mu", "restitution": "e"}     # a sweep's parameter -> its tag word's prefix
+# a tag's word for an integrator other than the scene's Verlet: Numba's alone (LIGGGHTS' and LAMMPS' fix nve/sphere
+# is Verlet; `granval run` refuses rk2 for them, and so does a tag)
+INTEGRATOR_WORDS = {i: i for i in INTEGRATORS if i != "verlet"}   # rk2
 SUFFIXES = (".stats.json", ".curtain.json", ".exit.json", ".settled.h5", ".h5")
 
 # kinds of value (beside schema.py's): text, a scene's file name, a tag, lists of these or of numbers
@@ -160,9 +163,11 @@ class Tag:
 
 
 def parse_tag(text, where: str = "tag") -> Tag:
-    """`text` read as <engine>-<tangential>[-liggghtslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>]."""
+    """`text` read as <engine>-<tangential>[-liggghtslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>][-rk2];
+    rk2 (`--integrator rk2`) in a Numba tag only."""
     if not isinstance(text, str):
-        fail(where, "tag", text, "a string <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>|-kn<K_N>|-N<N>|-t<T>]")
+        fail(where, "tag", text, "a string <engine>-<tangential>[-liggghtslaw][-mu<MU>|-e<E>|-kn<K_N>|-N<N>|-t<T>]"
+             "[-rk2]")
     words = text.split("-")
     if len(words) < 2 or words[0] not in ENGINES:
         fail(where, "tag", text, "a tag starting with an engine: " + ", ".join(ENGINES))
@@ -173,11 +178,16 @@ def parse_tag(text, where: str = "tag") -> Tag:
         match = re.fullmatch(f"(mu|e|kn|N|t)({NUMERAL})", word)
         if word in LAWS:
             options += ["--variant", LAWS[word]]
+        elif word in INTEGRATOR_WORDS:
+            if words[0] != "numba":
+                fail(where, "tag", text, f"{word} in a numba tag only ({words[0]} steps with fix nve/sphere, "
+                     "velocity Verlet)")
+            options += ["--integrator", INTEGRATOR_WORDS[word]]
         elif match:
             options += [OPTIONS[match.group(1)], match.group(2)]
         else:
-            fail(where, "tag", text, f"words among {', '.join(LAWS)}, {', '.join(p + '<number>' for p in OPTIONS)} "
-                 f"(not {word!r})")
+            fail(where, "tag", text, f"words among {', '.join(LAWS)}, {', '.join(INTEGRATOR_WORDS)}, "
+                 f"{', '.join(p + '<number>' for p in OPTIONS)} (not {word!r})")
     return Tag(text, words[0], words[1], tuple(options))
 
 

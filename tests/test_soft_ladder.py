@@ -212,7 +212,13 @@ def test_the_fig10_ladder_runs_both_models_on_the_tall_bed_with_replicas_and_lig
             for kn in ("1e5", "3e4", "1e4", "5e3", "2e3"):
                 assert f"tall/channel_smooth-a60.r{k}.numba-{model}-kn{kn}-N15" in names
         assert f"tall/channel_smooth-a60.r{k}.liggghts-history-kn2e3-N15" in names
-    assert len(names) == 2 * 14
+        # the paper's integrator (RK2) for the static model at the reference's k_n and at the softest
+        for kn in ("1e5", "2e3"):
+            assert f"tall/channel_smooth-a60.r{k}.numba-static-kn{kn}-N15-rk2" in names
+    assert len(names) == 2 * 16
+    rk2 = x.runs["tall/channel_smooth-a60.r1.numba-static-kn2e3-N15-rk2"].command()
+    assert rk2[rk2.index("--integrator") + 1] == "rk2" and rk2[rk2.index("--engine") + 1] == "numba"
+    assert "--integrator" not in x.runs["tall/channel_smooth-a60.r1.numba-static-kn2e3-N15"].command()
     run = x.runs["tall/channel_smooth-a60.r2.liggghts-history-kn2e3-N15"]
     cmd = run.command()
     assert cmd[:4] == ["granval", "run", "scenes/channel_smooth.toml", "--preset"] and cmd[4] == "tall"
@@ -236,9 +242,12 @@ def test_the_softened_presets_are_priced_in_flows_window_and_made_into_the_table
     for scene in ("channel_smooth", "channel_rough"):
         for k in (1, 2):
             for tag in ("numba-static-kn1e5-N50", "numba-history-kn1e5-N50", "numba-static", "numba-history",
-                        "numba-static-kn1e4-N30", "numba-history-kn1e5-N15"):
+                        "numba-static-kn1e4-N30", "numba-history-kn1e5-N15", "numba-static-rk2"):
                 assert f"flow/{scene}.r{k}.{tag}.stats.json" in stats
-    assert len(stats) == 2 * 2 * 14
+    assert len(stats) == 2 * 2 * 15
+    rk2 = x.runs["flow/channel_rough.r1.numba-static-rk2"].command()     # flow's own (k_n, N), the paper's integrator
+    assert rk2[rk2.index("--integrator") + 1] == "rk2" and "--stiffness" not in rk2
+    assert "numba-static-rk2" not in x.softening_prices                   # a ladder point, no published preset
     ref = x.runs["flow/channel_rough.r2.numba-history-kn1e5-N50"].command()
     for flag, value in (("--preset", "flow"), ("--tangential", "history"), ("--stiffness", "1e5"),
                         ("--steps-per-collision", "50"), ("--engine", "numba")):

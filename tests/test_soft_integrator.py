@@ -1,0 +1,99 @@
+"""Integrator points in the softening study (issue 39: each point a (k_n, N, integrator, friction model)): the run
+matrix's tag word rk2 (`--integrator rk2`, Numba only), an RK2 run judged as its own setting against velocity
+Verlet's resolved reference of its friction model, kept apart in resolved-n.csv and in Fig. 10's table."""
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from granval import matrix
+from granval.comparison.resolved import margin_percents, resolved_n
+from granval.comparison.soft import cheapest_within, ladder_rows, softening_rows
+from granval.schema import SceneError
+
+from test_soft_ladder import channel_run, exit_run
+
+DT50 = 1e-6                     # the synthetic runs' dt at N = 50; dt = tau / N, so N = 15 steps 50/15 as long
+DT15 = DT50 * 50 / 15
+
+
+def rk2(run):
+    run["info"]["integrator"] = "rk2"
+    return run
+
+
+def test_the_tag_word_rk2_is_the_runs_integrator_in_numba_tags_only():
+    tag = matrix.parse_tag("numba-static-kn1e5-N15-rk2")
+    assert tag.options == ("--stiffness", "1e5", "--steps-per-collision", "15", "--integrator", "rk2")
+    assert "--integrator" not in matrix.parse_tag("numba-static-kn1e5-N15").options
+    for engine in ("liggghts", "lammps"):
+        with pytest.raises(SceneError, match=f"tag = '{engine}-history-kn2e3-N15-rk2'.*numba tag only"):
+            matrix.parse_tag(f"{engine}-history-kn2e3-N15-rk2")
+    with pytest.raises(SceneError, match="rk2.*not 'rk4'"):
+        matrix.parse_tag("numba-static-rk4")
+
+
+def test_the_matrix_loader_refuses_an_external_engines_rk2_tag_in_one_line_naming_it(tmp_path):
+    text = matrix.MATRIX_FILE.read_text()
+    old = '"liggghts-history-kn2e3-N15", "numba-history-liggghtslaw-kn2e3-N15",'
+    assert old in text
+    bad = tmp_path / "matrix.toml"
+    bad.write_text(text.replace(old, '"liggghts-history-kn2e3-N15-rk2", "numba-history-liggghtslaw-kn2e3-N15",', 1))
+    with pytest.raises(SceneError) as err:
+        matrix.load(bad)
+    said = str(err.value)
+    assert said.startswith(str(bad)) and "\n" not in said
+    assert re.search(r"\[soft\.presets\.quick\] runs\[\d+\]: tag = 'liggghts-history-kn2e3-N15-rk2'", said), said
+    # the file as shipped loads, and its RK2 runs are Numba's
+    runs = [r for p in ("ci", "flow", "quick") for r in matrix.load().expand(p).runs.values()
+            if "--integrator" in r.tag.options]
+    assert runs and {r.tag.engine for r in runs} == {"numba"}
+    assert not [r for r in matrix.load().expand("ci").runs.values() if "--integrator" in r.tag.options]
+
+
+def test_an_rk2_point_is_judged_against_verlets_reference_and_kept_apart():
+    # the RK2 run at the resolved setting comes first: still Verlet's run is the reference
+    runs = [rk2(channel_run("numba-static-kn1e5-N50-rk2", k, 1.001)) for k in (1, 2)]
+    runs += [channel_run("numba-static-kn1e5-N50", k) for k in (1, 2)]
+    runs += [channel_run("numba-static-kn1e5-N15", k, 1.08, n=15, dt=DT15) for k in (1, 2)]
+    runs += [rk2(channel_run("numba-static-kn1e5-N15-rk2", k, 1.04, n=15, dt=DT15)) for k in (1, 2)]
+    rows = softening_rows(runs)
+    by = {(r["tag"], r["quantity"]): r for r in rows}
+    assert by[("numba-static-kn1e5-N50", "beta")]["role"] == "reference"
+    for tag, integrator, error in (("numba-static-kn1e5-N50-rk2", "rk2", 0.1), ("numba-static-kn1e5-N15", "verlet", 8.0),
+                                   ("numba-static-kn1e5-N15-rk2", "rk2", 4.0)):
+        r = by[(tag, "beta")]
+        assert (r["role"], r["integrator"], r["reference"]) == ("ladder", integrator, "numba-static-kn1e5-N50")
+        assert r["error_percent"] == pytest.approx(error, abs=1e-9)
+    # the cheapest setting within 5 % names the integrator: RK2 at N = 15 (4 %), not Verlet at N = 15 (8 %), nor
+    # RK2 at N = 50 (within, but 50/15 the particle-steps)
+    best = cheapest_within(rows, cost="particle_steps_per_simulated_s")
+    assert [(b["tag"], b["integrator"], b["steps_per_collision"]) for b in best] == \
+        [("numba-static-kn1e5-N15-rk2", "rk2", 15.0)]
+    # resolved-n: two models, Verlet's and RK2's, each with its own N
+    resolved = resolved_n(rows, margin_percents(None))
+    beta = {r["model"]: r for r in resolved if r["quantity"] == "beta"}
+    assert set(beta) == {"static", "static rk2"}
+    assert beta["static"]["steps_per_collision"] == "not reached"       # 8 % > 5 % at the only N tried
+    assert beta["static rk2"]["steps_per_collision"] == 15.0 and beta["static rk2"]["tried"] == "15 50"
+
+
+def test_without_a_verlet_run_at_the_resolved_setting_the_rk2_run_is_the_reference():
+    runs = [rk2(channel_run("numba-static-kn1e5-N50-rk2", k)) for k in (1, 2)]
+    runs += [channel_run("numba-static-kn1e5-N15", k, 1.08, n=15, dt=DT15) for k in (1, 2)]
+    rows = softening_rows(runs)
+    assert {r["reference"] for r in rows} == {"numba-static-kn1e5-N50-rk2"}
+
+
+def test_fig10s_table_carries_each_tags_integrator():
+    ref = exit_run("numba-static-kn1e5-N50", 1)
+    runs = [exit_run("numba-static-kn1e5-N50", 2), exit_run("numba-static-kn1e5-N15", 1, 1.1, n=15),
+            exit_run("numba-static-kn1e5-N15", 2, 1.1, n=15)]
+    runs += [rk2(exit_run("numba-static-kn1e5-N15-rk2", k, 1.05, n=15)) for k in (1, 2)]
+    rows = {r["tag"]: r for r in ladder_rows(ref, runs)}
+    assert rows["numba-static-kn1e5-N50"]["reference"]
+    assert rows["numba-static-kn1e5-N15"]["integrator"] == "verlet"
+    r = rows["numba-static-kn1e5-N15-rk2"]
+    assert (r["integrator"], r["judged_against"]) == ("rk2", "numba-static-kn1e5-N50")
+    assert r["beta_error"] == pytest.approx(5.0, abs=1e-9)
