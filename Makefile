@@ -56,7 +56,7 @@ TEST_WORKERS ?= 2
 test: install install-liggghts install-report-tools
 	$(VENV_PYTHON) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
-# the fast tier: every test but those marked slow (the ones that build a pipeline through make; pyproject.toml)
+# the fast tier: every test but those marked slow (the pipelines through make and the long runs: tests/conftest.py)
 test-fast: install install-liggghts install-report-tools
 	$(VENV_PYTHON) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m "not slow"
 
