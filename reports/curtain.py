@@ -316,7 +316,22 @@ def _model_of(r) -> str:
     engine = str(r.get("engine", "numba") or "numba")
     tangential = str(r.get("tangential", "static") or "static")
     law = ", LIGGGHTS' law" if "law" in str(r.get("tag", "")) else ""
-    return f"{'LIGGGHTS' if engine == 'liggghts' else 'Numba'}, {tangential}{law}"
+    rk2 = ", RK2" if _integrator_of(r) == "rk2" else ""
+    return f"{'LIGGGHTS' if engine == 'liggghts' else 'Numba'}, {tangential}{law}{rk2}"
+
+
+def _integrator_of(r) -> str:
+    """A tag's integrator: the row's `integrator` where the table has one, else its tag's word (granval/matrix.py's
+    rk2), else the scenes' velocity Verlet."""
+    value = r.get("integrator")
+    if isinstance(value, str) and value:
+        return value
+    return "rk2" if "rk2" in str(r.get("tag", "")).split("-") else "verlet"
+
+
+def _rk2(runs: pd.DataFrame) -> pd.Series:
+    """Which rows ran the paper's RK2 instead of the scenes' Verlet."""
+    return runs.apply(lambda r: _integrator_of(r) == "rk2", axis=1) if len(runs) else pd.Series(False, index=runs.index)
 
 
 def _runs_of(table: pd.DataFrame) -> pd.DataFrame:
@@ -328,10 +343,12 @@ def _runs_of(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def _paper_model(runs: pd.DataFrame) -> pd.DataFrame:
-    """The runs of the paper's code and model (Numba, static Eq. 16, the paper's law), where the table says."""
+    """The runs of the paper's code and model (Numba, static Eq. 16, the paper's law), where the table says, with
+    the scenes' integrator (Verlet, which the curtain runs with); the RK2 points are `_rk2_points`."""
     if "tangential" not in runs:
         return runs
-    return runs[(runs["engine"] == "numba") & (runs["tangential"] == "static") & ~runs["tag"].str.contains("law")]
+    return runs[(runs["engine"] == "numba") & (runs["tangential"] == "static") & ~runs["tag"].str.contains("law")
+                & ~_rk2(runs)]
 
 
 def _versus(measured_lo: float, measured_hi: float, paper: float) -> str:
@@ -371,7 +388,7 @@ def soft_findings(table: pd.DataFrame | None, drain: dict | None = None) -> str:
              f"{100 * PAPER_SOFT['beta_exit_softest']:.0f} %."]
     if "tangential" in runs:
         stiff = runs[(runs["engine"] == "numba") & ~runs["tag"].str.contains("law") & (runs["k_n"] == ref["k_n"])
-                     & (runs["N"] < ref["N"])]
+                     & (runs["N"] < ref["N"]) & ~_rk2(runs)]
         s, h = stiff[stiff["tangential"] == "static"], stiff[stiff["tangential"] == "history"]
         if len(s) and len(h):
             s, h = s.iloc[0], h.iloc[0]
@@ -383,6 +400,7 @@ def soft_findings(table: pd.DataFrame | None, drain: dict | None = None) -> str:
             lines.append(f"At the reference's k<sub>n</sub> with N = {s['N']:g} (the time step alone) the static "
                          f"model's m-dot is off by {_err(s, q)} %, the history model's by {_err(h, q)} %: {judged} "
                          "(the two models side by side below).")
+    lines += rk2_sentences(runs)
     lines.append(critical_height_sentence(table, drain))
     lig = runs[runs["engine"] == "liggghts"] if "engine" in runs else runs.iloc[:0]
     if len(lig):
@@ -399,6 +417,31 @@ def soft_findings(table: pd.DataFrame | None, drain: dict | None = None) -> str:
         lines.append(f"This preset's reference is not the paper's (k<sub>n</sub> = 10<sup>5</sup> N/m, N = 50): its "
                      "numbers check the code path and the sign of the effect, not the paper's magnitudes.")
     return "<p>" + " ".join(lines) + "</p>"
+
+
+def rk2_sentences(runs: pd.DataFrame) -> list[str]:
+    """Each RK2 point (the paper's integrator, Section 2.3) beside the Verlet run of the same engine, model, k_n and
+    N, both against the Verlet reference: whether the integrator moves the error, m-dot's difference in units of
+    its standard error (beyond 1.645: one-sided 5 %)."""
+    if "tangential" not in runs or not len(runs):
+        return []
+    rk2, verlet = runs[_rk2(runs)], runs[~_rk2(runs)]
+    out = []
+    for _, r in rk2.sort_values("k_n", ascending=False).iterrows():
+        same = verlet[(verlet["engine"] == r["engine"]) & (verlet["tangential"] == r["tangential"])
+                      & (verlet["k_n"] == r["k_n"]) & (verlet["N"] == r["N"])
+                      & (verlet["tag"].str.contains("law") == ("law" in str(r["tag"])))]
+        said = (f"With the paper's integrator, RK2 (Section 2.3; these runs step with Verlet), the {r['tangential']} "
+                f"model at k<sub>n</sub> = {r['k_n']:g} N/m, N = {r['N']:g} is off by m-dot {_err(r, 'mass_flow_rate')} %, "
+                f"&lang;v&rang; {_err(r, 'v_mean')} %, &beta; {_err(r, 'beta')} %")
+        if len(same):
+            v, q = same.iloc[0], "mass_flow_rate"
+            d, sd = abs(r[q + "_error"]) - abs(v[q + "_error"]), np.hypot(r[q + "_error_se"], v[q + "_error_se"])
+            judged = ("RK2's m-dot error is the smaller" if d < -1.645 * sd else "RK2's m-dot error is the larger"
+                      if d > 1.645 * sd else "the integrator does not move m-dot's error beyond the noise")
+            said += f", against Verlet's m-dot {_err(v, q)} % at the same point: {judged}"
+        out.append(said + ".")
+    return out
 
 
 def _measured_critical(drain: dict | None, angle: float) -> tuple[float, str]:
@@ -487,7 +530,7 @@ def resolution_table(table: pd.DataFrame) -> str:
     runs = _runs_of(table)
     if "tangential" not in runs:
         return ""
-    numba = runs[(runs["engine"] == "numba") & ~runs["tag"].str.contains("law")]
+    numba = runs[(runs["engine"] == "numba") & ~runs["tag"].str.contains("law") & ~_rk2(runs)]
     pairs = []
     for (k_n, n), group in numba.groupby(["k_n", "N"], sort=False):
         s, h = group[group["tangential"] == "static"], group[group["tangential"] == "history"]

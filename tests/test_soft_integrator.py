@@ -97,3 +97,45 @@ def test_fig10s_table_carries_each_tags_integrator():
     r = rows["numba-static-kn1e5-N15-rk2"]
     assert (r["integrator"], r["judged_against"]) == ("rk2", "numba-static-kn1e5-N50")
     assert r["beta_error"] == pytest.approx(5.0, abs=1e-9)
+
+
+@pytest.fixture()
+def rk2_table(tmp_path):
+    """The quick Fig. 10 ladder's shape with its RK2 points: static at k_n = 1e5 and 2e3, N = 15."""
+    from granval.reports.pipeline import read_soft_table, soft_table
+    ref = exit_run("numba-static-kn1e5-N50", 1)
+    runs = [exit_run("numba-static-kn1e5-N50", 2), exit_run("numba-history-kn1e5-N50", 1, 1.05),
+            exit_run("numba-history-kn1e5-N50", 2, 1.05)]
+    for k in (1, 2):
+        runs += [exit_run("numba-static-kn1e5-N15", k, 1.08, n=15),
+                 exit_run("numba-history-kn1e5-N15", k, 1.05 * 1.01, n=15),
+                 exit_run("numba-static-kn2e3-N15", k, 1.15, k_n=2e3, n=15),
+                 exit_run("numba-history-kn2e3-N15", k, 1.05 * 1.12, k_n=2e3, n=15),
+                 rk2(exit_run("numba-static-kn1e5-N15-rk2", k, 1.04, n=15)),
+                 rk2(exit_run("numba-static-kn2e3-N15-rk2", k, 1.145, k_n=2e3, n=15))]
+    path = tmp_path / "soft-errors.csv"
+    soft_table(ref, runs).to_csv(path, index=False)
+    return read_soft_table(path)
+
+
+def test_the_fig10_section_sets_each_rk2_point_beside_verlets_and_keeps_it_out_of_the_papers_series(rk2_table):
+    from granval.comparison.soft import free_fall_scale
+    from granval.reports.curtain import resolution_table, scaled_section, soft_findings, soft_section
+    text = soft_findings(rk2_table)
+    # the softest point and the time step alone are Verlet's (the scenes' integrator, the curtain's too)
+    assert "m-dot +15.0 %" in text and "the static model's m-dot is off by +8.0 &plusmn;" in text
+    # each RK2 point against Verlet's at the same (k_n, N): 4 % against 8 % is smaller beyond the noise (se ~1.4 %);
+    # at the softest the two differ by 0.5 % (inside the noise)
+    at_stiff = next(s for s in text.split("With the paper's integrator")[1:] if "100000 N/m" in s)
+    at_soft = next(s for s in text.split("With the paper's integrator")[1:] if "2000 N/m" in s)
+    assert "m-dot +4.0 &plusmn;" in at_stiff and "Verlet's m-dot +8.0 &plusmn;" in at_stiff
+    assert "RK2's m-dot error is the smaller" in at_stiff
+    assert "does not move m-dot's error beyond the noise" in at_soft
+    # the models side by side hold Verlet's rows alone: at 1e5, static +8 against history +1
+    assert "+7.0 points" in resolution_table(rk2_table)
+    assert "Numba, static, RK2" in soft_section(rk2_table)
+    # Fig. 11 scales by the softest Verlet run's errors (+15 %), not an RK2 run's
+    from test_curtain_soft_report import curtain_stats
+    measured, rk2_s = (100 * 0.43 * float(free_fall_scale(0.0381, 0.3, e, e)) for e in (0.15, 0.145))
+    assert f"{measured:.1f}" != f"{rk2_s:.1f}"
+    assert f"becomes <b>{measured:.1f} %</b>" in scaled_section(curtain_stats(), rk2_table)
