@@ -10,9 +10,10 @@ from granval.physics import rest_frames
 from granval.scene import Scene, SceneError
 
 
-# A bed whose fastest bead is slower than this many rest_speeds is quenched: no bead is falling freely any more,
-# and what is left is a rattler rocking in its cage (rolling, or its undamped tangential springs) for ever.
-QUENCH_BELOW = 10.0
+# A bed whose fastest bead has stayed slower than this many rest_speeds for the rest test's frames is quenched: no
+# bead is falling or sliding into place any more (one that slides from rest gains g dt ~ 0.1 m/s in a frame), and
+# what is left is a rattler rocking in its cage (rolling, or on its undamped tangential springs) for ever.
+QUENCH_BELOW = 3.0
 
 
 class MovingBed(SceneError):
@@ -22,9 +23,9 @@ class MovingBed(SceneError):
 def settle(scene: Scene, *, progress: bool = False) -> dict:
     """Run the settling stage with the Numba engine until the bed is at rest, at most [settle] duration (the cap).
 
-    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames. A frame above
-    rest_speed but below QUENCH_BELOW rest_speeds sets every free bead's velocity and spin to zero, and the watch
-    starts again: a bed that stays still from rest is at rest, whatever mode (a bead rolling in a pocket, a sticking
+    At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames. After as many
+    frames below QUENCH_BELOW rest_speeds, the last of them above rest_speed, every free bead's velocity and spin is
+    set to zero, and the watch starts again: a bed that stays still from rest is at rest, whatever mode (a bead rolling in a pocket, a sticking
     spring without damping) would otherwise keep one bead moving for ever. The springs keep their stretch.
     """
     from granval.solver.engine import advance, build_model, check_finite, initial_state
@@ -32,7 +33,7 @@ def settle(scene: Scene, *, progress: bool = False) -> dict:
     state = initial_state(model)
     ts = model.timestep
     free = ~model.fixed
-    needed, quiet, quenches = rest_frames(scene), 0, 0
+    needed, quiet, calm, quenches = rest_frames(scene), 0, 0, 0
     max_speed = float("inf")
     bar = None
     if progress:
@@ -45,13 +46,15 @@ def settle(scene: Scene, *, progress: bool = False) -> dict:
             bar.update(1)
         max_speed = float(np.sqrt((state.v[free] ** 2).sum(axis=1)).max())
         quiet = quiet + 1 if max_speed < scene.settle.rest_speed else 0
+        calm = calm + 1 if max_speed < QUENCH_BELOW * scene.settle.rest_speed else 0
         if quiet >= needed:
             break
-        if quiet == 0 and max_speed < QUENCH_BELOW * scene.settle.rest_speed:
+        if quiet == 0 and calm >= needed:
             state.v[free] = 0.0
             if model.effects.rotation:
                 state.w[free] = 0.0
             quenches += 1
+            calm = 0
     if bar is not None:
         bar.close()
     w = state.w if model.effects.rotation else np.zeros_like(state.v)

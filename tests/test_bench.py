@@ -13,12 +13,12 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
     for column in ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s"):
         assert column in rows[0]
     assert {r["engine"] for r in rows} == {"numba", "liggghts", "lammps"}
-    # LAMMPS beside LIGGGHTS on every scene it can run (quick: one process each); the closed beds' settling floor
-    # lies across the periodic axis, which LAMMPS' fix wall/gran refuses (studies/bench.py: lammps_refuses)
+    # LAMMPS beside LIGGGHTS on every scene (quick: one process each); the closed beds' settling floor, across the
+    # periodic axis, is a plane region with fix wall/gran/region (fix wall/gran would refuse it)
     for scene in ("bed-static", "bed-frictionless", "channel-history", "size-1k"):
         peers = {(r["engine"], r["workers"]) for r in rows if r["scene"] == scene}
         assert ("liggghts", "1") in peers, (scene, peers)
-        assert (("lammps", "1") in peers) == scene.startswith("channel-"), (scene, peers)
+        assert ("lammps", "1") in peers, (scene, peers)
     assert {"bed-static", "bed-frictionless", "channel-history", "size-1k", "compile-warm",
             "profile:bed-static:pairs", "profile:bed-static:body_and_walls", "profile:bed-static:pair_ns_per_entry",
             "profile:bed-static:pair_ns_per_contact"} <= {r["scene"] for r in rows}

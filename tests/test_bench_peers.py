@@ -51,12 +51,24 @@ def test_a_scene_lammps_cannot_express_is_left_out_with_its_reason():
     assert why.startswith("segment at [0.0, 0.05, 0.0]"), why
 
 
-def test_a_scene_lammps_refuses_at_its_start_is_left_out_with_its_error_line():
-    """The deck renders a floor across a periodic axis (a closed bed's) as fix wall/gran, which LAMMPS refuses when
-    it starts: the bench names that ERROR line and leaves LAMMPS out of the scene."""
+def test_a_floor_across_a_periodic_axis_runs(tmp_path):
+    """A closed bed's floor lies across the periodic axis: the deck has it as a plane region with
+    fix wall/gran/region (fix wall/gran refuses a wall in a periodic dimension), so the probe finds nothing."""
     from granval.scene import parse_scene
     box = "[box]\nlo = [-0.01, -0.02, -0.01]\nhi = [0.03, 0.03, 0.03]\nperiodic = [false, true, false]\n"
     text = tiny(8).text.replace("[[walls.plane]]", box + "[[walls.plane]]", 1)
-    assert bench.lammps_refuses(parse_scene(text, "periodic-floor.toml")) == \
-        "ERROR: Cannot use wall in periodic dimension (src/src/GRANULAR/fix_wall_gran.cpp:227)"
+    assert bench.lammps_refuses(parse_scene(text, "periodic-floor.toml")) == ""
 
+
+def test_a_scene_lammps_stops_at_its_start_is_left_out_with_its_error_line(monkeypatch):
+    """The probe's reason is LAMMPS' ERROR line out of the runner's message (a run that stops at its start)."""
+    from granval.lammps_inputs import runner
+    from granval.lammps_inputs.render import LammpsError
+
+    def stops(*args, **kwargs):
+        raise LammpsError("LAMMPS failed (exit 1) in /tmp/x:\nLAMMPS (22 Jul 2025 - Update 4)\n"
+                          "ERROR: Cannot use wall in periodic dimension (src/src/GRANULAR/fix_wall_gran.cpp:227)\n"
+                          "Last command: fix plane_1 free wall/gran hooke ...")
+    monkeypatch.setattr(runner, "run_lammps", stops)
+    assert bench.lammps_refuses(tiny(8)) == \
+        "ERROR: Cannot use wall in periodic dimension (src/src/GRANULAR/fix_wall_gran.cpp:227)"
