@@ -16,7 +16,9 @@ carries (its preset, side walls, slit, periodic depth, [statistics] start):
 - the mass flow rate through the slit plane (`flow.mass_flow_rate`), also per unit depth, with what sets it: the
   passages per bead in the window and the share of the beads in the bed (`inventory`). Where the bed vanishes the
   periodic loop starves the slit and m-dot is the beads' mass over the time of one loop (free fall and the drag
-  zone), not the hopper's discharge: it then cannot depend on k_n.
+  zone), not the hopper's discharge: it then cannot depend on k_n;
+- the bed's height above the slit over the averaging window (`bed_height`), to set beside the critical height
+  `granval drain` measures on the same hopper (scenes/curtain_drain.toml; Section 4.1: H >= 71.2 mm = 4 (2W)).
 
 Width: the full width at half maximum (FWHM) of beta(x), each half-maximum crossing interpolated linearly between
 bin centres, walking outwards from the highest bin. Edge width: the same at EDGE_FRACTION (1/10) of the peak, the
@@ -50,6 +52,7 @@ MIN_PAIRS = 10           # fewer 30 fps frame pairs in the window: the velocitie
 GAUSSIAN_FWHM = 2.0 * np.sqrt(2.0 * np.log(2.0))   # FWHM / sigma of a Gaussian
 EDGE_FRACTION = 0.1      # the edge width: full width at this fraction of the peak (2.15 sigma each side: 4.29 sigma)
 BED_SPEED = 0.1          # m/s: without a drag zone, a bead above the slit slower than half this is in the bed
+BED_LAYER = 1.0          # D: the layers of the bed's volume-fraction profile above the slit (surface.py's LAYER)
 WHOLE_ROW = 1.0 - 1e-6   # a row lower than this fraction of the tallest is cut by the box: partial
 
 
@@ -190,6 +193,44 @@ def inventory(traj: Trajectory, slit_y: float, t_start: float, crossings: int, s
                 bed_share=float(share.mean()), bed_share_min=float(share.min()), bed_speed=float(slow))
 
 
+def open_width(height, *, half_width: float, slit: float, angle: float) -> np.ndarray:
+    """The hopper's width (m) at `height` above the slit: between the plates, slit + 2 h / tan(alpha) (alpha from
+    the horizontal, [hopper] angle), and the side walls' 2W above the plates' top, h = (W - slit / 2) tan(alpha)."""
+    h = np.maximum(np.asarray(height, float), 0.0)
+    return np.minimum(2.0 * half_width, slit + 2.0 * h / np.tan(np.radians(angle)))
+
+
+def bed_height(y, volume, *, slit_y: float, y_top: float, diameter: float, half_width: float, slit: float,
+               angle: float, depth: float) -> dict:
+    """The bed's surface above the slit in frames y (F, n) of the free beads' centres (sphere volumes (n,)): per
+    frame the height where the volume fraction in layers BED_LAYER D thick from the slit up to `y_top` (the beads'
+    volume over the layer's open volume, `open_width` times `depth`), going up from the slit, first falls below half
+    the bed's bulk value (the densest layer of the profile averaged over the frames that hold a bed), interpolated
+    between layer centres (comparison/surface.py's `layer_fractions`, `surface_heights`). A frame whose lowest
+    layer, just above the slit, is below half the bulk has no bed: height 0 (`empty_frames` counts them; a flowing
+    bed's throat is as dense as its bulk to within Beverloo's empty annulus). Heights in m above the slit: the mean,
+    the lowest and the highest frame's, with the frames and the bulk fraction."""
+    from granval.comparison.surface import HALF, layer_fractions, surface_heights
+    thickness = BED_LAYER * diameter
+    edges = slit_y + thickness * np.arange(int(np.ceil((y_top - slit_y) / thickness)) + 1)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    layer_volume = open_width(centres - slit_y, half_width=half_width, slit=slit, angle=angle) * depth * thickness
+    fractions = layer_fractions(np.asarray(y, float), np.asarray(volume, float), edges, layer_volume)
+    if not len(fractions):
+        return dict(height=np.nan, height_low=np.nan, height_high=np.nan, frames=0, empty_frames=0,
+                    bulk_fraction=np.nan, layer=thickness, half=HALF)
+    bulk = float(fractions.mean(axis=0).max())
+    if bulk > 0:           # the bulk of the frames that hold a bed: a bed drained in some frames dilutes no other's
+        held = fractions[:, 0] >= HALF * bulk
+        bulk = float(fractions[held].mean(axis=0).max()) if held.any() else bulk
+    empty = fractions[:, 0] < HALF * bulk if bulk > 0 else np.ones(len(fractions), bool)
+    heights = np.where(empty, slit_y, surface_heights(fractions, centres, bulk)) - slit_y
+    found = np.isfinite(heights)          # a bed reaching the top of the layers has no surface below it
+    pick = (lambda f: float(f(heights[found]))) if found.any() else (lambda f: np.nan)
+    return dict(height=pick(np.mean), height_low=pick(np.min), height_high=pick(np.max), frames=int(found.sum()),
+                empty_frames=int(empty.sum()), bulk_fraction=bulk, layer=thickness, half=HALF)
+
+
 def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dict:
     """Section 4's quantities of one curtain run as a JSON-ready dict (grid, rows, heights, flow, scale)."""
     scene = scene_of_run(traj.attrs)
@@ -210,9 +251,14 @@ def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dic
     heights, source = heights_of(rows, slit_y)
     flow = mass_flow_rate(traj, slit_y, t_start=s.t_start, n_blocks=blocks)
     depth = grid.attrs["depth"]
+    free = ~np.asarray(traj.fixed, bool)
+    frames = np.flatnonzero(np.asarray(traj.time) >= s.t_start - 1e-9 * max(1.0, float(traj.time[-1])))
+    bed = bed_height(traj.position[frames][:, free, 1], 4.0 / 3.0 * np.pi * traj.radius[free] ** 3, slit_y=slit_y,
+                     y_top=float(traj.box_hi[1]), diameter=grid.attrs["D"], half_width=scene.hopper.half_width,
+                     slit=scene.hopper.slit, angle=scene.hopper.angle, depth=depth)
     return dict(
         grid=grid.to_dict(orient="list"), grid_attrs={k: float(v) for k, v in grid.attrs.items()},
-        rows=rows.to_dict(orient="list"), heights=heights, heights_from=source,
+        rows=rows.to_dict(orient="list"), heights=heights, heights_from=source, bed=bed,
         flow=dict(rate=flow.rate, err=flow.err, per_depth=flow.rate / depth, per_depth_err=flow.err / depth,
                   crossings=flow.crossings, duration=flow.duration,
                   **inventory(traj, slit_y, s.t_start, flow.crossings,
