@@ -268,6 +268,8 @@ def _drain(args) -> int:
             result.history.to_csv(partial, index=False, float_format="%.9g")
         summary = drain_summary(result, band=band, paper_rate=paper, angle=scene.hopper.angle, run=str(run),
                                 scene_name=Path(str(traj.attrs.get("scene_path") or run.stem.split(".")[0])).stem)
+        # the hopper drained, so that a report sets its H_c only beside a bed in the same hopper
+        summary.update(half_width=scene.hopper.half_width, slit=scene.hopper.slit)
         with written_whole(folder / f"{run.stem}.drain.json") as partial:
             Path(partial).write_text(json.dumps(summary, indent=1) + "\n")
         drain_figure(result, band=band, paper_rate=paper,
