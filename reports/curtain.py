@@ -42,6 +42,7 @@ CAPTIONS = {
 }
 PAPER_SOFT = dict(mass_flow_rate=1.0, beta=0.38, v_mean=0.27, beta_exit_softest=0.60)   # Section 4.3
 PAPER_CRITICAL_HEIGHT = 0.2    # m: above it the paper's m-dot no longer depends on the bed height (Section 3.2)
+FEED_HEIGHTS = 4.0             # Section 4.1: the curtain's feed bed H >= 4 (2W) (71.2 mm), from the channel's H_c
 
 
 def _row_at(stats: dict, paper_y: float) -> dict | None:
@@ -188,6 +189,64 @@ def _scale_note(stats: dict) -> str:
     return ("The small presets shrink the hopper and the curtain below it, keeping the beads, their stiffness and N; "
             "their numbers show the code path and the trends (beta falling and the curtain thinning as it falls), "
             "not the paper's values.")
+
+
+def _curtain_critical(drain: dict | None, stats: dict) -> tuple[float, str]:
+    """(H_c in m or nan, what to say of it): the critical height `granval drain` measured on the curtain's hopper
+    drained without recycling (RUN.drain.json of scenes/curtain_drain.toml), where it drained this run's hopper
+    (alpha, 2W and slit), else nan and why not."""
+    s = stats["scale"]
+    if drain is None:
+        return np.nan, ("not measured (no draining-hopper result for this hopper: make curtain-drain PRESET=slab "
+                        "runs scenes/curtain_drain.toml and granval drain measures it)")
+    same = [(key, name, unit) for key, name, unit in (("angle", "&alpha;", 1.0), ("half_width", "W", MM),
+                                                       ("slit", "the slit", MM))]
+    if any(key not in drain for key, _, _ in same):
+        return np.nan, ("not measured for this hopper (the drain result given records no "
+                        + ", ".join(name for key, name, _ in same if key not in drain) + ")")
+    differ = [f"{name} {float(drain[key]) * unit:g} against {float(s[key]) * unit:g}" for key, name, unit in same
+              if abs(float(drain[key]) - float(s[key])) > 1e-6 * max(1.0, abs(float(s[key])))]
+    if differ:
+        return np.nan, "not measured for this hopper (the drained one differs: " + "; ".join(differ) + ")"
+    h = float(drain["critical_height"])
+    scene = f"scenes/{drain['scene']}.toml" if drain.get("scene") else "the draining hopper"
+    return h, (f"{h * MM:.1f} mm, measured by granval drain on this hopper drained without recycling ({scene}; its "
+               f"bed drained from {float(drain['tallest_bed_height']) * MM:.1f} mm, so it places H<sub>c</sub> only "
+               "below that; "
+               f"plateau {float(drain['plateau_rate']):.4g} kg/s)")
+
+
+def bed_section(stats: dict, drain: dict | None = None) -> str:
+    """The bed above the plates over the averaging window (comparison/curtain.py `bed_height`) beside the critical
+    height of this hopper (`drain`: RUN.drain.json of scenes/curtain_drain.toml, or "not measured") and the paper's
+    feed height H >= 4 (2W) (Section 4.1): a bed above H_c is one whose discharge no longer depends on its height."""
+    bed, s = stats.get("bed"), stats["scale"]
+    h_c, said = _curtain_critical(drain, stats)
+    feed = FEED_HEIGHTS * 2 * s["half_width"]
+    if not bed or not np.isfinite(bed.get("height_low", np.nan)):
+        return ("<p class=note>The run's statistics record no bed height (make curtain-stats writes it); the "
+                f"critical height of this hopper is {said}.</p>")
+    low, mean, high = (float(bed[k]) for k in ("height_low", "height", "height_high"))
+    versus = ("" if not np.isfinite(h_c) else
+              (" above" if low > h_c else " <b>not above</b>") + f" the H<sub>c</sub> measured for this hopper and")
+    empty = (f" In {bed['empty_frames']} of its {bed['frames']} frames the hopper held no bed (height 0)."
+             if bed.get("empty_frames") else "")
+    rows = [["bed surface above the slit, lowest frame of the window", _num(low * MM, "{:.1f}")],
+            ["bed surface above the slit, mean over the window", _num(mean * MM, "{:.1f}")],
+            ["bed surface above the slit, highest frame", _num(high * MM, "{:.1f}")],
+            [f"critical height H<sub>c</sub> of this hopper at &alpha; = {s['angle']:g} deg (granval drain)",
+             _num(h_c * MM, "{:.1f}") if np.isfinite(h_c) else "not measured"],
+            [f"the paper's feed bed, H &ge; 4 (2W) (Section 4.1; {FEED_HEIGHTS * 2 * PAPER_RUN['half_width'] * MM:.1f} "
+             "mm for its hopper)", _num(feed * MM, "{:.1f}")]]
+    return (f"<p>Over the averaging window the bed stood {low * MM:.1f} to {high * MM:.1f} mm above the slit (mean "
+            f"{mean * MM:.1f} mm),{versus} " + ("above" if low > feed else "<b>not above</b>")
+            + f" the paper's H &ge; 4 (2W) = {feed * MM:.1f} mm for this hopper. The critical height of this hopper "
+            f"is {said}.{empty}</p>" + _table(["height", "mm"], rows)
+            + "<p class=note>Bed height: where the beads' volume fraction, in layers one D thick over the hopper's "
+            "open width (between the plates, then the side walls), going up from the slit first falls below half "
+            f"the bed's bulk value ({100 * float(bed['bulk_fraction']):.0f} %). granval drain's bed height is the "
+            "0.99 quantile of the bead tops above the slit, which reads a bed's top at or above that surface: a bed "
+            "found above H<sub>c</sub> here is above it on the drain's measure too.</p>")
 
 
 def cost(stats: dict) -> str:
@@ -432,8 +491,8 @@ def rk2_sentences(runs: pd.DataFrame) -> list[str]:
                       & (verlet["k_n"] == r["k_n"]) & (verlet["N"] == r["N"])
                       & (verlet["tag"].str.contains("law") == ("law" in str(r["tag"])))]
         said = (f"With the paper's integrator, RK2 (Section 2.3; these runs step with Verlet), the {r['tangential']} "
-                f"model at k<sub>n</sub> = {r['k_n']:g} N/m, N = {r['N']:g} is off by m-dot {_err(r, 'mass_flow_rate')} %, "
-                f"&lang;v&rang; {_err(r, 'v_mean')} %, &beta; {_err(r, 'beta')} %")
+                f"model at k<sub>n</sub> = {r['k_n']:g} N/m, N = {r['N']:g} is off by m-dot "
+                f"{_err(r, 'mass_flow_rate')} %, &lang;v&rang; {_err(r, 'v_mean')} %, &beta; {_err(r, 'beta')} %")
         if len(same):
             v, q = same.iloc[0], "mass_flow_rate"
             d, sd = abs(r[q + "_error"]) - abs(v[q + "_error"]), np.hypot(r[q + "_error_se"], v[q + "_error_se"])
@@ -660,9 +719,11 @@ def scaled_section(stats: dict, table: pd.DataFrame | None) -> str:
 
 def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, kn_study: list | None = None,
                          soft: pd.DataFrame | None = None, drain: dict | None = None,
-                         resolved: pd.DataFrame | None = None) -> Path:
+                         resolved: pd.DataFrame | None = None, curtain_drain: dict | None = None) -> Path:
     """The report; `drain`: RUN.drain.json of the draining hopper at Fig. 10's alpha (its critical height beside
-    the ladder's bed; "not measured" without it), `resolved`: the softening study's resolved-n.csv."""
+    the ladder's bed; "not measured" without it), `resolved`: the softening study's resolved-n.csv,
+    `curtain_drain`: RUN.drain.json of the curtain's hopper drained (scenes/curtain_drain.toml), its H_c beside
+    the curtain's bed."""
     figures = [Path(f) for f in figures]
     st, flow = stats["setting"], stats["flow"]
     rate = "the paper's 30 frames/s" if abs(st["frame_rate"] - 30.0) < 1e-6 else \
@@ -696,6 +757,7 @@ def write_curtain_report(out: Path, *, preset: str, stats: dict, figures: list, 
         "<h2>Preset and scale</h2>",
         f"<p>Preset <b>{_esc(preset)}</b> against the paper's run (Sections 4.1-4.2). " + _scale_note(stats) + "</p>",
         scale_table(stats),
+        "<h2>The bed and the critical height</h2>", bed_section(stats, curtain_drain),
         "<h2>Cost</h2>", cost(stats),
         "<h2>Volume fraction (Fig. 6)</h2>", *[_figure(f, CAPTIONS["curtain-fig6"]) for f in figures
                                               if f.stem.startswith("curtain-fig6")],

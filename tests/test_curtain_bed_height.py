@@ -113,3 +113,61 @@ def test_a_curtain_runs_statistics_carry_its_bed_height(tmp_path):
     # 0.55 below the edge at 51 D, nothing above: half the bulk lies halfway between the layer centres, at the edge
     assert stats["bed"]["height"] == pytest.approx(51 * d, abs=0.05 * d)
     assert stats["bed"]["frames"] == len(time) and stats["bed"]["bulk_fraction"] == pytest.approx(0.55, rel=0.1)
+
+
+SLAB = dict(half_width=0.0089, slit=0.0032, angle=60.0)        # scenes/curtain.toml [presets.slab]'s hopper
+
+
+def curtain_drain(critical=0.035, **hopper):
+    """RUN.drain.json of scenes/curtain_drain.toml as `granval drain` writes it."""
+    return dict(run="runs/slab/curtain_drain.numba.h5", scene="curtain_drain", critical_height=critical,
+                tallest_bed_height=0.077, lowest_bed_height=0.02, plateau_rate=4.1e-4, **dict(SLAB, **hopper))
+
+
+def slab_stats(low=0.060, mean=0.075, high=0.088, empty=0):
+    return dict(scale=dict(SLAB), bed=dict(height=mean, height_low=low, height_high=high, frames=32,
+                                           empty_frames=empty, bulk_fraction=0.6, layer=115.5e-6, half=0.5))
+
+
+def test_the_report_sets_the_curtains_bed_beside_the_h_c_drained_from_the_same_hopper():
+    from granval.reports.curtain import bed_section
+    text = bed_section(slab_stats(), curtain_drain())
+    assert "bed stood 60.0 to 88.0 mm above the slit (mean 75.0 mm), above the H<sub>c</sub> measured" in text
+    assert "35.0 mm, measured by granval drain on this hopper" in text and "drained from 77.0 mm" in text
+    # 60 mm is below the paper's 4 (2W) = 71.2 mm for this hopper
+    assert "<b>not above</b> the paper's H &ge; 4 (2W) = 71.2 mm" in text
+    low = bed_section(slab_stats(low=0.030), curtain_drain())
+    assert "<b>not above</b> the H<sub>c</sub> measured for this hopper" in low
+    assert "In 3 of its 32 frames the hopper held no bed" in bed_section(slab_stats(empty=3), curtain_drain())
+
+
+def test_without_a_drain_of_this_hopper_the_h_c_reads_not_measured():
+    from granval.reports.curtain import bed_section
+    for drain, why in ((None, "not measured (no draining-hopper result for this hopper"),
+                       (curtain_drain(half_width=0.003), "the drained one differs: W 3 against 8.9"),
+                       (curtain_drain(angle=49.4), "&alpha; 49.4 against 60"),
+                       ({k: v for k, v in curtain_drain().items() if k not in ("half_width", "slit")},
+                        "records no W, the slit")):
+        text = bed_section(slab_stats(), drain)
+        assert why in text and ">not measured<" in text and "measured for this hopper and" not in text
+    assert "record no bed height" in bed_section(dict(scale=dict(SLAB)), curtain_drain())
+
+
+def test_granval_drain_records_the_hopper_it_drained(tmp_path):
+    import json
+    from granval.cli import main
+    from granval.scenes import scene_path
+    from synthetic import write_motion
+    # a column of beads sinking through the slit plane at a rate that falls below 0.15 m (test_curtain_critical_height)
+    r, t = 1.5e-3, np.arange(241) / 30.0
+    h = 0.4 - 0.05 * t
+    y0 = np.arange(2e-3, 0.4 + 1e-12, 2e-3) - r
+    pos = np.zeros((len(t), len(y0), 3))
+    pos[..., 1] = y0[None, :] - (0.4 - h)[:, None]
+    run = write_motion(tmp_path / "hopper_drain.numba.h5", t, pos, radius=np.full(len(y0), r),
+                       attrs=dict(scene=scene_path("hopper_drain.toml").read_text(), preset=""))
+    assert main(["drain", str(run)]) == 0
+    result = json.loads((tmp_path / "hopper_drain.numba.drain.json").read_text())
+    from granval.scene import load_scene
+    hopper = load_scene(scene_path("hopper_drain.toml"), None).hopper
+    assert (result["half_width"], result["slit"], result["angle"]) == (hopper.half_width, hopper.slit, hopper.angle)
