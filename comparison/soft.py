@@ -198,12 +198,13 @@ def _groups(runs: list[dict]) -> dict[tuple[str, str], list[dict]]:
 
 
 def _model(tag: str, info: dict) -> tuple[str, str, str]:
-    """(engine, tangential, integrator) of a run."""
+    """(engine, tangential, integrator) of a run: the integrator it records, else its tag's (rk2), else Verlet."""
     from granval.matrix import parse_tag
     t = parse_tag(tag) if tag else None
     engine = t.engine if t else str(info.get("engine", ""))
     tangential = t.tangential if t else str(info.get("tangential", ""))
-    return engine, tangential, str(info.get("integrator") or "verlet")
+    asked = dict(zip(t.options[::2], t.options[1::2])).get("--integrator") if t else None
+    return engine, tangential, str(info.get("integrator") or asked or "verlet")
 
 
 def _setting(info: dict) -> tuple[float, float]:

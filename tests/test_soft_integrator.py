@@ -86,6 +86,16 @@ def test_without_a_verlet_run_at_the_resolved_setting_the_rk2_run_is_the_referen
     assert {r["reference"] for r in rows} == {"numba-static-kn1e5-N50-rk2"}
 
 
+def test_a_run_that_records_no_integrator_takes_its_tags():
+    runs = [channel_run("numba-static-kn1e5-N50", k) for k in (1, 2)]
+    runs += [channel_run("numba-static-kn1e5-N15-rk2", k, 1.04, n=15, dt=DT15) for k in (1, 2)]
+    for r in runs[2:]:
+        del r["info"]["integrator"]          # statistics written before runs recorded it
+    rows = {r["tag"]: r for r in softening_rows(runs)}
+    assert rows["numba-static-kn1e5-N15-rk2"]["integrator"] == "rk2"
+    assert rows["numba-static-kn1e5-N50"]["integrator"] == "verlet"
+
+
 def test_fig10s_table_carries_each_tags_integrator():
     ref = exit_run("numba-static-kn1e5-N50", 1)
     runs = [exit_run("numba-static-kn1e5-N50", 2), exit_run("numba-static-kn1e5-N15", 1, 1.1, n=15),
