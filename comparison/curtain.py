@@ -253,7 +253,7 @@ def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dic
     depth = grid.attrs["depth"]
     free = ~np.asarray(traj.fixed, bool)
     frames = np.flatnonzero(np.asarray(traj.time) >= s.t_start - 1e-9 * max(1.0, float(traj.time[-1])))
-    bed = bed_height(traj.position[frames][:, free, 1], 4.0 / 3.0 * np.pi * traj.radius[free] ** 3, slit_y=slit_y,
+    bed = bed_height(traj.position[frames, :, 1][:, free], 4.0 / 3.0 * np.pi * traj.radius[free] ** 3, slit_y=slit_y,
                      y_top=float(traj.box_hi[1]), diameter=grid.attrs["D"], half_width=scene.hopper.half_width,
                      slit=scene.hopper.slit, angle=scene.hopper.angle, depth=depth)
     return dict(
