@@ -6,7 +6,8 @@ the make rules that run them, and the pairs Appendix A compares.
 as the makefile the Makefile includes (`granval matrix make --preset P`). The names are fixed (other tools read
 them): runs/<preset>/<case>.r<K>.<tag>.h5, the case `<scene>[-a<angle>][-d<depth>]`, the tag
 `<engine>-<tangential>[-liggghtslaw|-lammpslaw][-mu<MU>][-e<E>][-kn<K_N>][-N<N>][-t<DURATION>][-rk2]`
-(matrix.toml's header). A preset may run some tags in fewer cases and replicas (`[appendix_a.restricted.<preset>]`: CI's budget).
+(matrix.toml's header). A preset may run some tags in fewer cases and replicas
+(`[appendix_a.restricted.<preset>]`: CI's budget).
 """
 from __future__ import annotations
 
