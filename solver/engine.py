@@ -229,7 +229,8 @@ def advance(model: Model, state: State, n_steps: int):
                 break
             rebuild(m, state)
             state.rebuilds += 1
-            drifted = m.effects.integrator == 0  # Verlet's step goes on from its forces, Heun's begins
+            # Verlet's step goes on from its forces, Heun's begins, and so does Verlet's under LIGGGHTS' rebuild
+            drifted = m.effects.integrator == 0 and not m.kernels.LATE
     state.step += n_steps
 
 

@@ -59,7 +59,12 @@ MIRROR = HISTORY
 # the old spring (measured against LIGGGHTS: docs/liggghts.md). The "liggghts" laws do the same under Verlet, and
 # rebuild when LIGGGHTS does (a particle moved half the skin). The other laws zero a spring as its contact ends.
 STALE = VARIANT == LIGGGHTS and HISTORY and not RK2
-REBUILD_AT = 0.5 if STALE else 0.45   # of the skin: the displacement that makes a rebuild due
+# of the skin: the displacement that makes a rebuild due. LIGGGHTS tests it on the positions a step ends with and
+# rebuilds the list there, before the next step's drift (`advance`, LATE; measured on the flow bed: its rebuilds
+# come at those steps, each from the positions of the step before). With springs kept across partings the
+# rebuild's step shows in the forces; the other laws see no difference, and rebuild after the drift
+REBUILD_AT = 0.5 if STALE else 0.45
+LATE = STALE
 
 
 # budget: dissipated energy (cumulative), dissipation rate of the last force evaluation, elastic energy at it
@@ -726,7 +731,7 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
             field, law, skin, scratch, budget, drifted=False):
     """Advance up to n_steps; returns (the steps done, whether the list is due for a rebuild). A step that finds a
     particle moved REBUILD_AT skin since the list was built stops the call: Verlet's after its kick and drift (they
-    are done, its forces are not), Heun's before it begins. The caller rebuilds the list (`engine.rebuild`) and
+    are done, its forces are not; LATE: before it begins, as LIGGGHTS), Heun's before it begins. The caller rebuilds the list (`engine.rebuild`) and
     calls again, with `drifted` for Verlet, whose first step then goes on from its forces. Done here, the rebuild
     would link the whole list builder into this function, which compiles last and on one core at a cold start.
 
@@ -754,17 +759,26 @@ def advance(n_steps, dt, x, v, w, image, force, torque, bodies, nbr, x_built, wa
         chosen_moved = math.sqrt(max_displacement_squared(x, x_built, bodies.fixed, field.box_len))
         contacts = nearer(contacts, gap, held, chosen_moved, NEAR_ROOM * skin)
     done, due = n_steps, False
+    # LATE: the displacement of the positions the last step ended with (at the call's start: the state's)
+    before = max_displacement_squared(x, x_built, bodies.fixed, field.box_len) if LATE else 0.0
     for step in range(n_steps):
         if not RK2:
+            if LATE and before > trigger:
+                # LIGGGHTS' rebuild: from the positions the step before ended with, before this step's drift (its
+                # last half kick done first), the springs of pairs that did not touch there dropped
+                if step > 0:
+                    half_kick(v, w, force, torque, bodies, 0.5 * dt)
+                drop_parted(nbr[2], held)
+                done, due = step, True
+                break
             # a step's last half kick is done by the next step's first pass (one pass over the particles, one
             # start of the threads fewer), the last step's here
             if step > 0 or not drifted:
                 worst = kick_drift(dt, x, v, w, image, force, torque, bodies, field, x_built, v_eval, w_eval,
                                    step > 0)
-                if worst > trigger:
+                before = worst
+                if worst > trigger and not LATE:
                     done, due = step, True
-                    if STALE:
-                        drop_parted(nbr[2], held)
                     break
                 moved = math.sqrt(worst)
                 if filtering and 2.0 * moved + NEAR_MARGIN * skin >= contacts.reach:
