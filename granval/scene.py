@@ -199,7 +199,7 @@ class Sections:
     statistics: Statistics | None
 
 
-# each table's dataclass: its fields are the table's keys (tests/test_scene_schema.py checks they agree)
+# each table's dataclass: its fields are the table's keys (tests/granval/test_scene_schema.py checks they agree)
 DATACLASSES = {"material": Material, "contact": Contact, "time": Time, "walls.plane": Plane,
                "walls.segment": Segment, "box": Box, "drag": DragZone, "sample": Sample, "rough_wall": RoughWall,
                "hopper": Hopper, "settle": Settle, "statistics": Statistics}

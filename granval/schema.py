@@ -2,7 +2,7 @@
 
 The tables are the one place a key is declared. They drive the validation (`read`: a bad value is one SceneError
 naming the table, the key, the value and what is allowed), the defaults, the dataclasses of granval/scene.py (whose
-fields are a table's keys; tests/test_scene_schema.py checks they agree) and the key tables of scenes/README.md
+fields are a table's keys; tests/granval/test_scene_schema.py checks they agree) and the key tables of scenes/README.md
 (`python -m granval.schema` writes them between its markers; `--check` says whether they are current). A rule
 between keys that no single range can state (edges not parallel, a count the region can hold) is checked where the
 scene is built (granval/scene.py) and written here as the key's `rule`, so the README shows it. docs/scene-schema.md

@@ -117,7 +117,7 @@ def compute_forces(x, v, w, v_dash, w_dash, bodies, contacts, walls, springs, la
     block, Verlet's kernels write the earlier row's spring only; `mirror_springs` writes the later row's copy.
     """
     # the springs go to the passes as plain arrays: written through a namedtuple inside the threaded (prange)
-    # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/test_solver_springs_parallel.py)
+    # loop, Numba 0.6x lost the writes and every spring stayed zero (tests/solver/test_solver_springs_parallel.py)
     pair_in, pair_out, pair_slip, wall_in, wall_out, wall_slip, pair_held = springs
     radius, mass, index, box_len = bodies.radius, bodies.mass, contacts.index, field.box_len
     # a fixed partner is told by its zero inverse mass: loading the boolean `fixed` keeps the loop scalar

@@ -206,7 +206,7 @@ def step_jobs(model, state, first_list, force_call) -> list:
     candidates and the blocks' tested entries, then Verlet's passes (the fused kick and drift first), the
     entries its overlap test reads and the springs' marks, or Heun's displacement test; last the gaps of the
     list's entries (`neighbours.list_gaps`). A type that differs from the real call's only costs that function's
-    compile in this process (tests/test_solver_startup.py counts them)."""
+    compile in this process (tests/solver/test_solver_startup.py counts them)."""
     k, s, nbr = model.kernels, state, empty_list(len(state.x))
     jobs = [force_call, first_list]
     if model.effects.integrator == 1:  # RK2 (Heun)

@@ -1,4 +1,4 @@
-"""Tiny scenes for the energy budget (tests/test_solver_energy_budget.py): a settling bed, a discharging channel
+"""Tiny scenes for the energy budget (tests/solver/test_solver_energy_budget.py): a settling bed, a discharging channel
 recycled through a periodic axis with a drag zone, and a flow over a rough wall of fixed beads.
 
 All three switch on the same effects (plane walls, segments, fixed beads, periodic axes, drag, gravity), so each

@@ -44,3 +44,23 @@ def test_the_readme_and_the_performance_note_stay_short():
     assert "make main" in readme and "make test" in readme and "reports/published/appendix-a-flow.html" in readme
     assert len((ROOT / "docs/performance.md").read_text().splitlines()) <= 200
     assert "make main" in (ROOT / "Makefile").read_text().splitlines()[0]   # the Makefile names the same main job
+
+
+PACKAGE_FOLDERS = ("granval", "scenes", "solver", "liggghts_inputs", "lammps_inputs", "protocol", "studies",
+                   "comparison", "reports", "cli")
+WHOLE_PROJECT = ("test_docs.py", "test_architecture_floors.py")   # tests of the whole house, in tests/ itself
+
+
+def test_the_tests_mirror_the_package_and_every_cited_test_file_exists():
+    """A test of a folder's code lives in tests/<folder>/ (tests/pipeline/: the make pipelines), each test file's
+    name once (they import each other by it); every test file a file of the project names is there."""
+    tests = sorted((ROOT / "tests").rglob("test_*.py"))
+    places = {p.relative_to(ROOT / "tests").parent.as_posix() for p in tests}
+    assert places <= {".", "pipeline", *PACKAGE_FOLDERS}, places
+    assert sorted(p.name for p in tests if p.parent == ROOT / "tests") == sorted(WHOLE_PROJECT)
+    names = [p.name for p in tests]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    cited = {m for p in project_files()
+             for m in re.findall(r"\btests/[\w/]*test_\w+\.py", p.read_text(errors="replace"))}
+    missing = sorted(c for c in cited if not (ROOT / c).exists())
+    assert not missing, missing
