@@ -91,8 +91,9 @@ def bed_top(traj, scene, stats) -> dict:
     base = stats.slit_y if stats.slit_y is not None else (scene.hopper.y if scene.hopper else 0.0)
     if not stats.y_window:
         return {}
-    s = trajectory_surface(traj, y_window=stats.y_window, t_start=stats.start, base=base)
     drag = scene.drag
+    s = trajectory_surface(traj, y_window=stats.y_window, t_start=stats.start, base=base,
+                           zone_bottom=float(drag.lo[1]) if drag is not None else None)
     return dict(bed_height=s.mean, surface_low=s.low, surface_high=s.high, surface_frames=s.frames,
                 arrival_speed=s.arrival_speed, arrival_err=s.arrival_err, arrival_samples=s.arrival_samples,
                 terminal_velocity=drag.terminal_velocity if drag is not None else None,

@@ -8,7 +8,11 @@ fraction of the window's densest layer), interpolated between layer centres; the
 which is dilute (its fraction is about the plug speed over the rain's speed times the bed's).
 
 The arrival speed is the mean downward speed of the beads whose centres lie `ARRIVAL_LAYER` (2-4) D above the
-surface and move down: the rain just before it lands. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
+surface and move down: the rain just before it lands. Given the drag zone's lower edge, the layers stop there: the
+beads the zone holds move at its terminal velocity and, where it is about the bed's own speed, are nearly as dense
+as the bed. A frame whose fraction stays above half the bulk up to the zone has the bed meet the zone (the surface
+is the zone's edge), and its beads arrive with the speed of the 2 D just below the edge: they leave the zone into
+the bed. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
 falls 11 D between two 30 fps frames). Its error is the block standard error over consecutive frames.
 """
 from __future__ import annotations
@@ -55,13 +59,19 @@ def surface_heights(fractions: np.ndarray, centres: np.ndarray, bulk: float, sta
     return out
 
 
-def arrival_sums(y: np.ndarray, vy: np.ndarray, surface: np.ndarray, lo: float, hi: float):
+def arrival_sums(y: np.ndarray, vy: np.ndarray, surface: np.ndarray, lo: float, hi: float,
+                 ceiling: float | None = None):
     """Per frame (count, sum of downward speeds) of the beads with centres in [surface + lo, surface + hi) moving
-    down (vy < 0); frames without a surface count none."""
+    down (vy < 0), the layer held below `ceiling` (shifted down to end there, its thickness kept); frames without a
+    surface count none."""
     y, vy = np.asarray(y, float), np.asarray(vy, float)
     s = np.asarray(surface, float)[:, None]
+    bottom, top = s + lo, s + hi
+    if ceiling is not None:
+        shift = np.maximum(top - ceiling, 0.0)
+        bottom, top = bottom - shift, top - shift
     with np.errstate(invalid="ignore"):
-        inside = (y >= s + lo) & (y < s + hi) & (vy < 0.0)
+        inside = (y >= bottom) & (y < top) & (vy < 0.0)
     return inside.sum(axis=1), np.where(inside, -vy, 0.0).sum(axis=1)
 
 
@@ -78,9 +88,13 @@ class Surface:
 
 
 def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: float, cross_section: float,
-                y_window: tuple[float, float], y_top: float, base: float = 0.0) -> Surface:
+                y_window: tuple[float, float], y_top: float, base: float = 0.0,
+                zone_bottom: float | None = None) -> Surface:
     """The surface and arrival speed of frames y, vy (F, n) of the free beads: layers from the window's bottom to
-    `y_top` (the box's top), the bulk fraction from those inside the window, heights measured above `base`."""
+    `y_top` (the box's top) or the drag zone's lower edge `zone_bottom`, the bulk fraction from those inside the
+    window, heights measured above `base`."""
+    if zone_bottom is not None:
+        y_top = min(y_top, zone_bottom)
     thickness = LAYER * diameter
     edges = y_window[0] + thickness * np.arange(int(np.ceil((y_top - y_window[0]) / thickness)) + 1)
     centres = 0.5 * (edges[:-1] + edges[1:])
@@ -91,7 +105,10 @@ def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: 
     mean = fractions.mean(axis=0)
     bulk = float(mean[window].max()) if window.any() else float(mean[0])
     heights = surface_heights(fractions, centres, bulk)
-    count, speed = arrival_sums(y, vy, heights, ARRIVAL_LAYER[0] * diameter, ARRIVAL_LAYER[1] * diameter)
+    if zone_bottom is not None:
+        heights = np.where(np.isnan(heights), zone_bottom, np.minimum(heights, zone_bottom))  # the bed meets the zone
+    count, speed = arrival_sums(y, vy, heights, ARRIVAL_LAYER[0] * diameter, ARRIVAL_LAYER[1] * diameter,
+                                ceiling=zone_bottom)
     blocks = block_index(len(count), blocks_for(len(count))) if len(count) >= 2 else np.zeros(len(count), int)
     with np.errstate(invalid="ignore", divide="ignore"):
         per_block = np.array([speed[blocks == b].sum() / count[blocks == b].sum() for b in np.unique(blocks)])
@@ -105,9 +122,10 @@ def bed_surface(y: np.ndarray, vy: np.ndarray, volume: np.ndarray, *, diameter: 
                    arrival_samples=total)
 
 
-def trajectory_surface(traj, *, y_window, t_start: float, base: float, depth: float | None = None) -> Surface:
+def trajectory_surface(traj, *, y_window, t_start: float, base: float, depth: float | None = None,
+                       zone_bottom: float | None = None) -> Surface:
     """`bed_surface` of a trajectory's free beads from `t_start` on, across its box in x (without one, the beads'
-    extent, as the profiles take it) and z (or `depth`)."""
+    extent, as the profiles take it) and z (or `depth`), below the drag zone's lower edge `zone_bottom` if given."""
     free = ~np.asarray(traj.fixed, bool)
     frames = np.flatnonzero(np.asarray(traj.time) >= t_start - 1e-9)
     radius = traj.radius[free]
@@ -120,4 +138,5 @@ def trajectory_surface(traj, *, y_window, t_start: float, base: float, depth: fl
         raise ValueError("the trajectory has no box along z: give the domain depth for the bed's surface")
     return bed_surface(traj.position[frames][:, free, 1], traj.velocity[frames][:, free, 1],
                        4.0 / 3.0 * np.pi * radius ** 3, diameter=float(2.0 * radius.mean()),
-                       cross_section=width * depth, y_window=tuple(y_window), y_top=float(traj.box_hi[1]), base=base)
+                       cross_section=width * depth, y_window=tuple(y_window), y_top=float(traj.box_hi[1]), base=base,
+                       zone_bottom=zone_bottom)

@@ -55,6 +55,30 @@ def test_the_first_crossing_up_from_the_window_is_the_surface_not_a_dense_drag_z
     assert np.isnan(surface_heights(np.full((1, 10), 0.6), centres, bulk=0.6)[0])
 
 
+def test_a_bed_that_meets_the_drag_zone_has_its_surface_there_and_arrives_at_the_zones_speed():
+    """A dense zone at the bed's own speed sits on the bed (the flow preset's zone at its bed's top): the surface is
+    the zone's lower edge, the arrival the speed the beads leave the zone with, not the rain's above the zone."""
+    rng = np.random.default_rng(3)
+    y, vy = bed(rng, 4, np.full(4, 0.15), rain_speed=2.5)   # dense to 0.15 m, then the rain
+    zone = 0.12                                              # the zone's edge lies inside the dense part
+    s = bed_surface(y, vy, np.full(y.shape[1], SPHERE), diameter=D, cross_section=WIDTH * DEPTH,
+                    y_window=(0.02, 0.06), y_top=0.2, base=0.0, zone_bottom=zone)
+    assert s.frames == 4 and s.low == s.high == pytest.approx(zone)
+    assert s.arrival_speed == pytest.approx(0.1)            # the plug's speed, leaving the zone
+    # without the zone's edge the dense zone would read as bed and the rain above it as the landing
+    unaware = bed_surface(y, vy, np.full(y.shape[1], SPHERE), diameter=D, cross_section=WIDTH * DEPTH,
+                          y_window=(0.02, 0.06), y_top=0.2, base=0.0)
+    assert unaware.low == pytest.approx(0.15, abs=D) and unaware.arrival_speed == pytest.approx(2.5)
+
+
+def test_the_arrival_layer_ends_at_the_ceiling():
+    y = np.array([[1.1, 1.5, 2.5]])
+    vy = np.array([[-2.0, -1.0, -9.0]])
+    count, speed = arrival_sums(y, vy, np.array([0.8]), lo=1.0, hi=2.0, ceiling=2.0)   # [1.8, 2.8) -> [1.0, 2.0)
+    np.testing.assert_array_equal(count, [2])
+    np.testing.assert_allclose(speed, [3.0])
+
+
 def test_layer_fractions_add_the_sphere_volumes_per_layer():
     y = np.array([[0.5, 0.6, 1.5, 3.0]])
     f = layer_fractions(y, np.array([1.0, 2.0, 4.0, 8.0]), np.array([0.0, 1.0, 2.0, 3.0]), layer_volume=10.0)
