@@ -208,8 +208,11 @@ def bed_height(y, volume, *, slit_y: float, y_top: float, diameter: float, half_
     the bed's bulk value (the densest layer of the profile averaged over the frames that hold a bed), interpolated
     between layer centres (comparison/surface.py's `layer_fractions`, `surface_heights`). A frame whose lowest
     layer, just above the slit, is below half the bulk has no bed: height 0 (`empty_frames` counts them; a flowing
-    bed's throat is as dense as its bulk to within Beverloo's empty annulus). Heights in m above the slit: the mean,
-    the lowest and the highest frame's, with the frames and the bulk fraction."""
+    bed's throat is as dense as its bulk to within Beverloo's empty annulus). `y_top` is the drag zone's lower edge
+    (the box's top without one): the zone's slowed beads can be nearly as dense as the bed, so the layers stop there,
+    and a frame dense up to it has the bed meet the zone, its height the edge's (`at_top` counts them, as
+    surface.py's `bed_surface` reads a channel's bed). Heights in m above the slit: the mean, the lowest and the
+    highest frame's, with the frames and the bulk fraction."""
     from granval.comparison.surface import HALF, layer_fractions, surface_heights
     thickness = BED_LAYER * diameter
     edges = slit_y + thickness * np.arange(int(np.ceil((y_top - slit_y) / thickness)) + 1)
@@ -217,18 +220,19 @@ def bed_height(y, volume, *, slit_y: float, y_top: float, diameter: float, half_
     layer_volume = open_width(centres - slit_y, half_width=half_width, slit=slit, angle=angle) * depth * thickness
     fractions = layer_fractions(np.asarray(y, float), np.asarray(volume, float), edges, layer_volume)
     if not len(fractions):
-        return dict(height=np.nan, height_low=np.nan, height_high=np.nan, frames=0, empty_frames=0,
+        return dict(height=np.nan, height_low=np.nan, height_high=np.nan, frames=0, empty_frames=0, at_top=0,
                     bulk_fraction=np.nan, layer=thickness, half=HALF)
     bulk = float(fractions.mean(axis=0).max())
     if bulk > 0:           # the bulk of the frames that hold a bed: a bed drained in some frames dilutes no other's
         held = fractions[:, 0] >= HALF * bulk
         bulk = float(fractions[held].mean(axis=0).max()) if held.any() else bulk
     empty = fractions[:, 0] < HALF * bulk if bulk > 0 else np.ones(len(fractions), bool)
-    heights = np.where(empty, slit_y, surface_heights(fractions, centres, bulk)) - slit_y
-    found = np.isfinite(heights)          # a bed reaching the top of the layers has no surface below it
-    pick = (lambda f: float(f(heights[found]))) if found.any() else (lambda f: np.nan)
-    return dict(height=pick(np.mean), height_low=pick(np.min), height_high=pick(np.max), frames=int(found.sum()),
-                empty_frames=int(empty.sum()), bulk_fraction=bulk, layer=thickness, half=HALF)
+    surface = surface_heights(fractions, centres, bulk)
+    at_top = ~empty & ~np.isfinite(surface)          # dense up to the layers' top: the bed meets the drag zone
+    heights = np.where(empty, slit_y, np.where(at_top, y_top, surface)) - slit_y
+    return dict(height=float(heights.mean()), height_low=float(heights.min()), height_high=float(heights.max()),
+                frames=len(heights), empty_frames=int(empty.sum()), at_top=int(at_top.sum()), bulk_fraction=bulk,
+                layer=thickness, half=HALF)
 
 
 def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dict:
@@ -253,8 +257,9 @@ def curtain_statistics(traj: Trajectory, *, t_start: float | None = None) -> dic
     depth = grid.attrs["depth"]
     free = ~np.asarray(traj.fixed, bool)
     frames = np.flatnonzero(np.asarray(traj.time) >= s.t_start - 1e-9 * max(1.0, float(traj.time[-1])))
+    ceiling = float(traj.box_hi[1]) if scene.drag is None else min(float(traj.box_hi[1]), scene.drag.lo[1])
     bed = bed_height(traj.position[frames, :, 1][:, free], 4.0 / 3.0 * np.pi * traj.radius[free] ** 3, slit_y=slit_y,
-                     y_top=float(traj.box_hi[1]), diameter=grid.attrs["D"], half_width=scene.hopper.half_width,
+                     y_top=ceiling, diameter=grid.attrs["D"], half_width=scene.hopper.half_width,
                      slit=scene.hopper.slit, angle=scene.hopper.angle, depth=depth)
     return dict(
         grid=grid.to_dict(orient="list"), grid_attrs={k: float(v) for k, v in grid.attrs.items()},
