@@ -231,6 +231,9 @@ def bed_section(stats: dict, drain: dict | None = None) -> str:
               (" above" if low > h_c else " <b>not above</b>") + f" the H<sub>c</sub> measured for this hopper and")
     empty = (f" In {bed['empty_frames']} of its {bed['frames']} frames the hopper held no bed (height 0)."
              if bed.get("empty_frames") else "")
+    if bed.get("at_top"):
+        empty += (f" In {bed['at_top']} of its {bed['frames']} frames the bed reached the drag zone's lower edge "
+                  "(read there: a lower bound).")
     rows = [["bed surface above the slit, lowest frame of the window", _num(low * MM, "{:.1f}")],
             ["bed surface above the slit, mean over the window", _num(mean * MM, "{:.1f}")],
             ["bed surface above the slit, highest frame", _num(high * MM, "{:.1f}")],
