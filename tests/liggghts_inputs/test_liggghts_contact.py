@@ -10,6 +10,7 @@ from granval.liggghts_inputs.runner import run_liggghts
 from granval.scene import parse_scene
 from granval.solver.engine import run_scene
 from granval.trajectory import read_trajectory
+from scene_text import scene_toml
 
 
 
@@ -239,6 +240,40 @@ def test_a_pair_that_parts_beyond_the_skin_starts_afresh(tmp_path):
     text = REBOUND.format(mu=0.1, duration=9.0e-2, position=[0.00002, 0.0, 0.00397], velocity=[0.0, 0.0, -0.5])
     numba, liggghts = run_both(text, tmp_path)
     assert len(np.flatnonzero(np.diff(touches(liggghts).astype(int)))) >= 3
+    assert_like_for_like(numba, liggghts)
+
+
+def heap_text(mu):
+    """36 soft beads stacked a few um apart on a floor, periodic in x and z: contacts part and touch again every few
+    steps and the list is rebuilt as they fall, the channels' dense flow in small."""
+    rng = np.random.default_rng(3)
+    r = 0.0015
+    parts = [dict(position=(-0.0045 + 0.00305 * i + 2e-5 * rng.uniform(), r + 0.00305 * j + 1e-5,
+                            0.0015 + 0.00305 * k + 2e-5 * rng.uniform()),
+                  velocity=tuple(float(c) for c in rng.uniform(-0.05, 0.05, 3)), radius=r * (1 + 0.01 * rng.uniform()))
+             for i in range(4) for j in range(3) for k in range(3)]
+    return scene_toml(particles=parts, planes=[((0, 0, 0), (0, 1, 0))],
+                      box=((-0.006, -0.01, 0.0), (0.006, 0.03, 0.009), (True, False, True)), gravity=(0.0, -9.81, 0.0),
+                      friction=mu, restitution=0.5, normal_stiffness=2.0e3, variant="liggghts", tangential="history",
+                      steps_per_collision=20, duration=0.02, output_interval=5e-4)
+
+
+@pytest.mark.parametrize("mu", [0.092, 0.5])
+def test_a_settling_heap_like_for_like(mu, tmp_path):
+    """Through the heap's partings, re-touches and rebuilds the variant stays with LIGGGHTS to round-off for 20 ms
+    (chaos then amplifies the round-off: 1e-8 is passed after 30-70 ms). A spring zeroed at parting, or a rebuild a
+    step off, leaves LIGGGHTS at the first re-touch (tests above; docs/liggghts.md)."""
+    numba, liggghts = run_both(heap_text(mu), tmp_path)
+    box = liggghts.box_hi - liggghts.box_lo
+    touching = []
+    for x in liggghts.position[::2]:
+        d = x[:, None, :] - x[None, :, :]
+        d[..., [0, 2]] -= box[[0, 2]] * np.round(d[..., [0, 2]] / box[[0, 2]])
+        r = liggghts.radius[:, None] + liggghts.radius[None, :]
+        touching.append(np.triu(np.linalg.norm(d, axis=2) < r, 1))
+    touching = np.array(touching)
+    assert touching[-1].sum() >= 8                                    # a heap: its beads lean on each other
+    assert (touching[:-1] & ~touching[1:]).sum() >= 5                 # and contacts parted on the way
     assert_like_for_like(numba, liggghts)
 
 
