@@ -82,6 +82,17 @@ def test_the_window_gives_the_mean_lowest_and_highest_frame_and_an_empty_bed_rea
     assert (gone["height"], gone["empty_frames"]) == (0.0, 2)
 
 
+def test_a_bed_dense_up_to_the_drag_zone_reads_the_zones_edge():
+    # layers end at the zone's lower edge, 20 mm: a bed 30 mm high (the zone's slowed beads as dense) meets it there
+    y, volume = frames(30e-3, 15e-3)
+    bed = bed_height(y, volume, slit_y=0.0, y_top=20e-3, diameter=D, depth=DEPTH, **GEOMETRY)
+    assert (bed["height_high"], bed["at_top"], bed["frames"]) == (pytest.approx(20e-3), 1, 2)
+    assert bed["height_low"] == pytest.approx(15e-3 + 0.1 * D, abs=0.02 * D)
+    from granval.reports.curtain import bed_section
+    stats = dict(scale=dict(SLAB), bed=bed)
+    assert "In 1 of its 2 frames the bed reached the drag zone's lower edge" in bed_section(stats, None)
+
+
 def test_a_curtain_runs_statistics_carry_its_bed_height(tmp_path):
     from granval.scenes import scene_path
     from granval.scene import load_scene
