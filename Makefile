@@ -272,6 +272,8 @@ SOFT_INPUTS := $(if $(SOFT_REFERENCE_EXIT),$(SOFT_TABLE))
 # without them the report says "not measured"
 SOFTENING_PRESET ?= flow
 SOFT_DRAIN := $(wildcard $(R)/hopper_drain-a60.numba.drain.json)
+# and the critical height of the curtain's own hopper (make curtain-drain: scenes/curtain_drain.toml) beside its bed
+CURTAIN_DRAIN := $(wildcard $(R)/curtain_drain.numba.drain.json)
 CURTAIN_RESOLVED := $(wildcard $(RUNS)/$(SOFTENING_PRESET)/resolved-n.csv)
 $(R)/%.curtain.json: $(R)/%.h5 $(STATS_CODE)
 	$(PIPELINE) curtain-stats $< --out $@
@@ -290,11 +292,12 @@ $(R)/figures/curtain-fig10.png: $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig10 $< --out $@
 $(R)/figures/curtain-fig11.png: $(CURTAIN_STATS) $(SOFT_TABLE) $(STATS_CODE) $(REPORT_CODE)
 	$(PIPELINE) section43-figure fig11 $(CURTAIN_STATS) $(SOFT_TABLE) --out $@
-$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(SOFT_DRAIN) $(CURTAIN_RESOLVED) $(CURTAIN_FIGURES) \
-  $(REPORT_CODE)
+$(CURTAIN_REPORT).html: $(CURTAIN_STATS) $(KN_STATS) $(SOFT_INPUTS) $(SOFT_DRAIN) $(CURTAIN_DRAIN) $(CURTAIN_RESOLVED) \
+  $(CURTAIN_FIGURES) $(REPORT_CODE)
 	$(PIPELINE) curtain-report --preset $(PRESET) --stats $< $(if $(KN_STATS),--kn $(KN_STATS)) \
 	  $(if $(SOFT_INPUTS),--soft $(SOFT_INPUTS)) $(if $(SOFT_DRAIN),--drain $(SOFT_DRAIN)) \
-	  $(if $(CURTAIN_RESOLVED),--resolved $(CURTAIN_RESOLVED)) --figures $(CURTAIN_FIGURES) --out $@
+	  $(if $(CURTAIN_RESOLVED),--resolved $(CURTAIN_RESOLVED)) $(if $(CURTAIN_DRAIN),--curtain-drain $(CURTAIN_DRAIN)) \
+	  --figures $(CURTAIN_FIGURES) --out $@
 $(CURTAIN_REPORT).pdf: $(CURTAIN_REPORT).html
 	$(PIPELINE) pdf $< --out $@
 .PHONY: curtain kn-study soft publish-curtain

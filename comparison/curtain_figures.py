@@ -183,14 +183,17 @@ def soft_figure(table: pd.DataFrame, *, out=None, title: str | None = None) -> p
         runs = runs[~runs["model_reference"].astype(bool)]
     colours = dict(mass_flow_rate="tab:blue", v_mean="tab:green", beta="tab:red")
     # one line per engine and friction model (the paper's model solid), 90 % intervals where the table has them
-    models = (list(runs.groupby(["engine", "tangential", runs["tag"].str.contains("law")], sort=False))
-              if "tangential" in runs else [(("numba", "static", False), runs)])
+    # an RK2 point (the tag word rk2, granval/matrix.py) is a series of its own, not a point of Verlet's line
+    rk2 = runs["tag"].str.split("-").apply(lambda words: "rk2" in words)
+    models = (list(runs.groupby(["engine", "tangential", runs["tag"].str.contains("law"), rk2], sort=False))
+              if "tangential" in runs else [(("numba", "static", False, False), runs)])
     for k, (q, label) in enumerate(ERROR_LABELS.items()):
-        for (engine, tangential, law), group in models:
-            paper = engine == "numba" and tangential == "static" and not law
+        for (engine, tangential, law, is_rk2), group in models:
+            paper = engine == "numba" and tangential == "static" and not law and not is_rk2
             lo, hi = (group[f"{q}_error"] - group[f"{q}_error_lo"], group[f"{q}_error_hi"] - group[f"{q}_error"]) \
                 if f"{q}_error_lo" in group else (group[f"{q}_error_se"], group[f"{q}_error_se"])
-            name = "" if len(models) == 1 else f", {engine} {tangential}{' (LIGGGHTS law)' if law else ''}"
+            name = "" if len(models) == 1 else (f", {engine} {tangential}{' (LIGGGHTS law)' if law else ''}"
+                                                f"{' RK2' if is_rk2 else ''}")
             ax.errorbar(group["k_n"], group[f"{q}_error"], yerr=[lo, hi], fmt=f"{'-' if paper else ':'}{MARKERS[k]}",
                         mfc="none" if paper else colours[q], capsize=3, color=colours[q],
                         label=f"{label} (this study{name})")

@@ -270,7 +270,9 @@ def curtain_report(args):
                                figures=args.figures, kn_study=[read_statistics(p) for p in args.kn or []],
                                soft=read_soft_table(args.soft) if args.soft else None,
                                drain=json.loads(Path(args.drain).read_text()) if args.drain else None,
-                               resolved=pd.read_csv(args.resolved, keep_default_na=False) if args.resolved else None)
+                               resolved=pd.read_csv(args.resolved, keep_default_na=False) if args.resolved else None,
+                               curtain_drain=json.loads(Path(args.curtain_drain).read_text())
+                               if args.curtain_drain else None)
     print(f"wrote {out}")
 
 
@@ -325,11 +327,12 @@ def softest(table: pd.DataFrame) -> pd.Series:
     if "model_reference" in runs:
         runs = runs[~runs["model_reference"].astype(bool)]
     if "tangential" in runs and (paper := runs[(runs["engine"] == "numba") & (runs["tangential"] == "static")
-                                               & ~runs["tag"].str.contains("law")]).shape[0]:
-        runs = paper
+                                               & ~runs["tag"].str.contains("law")
+                                               & ~runs["tag"].str.split("-").apply(lambda w: "rk2" in w)]).shape[0]:
+        runs = paper         # Verlet's, as the curtain steps (an RK2 point shares the softest k_n)
     if not len(runs):
         raise ValueError("the soft-errors table has no run besides the reference")
-    return runs.sort_values("k_n").iloc[0]
+    return runs.sort_values("k_n", kind="stable").iloc[0]
 
 
 def section43_figure(args):
@@ -535,6 +538,8 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--drain", help="RUN.drain.json of the draining hopper at Fig. 10's alpha (granval drain): its "
                                    "critical height beside the ladder's bed")
     p.add_argument("--resolved", help="resolved-n.csv of the softening study (resolved-n)")
+    p.add_argument("--curtain-drain", help="RUN.drain.json of the curtain's hopper drained (scenes/curtain_drain.toml, "
+                                           "granval drain): its critical height beside the curtain's bed")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(curtain_report))
     p = add_parser("soft-stats", help="m-dot, <v>, beta just below the hopper exit of a run to JSON (Section 4.3)")
