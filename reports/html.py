@@ -536,7 +536,7 @@ BENCH_COLUMNS = {"scene", "engine", "workers", "particles", "particle_steps_per_
 def _bench_rates(table: pd.DataFrame) -> dict:
     """(scene, engine, workers) -> M particle-steps/s of a granval bench CSV's throughput rows (not its profile
     or start-up rows)."""
-    rate = table[table["engine"].isin(["numba", "liggghts"]) & ~table["scene"].str.contains(":")
+    rate = table[table["engine"].isin(["numba", "liggghts", "lammps", "lammps-omp"]) & ~table["scene"].str.contains(":")
                  & ~table["scene"].str.startswith("compile")]
     return {(r.scene, r.engine, int(r.workers)): r.particle_steps_per_s / 1e6 for r in rate.itertuples()}
 
@@ -570,16 +570,26 @@ def _bench(table: pd.DataFrame) -> str:
                              for _, r in table.iterrows()], left=2)
     by = _bench_rates(table)
     particles = dict(zip(table["scene"], table["particles"]))
+    lammps = any(engine.startswith("lammps") for _, engine, _ in by)   # older bench files have no LAMMPS rows
     rows = []
     for scene in dict.fromkeys(scene for scene, _, _ in by):
         n1, n2 = by.get((scene, "numba", 1)), by.get((scene, "numba", 2))
         l1, l2 = by.get((scene, "liggghts", 1)), by.get((scene, "liggghts", 2))
-        rows.append([_esc(scene), f"{int(particles[scene]):,}", _num(n1, "{:.2f}"), _num(n2, "{:.2f}"), _num(l1, "{:.2f}"),
-                     _num(l2, "{:.2f}"), _num(n1 / l1 if n1 and l1 else None, "{:.2f}"),
-                     _num(n2 / n1 if n1 and n2 else None, "{:.2f}")])
-    out = ("<p>M particle-steps per second on an idle machine (medians of repeated runs; LIGGGHTS: its own loop "
-           "time).</p>" + _table(["scene", "particles", "Numba 1", "Numba 2", "LIGGGHTS 1", "LIGGGHTS 2",
-                                   "Numba 1 / LIGGGHTS 1", "Numba 2 / Numba 1"], rows, left=1))
+        m1, m2 = by.get((scene, "lammps", 1)), by.get((scene, "lammps-omp", 2))
+        peer = max((r for r in (l1, m1) if r), default=None)   # the faster peer on one core
+        row = [_esc(scene), f"{int(particles[scene]):,}", _num(n1, "{:.2f}"), _num(n2, "{:.2f}"), _num(l1, "{:.2f}"),
+               _num(l2, "{:.2f}")]
+        row += [_num(m1, "{:.2f}"), _num(m2, "{:.2f}")] if lammps else []
+        row += [_num(n1 / l1 if n1 and l1 else None, "{:.2f}")]
+        row += [_num(n1 / peer if n1 and peer else None, "{:.2f}")] if lammps else []
+        rows.append(row + [_num(n2 / n1 if n1 and n2 else None, "{:.2f}")])
+    head = ["scene", "particles", "Numba 1", "Numba 2", "LIGGGHTS 1", "LIGGGHTS 2"]
+    head += ["LAMMPS 1", "LAMMPS omp 2"] if lammps else []
+    head += ["Numba 1 / LIGGGHTS 1"] + (["Numba 1 / faster peer 1"] if lammps else []) + ["Numba 2 / Numba 1"]
+    peers = ("LIGGGHTS and LAMMPS: their own loop time; LAMMPS omp: one process of 2 OpenMP threads" if lammps
+             else "LIGGGHTS: its own loop time")
+    out = (f"<p>M particle-steps per second on an idle machine (medians of repeated runs; {peers}).</p>"
+           + _table(head, rows, left=1))
     start = table[table["scene"].str.startswith("compile")]
     if len(start):
         out += "<p>" + "; ".join(f"{_esc(r.scene)}: {r.wall_s:.1f} s" for r in start.itertuples()) + \

@@ -158,6 +158,21 @@ def test_the_bench_reads_as_rates_and_ratios_and_gives_the_models_cost():
     assert "<table>" in odd and "rate" in odd
 
 
+def test_the_bench_shows_lammps_beside_liggghts_and_the_faster_peer():
+    """A bench with LAMMPS rows (granval bench: `lammps` on 1 process, `lammps-omp` of 2 threads) gets their
+    columns and Numba over the faster peer; a bench without them keeps the two-engine table."""
+    from granval.reports.html import _bench
+    rows = [("channel-history", "numba", 1, 6.0e6), ("channel-history", "liggghts", 1, 2.0e6),
+            ("channel-history", "lammps", 1, 3.0e6), ("channel-history", "lammps-omp", 2, 5.0e6)]
+    table = pd.DataFrame([dict(scene=s, engine=e, workers=w, particles=1000, steps=100, wall_s=1.0,
+                               particle_steps_per_s=r) for s, e, w, r in rows])
+    html = _bench(table)
+    assert "LAMMPS 1" in html and "LAMMPS omp 2" in html and "faster peer" in html
+    assert "3.00" in html and "2.00" in html     # Numba over LIGGGHTS (6/2) and over the faster peer, LAMMPS (6/3)
+    plain = _bench(table[~table["engine"].str.startswith("lammps")])
+    assert "LAMMPS" not in plain and "3.00" in plain
+
+
 HELD_OUT_TAGS = '''
 [[appendix_a.cases]]
 scene = "channel_smooth"
