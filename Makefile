@@ -39,7 +39,7 @@ $(LIGGGHTS_BIN):
 	apt-get update -qq && apt-get install -y -qq --no-install-recommends liggghts
 
 # The main job on a fresh machine: install everything, then the Appendix A report on the default (ci) preset, with
-# what accuracy costs (a short accuracy sweep) and both engines' speed (a short bench) in it.
+# what accuracy costs (a short accuracy sweep) and the engines' speed (a short bench) in it.
 main: install install-liggghts install-report-tools
 	$(MAKE) accuracy-quick bench-quick verify
 	$(MAKE) -j2 report PRESET=$(PRESET) BENCH=reports/build/bench-quick.csv \
@@ -332,7 +332,7 @@ publish-softening: softening
 	cp $(SOFTENING_CHEAPEST) $(PUBLISHED)/cheapest-within-5-$(PRESET).csv
 	cp $(SOFTENING_RESOLVED) $(PUBLISHED)/resolved-n-$(PRESET).csv
 
-# --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, both engines ----------------------
+# --- granval verify: Chung & Ooi impact tests 1-6 against the closed forms, every engine ---------------------
 # (docs/verification-benchmarks.md), and the grazing wall-impact sweep in every engine (grazing.csv, grazing.png:
 # an engine that gains energy is named); the report shows them in its Verification section when made.
 .PHONY: verify

@@ -403,7 +403,7 @@ def cost_rows(*, steps: int = 20000, frames: int = 2000, counts=(4, 1000), repea
 
 def lammps_refuses(scene: Scene) -> str:
     """Why LAMMPS cannot run the scene, or "" when it can: its renderer's one-line refusal, else the ERROR line of
-    one step run (e.g. `fix wall/gran` refuses a plane across a periodic axis: the closed bed's floor)."""
+    one step run (e.g. a style this LAMMPS build lacks, or a wall its deck cannot express)."""
     from granval.lammps_inputs.render import LammpsError
     from granval.lammps_inputs.runner import run_lammps
     with tempfile.TemporaryDirectory(prefix="granval-bench-") as folder:

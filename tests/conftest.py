@@ -69,12 +69,12 @@ SLOW_FIXTURES = {
 SLOW_FILES = (
     "test_liggghts_resume.py",                   # LIGGGHTS runs killed and resumed
     "test_solver_startup.py",                    # kernel sets compiled cold in fresh processes
-    "test_bench.py",                             # granval bench --quick in both engines, with a cold compile
+    "test_bench.py",                             # granval bench --quick in every engine, with a cold compile
     "test_solver_objectivity.py",                # a quarter turn stepped from Python: 47,000 kernel calls a case
 )
 SLOW_TESTS = (
     "test_pipeline_matrix.py::test_a_held_out_case_added_to_the_matrix_file_alone_is_run_compared_and_reported",
-    "test_verify.py::test_cli_writes_curves_and_figures",   # granval verify whole, both engines
+    "test_verify.py::test_cli_writes_curves_and_figures",   # granval verify whole, every engine
     # a cold compile in a fresh process, by design (an empty kernel or Numba cache)
     "test_protocol_rest.py::test_run_time_excludes_the_jit_compile",
     "test_solver_neighbours.py::test_a_first_build_compiles_each_function_once",
