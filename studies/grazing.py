@@ -13,7 +13,6 @@ first and the last frame the engine wrote.
 from __future__ import annotations
 
 import math
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ import pandas as pd
 from granval.physics import INERTIA_FACTOR
 from granval.scene import parse_scene
 
-from .verify import MASS, RADIUS, Impact, impact_scene, run_numba
+from .verify import MASS, RADIUS, Impact, impact_scene, run_numba, run_peer
 
 MU = 0.5
 SPEED = 1.0                 # m/s, the incident speed of every impact
@@ -62,17 +61,7 @@ def run_engine(engine: str, text: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
         v0, w0 = state.v.copy(), state.w.copy()
         v1, w1, _ = run_numba(text)
         return v0, w0, v1, w1, f"granval {__version__}"
-    from granval.trajectory import read_trajectory
-    if engine == "liggghts":
-        from granval.liggghts_inputs.runner import run_liggghts as run
-    elif engine == "lammps":
-        from granval.lammps_inputs.runner import run_lammps as run
-    else:
-        raise ValueError(f"grazing: engine {engine!r} is not one of numba, liggghts, lammps")
-    with tempfile.TemporaryDirectory(prefix="granval-grazing-") as folder:
-        out = Path(folder) / "sweep.h5"
-        run(parse_scene(text), out, progress=False)
-        traj = read_trajectory(out)
+    traj = run_peer(engine, text)
     version = str(traj.attrs.get("engine_version", "")) or "unknown"
     return traj.velocity[0], traj.angular_velocity[0], traj.velocity[-1], traj.angular_velocity[-1], version
 
