@@ -176,7 +176,10 @@ $(R)/claims.csv: $(ALL_STATS) $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE) $(
 
 # optional parts, shown when made: make bench, make accuracy, make rose-tanaka
 FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
-$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(R)/claims.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2)
+# the regime check's H_c (make hopper-drain PRESET=<preset>: the channel's hopper drained), read beside the runs
+APPENDIX_DRAIN := $(wildcard $(R)/hopper_drain.numba.drain.json)
+$(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(R)/claims.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2) \
+  $(APPENDIX_DRAIN)
 	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) $(FIG2) \
 	  --agreement $(R)/agreement.csv --claims $(R)/claims.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
 	  $(if $(VERIFY),--verification $(VERIFY)) $(EXP) --out $@
