@@ -204,7 +204,9 @@ paper-plan:
 	Numba sweep tags x $(words $(MATRIX_REPLICAS)) replicas: about that many times the costs above"
 # the published channel-flow report: built like `make report`, then copied with its agreement table
 PUBLISHED := reports/published
-publish: $(REPORT).html $(REPORT).pdf
+# a published report has its regime check's H_c: the drain first, then the report that reads it
+publish: $(R)/hopper_drain.numba.drain.png
+	$(MAKE) $(REPORT).html $(REPORT).pdf PRESET=$(PRESET)
 	@mkdir -p $(PUBLISHED)
 	cp $(REPORT).html $(PUBLISHED)/appendix-a-$(PRESET).html
 	cp $(REPORT).pdf $(PUBLISHED)/appendix-a-$(PRESET).pdf
