@@ -178,11 +178,13 @@ $(R)/claims.csv: $(ALL_STATS) $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE) $(
 FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
 # the regime check's H_c (make hopper-drain PRESET=<preset>: the channel's hopper drained), read beside the runs
 APPENDIX_DRAIN := $(wildcard $(R)/hopper_drain.numba.drain.json)
+# and the price of its k_n, N and integrator where make softening has measured it (runs/<preset>/softening-errors.csv)
+APPENDIX_SOFTENING := $(wildcard $(R)/softening-errors.csv)
 $(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(R)/claims.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2) \
-  $(APPENDIX_DRAIN)
+  $(APPENDIX_DRAIN) $(APPENDIX_SOFTENING)
 	$(PIPELINE) report --preset $(PRESET) --stats $(ALL_STATS) --figures $(FIGURES) $(FIG2) \
 	  --agreement $(R)/agreement.csv --claims $(R)/claims.csv $(if $(BENCH),--bench $(BENCH)) $(if $(ACCURACY),--accuracy $(ACCURACY)) \
-	  $(if $(VERIFY),--verification $(VERIFY)) $(EXP) --out $@
+	  $(if $(VERIFY),--verification $(VERIFY)) $(if $(APPENDIX_SOFTENING),--softening $(APPENDIX_SOFTENING)) $(EXP) --out $@
 $(REPORT).pdf: $(REPORT).html
 	$(PIPELINE) pdf $< --out $@
 

@@ -338,8 +338,10 @@ PAPER_PARAMETERS = {
 }
 
 
-def _parameters(stats) -> str:
-    """The paper's parameters beside the runs' (each distinct value of the runs listed)."""
+def _parameters(stats, effect: dict[str, str] | None = None) -> str:
+    """The paper's parameters beside the runs' (each distinct value of the runs listed), and each departure's
+    measured effect where the softening ladder measures it (`effect`: parameter -> cell)."""
+    effect = effect or {}
     def values(get):
         found = sorted({v for v in (get(s) for _, s in stats) if v is not None}, key=str)
         return ", ".join(str(v) for v in found) if found else "&ndash;"
@@ -358,8 +360,63 @@ def _parameters(stats) -> str:
                                      if s["info"].get("duration") is not None else None),
         "replicas per case": str(len(replicas)),
     }
-    rows = [[k, PAPER_PARAMETERS[k], _esc(run[k]) if "&" not in run[k] else run[k]] for k in PAPER_PARAMETERS]
-    return _table(["parameter", "the paper", "these runs"], rows, left=3)
+    rows = [[k, PAPER_PARAMETERS[k], _esc(run[k]) if "&" not in run[k] else run[k], effect.get(k, DEPARTURE_UNMEASURED)]
+            for k in PAPER_PARAMETERS]
+    return _table(["parameter", "the paper", "these runs", "its measured effect"], rows, left=4)
+
+
+# what the softening ladder measures (granval/matrix.toml [softening]): k_n, N and the integrator in the runs' own
+# geometry; bead count, bed height, window and averaging time are not varied by it
+DEPARTURE_UNMEASURED = "not measured (the softening ladder varies k_n, N and the integrator only)"
+PRICED = ("k_n (N/m)", "N (steps per collision)")
+MODEL_WORD = {"static": "static (Eq. 16)", "history": "full (Eqs. 12-15)"}
+
+
+def _departure_effects(softening: list[dict] | None, preset: str) -> dict[str, str]:
+    """The parameters table's last column for k_n, N and the integrator: where the softening table has this preset's
+    rows, a pointer to the price table below; else how to measure it."""
+    if not softening:
+        hint = f"not measured (make softening PRESET={_esc(preset) or 'flow'} writes runs/&lt;preset&gt;/softening-errors.csv)"
+        return {k: hint for k in (*PRICED, "integrator")}
+    priced = [r for r in softening if r.get("preset") == preset and r.get("role") == "preset"]
+    rk2 = [r for r in softening if r.get("integrator") == "rk2"]
+    return {**{k: ("the table below: errors against k_n = 1e5 N/m, N = 50" if priced else
+                   f"not measured (no row of preset {_esc(preset)} in the softening table)") for k in PRICED},
+            "integrator": ("the table below: RK2 at the preset's (k_n, N)" if rk2 else
+                           "not measured (no RK2 row in the softening table)")}
+
+
+def _price(softening: list[dict] | None, preset: str) -> str:
+    """The price of the preset's (k_n, N): per case and friction model, each Appendix A
+    quantity's error against the resolved reference (k_n = 1e5 N/m, N = 50) in %, with its 90 % interval from the
+    replicas, and the same for RK2 at the preset's (k_n, N) where the ladder ran it."""
+    if not softening:
+        return ""
+    from granval.comparison.noise import QUANTITIES
+    chosen = [r for r in softening if (r.get("preset") == preset and r.get("role") == "preset")
+              or r.get("integrator") == "rk2"]
+    if not chosen:
+        return ""
+    groups: dict[tuple, dict] = {}
+    for r in chosen:
+        key = (r["case"], r["tangential"], r.get("integrator") or "verlet", r["normal_stiffness"], r["steps_per_collision"])
+        groups.setdefault(key, {})[r["quantity"]] = r
+    body = []
+    for (case, tangential, integrator, k_n, n), by_q in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        any_row = next(iter(by_q.values()))
+        cells = [f"{_num(by_q[q]['error_percent'], '{:+.1f}')} [{_num(by_q[q]['ci_low'], '{:+.1f}')}, "
+                 f"{_num(by_q[q]['ci_high'], '{:+.1f}')}]" if q in by_q else "&ndash;" for q in QUANTITIES]
+        body.append([_esc(case), _esc(MODEL_WORD.get(tangential, tangential)), _esc(integrator),
+                     f"{float(k_n):g} / {float(n):g}", f"{int(any_row['replicas'])} / {int(any_row['reference_replicas'])}",
+                     *cells])
+    within = sum(1 for g in groups.values() for r in g.values()
+                 if np.isfinite(r["ci_low"]) and np.isfinite(r["ci_high"]) and max(abs(r["ci_low"]), abs(r["ci_high"])) <= 5.0)
+    total = sum(len(g) for g in groups.values())
+    return ("<p>The price of the departures in k_n, N and the integrator: each quantity's error (%, 90 % interval "
+            "from the replicas) against the same geometry at the paper's k_n = 1e5 N/m and N = 50, per friction "
+            f"model (granval softening-errors). {within} of {total} intervals lie wholly within the paper's 5 %.</p>"
+            + _table(["case", "model", "integrator", "k_n / N", "replicas (run / reference)",
+                      *[QUANTITY_HTML[q] for q in QUANTITIES]], body, left=3))
 
 
 def _margins(table: pd.DataFrame, stats) -> str:
@@ -657,7 +714,8 @@ def provenance(stats) -> str:
 
 def write_report(out: Path, *, preset: str, stats: list, figures: list, agreement: pd.DataFrame,
                  claims: pd.DataFrame | None = None, bench: str | None = None, experiment: str | None = None,
-                 accuracy: str | None = None, verification: str | None = None) -> Path:
+                 accuracy: str | None = None, verification: str | None = None,
+                 softening: list[dict] | None = None) -> Path:
     from granval.comparison.calibration import failing_cases
     from granval.reports.verification import section as verification_section
     figures = [Path(f) for f in figures]
@@ -679,7 +737,8 @@ def write_report(out: Path, *, preset: str, stats: list, figures: list, agreemen
         f"{datetime.date.today().isoformat()}.<br>{provenance(stats)}.</p>",
         "<h2>Does the static friction model change channel-flow statistics?</h2>", _claims(claims),
         _claims_answer(claims), _answer(agreement),
-        "<h3>The paper's parameters and these runs'</h3>", _parameters(stats),
+        "<h3>The paper's parameters and these runs'</h3>", _parameters(stats, _departure_effects(softening, preset)),
+        _price(softening, preset),
         "<h2>Is this the paper's flow?</h2>", _regime(stats), _scene_pictures(figures),
         "<h2>Margins</h2>", _margins(agreement, stats),
         "<h2>Calibration</h2>", _false_alarms(agreement),

@@ -229,7 +229,8 @@ def report(args):
     out = write_report(Path(args.out), preset=args.preset, stats=_load(args.stats), figures=args.figures,
                        agreement=pd.read_csv(args.agreement),
                        claims=pd.read_csv(args.claims) if args.claims else None, bench=args.bench, experiment=args.experiment,
-                       accuracy=args.accuracy, verification=args.verification)
+                       accuracy=args.accuracy, verification=args.verification,
+                       softening=read_softening(args.softening) if args.softening else None)
     print(f"wrote {out}")
 
 
@@ -513,6 +514,8 @@ def add_steps(sub, *, skip=()) -> None:
     p.add_argument("--experiment")
     p.add_argument("--accuracy", help="optional accuracy.csv of granval accuracy (its .png beside it)")
     p.add_argument("--verification", help="optional folder of granval verify (its CSVs and figures)")
+    p.add_argument("--softening", help="optional softening-errors.csv (make softening): the price of the preset's "
+                                       "k_n, N and integrator in the parameters table")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_step(report))
     p = add_parser("pdf", help="print the HTML report to PDF with headless Chromium")
