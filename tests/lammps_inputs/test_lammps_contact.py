@@ -10,16 +10,17 @@ plane region does the same. `test_wall_history_spring_fault` holds that exact la
 for both fixes and that the two engines differ by it.
 """
 import math
+from functools import partial
 
 import numpy as np
 import pytest
 
+import like_for_like
 from granval.lammps_inputs.render import render_scene
-from granval.lammps_inputs.runner import find_lmp, run_lammps
+from granval.lammps_inputs.runner import find_lmp
 from granval.physics import lammps_gammas, particle_masses, time_step
 from granval.scene import parse_scene
-from granval.solver.engine import run_scene
-from granval.trajectory import read_trajectory
+from like_for_like import assert_like_for_like, relative_difference
 
 
 @pytest.fixture(autouse=True)
@@ -28,26 +29,7 @@ def lmp():
     return find_lmp()
 
 
-def run_both(text, tmp_path):
-    scene = parse_scene(text)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_lammps(scene, tmp_path / "lammps.h5", progress=False)
-    numba, lammps = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "lammps.h5")
-    assert np.array_equal(numba.step, lammps.step)
-    return numba, lammps
-
-
-def relative_difference(a, b, name):
-    """max |x - y| over all frames and particles, relative to the scale max |y| of the quantity."""
-    x, y = getattr(a, name), getattr(b, name)
-    scale = np.abs(y).max()
-    return float(np.abs(x - y).max() / scale) if scale > 0 else float(np.abs(x).max())
-
-
-def assert_like_for_like(numba, lammps, tol=1e-8):
-    for name in ("position", "velocity", "angular_velocity"):
-        diff = relative_difference(numba, lammps, name)
-        assert diff <= tol, f"{name}: max relative difference {diff:.3e} > {tol:g}"
+run_both = partial(like_for_like.run_both, "lammps")
 
 
 def contact_text(tangential, mu, damping_t=0.0, e=0.8):

@@ -3,15 +3,13 @@
 Every scene is tiny (one or two particles, a few hundred steps), so each test takes about a second.
 """
 
+from functools import partial
+
 import numpy as np
 import pytest
 
-from granval.liggghts_inputs.runner import run_liggghts
-from granval.scene import parse_scene
-from granval.solver.engine import run_scene
-from granval.trajectory import read_trajectory
+import like_for_like
 from scene_text import scene_toml
-
 
 
 @pytest.fixture(autouse=True)
@@ -20,27 +18,9 @@ def liggghts_binary(liggghts):
     return liggghts
 
 
-def run_both(text, tmp_path):
-    scene = parse_scene(text)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    numba, liggghts = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
-    assert np.array_equal(numba.step, liggghts.step)
-    return numba, liggghts
-
-
-def relative_difference(numba, liggghts, name):
-    """max |x - y| over all frames and particles, relative to the scale max |y| of the quantity."""
-    x, y = getattr(numba, name), getattr(liggghts, name)
-    scale = np.abs(y).max()
-    return float(np.abs(x - y).max() / scale) if scale > 0 else float(np.abs(x).max())
-
-
-def assert_like_for_like(numba, liggghts, tol=1e-8):
-    for name in ("position", "velocity", "angular_velocity"):
-        diff = relative_difference(numba, liggghts, name)
-        assert diff <= tol, f"{name}: max relative difference {diff:.3e} > {tol:g}"
-    np.testing.assert_allclose(numba.kinetic_energy, liggghts.kinetic_energy, rtol=1e-8)
+run_both = partial(like_for_like.run_both, "liggghts")
+# positions, velocities, spins to 1e-8 of their scale, and the kinetic energies of every frame to rtol 1e-8
+assert_like_for_like = partial(like_for_like.assert_like_for_like, energy_rtol=1e-8)
 
 
 def contact_text(variant, tangential, mu, k_t_ratio, e=0.9, damping_t=0.0):

@@ -17,7 +17,8 @@ from granval.liggghts_inputs.runner import run_liggghts
 from granval.overrides import lowest
 from granval.scene import load_scene, parse_scene
 from granval.trajectory import read_trajectory
-from test_liggghts_runner import BASE, FLOOR, like_for_like
+from like_for_like import assert_like_for_like
+from test_liggghts_runner import BASE, FLOOR
 
 # the busiest rank holds at most this many times the particles of the least busy one (the rendered channel bed)
 BALANCE_FACTOR = 1.15
@@ -186,4 +187,4 @@ def test_two_ranks_of_a_tall_bed_run_on_the_balanced_grid(liggghts, tmp_path):
     one, two = read_trajectory(tmp_path / "one.h5"), read_trajectory(tmp_path / "two.h5")
     assert two.attrs["ranks"] == 2 and two.attrs["liggghts_processors"] == "2 1 1"
     assert np.abs(two.velocity[-1] - two.velocity[0]).max() > 0.01     # they moved and met
-    like_for_like(two, one, tol=1e-10)
+    assert_like_for_like(two, one, tol=1e-10)

@@ -14,6 +14,7 @@ from granval.scene import SceneError, parse_scene
 from granval.solver.engine import run_scene
 from granval.physics import time_step
 from granval.trajectory import read_trajectory
+from like_for_like import assert_like_for_like, run_both
 
 BASE = """
 [material]
@@ -50,13 +51,6 @@ position = [0.005, 0.0, 0.0021]
 radius = 0.002
 fixed = true
 """
-
-def like_for_like(a, b, tol=1e-8):
-    for name in ("position", "velocity", "angular_velocity"):
-        x, y = getattr(a, name), getattr(b, name)
-        scale = np.abs(y).max()
-        diff = np.abs(x - y).max() / scale if scale > 0 else np.abs(x).max()
-        assert diff <= tol, f"{name}: {diff:.3e}"
 
 def test_rendered_folder_runs_by_hand(liggghts, tmp_path):
     scene = parse_scene(BASE + FLOOR)
@@ -97,7 +91,7 @@ def test_runner_writes_the_numba_layout(liggghts, tmp_path):
     assert b.step[0] == 0 and np.array_equal(a.step, b.step)
     np.testing.assert_array_equal(b.position[0], scene.particles.position)
     np.testing.assert_array_equal(b.mass, a.mass)
-    like_for_like(a, b)
+    assert_like_for_like(a, b)
     np.testing.assert_allclose(b.kinetic_energy, a.kinetic_energy, rtol=1e-8)
     np.testing.assert_array_equal(b.velocity[:, 1], 0.0)  # the fixed particle stays put
     assert not list(tmp_path.glob("*.partial"))
@@ -120,17 +114,14 @@ radius = 0.0015
 
 def test_periodic_box_wraps_like_numba(liggghts, tmp_path):
     """Two particles meet across the periodic x boundary, one crosses z; wrapped, image counts as in Numba."""
-    scene = parse_scene(BASE.replace("duration = 2.0e-4", "duration = 1.2e-3") + PERIODIC)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    a, b = run_both("liggghts", BASE.replace("duration = 2.0e-4", "duration = 1.2e-3") + PERIODIC, tmp_path)
     assert b.periodic == (True, False, True)
     assert (b.position[:, :, 0] >= 0.0).all() and (b.position[:, :, 0] < 0.02).all()
     assert (b.position[:, :, 2] >= -0.01).all() and (b.position[:, :, 2] < 0.01).all()
     assert b.image[:, 0, 2].max() == 1  # particle 0 crossed z
     np.testing.assert_array_equal(a.image, b.image)
     assert np.abs(b.velocity[-1, 1] - b.velocity[0, 1]).max() > 0.1  # they did collide
-    like_for_like(a, b)
+    assert_like_for_like(a, b)
 
 # A hopper plate (20 mm at 30 deg) across a periodic depth of 3 mm, as the curtain's plates: as two triangles
 # LIGGGHTS aborted at the setup of the run ("assertion failed (./src/region_neighbor_list_I.h:165)": the
@@ -154,18 +145,16 @@ radius = 0.0005
 
 def test_plate_across_a_short_periodic_depth_like_numba(liggghts, tmp_path):
     """The bead slides down the tiled plate and across the periodic z boundary: LIGGGHTS loads it, as Numba runs."""
-    scene = parse_scene(BASE.replace("duration = 2.0e-4", "duration = 2.0e-2").replace("2.0e-5", "1.0e-3")
-                        + PLATE_ACROSS_PERIODIC_DEPTH)
-    render_scene(scene, tmp_path / "deck")
+    text = (BASE.replace("duration = 2.0e-4", "duration = 2.0e-2").replace("2.0e-5", "1.0e-3")
+            + PLATE_ACROSS_PERIODIC_DEPTH)
+    render_scene(parse_scene(text), tmp_path / "deck")
     assert (tmp_path / "deck" / "segment_1.stl").read_text().count("facet normal") > 2  # tiled
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    a, b = run_both("liggghts", text, tmp_path)
     assert b.image[-1, 0, 2] >= 1 and (b.position[:, 0, 2] < 0.003).all()  # crossed z, wrapped
     height = b.position[:, 0, :2] @ np.array([0.5, np.sqrt(0.75)])  # over the plate's plane, along its normal
     assert height.min() > 0.45e-3 and height[-1] < 0.501e-3  # landed on the plate, rests on it, never through
     assert b.position[-1, 0, 0] > b.position[0, 0, 0] + 0.3e-3  # and slid down it (towards +x)
-    like_for_like(a, b)
+    assert_like_for_like(a, b)
 
 DRAG = """
 [material]
@@ -190,11 +179,8 @@ radius = 0.001
 """
 
 def test_drag_zone_like_numba(liggghts, tmp_path):
-    scene = parse_scene(DRAG)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
-    like_for_like(a, b, tol=1e-10)
+    a, b = run_both("liggghts", DRAG, tmp_path)
+    assert_like_for_like(a, b, tol=1e-10)
     assert np.linalg.norm(b.velocity[-1, 0]) == pytest.approx(0.2, rel=0.02)  # terminal velocity
 
 def test_cli_runs_liggghts(liggghts, tmp_path):
@@ -212,7 +198,7 @@ def test_two_ranks_match_one(liggghts, tmp_path):
     run_liggghts(scene, tmp_path / "two.h5", progress=False, ranks=2)
     one, two = read_trajectory(tmp_path / "one.h5"), read_trajectory(tmp_path / "two.h5")
     assert two.attrs["ranks"] == 2
-    like_for_like(two, one, tol=1e-12)
+    assert_like_for_like(two, one, tol=1e-12)
 
 def test_liggghts_error_is_surfaced_and_no_file_left(liggghts, tmp_path, monkeypatch):
     def broken_render(scene, folder, **kw):
@@ -287,12 +273,9 @@ normal = [0.0, 1.0, 0.0]
                 r = 0.0014 * (1.0 + 0.1 * rng.random())
                 text += f"[[particles]]\nposition = [{0.003 + 0.006 * i}, {0.0015 + 0.0045 * j}, " \
                         f"{0.003 + 0.006 * k}]\nvelocity = {v}\nradius = {r}\n"
-    scene = parse_scene(text)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    a, b = run_both("liggghts", text, tmp_path)
     np.testing.assert_array_equal(a.image, b.image)
     spinning = (np.linalg.norm(b.angular_velocity[-1], axis=1) > 1.0).sum()
     assert spinning > 20  # they start without spin: friction at many contacts
-    like_for_like(a, b)
+    assert_like_for_like(a, b)
     np.testing.assert_allclose(b.kinetic_energy, a.kinetic_energy, rtol=1e-8)

@@ -7,10 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from granval.liggghts_inputs.runner import run_liggghts
-from granval.scene import parse_scene
-from granval.solver.engine import run_scene
-from granval.trajectory import read_trajectory
+from like_for_like import run_both
 from scene_text import scene_toml
 
 R, ALPHA, G, K_N = 0.0015, math.radians(20.0), 9.81, 1.0e4
@@ -25,10 +22,7 @@ def test_bead_crossing_the_triangle_seam(liggghts, tmp_path, friction, z):
                       friction=friction, restitution=0.5, normal_stiffness=K_N, variant="liggghts",
                       tangential="history", steps_per_collision=20,
                       gravity=(G * math.sin(ALPHA), -G * math.cos(ALPHA), 0.0), duration=0.1, output_interval=0.002)
-    scene = parse_scene(text)
-    run_scene(scene, tmp_path / "numba.h5", progress=False)
-    run_liggghts(scene, tmp_path / "liggghts.h5", progress=False)
-    a, b = read_trajectory(tmp_path / "numba.h5"), read_trajectory(tmp_path / "liggghts.h5")
+    a, b = run_both("liggghts", text, tmp_path)
     side = a.position[:, 0, 0] - a.position[:, 0, 2]
     assert side[0] < -0.005 and side[-1] > 0.004  # it crossed the seam, well inside the plate
     slip = a.velocity[:, 0, 0] + R * a.angular_velocity[:, 0, 2]
