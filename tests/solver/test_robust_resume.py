@@ -42,6 +42,14 @@ def wait_for(path, proc, timeout=120.0):
         time.sleep(0.02)
 
 
+def killed_with_a_checkpoint(scene, out):
+    """Start the run and SIGKILL it once its first checkpoint exists."""
+    proc = start(scene, out)
+    wait_for(out.with_name("bed.h5.checkpoint"), proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
 def arrays(path):
     traj = read_trajectory(path)
     return {name: getattr(traj, name) for name in FIELDS}
@@ -121,10 +129,7 @@ def test_a_changed_scene_invalidates_the_checkpoint_and_a_good_run_is_never_repl
     earlier = out.read_bytes()
 
     scene.write_text(bed(DURATION))
-    proc = start(scene, out)
-    wait_for(out.with_name("bed.h5.checkpoint"), proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    killed_with_a_checkpoint(scene, out)
     assert out.read_bytes() == earlier
 
     # the same scene with a shorter duration is another scene text: the checkpoint must not be used
@@ -142,22 +147,12 @@ def test_a_changed_scene_invalidates_the_checkpoint_and_a_good_run_is_never_repl
 def test_fresh_ignores_a_checkpoint(reference, tmp_path):
     scene, out = tmp_path / "bed.toml", tmp_path / "bed.h5"
     scene.write_text(bed(DURATION))
-    proc = start(scene, out)
-    wait_for(out.with_name("bed.h5.checkpoint"), proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    killed_with_a_checkpoint(scene, out)
     done = subprocess.run(command(scene, out, "--fresh") + ["--checkpoint-seconds", "0"], capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "resuming" not in done.stdout and "starting over" in done.stdout
     assert_bitwise_equal(arrays(out), reference)
-
-
-def killed_with_a_checkpoint(scene, out):
-    proc = start(scene, out)
-    wait_for(out.with_name("bed.h5.checkpoint"), proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
 
 
 def truncate(path):
