@@ -246,8 +246,8 @@ def _drain(args) -> int:
 
     import numpy as np
 
-    from granval.comparison.drain import (BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, drain_summary,
-                                          expected_rates)
+    from granval.comparison.drain import (BEVERLOO_C, BEVERLOO_K, PAPER_A, drain_analysis, drain_figure, drain_geometry,
+                                          drain_summary, expected_rates)
     from granval.overrides import scene_of_run
     from granval.trajectory import read_trajectory
     try:
@@ -257,8 +257,9 @@ def _drain(args) -> int:
             raise ValueError(f"{args.run}: the run stores no scene: nothing says where the slit is")
         if scene.hopper is None:
             raise ValueError(f"{args.run}: the scene has no [hopper]: nothing drains through a slit")
-        result = drain_analysis(traj, scene.hopper.y, window=args.window, t_start=args.t_start,
-                                tolerance=args.tolerance)
+        floor, section = drain_geometry(scene)
+        result = drain_analysis(traj, scene.hopper.y, cross_section=section, floor=floor, window=args.window,
+                                t_start=args.t_start, tolerance=args.tolerance)
         band, paper = expected_rates(scene, float(2 * np.mean(traj.radius[~traj.fixed])))
         run = Path(args.run)
         folder = Path(args.out_dir) if args.out_dir else run.parent
@@ -277,7 +278,8 @@ def _drain(args) -> int:
                      out=folder / f"{run.stem}.drain.png")
         inside = band[0] <= result.plateau_rate <= band[1]
         print(f"plateau mass flow rate {result.plateau_rate:.4g} +- {result.plateau_err:.2g} kg/s above the "
-              f"critical height {result.critical_height:.3f} m (slope {result.slope:.3g} kg/s per m there)")
+              f"critical height {result.critical_height:.3f} m of the bed's surface (half its bulk volume fraction; "
+              f"the bead tops' 0.99 quantile {result.critical_top:.3f} m) (slope {result.slope:.3g} kg/s per m there)")
         print(f"Beverloo slot rate {band[0]:.4g}-{band[1]:.4g} kg/s (C {BEVERLOO_C[0]}-{BEVERLOO_C[1]}, "
               f"k {BEVERLOO_K[0]}-{BEVERLOO_K[1]}): the plateau is {'inside' if inside else 'outside'} the band "
               f"({result.plateau_rate / band[1]:.2f} x its top)")

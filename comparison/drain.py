@@ -2,7 +2,11 @@
 it stops depending on the height, and the slot-discharge rate it should match.
 
 Without recycling the bed height H falls steadily while particles leave through the slit; `mass_flow_history`
-gives the rate and H in consecutive time windows. Above a critical height the walls carry the bed's weight
+gives the rate and H in consecutive time windows. H is the bed's surface, where the volume fraction of 1 D layers
+across the channel above the hopper plates falls below half its bulk (comparison/surface.py): the height the
+Appendix A regime check and the curtain report measure their flowing beds by, so the critical height is set beside
+the same height (`critical_height`). The 0.99 quantile of the bead tops, a few D higher, is kept beside it
+(`bed_top`, `critical_top`). Above a critical height the walls carry the bed's weight
 (Janssen) and the rate is constant (the paper: H about 0.2 m); below it, once the bed is down to the hopper, the
 rate falls. The plateau is compared with Beverloo's slot form (Beverloo, Leniger & van de Velde 1961; Nedderman,
 "Statics and kinematics of granular materials", 1992, Ch. 10, for a rectangular orifice of width b and length L):
@@ -23,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from granval.comparison.flow import mass_flow_history
+from granval.comparison.regime import hopper_top
 from granval.trajectory import Trajectory
 
 # Beverloo's constants as found for rectangular slots (Nedderman 1992, Ch. 10): C for the discharge, k for the
@@ -52,36 +57,54 @@ def beverloo_band(*, density: float, gravity: float, slit_width: float, slit_len
     return min(rates), max(rates)
 
 
+SURFACE = "surface"   # RUN.drain.json's `height_measure`: heights are the bed's surface (comparison/surface.py)
+
+
 @dataclass(frozen=True)
 class Drain:
     """The draining hopper's result: the windows, the plateau rate above the critical height, and that height."""
-    history: pd.DataFrame      # time, mass_flow_rate, bed_height, smoothed_rate
+    history: pd.DataFrame      # time, mass_flow_rate, bed_height (surface), bed_top (0.99 quantile), smoothed_rate
     plateau_rate: float        # kg/s, mean over the windows above the critical height
     plateau_err: float         # standard error of that mean (windows as independent samples)
-    critical_height: float     # m: the lowest bed height above which every window is on the plateau
+    critical_height: float     # m: the lowest bed surface above which every window is on the plateau
     slope: float               # d(rate)/d(H) over the plateau windows, kg/s per m (about 0 when H does not matter)
     tolerance: float           # relative band around the plateau
+    critical_top: float = math.nan   # m: the same critical window's bead tops (bed_top), where the history has them
 
 
-def drain_analysis(traj: Trajectory, slit_y: float, *, window: float = 0.2, t_start: float = 0.2,
-                   tolerance: float = 0.05, bed_quantile: float = 0.99) -> Drain:
-    """Rate against bed height; plateau = median of the upper half of the heights; critical height = the lowest
-    height above which the smoothed rate (three-window running median) stays within `tolerance` of it.
+def drain_geometry(scene) -> tuple[float, float]:
+    """(floor, cross_section) of a scene's draining bed: the hopper plates' top (m; below it the section narrows)
+    and the channel's section above it, 2W times the plates' extent in z (m^2)."""
+    h = scene.hopper
+    return (hopper_top(h.y, h.half_width, h.slit, h.angle),
+            2.0 * h.half_width * float(h.z_range[1] - h.z_range[0]))
+
+
+def drain_analysis(traj: Trajectory, slit_y: float, *, cross_section: float, floor: float | None = None,
+                   window: float = 0.2, t_start: float = 0.2, tolerance: float = 0.05,
+                   bed_quantile: float = 0.99) -> Drain:
+    """Rate against bed height (the surface above `floor` over a channel of `cross_section`: `drain_geometry`);
+    plateau = median of the upper half of the heights; critical height = the lowest height above which the
+    smoothed rate (three-window running median) stays within `tolerance` of it. Windows whose surface falls below
+    `floor` are left out (the bed is inside the hopper: the layers' section narrows there).
 
     `t_start` skips the opening transient (the slit opens at t = 0 and the flow takes a moment to set in).
     """
-    history = mass_flow_history(traj, slit_y, window=window, bed_quantile=bed_quantile)
+    history = mass_flow_history(traj, slit_y, window=window, cross_section=cross_section, floor=floor,
+                                bed_quantile=bed_quantile)
     history = history[(history["time"] >= t_start) & np.isfinite(history["bed_height"])].reset_index(drop=True)
     if len(history) < 6:
-        raise ValueError(f"only {len(history)} windows of {window:g} s after t = {t_start:g} s with a bed above "
-                         "the slit: run longer or use a shorter window")
+        raise ValueError(f"only {len(history)} windows of {window:g} s after t = {t_start:g} s with a bed surface "
+                         "above the hopper plates: run longer or use a shorter window")
     return drain_of_history(history, tolerance=tolerance)
 
 
 def drain_of_history(history: pd.DataFrame, *, tolerance: float = 0.05) -> Drain:
-    """The plateau and critical height of a history (time, mass_flow_rate, bed_height: `drain_analysis`'s windows,
-    or the RUN.drain.csv `granval drain` writes), as `drain_analysis` finds them."""
-    history = history[["time", "mass_flow_rate", "bed_height"]].reset_index(drop=True)
+    """The plateau and critical height of a history (time, mass_flow_rate, bed_height[, bed_top]: `drain_analysis`'s
+    windows, or the RUN.drain.csv `granval drain` writes), as `drain_analysis` finds them; `critical_top` is the
+    critical window's bed_top (NaN without that column)."""
+    columns = ["time", "mass_flow_rate", "bed_height"] + (["bed_top"] if "bed_top" in history else [])
+    history = history[columns].reset_index(drop=True)
     history["smoothed_rate"] = history["mass_flow_rate"].rolling(3, center=True, min_periods=1).median()
     by_height = history.sort_values("bed_height", ascending=False)
     upper = by_height["bed_height"] >= by_height["bed_height"].median()
@@ -96,19 +119,36 @@ def drain_of_history(history: pd.DataFrame, *, tolerance: float = 0.05) -> Drain
     slope = float(np.polyfit(heights, rates, 1)[0]) if np.ptp(heights) > 0 else 0.0
     return Drain(history=history, plateau_rate=float(rates.mean()),
                  plateau_err=float(rates.std(ddof=1) / math.sqrt(len(rates))) if len(rates) > 1 else math.nan,
-                 critical_height=critical, slope=slope, tolerance=tolerance)
+                 critical_height=critical, slope=slope, tolerance=tolerance,
+                 critical_top=float(kept["bed_top"].iloc[-1]) if "bed_top" in kept else math.nan)
 
 
 def drain_summary(drain: Drain, *, band: tuple[float, float], paper_rate: float | None, scene_name: str,
                   angle: float, run: str = "") -> dict:
     """The result as RUN.drain.json keeps it (JSON-ready), for the reports that set a bed beside its critical height:
-    the plateau, the critical height and the tallest bed the drain started from (it places H_c only below that)."""
+    the plateau, the critical height and the tallest bed the drain started from (it places H_c only below that).
+    Heights are the bed's surface above the slit (`height_measure` "surface": half the bulk volume fraction,
+    comparison/surface.py, the measure of the flowing beds set beside it); `critical_top` and `tallest_bed_top` are
+    the same windows' 0.99 quantile of the bead tops."""
     heights = drain.history["bed_height"]
+    tops = drain.history["bed_top"] if "bed_top" in drain.history else pd.Series([math.nan])
     return dict(run=run, scene=scene_name, angle=float(angle), critical_height=drain.critical_height,
+                height_measure=SURFACE, critical_top=_finite_or_none(drain.critical_top),
                 tallest_bed_height=float(heights.max()), lowest_bed_height=float(heights.min()),
+                tallest_bed_top=_finite_or_none(float(tops.max())),
                 plateau_rate=drain.plateau_rate, plateau_err=drain.plateau_err, slope=drain.slope,
                 tolerance=drain.tolerance, windows=int(len(drain.history)), beverloo_low=float(band[0]),
                 beverloo_high=float(band[1]), paper_rate=paper_rate)
+
+
+def on_surface(summary: dict) -> bool:
+    """Whether a RUN.drain.json measured its heights on the bed's surface (`height_measure`); one without it was
+    written by an older granval drain, on the bead tops, and stands beside no surface."""
+    return summary.get("height_measure") == SURFACE
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None
 
 
 def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, paper_rate: float | None = None,
@@ -127,14 +167,15 @@ def drain_figure(drain: Drain, *, band: tuple[float, float] | None = None, paper
     ax.axhspan(drain.plateau_rate * (1 - drain.tolerance), drain.plateau_rate * (1 + drain.tolerance),
                color="k", alpha=0.06)
     ax.axvline(drain.critical_height, color="tab:red", ls="--", lw=1.2,
-               label=f"critical height {drain.critical_height * 100:.1f} cm")
+               label=f"critical height {drain.critical_height * 100:.1f} cm"
+               + (f" (bead tops {drain.critical_top * 100:.1f} cm)" if math.isfinite(drain.critical_top) else ""))
     if band is not None:
         ax.axhspan(*band, color="tab:green", alpha=0.18,
                    label=f"Beverloo {band[0] * 1e3:.0f}-{band[1] * 1e3:.0f} g/s")
     if paper_rate is not None:
         ax.axhline(paper_rate, color="tab:purple", ls=":", lw=1.5,
                    label=f"paper's DEM, Eq. 19 with A = 0.149 kg/s: {paper_rate * 1e3:.0f} g/s")
-    ax.set_xlabel("bed height above the slit $H$ (m)")
+    ax.set_xlabel("bed surface above the slit $H$ (m; half the bulk volume fraction)")
     ax.set_ylim(bottom=0.0)
     return _finish(fig, ax, title, out, legend="lower right")
 

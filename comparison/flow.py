@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from granval.comparison.blocks import DEFAULT_BLOCKS, block_index, standard_error_of_blocks
+from granval.comparison.surface import draining_surface
 from granval.comparison.velocities import output_interval
 from granval.trajectory import Trajectory
 
@@ -64,26 +65,35 @@ def mass_flow_rate(traj: Trajectory, y_plane: float, *, t_start: float = 0.0, t_
                     mass=float(mass.sum()), duration=float(dt.sum()), crossings=int(passes.sum()))
 
 
-def mass_flow_history(traj: Trajectory, y_plane: float, *, window: float, bed_quantile: float = 1.0) -> pd.DataFrame:
+def mass_flow_history(traj: Trajectory, y_plane: float, *, window: float, cross_section: float,
+                      floor: float | None = None, bed_quantile: float = 0.99) -> pd.DataFrame:
     """Mass flow rate in consecutive time windows, with the bed height above the plane (Section 3.2, draining hopper).
 
-    Columns: time (window centre, s), mass_flow_rate (kg/s), bed_height (m). The bed height of a frame is the top
-    (centre + radius) of the free particles still above the plane, taken at `bed_quantile` (1.0: the highest; use
-    e.g. 0.99 to ignore a few particles thrown above the bed), averaged over the window's frames; NaN once the bed
-    is empty.
+    Columns: time (window centre, s), mass_flow_rate (kg/s), bed_height (m): the bed's surface, where the volume
+    fraction of 1 D layers across the channel (`cross_section`, m^2) from `floor` (the hopper plates' top; the plane
+    without one) falls below half its bulk (comparison/surface.py `draining_surface`, the rule the flowing bed's
+    surface is measured by), averaged over the window's frames, NaN where a frame's surface is below `floor`;
+    bed_top (m): the tops (centre + radius) of the free particles above the plane at `bed_quantile` (0.99 ignores
+    a few thrown above the bed), averaged, NaN once the bed is empty. The top stands a few D above the surface.
     """
     per_window = max(1, int(round(window / output_interval(traj.time))))
     mass = mass_crossing(traj, y_plane)
     free = ~traj.fixed
-    tops = traj.position[:, free, 1] + traj.radius[free]
-    above = traj.position[:, free, 1] >= y_plane
-    height = np.array([np.quantile(tops[k][above[k]], bed_quantile) - y_plane if above[k].any() else np.nan
-                       for k in range(len(traj.time))])
+    y = traj.position[:, free, 1]
+    tops = y + traj.radius[free]
+    above = y >= y_plane
+    top = np.array([np.quantile(tops[k][above[k]], bed_quantile) - y_plane if above[k].any() else np.nan
+                    for k in range(len(traj.time))])
+    surface, _ = draining_surface(y, 4.0 / 3.0 * np.pi * traj.radius[free] ** 3,
+                                  diameter=float(2.0 * traj.radius[free].mean()), cross_section=cross_section,
+                                  floor=y_plane if floor is None else floor)
+    surface = surface - y_plane
     rows = []
     for start in range(0, len(mass) - per_window + 1, per_window):
         stop = start + per_window
+        frames = slice(start, stop + 1)
         rows.append(dict(time=0.5 * (traj.time[start] + traj.time[stop]),
                          mass_flow_rate=mass[start:stop].sum() / (traj.time[stop] - traj.time[start]),
-                         bed_height=np.nanmean(height[start:stop + 1]) if np.isfinite(height[start:stop + 1]).any()
-                         else np.nan))
-    return pd.DataFrame(rows, columns=["time", "mass_flow_rate", "bed_height"])
+                         bed_height=surface[frames].mean() if np.isfinite(surface[frames]).all() else np.nan,
+                         bed_top=np.nanmean(top[frames]) if np.isfinite(top[frames]).any() else np.nan))
+    return pd.DataFrame(rows, columns=["time", "mass_flow_rate", "bed_height", "bed_top"])

@@ -14,6 +14,11 @@ as the bed. A frame whose fraction stays above half the bulk up to the zone has 
 is the zone's edge), and its beads arrive with the speed of the 2 D just below the edge: they leave the zone into
 the bed. It reads the stored velocities, not 30 fps displacements (a bead at 1 m/s
 falls 11 D between two 30 fps frames). Its error is the block standard error over consecutive frames.
+
+A draining bed (`granval drain`, comparison/drain.py) is measured by the same rule (`draining_surface`): layers
+across the channel from the hopper plates' top, the bulk from the frames that still hold a bed there. So the
+critical height H_c and the flowing bed it is set beside are one height, the surface; the bead tops stand a few D
+higher (the surface's layer, half full, lies below the top beads).
 """
 from __future__ import annotations
 
@@ -57,6 +62,39 @@ def surface_heights(fractions: np.ndarray, centres: np.ndarray, bulk: float, sta
         w = (f[i - 1] - level) / (f[i - 1] - f[i])
         out[k] = centres[i - 1] + w * (centres[i] - centres[i - 1])
     return out
+
+
+def held_bulk(fractions: np.ndarray) -> float:
+    """The bulk fraction of a bed that empties its layers (a drain, a curtain's hopper): the densest layer of the
+    profile averaged over the frames whose lowest layer holds the bed (at least HALF of a first estimate from all
+    frames); the frames that hold none would dilute it."""
+    fractions = np.asarray(fractions, float)
+    bulk = float(fractions.mean(axis=0).max()) if fractions.size else np.nan
+    if bulk > 0:
+        held = fractions[:, 0] >= HALF * bulk
+        bulk = float(fractions[held].mean(axis=0).max()) if held.any() else bulk
+    return bulk
+
+
+def draining_surface(y: np.ndarray, volume: np.ndarray, *, diameter: float, cross_section: float,
+                     floor: float) -> tuple[np.ndarray, float]:
+    """((F,) surface heights (absolute y, m), bulk fraction) of a draining bed in frames y (F, n) of the free beads'
+    centres: `bed_surface`'s rule in a drain, which has no rain and no drag zone. Layers LAYER D thick across the
+    channel (`cross_section`) from `floor` (the hopper plates' top: below it the section narrows) to above the
+    highest bead; per frame the height where the fraction, going up, first falls below HALF the bulk
+    (`held_bulk`: the bed falls through the layers). NaN where the lowest layer holds less than half the bulk: the
+    surface is below `floor`."""
+    y = np.asarray(y, float)
+    thickness = LAYER * diameter
+    top = float(np.max(y)) + 2.0 * thickness if y.size else floor
+    edges = floor + thickness * np.arange(max(1, int(np.ceil((top - floor) / thickness))) + 1)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    fractions = layer_fractions(y, np.asarray(volume, float), edges, thickness * cross_section)
+    bulk = held_bulk(fractions)
+    if not bulk > 0:
+        return np.full(len(y), np.nan), bulk
+    heights = surface_heights(fractions, centres, bulk)
+    return np.where(fractions[:, 0] >= HALF * bulk, heights, np.nan), bulk
 
 
 def arrival_sums(y: np.ndarray, vy: np.ndarray, surface: np.ndarray, lo: float, hi: float,

@@ -3,36 +3,19 @@ import numpy as np
 import pytest
 
 from granval.comparison.drain import beverloo_band, beverloo_slot_rate, drain_analysis
-from synthetic import write_motion
+from synthetic import lattice_drain
 from granval.trajectory import read_trajectory
 
 R = 1.5e-3
-
-
-def column_drain(path, *, h0=0.4, hc=0.15, speed=0.05, spacing=2e-3, duration=8.0, interval=1 / 30, attrs=None):
-    """A column of beads sinking as one through y = 0: at speed `speed` while its top H is above hc, then at
-    speed * H / hc (the rate falls in proportion to H below the critical height)."""
-    t = np.arange(int(round(duration / interval)) + 1) * interval
-    h = np.empty_like(t)
-    h[0] = h0
-    fine = 100
-    for k in range(1, len(t)):  # dH/dt = -s(H), integrated finely
-        x = h[k - 1]
-        for _ in range(fine):
-            x -= interval / fine * speed * min(1.0, x / hc)
-        h[k] = x
-    y0 = np.arange(spacing, h0 + 1e-12, spacing) - R   # tops at multiples of the spacing
-    n = len(y0)
-    pos = np.zeros((len(t), n, 3))
-    pos[..., 1] = y0[None, :] - (h0 - h)[:, None]
-    return write_motion(path, t, pos, radius=np.full(n, R), attrs=attrs)
+SECTION = 8 * 3 * (2 * R) ** 2     # lattice_drain's bed: 8 x 3 beads across
+FLOOR = 0.02
 
 
 def test_plateau_rate_and_critical_height_are_recovered(tmp_path):
-    traj = read_trajectory(column_drain(tmp_path / "drain.h5"))
+    traj = read_trajectory(lattice_drain(tmp_path / "drain.h5", duration=10.0, spread=True))
     mass = traj.mass[0]
-    drain = drain_analysis(traj, 0.0, window=0.2, t_start=0.2, tolerance=0.1)
-    expected = mass / 2e-3 * 0.05                        # mass per metre of column times the sinking speed
+    drain = drain_analysis(traj, 0.0, cross_section=SECTION, floor=FLOOR, window=0.2, t_start=0.2, tolerance=0.1)
+    expected = 24 * mass / (2 * R) * 0.045               # mass per metre of bed times the sinking speed
     assert drain.plateau_rate == pytest.approx(expected, rel=0.03)
     # 10 % below the plateau at H = 0.9 hc: the detected height lies between that and hc (one window apart)
     assert 0.85 * 0.15 <= drain.critical_height <= 1.05 * 0.15
@@ -42,9 +25,9 @@ def test_plateau_rate_and_critical_height_are_recovered(tmp_path):
 
 
 def test_a_drain_too_short_for_windows_is_refused(tmp_path):
-    traj = read_trajectory(column_drain(tmp_path / "short.h5", duration=0.6))
+    traj = read_trajectory(lattice_drain(tmp_path / "short.h5", duration=0.6))
     with pytest.raises(ValueError, match="windows"):
-        drain_analysis(traj, 0.0, window=0.2, t_start=0.2)
+        drain_analysis(traj, 0.0, cross_section=SECTION, floor=FLOOR, window=0.2, t_start=0.2)
 
 
 def test_beverloo_slot_rate_for_the_papers_slit():
@@ -94,7 +77,7 @@ def test_granval_drain_reports_plateau_critical_height_and_the_papers_rate(tmp_p
 
     from granval.cli import main
     text = (Path(__file__).resolve().parents[2] / "scenes" / "hopper_drain.toml").read_text()
-    run = column_drain(tmp_path / "drain.h5", attrs=dict(scene=text, preset=""))
+    run = lattice_drain(tmp_path / "drain.h5", attrs=dict(scene=text, preset=""))
     assert main(["drain", str(run)]) == 0
     printed = capsys.readouterr().out
     assert "critical height" in printed and "Beverloo slot rate" in printed

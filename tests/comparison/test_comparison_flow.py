@@ -69,12 +69,16 @@ def test_draining_column_rate_and_bed_height(tmp_path):
     # and the bed top (highest centre + radius) falls at 0.1 m/s
     spacing, speed = 2e-3, 0.1
     t = np.arange(301) / 300.0
-    y0 = (np.arange(60) + 0.5) * spacing
+    y0 = (np.arange(60) + 0.25) * spacing      # no centre on a 1 D layer's edge (the surface's layers)
     x = np.zeros((len(t), 60, 3))
     x[..., 1] = y0 - speed * t[:, None]
     traj = read_trajectory(write_motion(tmp_path / "d.h5", t, x, radius=np.full(60, R)))
-    history = mass_flow_history(traj, 0.0, window=0.2)
-    assert list(history.columns) == ["time", "mass_flow_rate", "bed_height"] and len(history) == 5
+    history = mass_flow_history(traj, 0.0, window=0.2, cross_section=(2 * R) ** 2, bed_quantile=1.0)
+    assert list(history.columns) == ["time", "mass_flow_rate", "bed_height", "bed_top"] and len(history) == 5
     np.testing.assert_allclose(history["mass_flow_rate"], MASS * speed / spacing, rtol=1e-12)
     np.testing.assert_allclose(history["time"], [0.1, 0.3, 0.5, 0.7, 0.9])
-    np.testing.assert_allclose(history["bed_height"], y0[-1] + R - speed * history["time"], rtol=1e-9)
+    np.testing.assert_allclose(history["bed_top"], y0[-1] + R - speed * history["time"], rtol=1e-9)
+    # the surface (half the bulk fraction of 1 D layers from the plane): one bead a layer, then none, so it is the
+    # upper edge of the top bead's layer, R / 6 to 11 R / 6 above its centre as the column sinks a sixth of a D a
+    # frame: over a window's frames the top itself
+    np.testing.assert_allclose(history["bed_height"], history["bed_top"], atol=0.05 * R)
