@@ -65,26 +65,41 @@ def sweep_label(tag: str, info: dict) -> str:
 
 DRAIN_RUN = "hopper_drain.numba"   # `make hopper-drain PRESET=<preset>`: granval drain's RUN.drain.json / .csv
 
+# the one bed height the regime check sets beside H_c, stated once in the report
+BED_HEIGHT_DEFINITION = ("Bed height, for the runs and for granval drain's H<sub>c</sub> alike: the bed's surface, "
+                         "where the volume fraction of 1 D layers across the channel, going up from above the "
+                         "hopper plates, first falls below half its bulk value (comparison/surface.py); the bead "
+                         "tops stand a few D higher.")
+
 
 def critical_height(stats) -> tuple[float | None, str]:
     """(H_c in m or None, where from): the critical height `granval drain` measured for the preset, beside the
-    runs: its RUN.drain.json's `critical_height`, else comparison/drain.py's analysis of the windows in its
-    RUN.drain.csv; None where no drain ran for the preset."""
+    runs, on the bed's surface: its RUN.drain.json's `critical_height` (`height_measure` "surface"), else
+    comparison/drain.py's analysis of the windows in its RUN.drain.csv (one with a `bed_top` column: its
+    `bed_height` is the surface). None where no drain ran for the preset, or an older drain measured the bead tops
+    (not the height the runs' surface is: it would set two different heights side by side)."""
     import json
     from pathlib import Path
 
     import pandas as pd
 
-    from granval.comparison.drain import drain_of_history
+    from granval.comparison.drain import drain_of_history, on_surface
     folders = sorted({Path(s["run"]).parent for _, s in stats if s.get("run")})
+    older = (" was measured on the bead tops by an older granval drain, not on the bed's surface: granval drain "
+             "RUN measures it again")
     for folder in folders:
         summary, windows = folder / f"{DRAIN_RUN}.drain.json", folder / f"{DRAIN_RUN}.drain.csv"
         if summary.exists():
             found = json.loads(summary.read_text())
+            if not on_surface(found):
+                return None, f"not measured on the surface ({summary.name}{older})"
             angle = f", alpha = {found['angle']:g} deg" if found.get("angle") is not None else ""
             return float(found["critical_height"]), summary.name + angle
         if windows.exists():
-            return drain_of_history(pd.read_csv(windows)).critical_height, windows.name
+            history = pd.read_csv(windows)
+            if "bed_top" not in history:
+                return None, f"not measured on the surface ({windows.name}{older})"
+            return drain_of_history(history).critical_height, windows.name
     return None, f"not measured (no {DRAIN_RUN}.drain.csv beside the runs: make hopper-drain PRESET=<preset>)"
 
 
@@ -131,5 +146,5 @@ def bed_line(case: str, top: dict, critical_source: str) -> str:
     else:
         hc = (f"{'above' if above[2] else 'NOT above'} H_c = {100 * top['critical']:.1f} cm (granval drain, "
               f"{critical_source})")
-    return (f"{case}: {speed}{where}. The bed surface (half the bulk volume fraction) is {100 * top['surface']:.1f} "
+    return (f"{case}: {speed}{where}. The bed surface is {100 * top['surface']:.1f} "
             f"cm above the slit on average, {100 * top['surface_low']:.1f} cm at its lowest frame: {hc}.")

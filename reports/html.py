@@ -451,7 +451,7 @@ def _regime(stats) -> str:
     """Is each case's window the paper's channel flow (comparison/regime.py), from the pooled replicas."""
     from granval.comparison.agreement import pooled_profile
     from granval.comparison.regime import channel_regime, is_channel_flow
-    from granval.reports.appendix_a import bed_line, bed_top, critical_height
+    from granval.reports.appendix_a import BED_HEIGHT_DEFINITION, bed_line, bed_top, critical_height
     groups: dict[tuple, list] = {}
     for (case, replica, tag), s in stats:
         groups.setdefault((case, tag), []).append(s)
@@ -480,7 +480,8 @@ def _regime(stats) -> str:
             "(core &beta; &gt; 0.55), above the hopper plates (window bottom &gt; plate top, m), beads landing at "
             "about the drag zone's terminal velocity (arrival speed / v<sub>t</sub> &lt; 1.5: the drag zone ends "
             "just above the bed, Section 2.5) and the bed's surface above the critical height H<sub>c</sub> that "
-            "granval drain measures (its lowest frame, m above the slit, Section 3.2).</p>"
+            "granval drain measures (its lowest frame, m above the slit, Section 3.2). " + BED_HEIGHT_DEFINITION
+            + "</p>"
             + _table(["case", "run", "plug", "flat", "dense", "above the hopper", "landing (v / v_t)",
                       "surface above H_c", "verdict"], rows, left=2)
             + "<ul>" + "".join(lines) + "</ul>")

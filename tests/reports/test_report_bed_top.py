@@ -23,10 +23,16 @@ def runs_with_top(tmp_path, rng, *, arrival=0.12, low=0.18):
     return out
 
 
-def drain_csv(path, critical=0.166):
+def drain_csv(path, critical=0.166, tops=True):
+    """RUN.drain.csv of a drain whose rate falls below `critical` (the surface); `tops`: as granval drain writes it
+    now, the bead tops beside the surface (bed_top, 1 cm higher here), else as an older one did (bed_height the
+    tops)."""
     heights = np.linspace(0.30, 0.02, 40)
     rates = np.where(heights >= critical, 0.05, 0.05 * (heights / critical) ** 2)
-    pd.DataFrame(dict(time=np.arange(40) * 0.2, mass_flow_rate=rates, bed_height=heights)).to_csv(path, index=False)
+    table = dict(time=np.arange(40) * 0.2, mass_flow_rate=rates, bed_height=heights)
+    if tops:
+        table["bed_top"] = heights + 0.01
+    pd.DataFrame(table).to_csv(path, index=False)
 
 
 def test_no_drain_for_the_preset_is_not_measured_and_the_verdict_not_established(tmp_path):
@@ -57,5 +63,22 @@ def test_the_drains_critical_height_beside_the_runs_judges_the_surface(tmp_path)
     assert "beyond the 1.5 x allowed" in line and "NOT above H_c" in line
     assert "not the paper's channel flow" in _regime(stats)
     # the drain's own summary, where granval drain wrote one, is read first
-    (tmp_path / "hopper_drain.numba.drain.json").write_text('{"critical_height": 0.14, "angle": 49.4}')
+    (tmp_path / "hopper_drain.numba.drain.json").write_text(
+        '{"critical_height": 0.14, "angle": 49.4, "height_measure": "surface", "critical_top": 0.15}')
     assert critical_height(stats) == (0.14, "hopper_drain.numba.drain.json, alpha = 49.4 deg")
+    assert "Bed height, for the runs and for granval drain's H<sub>c</sub> alike: the bed's surface" in _regime(stats)
+
+
+def test_a_drain_measured_on_the_bead_tops_is_not_set_beside_the_surface(tmp_path):
+    """An older granval drain's H_c (bed_height the 0.99 quantile of the bead tops, a few D above the surface):
+    the surface is not judged against it, the regime is not established, and the line says why."""
+    rng = np.random.default_rng(3)
+    stats = runs_with_top(tmp_path, rng, low=0.17)
+    drain_csv(tmp_path / "hopper_drain.numba.drain.csv", tops=False)
+    critical, source = critical_height(stats)
+    assert critical is None and "on the bead tops by an older granval drain" in source
+    assert bed_top([s for _, s in stats], critical)["regime"]["above H_c"][2] is None
+    (tmp_path / "hopper_drain.numba.drain.json").write_text('{"critical_height": 0.166, "angle": 49.4}')
+    critical, source = critical_height(stats)
+    assert critical is None and source.startswith("not measured on the surface (hopper_drain.numba.drain.json")
+    assert "not established" in _regime(stats)
