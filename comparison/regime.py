@@ -9,7 +9,9 @@ paper's channel (Section 3.3, Figs. 3-4: a flat plug moving down between the wal
              them "before impacting the top of the bed"): arrival speed (comparison/surface.py) at most 1.5 v_t,
              2.25 times the kinetic energy of a bead at v_t, a free fall of 0.6 v_t^2 / g below the zone
   above H_c  the bed's surface stays above the critical height that `granval drain` measures for the preset
-             (Section 3.2: m-dot is independent of the bed height only above it): its lowest frame above H_c
+             (Section 3.2: m-dot is independent of the bed height only above it): its lowest frame above H_c,
+             both the same height, the surface where the volume fraction of 1 D layers falls below half its bulk
+             (comparison/surface.py: `bed_surface` for the flowing bed, `draining_surface` for the drain's)
 """
 from __future__ import annotations
 
@@ -54,8 +56,9 @@ def is_channel_flow(regime: dict) -> bool:
 def bed_regime(arrival_speed: float | None, terminal_velocity: float | None, surface_low: float | None,
                critical_height: float | None) -> dict:
     """{criterion: (measured, limit, met)} of the bed's top: `landing` (arrival speed / v_t against LANDING_RATIO)
-    and `above H_c` (the surface's lowest height against the drain's H_c, both above the slit, m); met is None
-    where an input is not measured (no drag zone, no drain run for the preset)."""
+    and `above H_c` (the surface's lowest height against the drain's H_c on the same surface measure, both above
+    the slit, m); met is None where an input is not measured (no drag zone, no drain on the surface for the
+    preset)."""
     def judged(value, limit, test):
         known = value is not None and limit is not None and math.isfinite(value) and math.isfinite(limit)
         return (value, limit, bool(test(value, limit)) if known else None)
