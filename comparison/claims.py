@@ -6,8 +6,10 @@ The rules read agreement.csv's rows (each the deciding interval against the marg
 the walls, the outermost bins of the same statistics judged the same way (agreement.compare_cases with `wall_bins`).
 C1-C3 are judged on Fig. 12's sweep pairs, C4-C6 on each model pair: the paper's own pair and the within-engine
 pairs. C6's cost reads a bench CSV (granval bench): warm, idle-machine time per particle-step of each model, and
-memory per particle where the bench gives a `bytes_per_particle` column; without one, the Numba engine's memory is
-its own estimate (granval/limits.py, in each Numba run's statistics) and LIGGGHTS' is not measured.
+memory per particle from its memory-static and memory-history rows (`bytes_per_particle`: the growth of one engine
+process's peak resident memory between two bed sizes, per particle, studies/bench.memory_rows); without them the
+Numba engine's memory is its own estimate (granval/limits.py, in each Numba run's statistics) and the peers' is not
+measured.
 """
 from __future__ import annotations
 
@@ -45,8 +47,10 @@ RULES = {
           "equivalent; contradicted: another row different; measured: the share equivalent",
     "C6-time": "full / static time per particle-step (warm, idle machine, one core): supported above 1.05, "
                "contradicted below 0.95",
-    "C6-memory": "full / static memory per particle (the bench's bytes_per_particle, else the Numba engine's "
-                 "estimate of its arrays, granval/limits.py; LIGGGHTS' then not measured): supported above 1.05, "
+    "C6-memory": "full / static memory per particle, each engine's own (the bench's memory rows: the growth of "
+                 "the peak resident memory of the engine's one process from the bench bed to ten such beds side by "
+                 "side, per particle added, the bed at rest, one worker; without them the Numba engine's estimate "
+                 "of its arrays, granval/limits.py, and the peers' not measured): supported above 1.05, "
                  "contradicted below 0.95",
 }
 
@@ -126,36 +130,67 @@ class _Row:
                                                                      row["ci_high"], row["verdict"])
 
 
-def _ratio(bench: pd.DataFrame | None, engine: str, column: str):
-    """full / static of a bench quantity for one engine: time per particle-step (from the one-worker rates) or
-    `bytes_per_particle`; the channel scene where measured, else the bed."""
-    if bench is None or column not in bench.columns and column != "rate":
+def _ratio(bench: pd.DataFrame | None, engine: str) -> float:
+    """full / static time per particle-step of one engine, from the one-worker rates; the channel scene where
+    measured, else the bed."""
+    if bench is None:
         return np.nan
     rows = bench[(bench["engine"] == engine) & (bench["workers"] == 1)] if "workers" in bench else bench[
         bench["engine"] == engine]
     for where in ("channel", "bed"):
         s, h = rows[rows["scene"] == f"{where}-static"], rows[rows["scene"] == f"{where}-history"]
         if len(s) and len(h):
-            if column == "rate":
-                return float(s["particle_steps_per_s"].iloc[0] / h["particle_steps_per_s"].iloc[0])
-            return float(h[column].iloc[0] / s[column].iloc[0])
+            return float(s["particle_steps_per_s"].iloc[0] / h["particle_steps_per_s"].iloc[0])
     return np.nan
 
 
-def _memory_estimate(runs_by_case: dict, cases, engine: str) -> tuple[float, str]:
-    """(full / static, what) of memory per particle without a bench column: for Numba the engine's own estimate of
-    its arrays (granval/limits.py, stored per run as `numba_bytes_per_particle`: the history springs and their
-    copies cost more), from the first channel case with both models; LIGGGHTS' is not measured."""
-    if engine != "numba":
-        return np.nan, "memory per particle (not measured: the bench has no bytes_per_particle column)"
+def _memory_measured(bench: pd.DataFrame | None, engine: str) -> tuple[float, str]:
+    """(full / static, what) of one engine's measured memory per particle: the bench's memory-history and
+    memory-static rows' `bytes_per_particle`; (nan, "") without both."""
+    if bench is None or "bytes_per_particle" not in bench.columns:
+        return np.nan, ""
+    rows = bench[bench["engine"] == engine]
+    static, full = (pd.to_numeric(rows.loc[rows["scene"] == f"memory-{model}", "bytes_per_particle"],
+                                  errors="coerce").dropna() for model in ("static", "history"))
+    if not len(static) or not len(full):
+        return np.nan, ""
+    static, full = float(static.iloc[0]), float(full.iloc[0])
+    what = (f"memory per particle (measured: peak resident memory, its growth between two bed sizes; {full:.0f} "
+            f"against {static:.0f} B)")
+    if not (static > 0 and full > 0):
+        return np.nan, what + ", not a size's cost: a slope at or below zero"
+    return full / static, what
+
+
+def _numba_estimate(runs_by_case: dict, cases) -> tuple[str, float, float] | None:
+    """(case, full, static) bytes per particle the Numba engine's own estimate of its arrays gives (granval/limits.py,
+    stored per run as `numba_bytes_per_particle`: the history springs and their copies cost more), from the first
+    channel case with both models; None without."""
     for case in cases:
         runs = runs_by_case.get(case, {})
         static, full = ([r["info"].get("numba_bytes_per_particle") for r in runs.get(tag, [])[:1]]
                         for tag in ("numba-static", "numba-history"))
         if static and full and static[0] and full[0]:
-            return (float(full[0] / static[0]), f"memory per particle (Numba's estimate, {case}: {full[0]:.0f} "
-                    f"against {static[0]:.0f} B)")
-    return np.nan, "memory per particle (no estimate among the runs)"
+            return case, float(full[0]), float(static[0])
+    return None
+
+
+def _memory(bench: pd.DataFrame | None, runs_by_case: dict, cases, engine: str) -> tuple[float, str]:
+    """(full / static, what) of one engine's memory per particle: measured by the bench (the Numba engine's
+    estimate beside it), else the Numba engine's estimate; a peer's is then not measured."""
+    ratio, what = _memory_measured(bench, engine)
+    estimate = _numba_estimate(runs_by_case, cases) if engine == "numba" else None
+    if what:
+        if estimate is not None:
+            case, full, static = estimate
+            what = what[:-1] + f"; granval/limits.py computes {full:.0f} against {static:.0f} B, {case})"
+        return ratio, what
+    if estimate is not None:
+        case, full, static = estimate
+        return full / static, f"memory per particle (Numba's estimate, {case}: {full:.0f} against {static:.0f} B)"
+    if engine == "numba":
+        return np.nan, "memory per particle (no estimate among the runs, no memory rows in the bench)"
+    return np.nan, "memory per particle (not measured: the bench has no memory-static and memory-history rows)"
 
 
 def _cost_verdict(ratio: float) -> str:
@@ -225,13 +260,14 @@ def judge_claims(table: pd.DataFrame, runs_by_case: dict, margins: dict, *, mode
             verdict = "supported" if len(judged) and share >= 0.5 else "inconclusive"
         out.append(_row("C6", pair, f"all ({len(judged)} resolvable rows)", "C6", share, np.nan, np.nan, verdict,
                         both))
-    for engine in ("numba", "liggghts"):
-        for key, column, what in (("C6-time", "rate", "time per particle-step"),
-                                  ("C6-memory", "bytes_per_particle", "memory per particle")):
-            ratio = _ratio(bench, engine, column)
-            if key == "C6-memory" and not np.isfinite(ratio):
-                ratio, what = _memory_estimate(runs_by_case, (smooth, rough), engine)
-            out.append(_row("C6", f"{engine}-history vs {engine}-static", what, key, ratio, np.nan, np.nan,
-                            _cost_verdict(ratio), False))
+    # the cost, each engine's full against its static model; LAMMPS where the bench measured it
+    lammps = bench is not None and (bench["engine"] == "lammps").any()
+    for engine in ("numba", "liggghts") + (("lammps",) if lammps else ()):
+        pair = f"{engine}-history vs {engine}-static"
+        ratio = _ratio(bench, engine)
+        out.append(_row("C6", pair, "time per particle-step", "C6-time", ratio, np.nan, np.nan,
+                        _cost_verdict(ratio), False))
+        ratio, what = _memory(bench, runs_by_case, (smooth, rough), engine)
+        out.append(_row("C6", pair, what, "C6-memory", ratio, np.nan, np.nan, _cost_verdict(ratio), False))
     table = pd.DataFrame(out, columns=COLUMNS)
     return table.sort_values("claim", kind="stable").reset_index(drop=True)     # each claim's rows together

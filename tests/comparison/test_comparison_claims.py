@@ -98,16 +98,23 @@ def test_c6_cost_reads_the_bench():
     rng = np.random.default_rng(8)
     runs = matrix_runs(rng, "channel_smooth") + matrix_runs(rng, "channel_rough")
     table = agreement_table(runs)
+    # the bench's memory rows (studies/bench.memory_rows): bytes_per_particle measured per engine and model
     bench = pd.DataFrame([dict(scene=s, engine=e, workers=1, particle_steps_per_s=r, bytes_per_particle=m)
-                          for s, e, r, m in (("channel-static", "numba", 6e6, 200), ("channel-history", "numba", 4e6, 300),
-                                             ("channel-static", "liggghts", 5e6, 500),
-                                             ("channel-history", "liggghts", 5e6, 500))])
+                          for s, e, r, m in (("channel-static", "numba", 6e6, None), ("channel-history", "numba", 4e6, None),
+                                             ("channel-static", "liggghts", 5e6, None),
+                                             ("channel-history", "liggghts", 5e6, None),
+                                             ("memory-static", "numba", 1e6, 200), ("memory-history", "numba", 1e6, 300),
+                                             ("memory-static", "liggghts", 1e6, 500),
+                                             ("memory-history", "liggghts", 1e6, 500))])
     claims = claims_table(runs, table, bench)
+    claims["quantity"] = claims["quantity"].str.split(" \\(").str[0]
     cost = claims[claims["quantity"].isin(["time per particle-step", "memory per particle"])].set_index(
         ["pair", "quantity"])
     assert cost.loc[("numba-history vs numba-static", "time per particle-step"), "measured"] == pytest.approx(1.5)
     assert cost.loc[("numba-history vs numba-static", "time per particle-step"), "verdict"] == "supported"
+    assert cost.loc[("numba-history vs numba-static", "memory per particle"), "measured"] == pytest.approx(1.5)
     assert cost.loc[("numba-history vs numba-static", "memory per particle"), "verdict"] == "supported"
+    assert cost.loc[("liggghts-history vs liggghts-static", "memory per particle"), "verdict"] == "inconclusive"
     assert cost.loc[("liggghts-history vs liggghts-static", "time per particle-step"), "verdict"] == "inconclusive"
     assert "C1" not in set(claims["claim"])                     # no sweep among the runs: no sweep claims
 
@@ -213,3 +220,34 @@ def test_c6_memory_without_a_bench_column_is_numbas_own_estimate_and_liggghts_no
     assert numba["verdict"] == "supported" and "Numba's estimate, channel_smooth" in numba["quantity"]
     ligg = memory.loc["liggghts-history vs liggghts-static"]
     assert np.isnan(ligg["measured"]) and ligg["verdict"] == "inconclusive" and "not measured" in ligg["quantity"]
+
+
+def test_c6_memory_reads_each_engines_measured_bytes_per_particle():
+    """The bench's memory rows (peak resident memory's growth per particle, studies/bench.memory_rows) judge
+    C6-memory for every engine the bench measured, LAMMPS included; the Numba engine's estimate stands beside its
+    measurement; a slope at or below zero is no size's cost and judges nothing."""
+    rng = np.random.default_rng(10)
+    runs = matrix_runs(rng, "channel_smooth") + matrix_runs(rng, "channel_rough")
+    for (_, _, tag), s in runs:
+        if tag.startswith("numba-"):
+            s["info"]["numba_bytes_per_particle"] = 3921.0 if tag == "numba-history" else 1607.0
+    table = agreement_table(runs)
+    measured = {("numba", "static"): 1012, ("numba", "history"): 1881, ("liggghts", "static"): 888,
+                ("liggghts", "history"): 1231, ("lammps", "static"): 854, ("lammps", "history"): 1455}
+    rows = [dict(scene=f"memory-{model}", engine=engine, workers=1, particles=100000, steps=50, wall_s=1.0,
+                 particle_steps_per_s=5e6, repeats=1, note="", bytes_per_particle=b)
+            for (engine, model), b in measured.items()]
+    memory = claims_table(runs, table, pd.DataFrame(rows))
+    memory = memory[(memory["claim"] == "C6") & memory["quantity"].str.startswith("memory")].set_index("pair")
+    assert set(memory.index) == {f"{e}-history vs {e}-static" for e in ("numba", "liggghts", "lammps")}
+    for engine in ("numba", "liggghts", "lammps"):
+        row = memory.loc[f"{engine}-history vs {engine}-static"]
+        assert row["measured"] == pytest.approx(measured[engine, "history"] / measured[engine, "static"])
+        assert row["verdict"] == "supported" and "measured: peak resident memory" in row["quantity"]
+    assert "granval/limits.py computes 3921 against 1607 B" in memory.loc["numba-history vs numba-static", "quantity"]
+    # a noisy slope at or below zero: nothing judged
+    rows[2]["bytes_per_particle"] = -40.0
+    memory = claims_table(runs, table, pd.DataFrame(rows))
+    ligg = memory[(memory["pair"] == "liggghts-history vs liggghts-static")
+                  & memory["quantity"].str.startswith("memory")].iloc[0]
+    assert np.isnan(ligg["measured"]) and ligg["verdict"] == "inconclusive" and "at or below zero" in ligg["quantity"]
