@@ -16,17 +16,24 @@ Every number is the median of `repeats` measurements, taken in rounds that run e
 of a scene once (`interleaved_rates`): the machine's 2 cores are shared, and a slow minute then weighs on every
 column of a ratio, not on one.
 
+Memory per particle (`memory_rows`, the rows memory-static and memory-history, column `bytes_per_particle`): the
+peak resident memory of the one process that runs the bed at rest (the Numba engine's fresh Python process, a
+peer's binary under a wrapper that reads its own peak with os.wait4), on the bed and on ten beds side by side; the
+growth per particle added is the slope, so what a process holds at any size drops out.
+
 The bed is settled softly and coarsely (k_n = 1e4, N = 20: a fifth of the steps) and cached under a key of the
 scene text alone: the bench needs a dense packing, not a bed bitwise tied to the current solver.
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import json
 import math
 import os
-import resource
+import pickle
+import shutil
 import statistics
 import subprocess
 import sys
@@ -43,7 +50,8 @@ from granval.scenes import scene_path
 
 BENCH_SCENE = scene_path("bench_bed.toml")
 COLUMNS = ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s", "repeats",
-           "note")
+           "note", "bytes_per_particle")
+MEMORY_ROWS = ("memory-static", "memory-history")   # bytes_per_particle: memory_rows' slope (empty elsewhere)
 
 
 # --- the scenes ------------------------------------------------------------------------------------------------
@@ -181,12 +189,67 @@ def contacts_now(model, state) -> int:
     return int(model.kernels.touching(state.x, model.bodies, state.nbr[0], state.nbr[1], model.field))
 
 
+# run_external's options for the bench's runs: a scratch folder, no checkpoints, no progress, nothing said
+_EXTERNAL_OPTIONS = dict(progress=False, scene_path="", ranks=1, keep_folder=None, checkpoint_frames=None,
+                         checkpoint_seconds=None, resume=False, say=lambda *a: None, attrs=None, launcher=None)
+
+# An engine's binary started as the one child of this small process, which waits for it with os.wait4 and writes
+# that child's own peak resident memory (ru_maxrss, kB) to REPORT. RUSAGE_CHILDREN would give the largest of every
+# child the bench reaped so far, and a child of the bench's own (large) process starts from that process's pages:
+# Linux carries a process's high-water mark across exec, so the peak is at least the RSS of what forked it, here
+# this wrapper's (a few MB: `wrapper_floor`), never the bench's.
+_PEAK_WRAPPER = """#!{python} -IS
+import os, sys
+pid = os.fork()
+if pid == 0:
+    import ctypes
+    ctypes.CDLL(None).prctl(1, 9)   # PR_SET_PDEATHSIG, SIGKILL: the engine dies with the run that started it
+    os.execv({binary!r}, [{binary!r}] + sys.argv[1:])
+_, status, usage = os.wait4(pid, 0)
+with open({report!r}, "w") as f:
+    f.write(str(usage.ru_maxrss * 1024))
+code = os.waitstatus_to_exitcode(status)
+sys.exit(code if code >= 0 else 128 - code)
+"""
+
+
+def measured_engine(engine, folder: Path, binary: str | None = None):
+    """(`engine` whose binary runs under the peak-measuring wrapper, the file the wrapper writes the peak to): an
+    external.Engine with another `find_binary`, so external.run_external launches it as it launches any run
+    (stdbuf, the deck, its output read line by line); one process only (ranks 1: a launcher's ranks would share
+    the file). `binary`: the program to wrap (default the engine's own)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    binary = binary or engine.find_binary()
+    handle, name = tempfile.mkstemp(prefix=f"{engine.key}-", suffix=".peak", dir=folder)
+    os.close(handle)
+    report = Path(name)
+    script = report.with_suffix(".py")
+    script.write_text(_PEAK_WRAPPER.format(python=sys.executable, binary=binary, report=str(report)))
+    script.chmod(0o755)
+    return dataclasses.replace(engine, find_binary=lambda: str(script)), report
+
+
+def _peak_of(report: Path) -> int:
+    """The peak resident bytes the wrapper wrote (and its files removed)."""
+    peak = int(Path(report).read_text())
+    Path(report).unlink()
+    Path(report).with_suffix(".py").unlink(missing_ok=True)
+    return peak
+
+
 def liggghts_run(scene: Scene, out: Path, ranks: int) -> tuple[float, dict]:
-    """(LIGGGHTS' own loop time, info) of one run of the scene on `ranks` processes."""
-    from granval.liggghts_inputs.runner import run_liggghts
-    meta = run_liggghts(scene, out, progress=False, ranks=ranks)
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-    return meta["wall_s"], dict(peak_rss_children=peak, processors=meta["processors"])
+    """(LIGGGHTS' own loop time, info) of one run of the scene on `ranks` processes; on one, the info's `peak_rss`
+    is that process's own peak resident memory in bytes (`measured_engine`), else None."""
+    from granval import external
+    from granval.liggghts_inputs.render import render_scene
+    from granval.liggghts_inputs.runner import ENGINE, run_liggghts
+    if ranks > 1:
+        meta = run_liggghts(scene, out, progress=False, ranks=ranks)
+        return meta["wall_s"], dict(peak_rss=None, processors=meta["processors"])
+    engine, report = measured_engine(ENGINE, Path(out).parent)
+    meta = external.run_external(engine, render_scene, scene, Path(out), **_EXTERNAL_OPTIONS)
+    return meta["wall_s"], dict(peak_rss=_peak_of(report), processors=meta["processors"])
 
 
 def lammps_omp_available() -> bool:
@@ -212,17 +275,15 @@ def _omp_render(threads: int):
 
 def lammps_run(scene: Scene, out: Path, omp_threads: int = 0) -> tuple[float, dict]:
     """(LAMMPS' own loop time, info) of one run of the scene on one process, with `omp_threads` OpenMP threads
-    (the /omp styles) or without the OPENMP package (0)."""
+    (the /omp styles) or without the OPENMP package (0); the info's `peak_rss`: that process's own peak resident
+    memory in bytes (`measured_engine`)."""
     from granval import external
-    from granval.lammps_inputs.runner import ENGINE, run_lammps
-    if omp_threads:
-        meta = external.run_external(ENGINE, _omp_render(omp_threads), scene, out, progress=False, scene_path="",
-                                     ranks=1, keep_folder=None, checkpoint_frames=None, checkpoint_seconds=None,
-                                     resume=False, say=lambda *a: None, attrs=None, launcher=None)
-    else:
-        meta = run_lammps(scene, out, progress=False)
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-    return meta["wall_s"], dict(peak_rss_children=peak, omp_threads=omp_threads)
+    from granval.lammps_inputs.render import render_scene
+    from granval.lammps_inputs.runner import ENGINE
+    engine, report = measured_engine(ENGINE, Path(out).parent)
+    meta = external.run_external(engine, _omp_render(omp_threads) if omp_threads else render_scene, scene,
+                                 Path(out), **_EXTERNAL_OPTIONS)
+    return meta["wall_s"], dict(peak_rss=_peak_of(report), omp_threads=omp_threads)
 
 
 def profile(scene: Scene, steps: int, threads: int) -> dict:
@@ -332,6 +393,112 @@ def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 
     result = json.loads(out.stdout.strip().splitlines()[-1])
     result["process_s"] = wallclock.perf_counter() - t0
     return result
+
+
+# --- memory per particle (each engine's own process, the slope over two bed sizes) -------------------------------
+
+MEMORY_STEPS = 50     # steps of each memory run: the bed's contacts made, their springs held, its list built
+MEMORY_COPIES = 10    # the larger bed: this many copies of the bed side by side (overrides.deeper)
+MEMORY_ENGINES = ("numba", "liggghts", "lammps")
+
+_NUMBA_PEAK_SCRIPT = """
+import json, pickle, resource, sys
+from pathlib import Path
+from granval.solver.engine import run_scene
+scene = pickle.loads(Path(sys.argv[1]).read_bytes())
+meta = run_scene(scene, Path(sys.argv[2]), progress=False, say=lambda *a: None)
+print(json.dumps(dict(peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+                      wall_s=meta["run_seconds"])))
+"""
+
+
+def memory_slope(small: tuple[int, float], large: tuple[int, float]) -> float:
+    """Bytes per particle from two runs' (particles, peak resident bytes): (M2 - M1) / (N2 - N1). What a run holds
+    whatever its size (the executable, its libraries, Python and the compiled kernels) is in both peaks and drops
+    out; ValueError for equal particle counts."""
+    (n1, m1), (n2, m2) = small, large
+    if n1 == n2:
+        raise ValueError(f"memory_slope: both runs have {n1} particles; the slope needs two sizes")
+    return (float(m2) - float(m1)) / (n2 - n1)
+
+
+def numba_peak(scene: Scene, folder: Path, threads: int = 1) -> tuple[int, float]:
+    """(peak resident bytes, run s) of a fresh Python process running `scene` in the Numba engine on `threads`
+    threads (`run_scene`, its trajectory written): the process's own ru_maxrss, imports and kernels included."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"scene-{scene.particles.count}.pickle"
+    path.write_bytes(pickle.dumps(scene))
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    out = subprocess.run([sys.executable, "-c", _NUMBA_PEAK_SCRIPT, str(path), str(folder / "run.h5")], env=env,
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"the Numba memory run of {scene.particles.count} particles failed:\n{out.stderr[-2000:]}")
+    for name in ("run.h5", path.name):
+        (folder / name).unlink(missing_ok=True)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    return int(result["peak_rss"]), float(result["wall_s"])
+
+
+def engine_peak(engine: str, scene: Scene, folder: Path) -> tuple[int, float]:
+    """(peak resident bytes, own loop or run s) of the one process that ran `scene` in `engine` (numba,
+    liggghts, lammps), one worker: the Numba engine's fresh Python process, a peer's binary."""
+    folder = Path(folder)
+    if engine == "numba":
+        return numba_peak(scene, folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / f"{engine}-{scene.particles.count}.h5"
+    wall, info = liggghts_run(scene, out, 1) if engine == "liggghts" else lammps_run(scene, out)
+    for path in (out, out.with_suffix(".xdmf")):
+        path.unlink(missing_ok=True)
+    return info["peak_rss"], wall
+
+
+def wrapper_floor(folder: Path) -> int:
+    """The least peak `measured_engine`'s wrapper can report: that of `true`, the wrapper's own pages that Linux
+    carries across its child's exec. A run's peak above it is the run's own."""
+    from granval.liggghts_inputs.runner import ENGINE
+    engine, report = measured_engine(ENGINE, folder, shutil.which("true"))
+    subprocess.run([engine.find_binary()], check=True)
+    return _peak_of(report)
+
+
+def memory_rows(bed: Scene, folder: Path, *, copies: int = MEMORY_COPIES, steps: int = MEMORY_STEPS,
+                engines=MEMORY_ENGINES, say=print) -> list[dict]:
+    """Memory per particle of every engine and model (static, history) on the bed at rest (the slit closed): each
+    the slope (`memory_slope`) of one process's peak resident memory between the bed and `copies` beds side by
+    side, `steps` steps each; the bench CSV's rows memory-static and memory-history, `bytes_per_particle` the
+    slope, `particles` the larger bed's, the two peaks in the note (beside them for the Numba engine the figure
+    granval/limits.py computes). An engine that cannot run the bed is left out (said)."""
+    from granval.effects import effects_of
+    from granval.lammps_inputs.render import LammpsError
+    from granval.limits import bytes_per_particle
+    from granval.liggghts_inputs.render import LiggghtsError
+    static = closed(bed)
+    rows = []
+    for model, scene in (("static", static), ("history", with_contact(static, tangential="history"))):
+        small, large = timed(scene, steps), timed(deeper(scene, copies), steps)
+        n1, n2 = small.particles.count, large.particles.count
+        for engine in engines:
+            if engine == "numba":
+                numba_peak(small, folder)                # kernels compiled into the cache: both runs load them
+            try:
+                (m1, _), (m2, wall) = engine_peak(engine, small, folder), engine_peak(engine, large, folder)
+            except (LiggghtsError, LammpsError) as err:  # a deck the peer cannot run, or a binary it lacks
+                say(f"bench: memory-{model}: {engine} left out ({str(err).splitlines()[-1]})")
+                continue
+            slope = memory_slope((n1, m1), (n2, m2))
+            note = (f"peak RSS {m1 / 2**20:.1f} MiB at {n1} and {m2 / 2**20:.1f} MiB at {n2} particles (the "
+                    f"engine's own process)")
+            if engine == "numba":
+                fx = effects_of(large)
+                computed = bytes_per_particle(rotation=fx.rotation, history=fx.history,
+                                              walls=len(large.planes) + len(large.segments), skin=large.skin)
+                note += f"; granval/limits computes {computed:.0f} B/particle"
+            rows.append(dict(scene=f"memory-{model}", engine=engine, workers=1, particles=n2, steps=steps,
+                             wall_s=wall, particle_steps_per_s=n2 * steps / wall, repeats=1,
+                             bytes_per_particle=slope, note=note))
+    return rows
 
 
 # --- what a step and a stored frame cost beyond the particle-steps (the plan's fixed costs, studies/cost.py) ------
@@ -511,6 +678,10 @@ def run_bench(*, quick: bool = False, out: Path | None = None, cache: Path = Pat
                          note=f"kernels compiled/loaded in {info['compile_s']:.2f} s; process "
                               f"{info['process_s']:.2f} s; peak RSS {info['peak_rss'] / 2**20:.0f} MiB; "
                               f"solver arrays {info['state_bytes'] / (1000 if quick else 10000):.0f} B/particle"))
+    # memory per particle: each engine's own process, the slope from the bed to MEMORY_COPIES beds side by side
+    engines = ("numba",) + (("liggghts",) if liggghts else ()) + (("lammps",) if lammps else ())
+    with tempfile.TemporaryDirectory(prefix="granval-bench-memory-") as folder:
+        rows += memory_rows(bed, Path(folder), engines=engines, say=say)
     if out is not None:
         write_csv(rows, out)
     say(format_tables(rows))
@@ -543,8 +714,8 @@ def best_peer(rate: dict, scene: str, workers: int) -> tuple[float | None, str]:
 def format_tables(rows: list[dict]) -> str:
     """Throughput per scene (M particle-steps/s) with the Numba/best-peer ratios, then the effect costs."""
     rate = {(r["scene"], r["engine"], r["workers"]): r["particle_steps_per_s"] for r in rows}
-    names = list(dict.fromkeys(r["scene"] for r in rows
-                               if not r["scene"].startswith(("compile", "profile")) and r["scene"] not in COST_ROWS))
+    names = list(dict.fromkeys(r["scene"] for r in rows if not r["scene"].startswith(("compile", "profile"))
+                               and r["scene"] not in COST_ROWS + MEMORY_ROWS))
     lines = ["", "throughput, M particle-steps/s (median of repeats; LIGGGHTS and LAMMPS: their own loop time); "
                  "n/p: Numba over the faster peer at the same workers (L LIGGGHTS, M LAMMPS; 2 workers: 2 ranks "
                  "or 2 OpenMP threads)",
@@ -587,6 +758,15 @@ def format_tables(rows: list[dict]) -> str:
         for r in costs:
             lines.append(f"  {r['scene']:11} {r['particles']:6d} beads: {r['wall_s'] / r['steps'] * 1e3:.4g} ms "
                          f"{'a step' if r['scene'] == 'step-cost' else 'once' if r['scene'] == 'run-cost' else 'a frame'}")
+    memory = {(r["scene"], r["engine"]): r for r in rows if r["scene"] in MEMORY_ROWS}
+    if memory:
+        lines += ["", "memory per particle, B (the growth of the engine's own process's peak resident memory from "
+                      "the bed to a bed ten times larger, per particle; 1 worker)"]
+        for engine in dict.fromkeys(e for _, e in memory):
+            s, h = memory.get(("memory-static", engine)), memory.get(("memory-history", engine))
+            ratio = f"{h['bytes_per_particle'] / s['bytes_per_particle']:.2f}" if s and h else "-"
+            lines.append(f"  {engine:9} static {s['bytes_per_particle'] if s else math.nan:7.0f}  history "
+                         f"{h['bytes_per_particle'] if h else math.nan:7.0f}  history/static {ratio}")
     for r in rows:
         if r["scene"].startswith("compile"):
             lines.append(f"{r['scene']}: start-up {r['wall_s']:.2f} s ({r['note']})")
