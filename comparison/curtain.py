@@ -17,8 +17,9 @@ carries (its preset, side walls, slit, periodic depth, [statistics] start):
   passages per bead in the window and the share of the beads in the bed (`inventory`). Where the bed vanishes the
   periodic loop starves the slit and m-dot is the beads' mass over the time of one loop (free fall and the drag
   zone), not the hopper's discharge: it then cannot depend on k_n;
-- the bed's height above the slit over the averaging window (`bed_height`), to set beside the critical height
-  `granval drain` measures on the same hopper (scenes/curtain_drain.toml; Section 4.1: H >= 71.2 mm = 4 (2W)).
+- the bed's height above the slit over the averaging window (`bed_height`: its half-fraction surface), to set
+  beside the critical height `granval drain` measures on the same hopper and the same surface
+  (scenes/curtain_drain.toml; Section 4.1: H >= 71.2 mm = 4 (2W)).
 
 Width: the full width at half maximum (FWHM) of beta(x), each half-maximum crossing interpolated linearly between
 bin centres, walking outwards from the highest bin. Edge width: the same at EDGE_FRACTION (1/10) of the peak, the
@@ -213,7 +214,7 @@ def bed_height(y, volume, *, slit_y: float, y_top: float, diameter: float, half_
     and a frame dense up to it has the bed meet the zone, its height the edge's (`at_top` counts them, as
     surface.py's `bed_surface` reads a channel's bed). Heights in m above the slit: the mean, the lowest and the
     highest frame's, with the frames and the bulk fraction."""
-    from granval.comparison.surface import HALF, layer_fractions, surface_heights
+    from granval.comparison.surface import HALF, held_bulk, layer_fractions, surface_heights
     thickness = BED_LAYER * diameter
     edges = slit_y + thickness * np.arange(int(np.ceil((y_top - slit_y) / thickness)) + 1)
     centres = 0.5 * (edges[:-1] + edges[1:])
@@ -222,10 +223,7 @@ def bed_height(y, volume, *, slit_y: float, y_top: float, diameter: float, half_
     if not len(fractions):
         return dict(height=np.nan, height_low=np.nan, height_high=np.nan, frames=0, empty_frames=0, at_top=0,
                     bulk_fraction=np.nan, layer=thickness, half=HALF)
-    bulk = float(fractions.mean(axis=0).max())
-    if bulk > 0:           # the bulk of the frames that hold a bed: a bed drained in some frames dilutes no other's
-        held = fractions[:, 0] >= HALF * bulk
-        bulk = float(fractions[held].mean(axis=0).max()) if held.any() else bulk
+    bulk = held_bulk(fractions)   # the frames that hold a bed: a bed drained in some frames dilutes no other's
     empty = fractions[:, 0] < HALF * bulk if bulk > 0 else np.ones(len(fractions), bool)
     surface = surface_heights(fractions, centres, bulk)
     at_top = ~empty & ~np.isfinite(surface)          # dense up to the layers' top: the bed meets the drag zone

@@ -63,30 +63,26 @@ def exit_statistics(traj) -> dict:
     info.update(normal_stiffness=scene.contact.normal_stiffness, steps_per_collision=scene.time.steps_per_collision,
                 integrator=scene.time.integrator, angle=scene.hopper.angle, duration=scene.time.duration, free_particles=int((~traj.fixed).sum()),
                 preset=str(_plain(attrs.get("preset", "")) or ""), diameter=d,
-                bed_height=bed_height(traj, scene, slit_y, s.t_start))
+                **bed_height(traj, scene, slit_y, s.t_start, s.y_window, s.depth))
     return dict(info=info, window=dict(x_range=list(x_range), y_window=list(y_window), slit_y=slit_y,
                                        t_start=s.t_start, depth=s.depth),
                 exit={q: dict(value=float(b.value.ravel()[0]), se=float(b.se.ravel()[0]), dof=int(b.dof.ravel()[0]),
                               plateau=bool(b.plateau.ravel()[0])) for q, b in estimates.items()})
 
 
-BED_QUANTILE = 0.95     # of the heights of the beads between the slit and the drag zone: the bed's top, less
-                        # the few in flight below the drag zone (a lower bound on the bed's height)
-
-
-def bed_height(traj, scene, slit_y: float, t_start: float) -> float:
-    """The bed's height above the slit while the channel flows (m): per frame from t_start the BED_QUANTILE of the
-    bead tops (centre + radius) among the free beads between the slit and the drag zone's lower edge (the box's
-    top without one), averaged over the frames; the critical height (Section 3.2) is judged against it."""
-    top = scene.drag.lo[1] if scene.drag is not None else float(traj.box_hi[1])
-    free = ~np.asarray(traj.fixed, bool)
-    heights = []
-    for k in np.flatnonzero(np.asarray(traj.time) >= t_start):
-        y = traj.position[k][free, 1] + traj.radius[free]
-        inside = (y > slit_y) & (y < top)
-        if inside.any():
-            heights.append(float(np.quantile(y[inside], BED_QUANTILE)) - slit_y)
-    return float(np.mean(heights)) if heights else math.nan
+def bed_height(traj, scene, slit_y: float, t_start: float, y_window, depth) -> dict:
+    """The bed's height above the slit while the channel flows (m), on the measure granval drain's critical height
+    is taken on (Section 3.2): the bed's surface, where the volume fraction of 1 D layers across the channel, going
+    up from the [statistics] window to the drag zone's lower edge, falls below half its bulk (comparison/surface.py
+    `trajectory_surface`, as each Appendix A run's statistics take it). `bed_height` its mean over the frames from
+    t_start, `bed_low` its lowest frame (what H_c is judged against), `bed_measure` "surface"; NaN without a
+    window."""
+    from granval.comparison.surface import trajectory_surface
+    if not y_window:
+        return dict(bed_height=math.nan, bed_low=math.nan, bed_measure="surface")
+    top = trajectory_surface(traj, y_window=y_window, t_start=t_start, base=slit_y, depth=depth,
+                             zone_bottom=float(scene.drag.lo[1]) if scene.drag is not None else None)
+    return dict(bed_height=top.mean, bed_low=top.low, bed_measure="surface")
 
 
 def run_exit_statistics(run) -> dict:
@@ -337,7 +333,13 @@ def ladder_rows(reference: dict, runs: list[dict], level: float = LEVEL) -> list
                             settled_at_rest=all(bool(s["info"].get("settled_at_rest", True)) for s in group),
                             settled_max_speed=max(float(s["info"].get("settled_max_speed") or 0.0) for s in group),
                             model_reference=r["role"] == "reference",
-                            bed_height=_finite_mean([s["info"].get("bed_height") for s in group]))
+                            # the bed's surface over the replicas (mean, lowest frame); none from exit statistics
+                            # made before the surface was their measure (their bed_height: the bead tops' quantile)
+                            bed_height=_finite_mean([s["info"].get("bed_height") for s in group
+                                                     if s["info"].get("bed_measure") == "surface"]),
+                            bed_low=min([float(s["info"]["bed_low"]) for s in group
+                                         if s["info"].get("bed_measure") == "surface"
+                                         and np.isfinite(float(s["info"].get("bed_low", np.nan)))], default=math.nan))
         q = r["quantity"]
         out[key].update({q: r["value"], f"{q}_se": r["value_se"], f"{q}_error": r["error_percent"],
                          f"{q}_error_se": r["error_se"],

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from granval import __version__
+from granval.comparison.drain import on_surface
 from granval.reports.html import STYLE, _esc, _figure, _num, _scene_pictures, _table, provenance, write_page
 
 MM = 1e3
@@ -191,6 +192,18 @@ def _scale_note(stats: dict) -> str:
             "not the paper's values.")
 
 
+# the one bed height every comparison with a critical height uses (the curtain's bed, Fig. 10's channel and the
+# drains that measure H_c), stated once in the report
+BED_HEIGHT_NOTE = ("Bed height, for the curtain's bed, Fig. 10's channel and granval drain's H<sub>c</sub> alike: the "
+                   "bed's surface, where the beads' volume fraction in layers one D thick across the open width (here "
+                   "between the plates, then the side walls; in the channel and the drains above the plates), going "
+                   "up, first falls below half the bed's bulk value (here {bulk:.0f} %; comparison/surface.py). The "
+                   "bead tops stand a few D higher; granval drain keeps their 0.99 quantile beside its H<sub>c</sub> "
+                   "(critical_top).")
+OLDER_DRAIN = ("not measured on the bed's surface (the drain result given was written by an older granval drain, on "
+               "the bead tops: granval drain RUN measures it again)")
+
+
 def _curtain_critical(drain: dict | None, stats: dict) -> tuple[float, str]:
     """(H_c in m or nan, what to say of it): the critical height `granval drain` measured on the curtain's hopper
     drained without recycling (RUN.drain.json of scenes/curtain_drain.toml), where it drained this run's hopper
@@ -208,6 +221,8 @@ def _curtain_critical(drain: dict | None, stats: dict) -> tuple[float, str]:
               if abs(float(drain[key]) - float(s[key])) > 1e-6 * max(1.0, abs(float(s[key])))]
     if differ:
         return np.nan, "not measured for this hopper (the drained one differs: " + "; ".join(differ) + ")"
+    if not on_surface(drain):
+        return np.nan, OLDER_DRAIN
     h = float(drain["critical_height"])
     scene = f"scenes/{drain['scene']}.toml" if drain.get("scene") else "the draining hopper"
     return h, (f"{h * MM:.1f} mm, measured by granval drain on this hopper drained without recycling ({scene}; its "
@@ -245,11 +260,7 @@ def bed_section(stats: dict, drain: dict | None = None) -> str:
             f"{mean * MM:.1f} mm),{versus} " + ("above" if low > feed else "<b>not above</b>")
             + f" the paper's H &ge; 4 (2W) = {feed * MM:.1f} mm for this hopper. The critical height of this hopper "
             f"is {said}.{empty}</p>" + _table(["height", "mm"], rows)
-            + "<p class=note>Bed height: where the beads' volume fraction, in layers one D thick over the hopper's "
-            "open width (between the plates, then the side walls), going up from the slit first falls below half "
-            f"the bed's bulk value ({100 * float(bed['bulk_fraction']):.0f} %). granval drain's bed height is the "
-            "0.99 quantile of the bead tops above the slit, which reads a bed's top at or above that surface: a bed "
-            "found above H<sub>c</sub> here is above it on the drain's measure too.</p>")
+            + "<p class=note>" + BED_HEIGHT_NOTE.format(bulk=100 * float(bed["bulk_fraction"])) + "</p>")
 
 
 def cost(stats: dict) -> str:
@@ -514,40 +525,52 @@ def _measured_critical(drain: dict | None, angle: float) -> tuple[float, str]:
     if not np.isfinite(angle) or abs(float(drain["angle"]) - angle) > 0.5:
         return np.nan, (f"not measured at &alpha; = {angle:g} deg (the draining hopper given ran at "
                         f"{float(drain['angle']):g} deg)")
+    if not on_surface(drain):
+        return np.nan, OLDER_DRAIN
     h = float(drain["critical_height"])
     return h, (f"{100 * h:.1f} cm, measured by granval drain on the draining hopper at &alpha; = "
                f"{float(drain['angle']):g} deg (its bed drained from {100 * float(drain['tallest_bed_height']):.0f} "
                f"cm, so it places H<sub>c</sub> only below that; plateau {float(drain['plateau_rate']):.4g} kg/s)")
 
 
+def _bed_surface(table: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
+    """(lowest frames, means) of the runs' bed surface (soft.py `bed_height`: `bed_low`, `bed_height`); empty
+    where the table's exit statistics predate the surface (their bed height was a quantile of the bead tops)."""
+    if "bed_low" not in table:
+        return pd.Series(dtype=float), pd.Series(dtype=float)
+    return table["bed_low"].dropna(), table.loc[table["bed_low"].notna(), "bed_height"].dropna()
+
+
 def critical_height_sentence(table: pd.DataFrame, drain: dict | None) -> str:
-    """The runs' bed beside the measured critical height (`drain`, or "not measured") and the paper's about 0.2 m
-    (Section 3.2): a bed above H_c is one whose m-dot no longer depends on its height."""
-    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
+    """The runs' bed surface (its lowest frame) beside the critical height measured on the same surface (`drain`,
+    or "not measured") and the paper's about 0.2 m (Section 3.2): a bed above H_c is one whose m-dot no longer
+    depends on its height."""
+    lows, _ = _bed_surface(table)
     ref = table[table["reference"]].iloc[0]
     h_c, said = _measured_critical(drain, float(ref.get("angle", np.nan)))
-    if not len(heights):
-        return f"The runs record no bed height; the critical height H<sub>c</sub> is {said}."
-    low = float(heights.min())
+    if not len(lows):
+        return (f"The runs record no bed surface (exit statistics made before it was their bed height: make them "
+                f"again); the critical height H<sub>c</sub> is {said}.")
+    low = float(lows.min())
     measured = ("" if not np.isfinite(h_c) else
                 (" above" if low > h_c else " <b>not above</b>") + " the measured H<sub>c</sub> and")
-    return (f"The bed stood at least {100 * low:.0f} cm above the slit in every run (the 95 % quantile of the bead "
-            f"tops below the drag zone, a lower bound),{measured} "
+    return (f"The bed's surface (the bed height defined under \"The bed and the critical height\") stood at least "
+            f"{100 * low:.0f} cm above the slit in every frame of every run,{measured} "
             + ("above" if low > PAPER_CRITICAL_HEIGHT else "<b>not above</b>")
             + f" the paper's critical height of about {100 * PAPER_CRITICAL_HEIGHT:.0f} cm (Section 3.2); the "
             f"critical height of this hopper is {said}.")
 
 
 def critical_height_table(table: pd.DataFrame, drain: dict | None) -> str:
-    """Bed height and critical heights side by side: the runs' least and mean bed, H_c measured (or "not
-    measured"), the paper's."""
-    heights = table["bed_height"].dropna() if "bed_height" in table else pd.Series(dtype=float)
+    """Bed height and critical heights side by side: the runs' bed surface (lowest frame and mean), H_c measured
+    on the same surface (or "not measured"), the paper's."""
+    lows, means = _bed_surface(table)
     ref = table[table["reference"]].iloc[0]
     h_c, said = _measured_critical(drain, float(ref.get("angle", np.nan)))
-    rows = [["bed height above the slit, least over the runs (a lower bound)",
-             _num(100 * heights.min(), "{:.1f}") if len(heights) else "not recorded"],
-            ["bed height above the slit, mean over the runs",
-             _num(100 * heights.mean(), "{:.1f}") if len(heights) else "not recorded"],
+    rows = [["bed surface above the slit, lowest frame over the runs",
+             _num(100 * lows.min(), "{:.1f}") if len(lows) else "not recorded"],
+            ["bed surface above the slit, mean over the runs",
+             _num(100 * means.mean(), "{:.1f}") if len(means) else "not recorded"],
             [f"critical height H<sub>c</sub> of this hopper at &alpha; = {float(ref.get('angle', np.nan)):g} deg "
              "(granval drain)", _num(100 * h_c, "{:.1f}") if np.isfinite(h_c) else "not measured"],
             ["the paper's critical height (Section 3.2, its channel)", f"&asymp; {100 * PAPER_CRITICAL_HEIGHT:.0f}"]]

@@ -286,7 +286,7 @@ def soft_stats(args):
 
 SOFT_COLUMNS = ["run", "reference", "tag", "engine", "tangential", "judged_against", "replicas", "model_reference",
                 "k_n", "N", "angle", "free_particles", "steps", "dt", "run_seconds", "compile_seconds",
-                "particle_steps_per_s", "settled_at_rest", "settled_max_speed", "bed_height"]
+                "particle_steps_per_s", "settled_at_rest", "settled_max_speed", "bed_height", "bed_low"]
 
 
 def soft_table(reference: dict, runs: list[dict]) -> pd.DataFrame:

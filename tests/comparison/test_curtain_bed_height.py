@@ -132,7 +132,7 @@ SLAB = dict(half_width=0.0089, slit=0.0032, angle=60.0)        # scenes/curtain.
 def curtain_drain(critical=0.035, **hopper):
     """RUN.drain.json of scenes/curtain_drain.toml as `granval drain` writes it."""
     return dict(run="runs/slab/curtain_drain.numba.h5", scene="curtain_drain", critical_height=critical,
-                tallest_bed_height=0.077, lowest_bed_height=0.02, plateau_rate=4.1e-4, **dict(SLAB, **hopper))
+                height_measure="surface", critical_top=critical + 3e-4, tallest_bed_height=0.077, lowest_bed_height=0.02, plateau_rate=4.1e-4, **dict(SLAB, **hopper))
 
 
 def slab_stats(low=0.060, mean=0.075, high=0.088, empty=0):
@@ -150,6 +150,9 @@ def test_the_report_sets_the_curtains_bed_beside_the_h_c_drained_from_the_same_h
     low = bed_section(slab_stats(low=0.030), curtain_drain())
     assert "<b>not above</b> the H<sub>c</sub> measured for this hopper" in low
     assert "In 3 of its 32 frames the hopper held no bed" in bed_section(slab_stats(empty=3), curtain_drain())
+    # one bed height for the bed and the drain, defined once
+    assert text.count("Bed height, for the curtain's bed, Fig. 10's channel and granval drain's H<sub>c</sub>") == 1
+    assert "half the bed's bulk value (here 60 %" in text
 
 
 def test_without_a_drain_of_this_hopper_the_h_c_reads_not_measured():
@@ -158,7 +161,9 @@ def test_without_a_drain_of_this_hopper_the_h_c_reads_not_measured():
                        (curtain_drain(half_width=0.003), "the drained one differs: W 3 against 8.9"),
                        (curtain_drain(angle=49.4), "&alpha; 49.4 against 60"),
                        ({k: v for k, v in curtain_drain().items() if k not in ("half_width", "slit")},
-                        "records no W, the slit")):
+                        "records no W, the slit"),
+                       ({k: v for k, v in curtain_drain().items() if k != "height_measure"},
+                        "written by an older granval drain, on the bead tops")):
         text = bed_section(slab_stats(), drain)
         assert why in text and ">not measured<" in text and "measured for this hopper and" not in text
     assert "record no bed height" in bed_section(dict(scale=dict(SLAB)), curtain_drain())

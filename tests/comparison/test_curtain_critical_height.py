@@ -20,9 +20,10 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 
 def drain_result(critical=0.15, angle=60.0, tallest=0.3):
-    """RUN.drain.json as `granval drain` writes it (comparison/drain.py drain_summary)."""
-    return dict(run="runs/quick/hopper_drain-a60.numba.h5", scene="hopper_drain", angle=angle,
-                critical_height=critical, tallest_bed_height=tallest, lowest_bed_height=0.02, plateau_rate=0.08,
+    """RUN.drain.json as `granval drain` writes it (comparison/drain.py drain_summary): heights on the surface."""
+    return dict(run="runs/quick/hopper_drain-a60.numba.h5", scene="hopper_drain", angle=angle, height_measure="surface",
+                critical_height=critical, critical_top=critical + 0.01, tallest_bed_height=tallest,
+                tallest_bed_top=tallest + 0.01, lowest_bed_height=0.02, plateau_rate=0.08,
                 plateau_err=0.001, slope=0.0, tolerance=0.05, windows=20, beverloo_low=0.07, beverloo_high=0.09,
                 paper_rate=None)
 
@@ -40,7 +41,8 @@ def table(tmp_path):
 
 def test_the_measured_critical_height_stands_beside_the_bed(table):
     below = critical_height_sentence(table, drain_result(critical=0.15))
-    assert "at least 37 cm above the slit in every run" in below
+    assert "The bed's surface (the bed height defined under" in below
+    assert "at least 36 cm above the slit in every frame of every run" in below
     assert "above the measured H<sub>c</sub> and above the paper's critical height of about 20 cm" in below
     assert "15.0 cm, measured by granval drain on the draining hopper at &alpha; = 60 deg" in below
     assert "drained from 30 cm" in below
@@ -48,7 +50,24 @@ def test_the_measured_critical_height_stands_beside_the_bed(table):
     above = critical_height_sentence(table, drain_result(critical=0.45, tallest=0.6))
     assert "<b>not above</b> the measured H<sub>c</sub>" in above and "45.0 cm" in above
     rows = critical_height_table(table, drain_result(critical=0.15))
-    assert "<td>37.0</td>" in rows and "<td>15.0</td>" in rows and "&asymp; 20" in rows
+    assert "<td>36.1</td>" in rows and "<td>37.0</td>" in rows and "<td>15.0</td>" in rows and "&asymp; 20" in rows
+    # a drain written before the surface was its measure (bead tops, no height_measure) stands beside no surface
+    older = {k: v for k, v in drain_result(critical=0.15).items() if k not in ("height_measure", "critical_top")}
+    text = critical_height_sentence(table, older)
+    assert "on the bead tops" in text and "measured H<sub>c</sub>" not in text
+    assert "not measured" in critical_height_table(table, older)
+
+
+def test_exit_statistics_made_before_the_surface_record_no_bed_to_set_beside_h_c(table):
+    """Their bed height was the bead tops' 0.95 quantile: not the surface H_c is measured on, so not compared."""
+    from test_soft_ladder import exit_run
+    ref = exit_run("numba-static-kn1e5-N50", 1)
+    for run in [ref]:
+        del run["info"]["bed_low"], run["info"]["bed_measure"]
+    older = soft_table(ref, [])
+    assert older["bed_low"].isna().all() and older["bed_height"].isna().all()
+    text = critical_height_sentence(older, drain_result())
+    assert "The runs record no bed surface" in text and "measured H<sub>c</sub>" not in text
 
 
 def test_without_a_drain_at_the_ladders_angle_it_reads_not_measured(table):

@@ -39,7 +39,8 @@ def channel_run(tag, replica, scale=1.0, *, k_n=1e5, n=50, se=0.002, case="chann
 
 def exit_run(tag, replica, scale=1.0, *, k_n=1e5, n=50, se=0.01):
     info = dict(normal_stiffness=k_n, steps_per_collision=n, free_particles=18000, steps=100, dt=1e-5, duration=1e-3,
-                run_seconds=10.0, angle=60.0, engine=tag.split("-")[0], bed_height=0.37)
+                run_seconds=10.0, angle=60.0, engine=tag.split("-")[0], bed_height=0.37, bed_low=0.36 + 0.001 * replica,
+                bed_measure="surface")
     ex = {q: dict(value=v * scale, se=abs(v * scale) * se, dof=30, plateau=True)
           for q, v in dict(mass_flow_rate=0.2, v_mean=-0.5, beta=0.5).items()}
     return dict(run=f"runs/tall/channel_smooth-a60.r{replica}.{tag}.exit.json", info=info, exit=ex)
@@ -295,21 +296,27 @@ def test_the_pipeline_step_writes_the_softening_csv_and_the_cheapest_table(tmp_p
     assert "TAG=PRESET" in capsys.readouterr().err
 
 
-def test_the_bed_height_is_the_bead_tops_quantile_between_the_slit_and_the_drag_zone():
+def test_the_bed_height_is_the_surface_granval_drain_measures_h_c_on_not_the_bead_tops():
+    """Fig. 10's bed beside H_c: the half-fraction surface of the channel (surface.py, the drain's measure), on a
+    bed whose surface is 0.39-0.41 m, under a few beads in flight and a dense drag zone from 0.45 m."""
     from types import SimpleNamespace
 
-    from granval.comparison.soft import BED_QUANTILE, bed_height
+    from granval.comparison.soft import bed_height
     rng = np.random.default_rng(3)
-    n = 2000
-    frames = []
-    for _ in range(3):
-        y = rng.uniform(0.0, 0.4, n)                 # the bed, 0.4 m deep
-        y[:20] = rng.uniform(-0.06, 0.0, 20)         # below the slit: falling out
-        y[20:40] = rng.uniform(0.45, 0.8, 20)        # at and above the drag zone: in flight
-        frames.append(np.column_stack([np.zeros(n), y, np.zeros(n)]))
-    traj = SimpleNamespace(time=np.array([0.0, 1.0, 2.0]), position=np.array(frames), radius=np.full(n, 0.0015),
-                           fixed=np.zeros(n, bool), box_hi=np.array([0.0, 0.88, 0.0]))
+    d, width, depth = 0.003, 0.05, 0.02
+    n_bed = int(0.55 * width * depth * 0.41 / (np.pi / 6 * d ** 3))
+    frames, speeds = [], []
+    for surface in (0.40, 0.39, 0.41):
+        y = np.concatenate([rng.uniform(0.0, surface, n_bed), rng.uniform(surface, 0.45, 60),   # bed, flight
+                            rng.uniform(0.45, 0.47, 2000)])                                      # the drag zone
+        frames.append(np.column_stack([rng.uniform(0, width, len(y)), y, rng.uniform(0, depth, len(y))]))
+        speeds.append(np.column_stack([np.zeros(len(y)), np.full(len(y), -0.1), np.zeros(len(y))]))
+    n = len(frames[0])
+    traj = SimpleNamespace(time=np.array([0.0, 1.0, 2.0]), position=np.array(frames), velocity=np.array(speeds),
+                           radius=np.full(n, d / 2), fixed=np.zeros(n, bool), box_lo=np.array([0.0, -0.1, 0.0]),
+                           box_hi=np.array([width, 0.88, depth]))
     scene = SimpleNamespace(drag=SimpleNamespace(lo=np.array([0.0, 0.45, 0.0])))
-    h = bed_height(traj, scene, 0.0, t_start=0.5)
-    expected = np.mean([np.quantile(f[40:, 1] + 0.0015, BED_QUANTILE) for f in frames[1:]])
-    assert h == pytest.approx(expected) and 0.37 < h < 0.4
+    bed = bed_height(traj, scene, 0.0, 0.5, (0.1, 0.3), depth)       # the frames from t = 0.5 s: 0.39, 0.41 m
+    assert bed["bed_measure"] == "surface"
+    assert bed["bed_low"] == pytest.approx(0.39, abs=d) and bed["bed_height"] == pytest.approx(0.40, abs=d)
+    assert np.isnan(bed_height(traj, scene, 0.0, 0.5, None, depth)["bed_low"])      # no window, no bulk

@@ -47,7 +47,7 @@ def test_the_findings_say_where_the_measured_errors_disagree_with_the_papers(tab
     same = table.copy()
     same.loc[same["tag"] == "numba-history-kn1e5-N15", "mass_flow_rate_error"] = 8.0
     assert "do not differ beyond their noise" in soft_findings(same)
-    assert "at least 37 cm above the slit in every run" in text and "above the paper's critical height" in text
+    assert "at least 36 cm above the slit in every frame of every run" in text and "above the paper's critical height" in text
 
 
 def test_the_two_models_resolution_is_shown_side_by_side(table):
