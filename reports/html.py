@@ -595,7 +595,7 @@ def _bench_rates(table: pd.DataFrame) -> dict:
     """(scene, engine, workers) -> M particle-steps/s of a granval bench CSV's throughput rows (not its profile
     or start-up rows)."""
     rate = table[table["engine"].isin(["numba", "liggghts", "lammps", "lammps-omp"]) & ~table["scene"].str.contains(":")
-                 & ~table["scene"].str.startswith("compile")]
+                 & ~table["scene"].str.startswith(("compile", "memory-"))]
     return {(r.scene, r.engine, int(r.workers)): r.particle_steps_per_s / 1e6 for r in rate.itertuples()}
 
 
@@ -648,11 +648,37 @@ def _bench(table: pd.DataFrame) -> str:
              else "LIGGGHTS: its own loop time")
     out = (f"<p>M particle-steps per second on an idle machine (medians of repeated runs; {peers}).</p>"
            + _table(head, rows, left=1))
+    out += _bench_memory(table)
     start = table[table["scene"].str.startswith("compile")]
     if len(start):
         out += "<p>" + "; ".join(f"{_esc(r.scene)}: {r.wall_s:.1f} s" for r in start.itertuples()) + \
                " (a scene's kernels compiled, or loaded from the cache, before its first step).</p>"
     return out
+
+
+def _bench_memory(table: pd.DataFrame) -> str:
+    """The bench's memory per particle (its memory-static and memory-history rows): per engine both models' bytes
+    per particle and their ratio, with the peaks they come from; nothing for a bench without them."""
+    if "bytes_per_particle" not in table.columns:
+        return ""
+    memory = table[table["scene"].isin(["memory-static", "memory-history"])]
+    rows = []
+    for engine in dict.fromkeys(memory["engine"]):
+        mine = memory[memory["engine"] == engine].set_index("scene")
+        static, full = (float(mine["bytes_per_particle"].get(f"memory-{m}", np.nan)) for m in ("static", "history"))
+        notes = "; ".join(f"{m}: {_esc(str(mine['note'].get(f'memory-{m}', '')))}" for m in ("static", "history")
+                          if f"memory-{m}" in mine.index)
+        name = {"numba": "Numba", "liggghts": "LIGGGHTS", "lammps": "LAMMPS"}.get(engine, engine)
+        rows.append([_esc(name), _num(static, "{:.0f}"), _num(full, "{:.0f}"),
+                     _num(full / static if static > 0 and full > 0 else None, "{:.2f}"), notes])
+    if not rows:
+        return ""
+    return ("<p>Memory per particle: the growth of the peak resident memory of the engine's one process (the Numba "
+            "engine's Python process, a peer's binary) from the bench bed at rest to ten such beds side by side, per "
+            "particle added, so that what the process holds at any size (executable, libraries, compiled kernels) "
+            "drops out; one worker, 50 steps.</p>"
+            + _table(["engine", "static (B/particle)", "full linear (B/particle)", "full / static", "peaks"], rows,
+                     left=1))
 
 
 def _accuracy(accuracy: str | None) -> str:
