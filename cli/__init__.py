@@ -278,8 +278,8 @@ def _drain(args) -> int:
                      out=folder / f"{run.stem}.drain.png")
         inside = band[0] <= result.plateau_rate <= band[1]
         print(f"plateau mass flow rate {result.plateau_rate:.4g} +- {result.plateau_err:.2g} kg/s above the "
-              f"critical height {result.critical_height:.3f} m of the bed's surface (half its bulk volume fraction; "
-              f"the bead tops' 0.99 quantile {result.critical_top:.3f} m) (slope {result.slope:.3g} kg/s per m there)")
+              f"critical height {result.critical_height:.3f} m (the bed's surface, half its bulk volume fraction; "
+              f"the bead tops' 0.99 quantile {result.critical_top:.3f} m), slope {result.slope:.3g} kg/s per m there")
         print(f"Beverloo slot rate {band[0]:.4g}-{band[1]:.4g} kg/s (C {BEVERLOO_C[0]}-{BEVERLOO_C[1]}, "
               f"k {BEVERLOO_K[0]}-{BEVERLOO_K[1]}): the plateau is {'inside' if inside else 'outside'} the band "
               f"({result.plateau_rate / band[1]:.2f} x its top)")

@@ -83,7 +83,7 @@ def test_granval_drain_writes_the_surface_measure_and_the_tops_beside_it(tmp_pat
     run = lattice_drain(tmp_path / "hopper_drain.numba.h5",
                         attrs=dict(scene=scene_path("hopper_drain.toml").read_text(), preset=""))
     assert main(["drain", str(run), "--tolerance", "0.1"]) == 0
-    assert "of the bed's surface (half its bulk volume fraction" in capsys.readouterr().out
+    assert "m (the bed's surface, half its bulk volume fraction; the bead tops' 0.99 quantile" in capsys.readouterr().out
     result = json.loads((tmp_path / "hopper_drain.numba.drain.json").read_text())
     assert result["height_measure"] == SURFACE and on_surface(result)
     assert 0.85 * 0.15 <= result["critical_height"] <= 1.05 * 0.15
