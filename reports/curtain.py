@@ -197,7 +197,7 @@ def _scale_note(stats: dict) -> str:
 BED_HEIGHT_NOTE = ("Bed height, for the curtain's bed, Fig. 10's channel and granval drain's H<sub>c</sub> alike: the "
                    "bed's surface, where the beads' volume fraction in layers one D thick across the open width (here "
                    "between the plates, then the side walls; in the channel and the drains above the plates), going "
-                   "up, first falls below half the bed's bulk value (here {bulk:.0f} %; comparison/surface.py). The "
+                   "up, first falls below half the bed's bulk value (here {bulk}; comparison/surface.py). The "
                    "bead tops stand a few D higher; granval drain keeps their 0.99 quantile beside its H<sub>c</sub> "
                    "(critical_top).")
 OLDER_DRAIN = ("not measured on the bed's surface (the drain result given was written by an older granval drain, on "
@@ -240,7 +240,7 @@ def bed_section(stats: dict, drain: dict | None = None) -> str:
     feed = FEED_HEIGHTS * 2 * s["half_width"]
     if not bed or not np.isfinite(bed.get("height_low", np.nan)):
         return ("<p class=note>The run's statistics record no bed height (make curtain-stats writes it); the "
-                f"critical height of this hopper is {said}.</p>")
+                f"critical height of this hopper is {said}. " + BED_HEIGHT_NOTE.format(bulk="not measured") + "</p>")
     low, mean, high = (float(bed[k]) for k in ("height_low", "height", "height_high"))
     versus = ("" if not np.isfinite(h_c) else
               (" above" if low > h_c else " <b>not above</b>") + f" the H<sub>c</sub> measured for this hopper and")
@@ -260,7 +260,7 @@ def bed_section(stats: dict, drain: dict | None = None) -> str:
             f"{mean * MM:.1f} mm),{versus} " + ("above" if low > feed else "<b>not above</b>")
             + f" the paper's H &ge; 4 (2W) = {feed * MM:.1f} mm for this hopper. The critical height of this hopper "
             f"is {said}.{empty}</p>" + _table(["height", "mm"], rows)
-            + "<p class=note>" + BED_HEIGHT_NOTE.format(bulk=100 * float(bed["bulk_fraction"])) + "</p>")
+            + "<p class=note>" + BED_HEIGHT_NOTE.format(bulk=f"{100 * float(bed['bulk_fraction']):.0f} %") + "</p>")
 
 
 def cost(stats: dict) -> str:

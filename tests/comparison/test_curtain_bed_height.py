@@ -166,7 +166,8 @@ def test_without_a_drain_of_this_hopper_the_h_c_reads_not_measured():
                         "written by an older granval drain, on the bead tops")):
         text = bed_section(slab_stats(), drain)
         assert why in text and ">not measured<" in text and "measured for this hopper and" not in text
-    assert "record no bed height" in bed_section(dict(scale=dict(SLAB)), curtain_drain())
+    unrecorded = bed_section(dict(scale=dict(SLAB)), curtain_drain())
+    assert "record no bed height" in unrecorded and "Bed height, for the curtain's bed" in unrecorded
 
 
 def test_granval_drain_records_the_hopper_it_drained(tmp_path):
