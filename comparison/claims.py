@@ -48,10 +48,10 @@ RULES = {
     "C6-time": "full / static time per particle-step (warm, idle machine, one core): supported above 1.05, "
                "contradicted below 0.95",
     "C6-memory": "full / static memory per particle, each engine's own (the bench's memory rows: the growth of "
-                 "the peak resident memory of the engine's one process from the bench bed to ten such beds side by "
-                 "side, per particle added, the bed at rest, one worker; without them the Numba engine's estimate "
-                 "of its arrays, granval/limits.py, and the peers' not measured): supported above 1.05, "
-                 "contradicted below 0.95",
+                 "the peak resident memory of the engine's one process from the lowest fifth of ten bench beds "
+                 "side by side to all ten, per particle added, at rest in one box, one worker; without them the "
+                 "Numba engine's estimate of its arrays, granval/limits.py, and the peers' not measured): "
+                 "supported above 1.05, contradicted below 0.95",
 }
 
 

@@ -18,8 +18,9 @@ column of a ratio, not on one.
 
 Memory per particle (`memory_rows`, the rows memory-static and memory-history, column `bytes_per_particle`): the
 peak resident memory of the one process that runs the bed at rest (the Numba engine's fresh Python process, a
-peer's binary under a wrapper that reads its own peak with os.wait4), on the bed and on ten beds side by side; the
-growth per particle added is the slope, so what a process holds at any size drops out.
+peer's binary under a wrapper that reads its own peak with os.wait4), on ten beds side by side and on their lowest
+fifth in the same box; the growth per particle added is the slope, so what a process holds at any count (the
+executable, its libraries, the box's cells) drops out.
 
 The bed is settled softly and coarsely (k_n = 1e4, N = 20: a fifth of the steps) and cached under a key of the
 scene text alone: the bench needs a dense packing, not a bed bitwise tied to the current solver.
@@ -399,6 +400,7 @@ def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 
 
 MEMORY_STEPS = 50     # steps of each memory run: the bed's contacts made, their springs held, its list built
 MEMORY_COPIES = 10    # the larger bed: this many copies of the bed side by side (overrides.deeper)
+MEMORY_SHARE = 5      # the smaller bed: the lowest fifth of the larger one's particles, in the same box
 MEMORY_ENGINES = ("numba", "liggghts", "lammps")
 
 _NUMBA_PEAK_SCRIPT = """
@@ -463,13 +465,14 @@ def wrapper_floor(folder: Path) -> int:
     return _peak_of(report)
 
 
-def memory_rows(bed: Scene, folder: Path, *, copies: int = MEMORY_COPIES, steps: int = MEMORY_STEPS,
-                engines=MEMORY_ENGINES, say=print) -> list[dict]:
+def memory_rows(bed: Scene, folder: Path, *, copies: int = MEMORY_COPIES, share: int = MEMORY_SHARE,
+                steps: int = MEMORY_STEPS, engines=MEMORY_ENGINES, say=print) -> list[dict]:
     """Memory per particle of every engine and model (static, history) on the bed at rest (the slit closed): each
-    the slope (`memory_slope`) of one process's peak resident memory between the bed and `copies` beds side by
-    side, `steps` steps each; the bench CSV's rows memory-static and memory-history, `bytes_per_particle` the
-    slope, `particles` the larger bed's, the two peaks in the note (beside them for the Numba engine the figure
-    granval/limits.py computes). An engine that cannot run the bed is left out (said)."""
+    the slope (`memory_slope`) of one process's peak resident memory between `copies` beds side by side and the
+    lowest 1/`share` of their particles in the same box (so what grows with the box, cells and bins, drops out
+    with the executable), `steps` steps each; the bench CSV's rows memory-static and memory-history,
+    `bytes_per_particle` the slope, `particles` the larger bed's, the two peaks in the note (beside them for the
+    Numba engine the figure granval/limits.py computes). An engine that cannot run the bed is left out (said)."""
     from granval.effects import effects_of
     from granval.lammps_inputs.render import LammpsError
     from granval.limits import bytes_per_particle
@@ -477,7 +480,8 @@ def memory_rows(bed: Scene, folder: Path, *, copies: int = MEMORY_COPIES, steps:
     static = closed(bed)
     rows = []
     for model, scene in (("static", static), ("history", with_contact(static, tangential="history"))):
-        small, large = timed(scene, steps), timed(deeper(scene, copies), steps)
+        large = timed(deeper(scene, copies), steps)
+        small = lowest(large, large.particles.count // share)
         n1, n2 = small.particles.count, large.particles.count
         for engine in engines:
             if engine == "numba":
@@ -761,7 +765,7 @@ def format_tables(rows: list[dict]) -> str:
     memory = {(r["scene"], r["engine"]): r for r in rows if r["scene"] in MEMORY_ROWS}
     if memory:
         lines += ["", "memory per particle, B (the growth of the engine's own process's peak resident memory from "
-                      "the bed to a bed ten times larger, per particle; 1 worker)"]
+                      "a fifth of ten beds to all ten, one box, per particle added; 1 worker)"]
         for engine in dict.fromkeys(e for _, e in memory):
             s, h = memory.get(("memory-static", engine)), memory.get(("memory-history", engine))
             ratio = f"{h['bytes_per_particle'] / s['bytes_per_particle']:.2f}" if s and h else "-"

@@ -65,8 +65,8 @@ def test_a_failing_engine_keeps_its_exit_status(tmp_path):
 
 
 def test_liggghts_and_lammps_springs_cost_memory(tmp_path, liggghts):
-    """The real thing on 1,000 and 8,000 beads at rest (20 steps each): each peer's bytes per particle, static
-    and history, lie in a plausible range and the history model's exceed the static model's."""
+    """The real thing on 8,000 beads at rest and their lowest 1,600 (20 steps each): each peer's bytes per particle,
+    static and history, lie in a plausible range and the history model's exceed the static model's."""
     rows = bench.memory_rows(packed_bed(10, 10, 10), tmp_path, copies=8, steps=20, engines=("liggghts", "lammps"))
     per = {(r["engine"], r["scene"]): r for r in rows}
     assert set(per) == {(e, f"memory-{m}") for e in ("liggghts", "lammps") for m in ("static", "history")}
@@ -75,7 +75,7 @@ def test_liggghts_and_lammps_springs_cost_memory(tmp_path, liggghts):
         for row in (static, history):
             assert 200.0 < row["bytes_per_particle"] < 100e3, row
             assert row["particles"] == 8000 and row["workers"] == 1 and row["steps"] == 20
-            assert "at 1000 and" in row["note"] and "at 8000 particles" in row["note"]
+            assert "at 1600 and" in row["note"] and "at 8000 particles" in row["note"]
         assert history["bytes_per_particle"] > static["bytes_per_particle"], (engine, static, history)
 
 
