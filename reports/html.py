@@ -674,8 +674,8 @@ def _bench_memory(table: pd.DataFrame) -> str:
     if not rows:
         return ""
     return ("<p>Memory per particle: the growth of the peak resident memory of the engine's one process (the Numba "
-            "engine's Python process, a peer's binary) from the lowest fifth of ten bench beds side by side to all ten, "
-            "at rest in one box, per particle added, so that what the process holds at any count (executable, "
+            "engine's Python process, a peer's binary) from the lowest fifth of ten bench beds side by side to all "
+            "ten, at rest in one box, per particle added, so that what the process holds at any count (executable, "
             "libraries, compiled kernels, the box's cells) drops out; one worker, 50 steps.</p>"
             + _table(["engine", "static (B/particle)", "full linear (B/particle)", "full / static", "peaks"], rows,
                      left=1))

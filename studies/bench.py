@@ -214,20 +214,26 @@ sys.exit(code if code >= 0 else 128 - code)
 """
 
 
-def measured_engine(engine, folder: Path, binary: str | None = None):
-    """(`engine` whose binary runs under the peak-measuring wrapper, the file the wrapper writes the peak to): an
-    external.Engine with another `find_binary`, so external.run_external launches it as it launches any run
-    (stdbuf, the deck, its output read line by line); one process only (ranks 1: a launcher's ranks would share
-    the file). `binary`: the program to wrap (default the engine's own)."""
+def peak_wrapper(folder: Path, binary: str, key: str = "run") -> tuple[Path, Path]:
+    """(an executable that runs `binary` with its own arguments as its one child, the file it writes that child's
+    peak resident bytes to, `_peak_of`), both in `folder`."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    binary = binary or engine.find_binary()
-    handle, name = tempfile.mkstemp(prefix=f"{engine.key}-", suffix=".peak", dir=folder)
+    handle, name = tempfile.mkstemp(prefix=f"{key}-", suffix=".peak", dir=folder)
     os.close(handle)
     report = Path(name)
     script = report.with_suffix(".py")
     script.write_text(_PEAK_WRAPPER.format(python=sys.executable, binary=binary, report=str(report)))
     script.chmod(0o755)
+    return script, report
+
+
+def measured_engine(engine, folder: Path, binary: str | None = None):
+    """(`engine` whose binary runs under the peak-measuring wrapper, the file the wrapper writes the peak to): an
+    external.Engine with another `find_binary`, so external.run_external launches it as it launches any run
+    (stdbuf, the deck, its output read line by line); one process only (ranks 1: a launcher's ranks would share
+    the file). `binary`: the program to wrap (default the engine's own)."""
+    script, report = peak_wrapper(folder, binary or engine.find_binary(), engine.key)
     return dataclasses.replace(engine, find_binary=lambda: str(script)), report
 
 
@@ -358,7 +364,7 @@ def profile(scene: Scene, steps: int, threads: int) -> dict:
 # --- compile time and memory (in fresh processes) ----------------------------------------------------------------
 
 _START_SCRIPT = """
-import json, resource, sys, time
+import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
 from granval.studies.bench import settled_bed
@@ -371,28 +377,30 @@ model = build_model(scene)
 state = initial_state(model)
 advance(model, state, 1)
 t2 = time.perf_counter()
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 advance(model, state, int(sys.argv[3]))
 arrays = [state.x, state.v, state.w, state.image, state.force, state.torque, state.x_built, state.wall_shear,
           *state.nbr, model.radius, model.mass, model.inv_mass, model.inv_inertia, model.fixed]
-print(json.dumps(dict(start_s=t2 - t0, compile_s=t2 - t1, state_bytes=sum(a.nbytes for a in arrays),
-                      peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)))
+print(json.dumps(dict(start_s=t2 - t0, compile_s=t2 - t1, state_bytes=sum(a.nbytes for a in arrays))))
 """
 
 
 def start_up(cache: Path, particles: int, cold: bool, quick: bool, steps: int = 2) -> dict:
     """A fresh Python process building the bed-static kernels and taking one step: cold (empty kernel and Numba
-    caches, so everything compiles) or warm (caches filled). start_s counts the imports too."""
+    caches, so everything compiles) or warm (caches filled). start_s counts the imports too; peak_rss is that
+    process's own peak resident bytes (`peak_wrapper`)."""
     env = dict(os.environ)
     if cold:
         fresh = Path(tempfile.mkdtemp(prefix="granval-cold-"))
         env["GRANVAL_KERNEL_CACHE"] = str(fresh / "kernels")
         env["NUMBA_CACHE_DIR"] = str(fresh / "numba")
-    t0 = wallclock.perf_counter()
-    out = subprocess.run([sys.executable, "-c", _START_SCRIPT, str(cache), str(particles), str(steps), str(int(quick))], env=env,
-                         capture_output=True, text=True, check=True)
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    result["process_s"] = wallclock.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="granval-bench-") as folder:
+        script, report = peak_wrapper(Path(folder), sys.executable, "start")   # its own peak, not the bench's
+        t0 = wallclock.perf_counter()
+        out = subprocess.run([str(script), "-c", _START_SCRIPT, str(cache), str(particles), str(steps),
+                              str(int(quick))], env=env, capture_output=True, text=True, check=True)
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        result["process_s"] = wallclock.perf_counter() - t0
+        result["peak_rss"] = _peak_of(report)
     return result
 
 
@@ -404,13 +412,12 @@ MEMORY_SHARE = 5      # the smaller bed: the lowest fifth of the larger one's pa
 MEMORY_ENGINES = ("numba", "liggghts", "lammps")
 
 _NUMBA_PEAK_SCRIPT = """
-import json, pickle, resource, sys
+import json, pickle, sys
 from pathlib import Path
 from granval.solver.engine import run_scene
 scene = pickle.loads(Path(sys.argv[1]).read_bytes())
 meta = run_scene(scene, Path(sys.argv[2]), progress=False, say=lambda *a: None)
-print(json.dumps(dict(peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-                      wall_s=meta["run_seconds"])))
+print(json.dumps(dict(wall_s=meta["run_seconds"])))
 """
 
 
@@ -426,20 +433,22 @@ def memory_slope(small: tuple[int, float], large: tuple[int, float]) -> float:
 
 def numba_peak(scene: Scene, folder: Path, threads: int = 1) -> tuple[int, float]:
     """(peak resident bytes, run s) of a fresh Python process running `scene` in the Numba engine on `threads`
-    threads (`run_scene`, its trajectory written): the process's own ru_maxrss, imports and kernels included."""
+    threads (`run_scene`, its trajectory written), imports and kernels included: under `peak_wrapper` too, since
+    a process started from the bench's own would carry the bench's high-water mark (its RUSAGE_SELF would)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"scene-{scene.particles.count}.pickle"
     path.write_bytes(pickle.dumps(scene))
+    script, report = peak_wrapper(folder, sys.executable, "numba")
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-    out = subprocess.run([sys.executable, "-c", _NUMBA_PEAK_SCRIPT, str(path), str(folder / "run.h5")], env=env,
+    out = subprocess.run([str(script), "-c", _NUMBA_PEAK_SCRIPT, str(path), str(folder / "run.h5")], env=env,
                          capture_output=True, text=True)
+    peak = _peak_of(report)
+    for name in ("run.h5", "run.xdmf", path.name):
+        (folder / name).unlink(missing_ok=True)
     if out.returncode != 0:
         raise RuntimeError(f"the Numba memory run of {scene.particles.count} particles failed:\n{out.stderr[-2000:]}")
-    for name in ("run.h5", path.name):
-        (folder / name).unlink(missing_ok=True)
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    return int(result["peak_rss"]), float(result["wall_s"])
+    return peak, float(json.loads(out.stdout.strip().splitlines()[-1])["wall_s"])
 
 
 def engine_peak(engine: str, scene: Scene, folder: Path) -> tuple[int, float]:
@@ -457,11 +466,10 @@ def engine_peak(engine: str, scene: Scene, folder: Path) -> tuple[int, float]:
 
 
 def wrapper_floor(folder: Path) -> int:
-    """The least peak `measured_engine`'s wrapper can report: that of `true`, the wrapper's own pages that Linux
+    """The least peak `peak_wrapper` can report: that of `true`, the wrapper's own pages that Linux
     carries across its child's exec. A run's peak above it is the run's own."""
-    from granval.liggghts_inputs.runner import ENGINE
-    engine, report = measured_engine(ENGINE, folder, shutil.which("true"))
-    subprocess.run([engine.find_binary()], check=True)
+    script, report = peak_wrapper(folder, shutil.which("true"))
+    subprocess.run([str(script)], check=True)
     return _peak_of(report)
 
 
@@ -768,7 +776,8 @@ def format_tables(rows: list[dict]) -> str:
                       "a fifth of ten beds to all ten, one box, per particle added; 1 worker)"]
         for engine in dict.fromkeys(e for _, e in memory):
             s, h = memory.get(("memory-static", engine)), memory.get(("memory-history", engine))
-            ratio = f"{h['bytes_per_particle'] / s['bytes_per_particle']:.2f}" if s and h else "-"
+            ratio = (f"{h['bytes_per_particle'] / s['bytes_per_particle']:.2f}"
+                     if s and h and s["bytes_per_particle"] > 0 and h["bytes_per_particle"] > 0 else "-")
             lines.append(f"  {engine:9} static {s['bytes_per_particle'] if s else math.nan:7.0f}  history "
                          f"{h['bytes_per_particle'] if h else math.nan:7.0f}  history/static {ratio}")
     for r in rows:

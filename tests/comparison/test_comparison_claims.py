@@ -100,10 +100,12 @@ def test_c6_cost_reads_the_bench():
     table = agreement_table(runs)
     # the bench's memory rows (studies/bench.memory_rows): bytes_per_particle measured per engine and model
     bench = pd.DataFrame([dict(scene=s, engine=e, workers=1, particle_steps_per_s=r, bytes_per_particle=m)
-                          for s, e, r, m in (("channel-static", "numba", 6e6, None), ("channel-history", "numba", 4e6, None),
+                          for s, e, r, m in (("channel-static", "numba", 6e6, None),
+                                             ("channel-history", "numba", 4e6, None),
                                              ("channel-static", "liggghts", 5e6, None),
                                              ("channel-history", "liggghts", 5e6, None),
-                                             ("memory-static", "numba", 1e6, 200), ("memory-history", "numba", 1e6, 300),
+                                             ("memory-static", "numba", 1e6, 200),
+                                             ("memory-history", "numba", 1e6, 300),
                                              ("memory-static", "liggghts", 1e6, 500),
                                              ("memory-history", "liggghts", 1e6, 500))])
     claims = claims_table(runs, table, bench)

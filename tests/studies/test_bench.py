@@ -29,6 +29,12 @@ def test_quick_bench_writes_positive_rates(tmp_path, liggghts):
     bed = next(r for r in rows if r["scene"] == "bed-static" and r["engine"] == "numba")
     first, last = (float(c) for c in bed["note"].split("contacts/particle ")[1].split(" -> "))
     assert 1.0 < first < 8.0 and 0.0 < last < 8.0  # a bed at rest (the quick one: 1,000 beads, 1.7 each)
+    # memory per particle of every engine and model (bench.memory_rows), the column empty on the other rows
+    memory = {(r["engine"], r["scene"]): float(r["bytes_per_particle"]) for r in rows
+              if r["scene"].startswith("memory-")}
+    assert set(memory) == {(e, f"memory-{m}") for e in ("numba", "liggghts", "lammps") for m in ("static", "history")}
+    assert all(200.0 < b < 100e3 for b in memory.values()), memory
+    assert all(r["bytes_per_particle"] == "" for r in rows if not r["scene"].startswith("memory-"))
 
 
 

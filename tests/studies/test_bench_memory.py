@@ -57,6 +57,19 @@ def test_the_peak_is_that_one_processs_own(tmp_path):
     assert not list(tmp_path.glob("*.peak")) and not list(tmp_path.glob("*.py"))     # the wrapper's files removed
 
 
+def test_a_big_parent_does_not_raise_the_childs_peak(tmp_path):
+    """Linux carries the high-water mark of what a process was before exec into its ru_maxrss: a Python child
+    started straight from a parent holding 300 MB reports 300 MB as its own peak (RUSAGE_SELF), the same child
+    under the wrapper (the Numba engine's memory runs, the peers' binaries) its own few MB."""
+    held = b"x" * (300 * 2**20)
+    own = "import resource; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
+    direct = int(subprocess.run([sys.executable, "-c", own], capture_output=True, text=True, check=True).stdout)
+    script, report = bench.peak_wrapper(tmp_path, sys.executable)
+    wrapped = int(subprocess.run([str(script), "-c", own], capture_output=True, text=True, check=True).stdout)
+    assert direct > 300 * 2**20 > 10 * bench._peak_of(report)
+    assert wrapped < 100 * 2**20 and len(held) == 300 * 2**20
+
+
 def test_a_failing_engine_keeps_its_exit_status(tmp_path):
     from granval.liggghts_inputs.runner import ENGINE
     engine, report = bench.measured_engine(ENGINE, tmp_path, sys.executable)
