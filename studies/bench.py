@@ -52,7 +52,9 @@ from granval.scenes import scene_path
 BENCH_SCENE = scene_path("bench_bed.toml")
 COLUMNS = ("scene", "engine", "workers", "particles", "steps", "wall_s", "particle_steps_per_s", "repeats",
            "note", "bytes_per_particle")
-MEMORY_ROWS = ("memory-static", "memory-history")   # bytes_per_particle: memory_rows' slope (empty elsewhere)
+# bytes_per_particle: memory_rows' slope (empty on the other rows); these rows' wall_s and particle_steps_per_s are
+# their larger run's own loop time, one round: not a rate the ratios or granval plan read
+MEMORY_ROWS = ("memory-static", "memory-history")
 
 
 # --- the scenes ------------------------------------------------------------------------------------------------
