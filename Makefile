@@ -214,6 +214,7 @@ publish: $(R)/hopper_drain.numba.drain.png
 	cp $(REPORT).pdf $(PUBLISHED)/appendix-a-$(PRESET).pdf
 	cp $(R)/agreement.csv $(PUBLISHED)/agreement-$(PRESET).csv
 	cp $(R)/claims.csv $(PUBLISHED)/claims-$(PRESET).csv
+	for f in json csv png; do cp $(R)/hopper_drain.numba.drain.$$f $(PUBLISHED)/hopper-drain-$(PRESET).$$f; done
 
 # the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
 install-report-tools: $(REPORT_TOOLS)
