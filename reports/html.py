@@ -370,17 +370,22 @@ def _parameters(stats, effect: dict[str, str] | None = None) -> str:
 DEPARTURE_UNMEASURED = "not measured (the softening ladder varies k_n, N and the integrator only)"
 PRICED = ("k_n (N/m)", "N (steps per collision)")
 MODEL_WORD = {"static": "static (Eq. 16)", "history": "full (Eqs. 12-15)"}
+# the departures that other sections answer
+BESIDE_THE_LADDER = {"bed height": "checked, not priced: the regime check below puts the surface above H<sub>c</sub>, "
+                                   "where m&#775; does not depend on it (Section 3.2)",
+                     "replicas per case": "no bias: they set the intervals' width (Margins)"}
 
 
 def _departure_effects(softening: list[dict] | None, preset: str) -> dict[str, str]:
     """The parameters table's last column for k_n, N and the integrator: where the softening table has this preset's
     rows, a pointer to the price table below; else how to measure it."""
     if not softening:
-        hint = f"not measured (make softening PRESET={_esc(preset) or 'flow'} writes runs/&lt;preset&gt;/softening-errors.csv)"
-        return {k: hint for k in (*PRICED, "integrator")}
+        hint = ("not measured here (make softening PRESET=flow measures it for the presets granval/matrix.toml "
+                "[softening] prices: runs/&lt;preset&gt;/softening-errors.csv)")
+        return {**BESIDE_THE_LADDER, **{k: hint for k in (*PRICED, "integrator")}}
     priced = [r for r in softening if r.get("preset") == preset and r.get("role") == "preset"]
     rk2 = [r for r in softening if r.get("integrator") == "rk2"]
-    return {**{k: ("the table below: errors against k_n = 1e5 N/m, N = 50" if priced else
+    return {**BESIDE_THE_LADDER, **{k: ("the table below: errors against k_n = 1e5 N/m, N = 50" if priced else
                    f"not measured (no row of preset {_esc(preset)} in the softening table)") for k in PRICED},
             "integrator": ("the table below: RK2 at the preset's (k_n, N)" if rk2 else
                            "not measured (no RK2 row in the softening table)")}

@@ -49,6 +49,8 @@ def test_the_parameters_table_points_to_the_price_or_says_how_to_measure_it(tmp_
     missing = _departure_effects(None, "flow")
     assert all("make softening PRESET=flow" in missing[k] for k in ("k_n (N/m)", "N (steps per collision)",
                                                                     "integrator"))
+    assert "regime check" in missing["bed height"] and "regime check" in measured["bed height"]
     html = _parameters([], missing)
     assert "its measured effect" in html and DEPARTURE_UNMEASURED in html and "make softening PRESET=flow" in html
+    assert html.count(DEPARTURE_UNMEASURED) == 3       # beads, window, averaging time; none for bed or replicas
     assert _price(None, "flow") == ""
