@@ -276,6 +276,12 @@ def softening_rows(runs: list[dict], prices: dict[str, str] | None = None, *, re
     return rows
 
 
+def within_limit(row: dict, limit: float = LIMIT) -> bool:
+    """Whether a softening row's interval lies wholly within +-limit % (a NaN bound is not within)."""
+    return bool(np.isfinite(row["ci_low"]) and np.isfinite(row["ci_high"])
+                and -limit <= row["ci_low"] and row["ci_high"] <= limit)
+
+
 def cheapest_within(rows: list[dict], limit: float = LIMIT, cost: str = "cost_h_per_simulated_s") -> list[dict]:
     """Per case and friction model: the cheapest setting (by `cost`, else particle-steps per simulated second)
     whose every quantity's interval lies within +-limit % of the reference. The reference is no candidate (it is
@@ -293,8 +299,7 @@ def cheapest_within(rows: list[dict], limit: float = LIMIT, cost: str = "cost_h_
     for case, tangential in dict.fromkeys((k[0], k[1]) for k in settings):
         mine = {k: g for k, g in settings.items() if k[:2] == (case, tangential)}
         ok = [(price(g), k, g) for k, g in mine.items() if k[6] != "reference"
-              and all(np.isfinite(r["ci_low"]) and np.isfinite(r["ci_high"]) and -limit <= r["ci_low"]
-                      and r["ci_high"] <= limit for r in g)]
+              and all(within_limit(r, limit) for r in g)]
         refs = [(price(g), k, g) for k, g in mine.items() if k[6] == "reference"]
         if not ok and not refs:
             continue

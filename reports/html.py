@@ -371,8 +371,8 @@ DEPARTURE_UNMEASURED = "not measured (the softening ladder varies k_n, N and the
 PRICED = ("k_n (N/m)", "N (steps per collision)")
 MODEL_WORD = {"static": "static (Eq. 16)", "history": "full (Eqs. 12-15)"}
 # the departures that other sections answer
-BESIDE_THE_LADDER = {"bed height": "checked, not priced: the regime check below puts the surface above H<sub>c</sub>, "
-                                   "where m&#775; does not depend on it (Section 3.2)",
+BESIDE_THE_LADDER = {"bed height": "checked, not priced: the regime check below sets the surface beside H<sub>c</sub>, "
+                                   "above which m&#775; does not depend on it (Section 3.2)",
                      "replicas per case": "no bias: they set the intervals' width (Margins)"}
 
 
@@ -383,12 +383,24 @@ def _departure_effects(softening: list[dict] | None, preset: str) -> dict[str, s
         hint = ("not measured here (make softening PRESET=flow measures it for the presets granval/matrix.toml "
                 "[softening] prices: runs/&lt;preset&gt;/softening-errors.csv)")
         return {**BESIDE_THE_LADDER, **{k: hint for k in (*PRICED, "integrator")}}
-    priced = [r for r in softening if r.get("preset") == preset and r.get("role") == "preset"]
-    rk2 = [r for r in softening if r.get("integrator") == "rk2"]
-    return {**BESIDE_THE_LADDER, **{k: ("the table below: errors against k_n = 1e5 N/m, N = 50" if priced else
+    from granval.comparison.soft import RESOLVED
+    priced, rk2 = _priced_rows(softening, preset)
+    return {**BESIDE_THE_LADDER, **{k: (f"the table below: errors against k_n = {_stiffness(RESOLVED[0])} N/m, "
+                                        f"N = {RESOLVED[1]:g}" if priced else
                    f"not measured (no row of preset {_esc(preset)} in the softening table)") for k in PRICED},
             "integrator": ("the table below: RK2 at the preset's (k_n, N)" if rk2 else
                            "not measured (no RK2 row in the softening table)")}
+
+
+def _stiffness(k_n: float) -> str:
+    """k_n as the paper writes it: 1e5, not 100000."""
+    return f"{k_n:.0e}".replace("e+0", "e")
+
+
+def _priced_rows(softening: list[dict], preset: str) -> tuple[list[dict], list[dict]]:
+    """The softening rows that price the preset: its own (k_n, N) (role "preset"), and RK2 where the ladder ran it."""
+    return ([r for r in softening if r.get("preset") == preset and r.get("role") == "preset"],
+            [r for r in softening if r.get("integrator") == "rk2"])
 
 
 def _price(softening: list[dict] | None, preset: str) -> str:
@@ -398,8 +410,9 @@ def _price(softening: list[dict] | None, preset: str) -> str:
     if not softening:
         return ""
     from granval.comparison.noise import QUANTITIES
-    chosen = [r for r in softening if (r.get("preset") == preset and r.get("role") == "preset")
-              or r.get("integrator") == "rk2"]
+    from granval.comparison.soft import LIMIT, RESOLVED, within_limit
+    priced, rk2 = _priced_rows(softening, preset)
+    chosen = priced + [r for r in rk2 if r not in priced]
     if not chosen:
         return ""
     groups: dict[tuple, dict] = {}
@@ -414,12 +427,12 @@ def _price(softening: list[dict] | None, preset: str) -> str:
         body.append([_esc(case), _esc(MODEL_WORD.get(tangential, tangential)), _esc(integrator),
                      f"{float(k_n):g} / {float(n):g}", f"{int(any_row['replicas'])} / {int(any_row['reference_replicas'])}",
                      *cells])
-    within = sum(1 for g in groups.values() for r in g.values()
-                 if np.isfinite(r["ci_low"]) and np.isfinite(r["ci_high"]) and max(abs(r["ci_low"]), abs(r["ci_high"])) <= 5.0)
+    within = sum(within_limit(r) for g in groups.values() for r in g.values())
     total = sum(len(g) for g in groups.values())
     return ("<p>The price of the departures in k_n, N and the integrator: each quantity's error (%, 90 % interval "
-            "from the replicas) against the same geometry at the paper's k_n = 1e5 N/m and N = 50, per friction "
-            f"model (granval softening-errors). {within} of {total} intervals lie wholly within the paper's 5 %.</p>"
+            f"from the replicas) against the same geometry at the paper's k_n = {_stiffness(RESOLVED[0])} N/m and "
+            f"N = {RESOLVED[1]:g}, per friction model (granval softening-errors). {within} of {total} intervals lie "
+            f"wholly within the paper's {LIMIT:g} %.</p>"
             + _table(["case", "model", "integrator", "k_n / N", "replicas (run / reference)",
                       *[QUANTITY_HTML[q] for q in QUANTITIES]], body, left=3))
 
