@@ -370,6 +370,8 @@ def _matrix(args) -> int:
     from granval.integrity import written_whole
     from granval.matrix import load, make_rules
     x = load(args.matrix).expand(args.preset, replicas=args.replicas, curtain_tag=args.curtain_tag)
+    if args.what == "left":
+        return _matrix_left(x, args)
     if args.what == "runs":
         for run in x.runs.values():
             print(" ".join(run.command(ranks=args.np)))
@@ -385,6 +387,21 @@ def _matrix(args) -> int:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with written_whole(args.out, per_process=True) as partial:   # two makes may write it at once
         Path(partial).write_text(text)
+    return 0
+
+
+def _matrix_left(x, args) -> int:
+    """`granval matrix left`: each run and bed of the preset, done, partial or not started in its runs folder, and
+    the particle-steps and hours left at plan's rates (granval.studies.left); with --csv the table too."""
+    from granval.studies.left import left, lines, machine_cores, write_csv
+    if args.np < 1:
+        raise SceneError(f"--np {args.np}: the number of MPI ranks must be >= 1")
+    table = left(x, Path(args.runs_dir or f"runs/{args.preset}"), bench=Path(args.bench) if args.bench else None,
+                 threads=args.threads, ranks=args.np)
+    print("\n".join(lines(table, machine_cores())))
+    if args.csv:
+        write_csv(table, Path(args.csv))
+        print(f"wrote {args.csv}")
     return 0
 
 
@@ -612,14 +629,22 @@ def main(argv=None) -> int:
     verify.add_argument("--grazing-only", action="store_true",
                         help="only the grazing wall-impact sweep (grazing.csv, grazing.png; every engine)")
     verify.set_defaults(func=_verify)
-    matrix = sub.add_parser("matrix", help="the run matrix of a preset: its runs' commands, or the pipeline's make rules")
-    matrix.add_argument("what", choices=["runs", "make"], help="runs: one command line per run; make: the makefile")
+    matrix = sub.add_parser("matrix", help="the run matrix of a preset: its runs' commands, the pipeline's make "
+                                           "rules, or what its runs folder has done and what is left")
+    matrix.add_argument("what", choices=["runs", "make", "left"], help="runs: one command line per run; make: the "
+                        "makefile; left: each run done, partial or not started, and the hours left")
     matrix.add_argument("--preset", default="ci")
     matrix.add_argument("--matrix", help="the matrix file (default: granval/matrix.toml)")
     matrix.add_argument("--replicas", type=int, nargs="+", help="the Appendix A replicas instead of the file's")
     matrix.add_argument("--curtain-tag", help="the curtain run's tag instead of the file's")
-    matrix.add_argument("--np", type=int, default=1, help="runs: LIGGGHTS' MPI ranks")
+    matrix.add_argument("--np", type=int, default=1, help="runs: LIGGGHTS' MPI ranks; left: LIGGGHTS' and LAMMPS'")
     matrix.add_argument("--out", help="make: write the makefile here (whole, or not at all)")
+    matrix.add_argument("--runs-dir", metavar="DIR", help="left: the preset's runs folder (default runs/<preset>)")
+    matrix.add_argument("--bench", metavar="BENCH.csv", help="left: measured rates of granval bench (default as "
+                        "plan's: reports/build/bench.csv if it exists, else a nominal rate, labelled so)")
+    matrix.add_argument("--threads", type=_number(int, lo=1), default=1,
+                        help="left: Numba threads per run (default 1, the Makefile's)")
+    matrix.add_argument("--csv", metavar="LEFT.csv", help="left: also write the table here")
     matrix.set_defaults(func=_matrix)
     # the make pipeline's steps after the runs (figures, verdicts, reports; reports/pipeline.py): one command line
     from granval.reports.pipeline import add_steps
