@@ -117,6 +117,7 @@ def checkpoint_meta(path: Path) -> dict:
 
 def run_progress(out: Path, engine: str, scene: Scene) -> tuple[str, int, str]:
     """(status, steps done, note) of the run that writes `out` in `engine`, from the files beside it."""
+    from granval.claim import lock_path
     from granval.external import RESUME_FILE, latest_restart, restart_folder
     from granval.physics import time_step
     from granval.solver import checkpoint as ckpt
@@ -132,7 +133,7 @@ def run_progress(out: Path, engine: str, scene: Scene) -> tuple[str, int, str]:
         pass
     except ValueError as err:
         notes.append(str(err).replace(str(out), out.name))
-    if Path(str(out) + ".lock").exists():
+    if lock_path(out).exists():              # only seen: its holder is never asked (no flock on it)
         notes.append("a lock file is there: a process may be running it")
     if engine == "numba":
         if ckpt.failed_path(out).exists():

@@ -137,6 +137,7 @@ def fake(tmp_path, monkeypatch):
                   frames=2, dt=1e-9)                        # another run's: the run starts over
     restart_folder(runs / "channel_smooth.r1.liggghts-history.h5", "liggghts", [1000, 2000],
                    scene=scene_of(1, "liggghts-history"))
+    (runs / "channel_smooth.r1.liggghts-history.h5.lock").write_text("pid=1 host=elsewhere since=now\n")
     restart_folder(runs / "channel_smooth.r2.liggghts-history.h5", "liggghts", [],
                    scene=scene_of(2, "liggghts-history"))
     restart_folder(runs / "channel_smooth.r2.lammps-static.h5", "lammps", [700],
@@ -193,6 +194,7 @@ def test_each_run_and_bed_is_done_partial_or_not_started_with_the_steps_its_file
     assert "incomplete" in rows["channel_smooth.r2.numba-static"].note      # resumed from its checkpoint
     assert "another run's" in rows["channel_smooth.r2.numba-history"].note
     assert "no restart file" in rows["channel_smooth.r2.liggghts-history"].note
+    assert "a process may be running it" in rows["channel_smooth.r1.liggghts-history"].note
     assert "settles again" in rows["channel_smooth.r2.settled"].note
     assert "3 frames" in rows["channel_smooth.r1.numba-static"].note   # the fake run is not the matrix's length
     # without a bench the rate is plan's nominal one, labelled so; a partial run costs its rest only
@@ -221,6 +223,19 @@ def test_the_totals_add_the_rows_per_study_and_overall(fake):
     assert text[-1].startswith("total: runs 1 done, 3 partial, 5 not started, 1 cannot run; beds 1 done, 0 partial, "
                                "2 not started, 1 cannot run;")
     assert f"{steps:.3e} particle-steps" in text[-1] and "on 2 cores at best" in text[-1]
+
+
+def test_the_wall_hours_are_never_under_the_longest_run_left():
+    """Two cores do not halve one long run: the wall time is the longest run where it outlasts the rest spread."""
+    long = L.Left("a", "s", "numba", "not started", 0, 10, 100, 10 * 3600.0, 1, "NOMINAL")
+    short = L.Left("b", "s", "numba", "partial", 5, 10, 50, 2 * 3600.0, 1, "NOMINAL")
+    totals = dict(L.totals([long, short], cores=2))["all"]
+    assert totals["core_hours_left"] == pytest.approx(12.0)
+    assert totals["wall_hours_left"] == pytest.approx(10.0)             # not 12 / 2
+    two = L.Left("c", "s", "liggghts", "not started", 0, 10, 100, 3 * 3600.0, 2, "NOMINAL")   # 2 ranks
+    totals = dict(L.totals([two, short, short], cores=2))["all"]
+    assert totals["core_hours_left"] == pytest.approx(6.0 + 4.0)
+    assert totals["wall_hours_left"] == pytest.approx(5.0)
 
 
 def test_a_bench_gives_the_measured_rate_of_the_runs_engine(fake, tmp_path):
