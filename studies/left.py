@@ -86,13 +86,14 @@ def bed_scene(bed: Bed, scenes: Path | None = None) -> Scene:
 
 
 def run_scene(run: Run, base: Scene) -> Scene:
-    """The scene a run steps, as `granval run` builds it: the bed's scene with the tag's model (after opening)."""
+    """The scene a run steps, as `granval run` builds it: the bed's scene opened (no [settle] stage left, as
+    `with_bed` leaves it: the bed settled with the scene's own model) with the tag's model."""
     from granval.overrides import with_model
     words, model = list(run.tag.options), {}
     for option, value in zip(words[::2], words[1::2]):
         keyword, kind = MODEL_OPTIONS[option]
         model[keyword] = kind(value)
-    return with_model(base, tangential=run.tag.tangential, **model)
+    return with_model(dataclasses.replace(base, settle=None), tangential=run.tag.tangential, **model)
 
 
 def run_file(runs_dir: Path, preset: str, path: str) -> Path:

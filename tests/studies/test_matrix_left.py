@@ -13,7 +13,7 @@ import pytest
 
 from granval import cli
 from granval.matrix import load
-from granval.overrides import settling_scene, with_angle, with_model, with_replica
+from granval.overrides import settling_scene, with_angle, with_depth, with_model, with_replica
 from granval.physics import time_step
 from granval.protocol.bed import save_state
 from granval.scene import SceneError, load_scene
@@ -223,6 +223,24 @@ def test_the_totals_add_the_rows_per_study_and_overall(fake):
     assert text[-1].startswith("total: runs 1 done, 3 partial, 5 not started, 1 cannot run; beds 1 done, 0 partial, "
                                "2 not started, 1 cannot run;")
     assert f"{steps:.3e} particle-steps" in text[-1] and "on 2 cores at best" in text[-1]
+
+
+def test_a_run_is_priced_from_its_opened_bed_not_a_settling_at_its_own_model(tmp_path):
+    """A run starts from a bed the scene's own model settled: its k_n = 0.5 N/m (ci's Fig. 9 study) is priced,
+    though a settling at that k_n would be refused (its dt above the stability limit)."""
+    matrix = tmp_path / "matrix.toml"
+    matrix.write_text(MATRIX.replace('presets = {}\n\n[soft]', 'presets = { ci = ["numba-static-kn0.5"] }\n\n[soft]'))
+    (tmp_path / "ci").mkdir()
+    rows = {r.run: r for r in L.left(load(matrix).expand("ci"), tmp_path / "ci")}
+    soft = rows["curtain-d3.r1.numba-static-kn0.5"]
+    scene = with_model(with_depth(load_scene(scene_path("curtain.toml"), "ci"), 3.0), tangential="static",
+                       stiffness=0.5)
+    with pytest.raises(SceneError, match="stability limit"):
+        stages(scene, "numba", 1)                         # the settling stage at k_n = 0.5
+    assert (soft.study, soft.status) == ("kn_study", "not started")
+    assert soft.steps_total == time_step(scene).total_steps
+    assert soft.particle_steps_left == scene.particles.count * soft.steps_total
+    assert not [r for r in rows.values() if r.status == "cannot run"]
 
 
 def test_the_wall_hours_are_never_under_the_longest_run_left():
