@@ -6,9 +6,10 @@ A run is `done` when RUN.h5 opens as a complete run (granval/trajectory.py's rea
 its step read from the archive's `meta` member alone) or an external engine's restart file (RUN.h5.ENGINE/:
 restart.<step> and granval-resume.json, granval/external.py), `not started` otherwise. A bed (the matrix's
 `<case>.r<K>.settled.h5`) is `done` when it reads back whole (protocol/bed.py: its arrays and SHA-256); the
-settling keeps no checkpoint, and what is left of it is its [settle] cap, an upper bound. A run whose scene has
-no such preset is `cannot run`, and left out of the totals. Nothing is written and no claim is taken: a lock
-file is only seen, so that a running pipeline is never disturbed.
+settling keeps no checkpoint, and what is left of it is its [settle] cap, an upper bound. A run `granval run`
+would refuse (its scene has no such preset, its dt is above the stability limit) is `cannot run`, with the reason,
+and left out of the totals. Nothing is written and no claim is taken: a lock file is only seen, so that a running
+pipeline is never disturbed.
 """
 from __future__ import annotations
 
