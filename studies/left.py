@@ -87,14 +87,18 @@ def bed_scene(bed: Bed, scenes: Path | None = None) -> Scene:
 
 
 def run_scene(run: Run, base: Scene) -> Scene:
-    """The scene a run steps, as `granval run` builds it: the bed's scene opened (no [settle] stage left, as
-    `with_bed` leaves it: the bed settled with the scene's own model) with the tag's model."""
-    from granval.overrides import with_model
+    """The scene a run steps, as `granval run` builds it: the bed's scene opened (`with_bed`: no [settle] stage
+    left, the bed settled with the scene's own model; its own particles stand for the bed's, the same beads) with
+    the tag's model."""
+    from granval.overrides import with_bed, with_model
     words, model = list(run.tag.options), {}
     for option, value in zip(words[::2], words[1::2]):
         keyword, kind = MODEL_OPTIONS[option]
         model[keyword] = kind(value)
-    return with_model(dataclasses.replace(base, settle=None), tangential=run.tag.tangential, **model)
+    p = base.particles
+    opened = with_bed(base, dict(position=p.position, velocity=p.velocity, angular_velocity=p.angular_velocity,
+                                 radius=p.radius, fixed=p.fixed))
+    return with_model(opened, tangential=run.tag.tangential, **model)
 
 
 def run_file(runs_dir: Path, preset: str, path: str) -> Path:
