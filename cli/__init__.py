@@ -108,6 +108,10 @@ def _run(args) -> int:
         raise SceneError(f"--integrator {args.integrator}: engine {args.engine} has "
                          f"{', '.join(EXTERNAL_INTEGRATORS[args.engine])} only (fix nve/sphere); use --integrator "
                          f"{' or '.join(EXTERNAL_INTEGRATORS[args.engine])} or --engine numba")
+    if args.engine in EXTERNAL_INTEGRATORS and (args.tangential or scene.contact.tangential) == "staticcap":
+        # Eq. 16 capped at sticking is this engine's variant alone: refused before the bed settles
+        raise SceneError(f"--tangential staticcap: engine {args.engine} has no such law (Eq. 16 capped at sticking "
+                         "is not the paper's discrete model); use static or history, or --engine numba")
     if args.engine == "liggghts":
         from granval.liggghts_inputs.runner import find_liggghts, launcher_command
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
