@@ -145,8 +145,34 @@ def segment_prism(seg, beads_side: np.ndarray, thickness: float) -> tuple[np.nda
                       "use a plane or an axis-aligned segment")
 
 
+def _facing_pairs(scene: Scene, periodic) -> dict[int, tuple[int, float, float]]:
+    """{k: (axis, lo, hi)} for planes k, k + 1 that face each other across one non-periodic axis, more than a
+    diameter apart: one `fix wall/gran ... Xplane lo hi` holds both. Each fix loops over every bead each step, and
+    a bead can touch only the nearer of two such walls, which is the one this fix takes: the same force, added in
+    the same order among the other walls' (the two are next to each other in the list), at half the loops."""
+    pairs = {}
+    gap = 2.0 * float(scene.particles.radius.max()) if len(scene.particles.radius) else 0.0
+    planes = scene.planes
+    for k in range(len(planes) - 1):
+        if k - 1 in pairs:
+            continue
+        first, second = planes[k], planes[k + 1]
+        axes = [np.flatnonzero(np.abs(p.normal) > 0.0) for p in (first, second)]
+        if len(axes[0]) != 1 or len(axes[1]) != 1 or axes[0][0] != axes[1][0] or periodic[int(axes[0][0])]:
+            continue
+        a = int(axes[0][0])
+        if first.normal[a] * second.normal[a] >= 0.0:
+            continue
+        lo, hi = sorted((first, second), key=lambda p: -p.normal[a])
+        lo, hi = lo.point[a], hi.point[a]
+        if hi - lo > gap:
+            pairs[k] = (a, float(lo), float(hi))
+    return pairs
+
+
 def _walls_text(scene: Scene, thickness: float, periodic=(False, False, False)) -> str:
-    """walls.in: axis-aligned planes as `fix wall/gran ... Xplane`, except across a periodic axis (which
+    """walls.in: axis-aligned planes as `fix wall/gran ... Xplane` (two facing ones in one fix: `_facing_pairs`),
+    except across a periodic axis (which
     `fix wall/gran` refuses: "Cannot use wall in periodic dimension"), and other planes as plane regions,
     segments as thin prism regions (`fix wall/gran/region`); each with the particle-wall coefficients."""
     lines = ["# walls of the scene, rendered by granval; the particle-wall coefficients (_pw; gamman_wall is "
@@ -154,10 +180,17 @@ def _walls_text(scene: Scene, thickness: float, periodic=(False, False, False)) 
     law = "${pair_style_wall} ${k_n} ${k_t} ${gamman_wall} ${gammat_pw} ${mu} 1"
     free = scene.particles.position[~scene.particles.fixed]
     centre = free.mean(axis=0) if len(free) else np.zeros(3)
+    paired = _facing_pairs(scene, periodic)
     for k, plane in enumerate(scene.planes):
         name = f"plane_{k + 1}"
         axis = np.flatnonzero(np.abs(plane.normal) > 0.0)
-        if len(axis) == 1 and not periodic[int(axis[0])]:
+        if k - 1 in paired:
+            continue
+        if k in paired:
+            a, lo, hi = paired[k]
+            lines.append(f"# {name} holds planes {k + 1} and {k + 2}: facing walls, one fix (a bead meets the nearer)")
+            lines.append(f"fix {name} free wall/gran {law} {'xyz'[a]}plane {_num(lo)} {_num(hi)}")
+        elif len(axis) == 1 and not periodic[int(axis[0])]:
             a = int(axis[0])
             at = _num(plane.point[a])
             bounds = f"{at} NULL" if plane.normal[a] > 0.0 else f"NULL {at}"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from granval import cli
-from granval.lammps_inputs import runner
+from granval.lammps_inputs import render, runner
 from granval.lammps_inputs.render import LammpsError, render_scene
 from granval.physics import time_step
 from granval.scene import load_scene, parse_scene, scene_hash
@@ -159,6 +159,46 @@ def test_resumes_from_a_restart_file(tmp_path):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
+# the deck's plain forms: the drag's variables over every free bead, one wall/gran fix per plane
+PLAIN_DRAG = """  "variable drag_c atom mass*${drag_g_over_vt2}*sqrt(vx*vx+vy*vy+vz*vz)" &
+  "variable drag_x atom -v_drag_c*vx" &
+  "variable drag_y atom -v_drag_c*vy" &
+  "variable drag_z atom -v_drag_c*vz" &
+  "fix drag free addforce v_drag_x v_drag_y v_drag_z region drag_zone\""""
+
+
+def test_the_fast_drag_and_paired_walls_run_the_plain_decks_bits(tmp_path, monkeypatch):
+    """The deck's drag acts on a dynamic group of the beads in the zone, and two facing planes share one
+    wall/gran fix (both for speed): the tiny channel (drag zone, x and z plane pairs, plates, a frozen wall)
+    runs to the same bits, frame for frame, as with the plain forms."""
+    scene = parse_scene(CHANNEL)
+    fast = render_scene(scene, tmp_path / "fast")
+    walls = (fast.folder / "walls.in").read_text()
+    assert "xplane -0.01 0.01" in walls and "zplane 0.0 0.0066" in walls and "plane_2" not in walls
+    deck = (fast.folder / "explicit.in").read_text()
+    assert "dynamic free region drag_zone" in deck
+    monkeypatch.setattr(render, "_facing_pairs", lambda scene, periodic: {})
+    plain = render_scene(scene, tmp_path / "plain")
+    assert "xplane -0.01 NULL" in (plain.folder / "walls.in").read_text()
+    start = deck.index('  "group dragged dynamic')
+    end = deck.index('addforce v_drag_x v_drag_y v_drag_z region drag_zone"', start)
+    end = deck.index("\n", end)
+    (plain.folder / "explicit.in").write_text(deck[:start] + PLAIN_DRAG + deck[end:])
+    dumps = []
+    for rendered in (fast, plain):
+        done = subprocess.run([runner.find_lmp(), "-in", "explicit.in", "-log", "none"], cwd=rendered.folder,
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stdout[-2000:]
+        dumps.append((rendered.folder / render.DUMP_FILE).read_bytes())
+    assert len(dumps[0]) > 0 and dumps[0].count(b"ITEM: TIMESTEP") == time_step(scene).frames + 1
+    assert dumps[0] == dumps[1]
+    # and the drag acted: without it the beads fall differently
+    (plain.folder / "explicit.in").write_text(deck[:start] + '  "print no-drag"' + deck[end:])
+    subprocess.run([runner.find_lmp(), "-in", "explicit.in", "-log", "none"], cwd=plain.folder,
+                   capture_output=True, text=True, timeout=120, check=True)
+    assert (plain.folder / render.DUMP_FILE).read_bytes() != dumps[0]
+
+
 def test_missing_lmp_is_one_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(runner.sys, "executable", str(tmp_path / "python"))
     monkeypatch.setenv("PATH", str(tmp_path))
@@ -225,6 +265,8 @@ def test_the_bench_closed_bed_runs_in_lammps(tmp_path):
     walls = (tmp_path / "walls.in").read_text()
     assert walls.count("wall/gran/region") == 1 + len(scene.segments)   # the floor and the hopper plates
     assert "region plane_5 plane 0.0 0.0 0.0 0.0 1.0 0.0 side in units box" in walls
-    assert "yplane" not in walls and walls.count(" xplane ") == 2 and walls.count(" zplane ") == 2
+    # the side walls and the glass walls: one fix per facing pair (render._facing_pairs)
+    assert "yplane" not in walls and walls.count(" xplane ") == 1 and walls.count(" zplane ") == 1
+    assert "NULL" not in walls
     for tangential in ("static", "history"):
         assert bench.lammps_refuses(with_contact(scene, tangential=tangential)) == ""
