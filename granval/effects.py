@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from granval.scene import Scene
 
-TANGENTIAL_CODE = {"none": 0, "static": 1, "history": 2}
+TANGENTIAL_CODE = {"none": 0, "static": 1, "history": 2, "staticcap": 3}
 VARIANT_CODE = {"paper": 0, "liggghts": 1, "lammps": 2}
 INTEGRATOR_CODE = {"verlet": 0, "rk2": 1}
 
@@ -16,7 +16,7 @@ INTEGRATOR_CODE = {"verlet": 0, "rk2": 1}
 @dataclass(frozen=True)
 class Effects:
     """Compile-time switches; two scenes with equal Effects share compiled kernels."""
-    tangential: int   # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
+    tangential: int   # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15), 3 Eq. 16 capped at sticking (not the paper's)
     variant: int      # 0 paper laws, 1 LIGGGHTS hooke/stiffness laws, 2 LAMMPS gran/hooke laws
     integrator: int   # 0 velocity Verlet, 1 RK2 (Heun)
     planes: bool
@@ -40,7 +40,8 @@ class Effects:
         return self.planes or self.segments
 
     def describe(self) -> list[str]:
-        names = {0: "none", 1: "static friction (Eq. 16)", 2: "tangential spring with history (Eqs. 12-15)"}
+        names = {0: "none", 1: "static friction (Eq. 16)", 2: "tangential spring with history (Eqs. 12-15)",
+                 3: "static friction capped at sticking within a step (Eq. 16 changed: not the paper's discrete model)"}
         lines = [f"tangential model: {names[self.tangential]}",
                  f"force laws: {('paper (Eqs. 5-16)', 'LIGGGHTS hooke/stiffness', 'LAMMPS gran/hooke')[self.variant]}",
                  f"integrator: {'RK2 (Heun)' if self.integrator else 'velocity Verlet'}",

@@ -174,6 +174,9 @@ def parse_tag(text, where: str = "tag") -> Tag:
         fail(where, "tag", text, "a tag starting with an engine: " + ", ".join(ENGINES))
     if words[1] not in TANGENTIAL_MODELS:
         fail(where, "tag", text, "a tangential model second: " + ", ".join(TANGENTIAL_MODELS))
+    if words[1] == "staticcap" and words[0] != "numba":
+        fail(where, "tag", text, f"staticcap in a numba tag only ({words[0]} has no such law: Eq. 16 capped at "
+             "sticking is not the paper's discrete model)")
     options: list[str] = []
     for word in words[2:]:
         match = re.fullmatch(f"(mu|e|kn|N|t)({NUMERAL})", word)

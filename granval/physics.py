@@ -174,6 +174,20 @@ def time_step(scene: Scene) -> TimeStep:
                     total_steps=frames * steps_per_frame, stability_limit=limit)
 
 
+# "staticcap": the fraction of a contact's slip that its capped friction may take away in one step. Alone, a
+# contact is stable under Verlet (with the paper's predicted velocity) for a fraction under 1, but a bead's sticking
+# contacts add their rates: 1/2 still chatters in a settled bed, 1/4 closes its budget at second order
+# (measured: docs/verification-benchmarks.md)
+CAPPED_FRACTION = 0.25
+
+
+def capped_friction_rate(scene: Scene) -> float:
+    """"staticcap"'s rate per unit m* (1/s): F_t = -min(mu |F_n|, m* rate |v_t|) t with m* rate = f m_t / dt,
+    m_t = 2/7 m* the tangential effective mass of two solid spheres with levers R (1/m_t = 1/m_i + 1/m_j + R_i^2/I_i
+    + R_j^2/I_j = 3.5/m*; a wall or fixed bead has neither mass nor spin, and m* = m_i), f = CAPPED_FRACTION."""
+    return CAPPED_FRACTION * (1.0 / 3.5) / time_step(scene).dt
+
+
 def liggghts_gammas(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """gamman, gammat (1/s) for the type pairs (particle, particle) and (particle, wall).
 

@@ -89,7 +89,7 @@ class Table:
         return tuple(k.name for k in self.keys)
 
 
-TANGENTIAL_MODELS = ("none", "static", "history")
+TANGENTIAL_MODELS = ("none", "static", "history", "staticcap")
 VARIANTS = ("paper", "liggghts", "lammps")
 INTEGRATORS = ("verlet", "rk2")
 PLACEMENTS = ("lattice", "random")
@@ -103,7 +103,10 @@ TABLES = (
     )),
     Table("contact", (
         Key("normal_stiffness", NUMBER, "k_n, the normal spring (Eq. 5)", "N/m", lo=0.0, lo_open=True),
-        Key("tangential", CHOICE, "Eq. 16 or Eqs. 12-15", default="history", choices=TANGENTIAL_MODELS),
+        Key("tangential", CHOICE, "Eq. 16, Eqs. 12-15, or `\"staticcap\"`: Eq. 16 capped at what stops a quarter of the "
+            "slip within a step (not the paper's discrete model; Numba only: docs/verification-benchmarks.md)",
+            default="history",
+            choices=TANGENTIAL_MODELS),
         Key("tangential_stiffness", NUMBER, "k_t (history only)", "N/m", default=Ref("normal_stiffness", 2.0 / 7.0,
                                                                                    "2/7 k_n"),
             lo=0.0, lo_open=True),

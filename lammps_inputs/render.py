@@ -234,6 +234,10 @@ def _data_text(scene: Scene, lo, hi) -> str:
 def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
                  segment_frames: int | None = None, ranks: int = 1) -> Rendered:
     """Write the deck, params.in, walls.in and particles.data for `scene` into `folder`, for `ranks` MPI ranks."""
+    if scene.contact.tangential == "staticcap":  # refused before anything is written
+        raise LammpsError(f"{scene.source}: [contact] tangential = \"staticcap\" (Eq. 16 capped at sticking, "
+                          f"not the paper's discrete model) has no LAMMPS law: use \"static\" or \"history\", or "
+                          "--engine numba")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ts = time_step(scene)

@@ -248,6 +248,10 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
                  segment_frames: int | None = None, ranks: int = 1) -> Rendered:
     """Write the deck, params.in, walls.in, particles.data and STL files for `scene` into `folder`, for a run on
     `ranks` MPI ranks (the `processors` grid: `processor_grid`; on one rank `* * *`, LIGGGHTS' own choice)."""
+    if scene.contact.tangential == "staticcap":  # refused before anything is written
+        raise LiggghtsError(f"{scene.source}: [contact] tangential = \"staticcap\" (Eq. 16 capped at sticking, "
+                            f"not the paper's discrete model) has no LIGGGHTS law: use \"static\" or \"history\", or "
+                            "--engine numba")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ts = time_step(scene)

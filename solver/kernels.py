@@ -30,7 +30,7 @@ from granval.solver.neighbours import (balanced_blocks, list_gaps, max_displacem
 from granval.solver.parallel import prange_only
 
 # --- switches (rewritten per scene by specialise.py) ---
-TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15)
+TANGENTIAL = 2      # 0 none, 1 static (Eq. 16), 2 history (Eqs. 12-15), 3 staticcap (Eq. 16 capped)
 VARIANT = 0         # 0 paper, 1 liggghts, 2 lammps
 INTEGRATOR = 0      # 0 velocity Verlet, 1 RK2
 ROTATION = True

@@ -19,7 +19,7 @@ import math
 
 from .inlining import inlined
 
-NONE, STATIC, HISTORY = 0, 1, 2
+NONE, STATIC, HISTORY, CAPPED = 0, 1, 2, 3
 PAPER, LIGGGHTS, LAMMPS = 0, 1, 2
 ROUNDOFF = 1e-12  # relative: sliding speeds below this fraction of the relative velocity are round-off
 
@@ -64,6 +64,25 @@ def static_friction(variant, fn_abs, vtx, vty, vtz, m_eff, mu, gammat, roundoff)
     if not sliding:
         g = 0.0
     return -g * vtx, -g * vty, -g * vtz
+
+
+@inlined
+def capped_friction(fn_abs, vtx, vty, vtz, m_eff, mu, rate):
+    """"staticcap": Eq. 16 with its impulse capped at what stops a fraction f of the slip within a step,
+    F_t = -min(mu |F_n|, f m_t |v_t| / dt) t, m_t the contact's tangential effective mass (1/m_t = 1/m_i + 1/m_j +
+    R_i^2/I_i + R_j^2/I_j: 2/7 m* for solid spheres, walls included). It is the LIGGGHTS/LAMMPS form of
+    `static_friction` with m* gammat = f m_t / dt (`rate` = f / (3.5 dt): `physics.capped_friction_rate`).
+    Not the paper's discrete model.
+
+    Sliding faster than mu |F_n| dt / (f m_t) it is Eq. 16 itself, bit for bit; slower, a dashpot that takes the
+    fraction f of the slip away per step, so a contact that should stick comes to rest instead of flipping its
+    force every step, and the law is continuous at v_t = 0 (no round-off guard). As dt -> 0 both laws tend to the
+    same Coulomb law, sticking where mu |F_n| suffices. One contact alone is stable under Verlet with the paper's
+    predicted velocity for f < 1 (f = 1 leaves an alternating mode, z = -1), but a bead's sticking contacts add
+    their rates, each cap assuming the others fixed: f = 1/2 still chatters in a settled bed, f = 1/4 does not
+    (`physics.CAPPED_FRACTION`, measured in docs/verification-benchmarks.md).
+    """
+    return static_friction(LIGGGHTS, fn_abs, vtx, vty, vtz, m_eff, mu, rate, 0.0)
 
 
 @inlined
@@ -235,6 +254,9 @@ def contact(tangential, variant, nx, ny, nz, overlap, vrx, vry, vrz, wx, wy, wz,
         if variant == PAPER:  # the LIGGGHTS law is continuous at v_t = 0: nothing to guard
             roundoff = ROUNDOFF * (abs(drx) + abs(dry) + abs(drz) + abs(dwx) + abs(dwy) + abs(dwz))
         ftx, fty, ftz = static_friction(variant, abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t, roundoff)
+        power -= ftx * dvx + fty * dvy + ftz * dvz
+    elif tangential == CAPPED:  # damping_t: the cap's rate (`solver/parameters.py`)
+        ftx, fty, ftz = capped_friction(abs(fn), dvx, dvy, dvz, m_eff, mu, damping_t)
         power -= ftx * dvx + fty * dvy + ftz * dvz
     elif tangential == HISTORY:
         ftx, fty, ftz, sx, sy, sz, power_t, loss = history_friction(

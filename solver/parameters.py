@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granval.physics import lammps_gammas, liggghts_gammas, restitution_factor
+from granval.physics import capped_friction_rate, lammps_gammas, liggghts_gammas, restitution_factor
 from granval.scene import Scene
 
 
@@ -16,7 +16,8 @@ class ContactParameters:
 
     `damping_n`/`damping_t` hold what the variant needs: for "paper" the Eq. 10 factor (eta_n = f sqrt(m* k_n),
     computed per pair) and eta_t in N s/m; for "liggghts" and "lammps" gamman and gammat per unit reduced mass, as
-    LIGGGHTS' fix property/global takes them (eta = m* gamma), from the mean particle's reduced mass.
+    LIGGGHTS' fix property/global takes them (eta = m* gamma), from the mean particle's reduced mass; for
+    "staticcap" `damping_t` is its cap's rate per unit m* (`physics.capped_friction_rate`), whatever the variant.
     """
     k_n: float
     k_t: float
@@ -40,5 +41,7 @@ def contact_parameters(scene: Scene) -> ContactParameters:
         damping_n, damping_t = lammps_gammas(scene)
     else:
         damping_n, damping_t = liggghts_gammas(scene)
+    if c.tangential == "staticcap":  # its cap's rate, in the place of the static law's gammat (`laws.capped_friction`)
+        damping_t = np.array([capped_friction_rate(scene)] * 2)
     return ContactParameters(k_n=c.normal_stiffness, k_t=c.tangential_stiffness, friction=scene.material.friction,
                              damping_n=damping_n, damping_t=damping_t)

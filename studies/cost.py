@@ -70,7 +70,8 @@ class Estimate:
 
 def _tangential(scene: Scene) -> str:
     from granval.effects import effects_of
-    return {0: "frictionless", 1: "static", 2: "history"}[effects_of(scene).tangential]
+    # "staticcap" does the static law's work per contact (the LIGGGHTS form of it): the static rows' rate
+    return {0: "frictionless", 1: "static", 2: "history", 3: "static"}[effects_of(scene).tangential]
 
 
 def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1) -> list[Stage]:
