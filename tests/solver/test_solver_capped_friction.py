@@ -5,7 +5,10 @@ Eq. 16 as the paper writes it (docs/verification-benchmarks.md, section 1).
 - A bead launched sliding on a floor: while it slides faster than the cap it is Eq. 16 bit for bit; once the slip
   has stopped it rolls at exactly 5/7 of its speed with its contact point at rest, where Eq. 16's contact chatters
   and creeps at O(mu g dt).
-- Its energy budget closes at second order under Verlet, as the history model's, where Eq. 16's closes at first.
+- Its energy budget closes at second order under Verlet, as the history model's, where Eq. 16's closes at first,
+  in a bed of several contacts a bead too.
+- What it changes: a sticking contact that carries a steady tangential force (a bead rolling down an incline) does
+  so by creeping at F_t dt / (f m_t), first order in dt, as Eq. 16's chatter creeps.
 - Adding it left the paper's static law bit for bit as it was: digests of static runs recorded from the code before
   the variant existed.
 """
@@ -16,6 +19,7 @@ import numpy as np
 import pytest
 
 from energy_scenes import SCENES
+from granval.physics import CAPPED_FRACTION, time_step
 from granval.scene import parse_scene
 from granval.solver.engine import advance, build_model, initial_state
 from scene_text import scene_toml
@@ -56,6 +60,23 @@ def test_capped_friction_is_eq16_while_sliding_and_sticks_without_chatter(run_nu
     # capped: at rest, and the bead rolls at the rigid-body 5/7 V0
     assert np.abs(slip["capped"][rolls]).max() < 1e-12
     np.testing.assert_allclose(np.asarray(capped.velocity)[rolls, 0, 0], 5.0 / 7.0 * V0, rtol=1e-12)
+
+
+def test_a_contact_that_carries_a_steady_force_creeps_at_first_order(run_numba):
+    """What the variant changes physically: a dashpot holds a force only while it slips. A bead rolling from rest
+    down a plane tilted 20 deg sticks with F_t = 2/7 m g sin 20 (< mu |F_n|), which the capped law carries at the
+    slip F_t dt / (f m_t) = g sin 20 dt / f, first order in dt (measured at N = 50: 1.1e-4 m/s, its speed 3.4e-4
+    fast; Eq. 16's chatter creeps at 5.3e-5 m/s, 1.9e-4 fast)."""
+    theta = math.radians(20.0)
+    overlap = MASS * G * math.cos(theta) / K_N
+    text = scene_toml(particles=[dict(position=(0.0, R - overlap, 0.0))], planes=[((0, 0, 0), (0, 1, 0))],
+                      gravity=(G * math.sin(theta), -G * math.cos(theta), 0.0), restitution=0.7, friction=MU,
+                      normal_stiffness=K_N, tangential="staticcap", steps_per_collision=50, duration=0.04,
+                      output_interval=0.001)
+    traj = run_numba(text)
+    dt = time_step(parse_scene(text)).dt
+    slip = np.asarray(traj.velocity)[-1, 0, 0] + R * np.asarray(traj.angular_velocity)[-1, 0, 2]
+    assert slip == pytest.approx(G * math.sin(theta) * dt / CAPPED_FRACTION, rel=0.02)
 
 
 @pytest.mark.parametrize("integrator", ["verlet", "rk2"])
