@@ -35,7 +35,7 @@ def _plan(args) -> int:
     _check_work(scene, Path("RUN.h5"), args, args.engine)
     # the cost first: a bad --bench is refused before anything is printed
     cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
-                      bench=Path(args.bench) if args.bench else None)
+                      bench=Path(args.bench) if args.bench else None, states=Path(args.states))
     cost += _plan_accuracy(scene, args, threads) if args.accuracy else []
     if args.cost_only:
         print("\n".join(cost))
@@ -69,6 +69,9 @@ def _plan(args) -> int:
               f"for {rest_frames(scene)} frames, at most {st.duration:g} s "
               f"(the cap; a bed not at rest by then stops the run), tangential "
               f"{st.tangential or scene.contact.tangential}")
+        if st.cut_from is not None:
+            print(f"  the bed: {st.cut_from}'s settled bed (preset {st.cut_preset or 'base'}) cut at y = "
+                  f"{st.cut_below_y:g} m, then settled as above; not this scene's own [sample] (see the cost)")
     for line in cost:
         print(line)
     from granval.solver.guards import check_initial_overlaps, impact_warnings
@@ -193,7 +196,8 @@ def _settle(args) -> int:
         raise SceneError(f"{args.scene}: the scene has no [settle] stage")
     out = Path(args.out)
     _check_writable(out)
-    state = settle_to(scene, out, progress=not args.quiet, allow_moving=args.allow_moving_bed)
+    state = settle_to(scene, out, progress=not args.quiet, allow_moving=args.allow_moving_bed,
+                      states=Path(args.states) if args.states else None)
     print(f"wrote {out}: {'at rest' if state['rested'] else 'NOT at rest'} after {state['time']:.3f} s "
           f"(fastest particle {state['max_speed']:.2e} m/s; {state.get('quenches', 0)} quenches)")
     return 0
@@ -533,6 +537,8 @@ def main(argv=None) -> int:
     plan.add_argument("--bench", metavar="BENCH.csv",
                       help="measured rates of granval bench (default reports/build/bench.csv if it exists, else a "
                            "nominal rate, labelled so)")
+    plan.add_argument("--states", default="states", help="folder of settled beds a bed cut from another scene's "
+                      "([settle] cut_from) is looked for in (default: states/, a run's beside --out RUN.h5)")
     plan.add_argument("--cost-only", action="store_true", help="print only the cost (make paper prints it first)")
     plan.add_argument("--accuracy", metavar="CHEAPEST.csv", help="cheapest-within-5.csv (make softening "
                       "PRESET=flow): print the cheapest k_n and N within 5 %% and its hours per simulated second")
@@ -577,6 +583,8 @@ def main(argv=None) -> int:
     settle = sub.add_parser("settle", help="settle a scene's bed with the slit closed and save it (Section 2.4)")
     _bed_options(settle)
     settle.add_argument("--out", required=True, help="state file to write (HDF5)")
+    settle.add_argument("--states", help="folder of settled beds where a bed cut from another scene's ([settle] "
+                        "cut_from) finds or leaves that one (default: states/ next to --out)")
     settle.set_defaults(func=_settle)
     stats = sub.add_parser("stats", help="bin statistics of a run (velocity profiles, volume fraction) to CSV")
     stats.add_argument("run", help="trajectory file (H5MD) written by either engine")

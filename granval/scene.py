@@ -129,6 +129,10 @@ class Settle:
     restitution: float | None
     friction: float | None
     tangential: str | None = None
+    # a bed cut from another scene's settled bed (granval.protocol.cut): that scene file, its preset, the cut height
+    cut_from: str | None = None
+    cut_preset: str | None = None
+    cut_below_y: float | None = None
 
 
 @dataclass(frozen=True)
@@ -439,6 +443,7 @@ def _check_consistency(scene: Scene):
                     raise SceneError(f"[[particles]] #{k + 1}: position[{axis}] = {p.position[k, axis]!r} is "
                                      f"outside the periodic box [{box.lo[axis]}, {box.hi[axis]})")
     if scene.settle is not None:
+        _check_cut(scene)
         frames = rest_frames(scene)
         shortest = frames * scene.time.output_interval
         if scene.settle.duration < shortest * (1.0 - 1e-9):
@@ -451,6 +456,27 @@ def _check_consistency(scene: Scene):
             i = int(np.argmin(side))
             raise SceneError(f"[[particles]] #{i + 1}: position {p.position[i].tolist()} lies behind "
                              f"[[walls.plane]] #{k + 1} (particles must be on the side the normal points to)")
+
+
+def cut_source(scene: Scene) -> Path:
+    """The scene file a [settle] cut_from names: beside the scene's own file (as written, if that is absolute)."""
+    name = Path(scene.settle.cut_from)
+    folder = Path(scene.source).parent if scene.source and not scene.source.startswith("<") else Path(".")
+    return name if name.is_absolute() else folder / name
+
+
+def _check_cut(scene: Scene):
+    """[settle]'s rule between its cut keys: cut_below_y and cut_preset come with cut_from, whose file exists."""
+    s = scene.settle
+    if s.cut_from is None:
+        for key in ("cut_preset", "cut_below_y"):
+            if getattr(s, key) is not None:
+                fail("[settle]", key, getattr(s, key), "no value without cut_from (the scene whose bed is cut)")
+        return
+    if s.cut_below_y is None:
+        raise SceneError("[settle]: missing key 'cut_below_y' (the height below which cut_from's bed is kept)")
+    if not cut_source(scene).is_file():
+        fail("[settle]", "cut_from", s.cut_from, f"a scene file (there is none at {cut_source(scene)})")
 
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:

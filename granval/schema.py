@@ -28,6 +28,7 @@ VECTOR = "vector"     # [x, y, z], three finite numbers, returned as a float arr
 BOOL = "bool"
 PAIR = "pair"         # [lo, hi], two finite numbers with hi > lo, returned as a tuple of floats
 FLAGS = "flags"       # three booleans, returned as a tuple
+TEXT = "text"         # a non-empty string (a file name, a preset's name)
 
 
 class SceneError(ValueError):
@@ -203,6 +204,14 @@ TABLES = (
         Key("friction", NUMBER, "mu while settling", default=OPTIONAL, lo=0.0, shown_default="the material's"),
         Key("tangential", CHOICE, "the tangential model while settling (the paper's scenes: `\"history\"`, see "
             "below)", default=OPTIONAL, choices=TANGENTIAL_MODELS, shown_default="the scene's"),
+        Key("cut_from", TEXT, "the bed is this scene file's settled bed cut at `cut_below_y` (a path from this "
+            "file's folder; docs/scene-schema.md), then settled here until at rest", default=OPTIONAL,
+            rule="a scene with a [settle] stage of its own"),
+        Key("cut_preset", TEXT, "the preset of `cut_from`'s scene", default=OPTIONAL, shown_default="its base",
+            rule="with cut_from"),
+        Key("cut_below_y", NUMBER, "the free beads of that bed whose centre lies below this height are kept", "m",
+            default=OPTIONAL, lo=Ref("floor_y"), lo_open=True,
+            rule="given with cut_from; below that bed's surface"),
     )),
     Table("statistics", (
         Key("y_window", PAIR, "y range of the channel profiles", "m", default=OPTIONAL),
@@ -322,6 +331,10 @@ def _value(key: Key, value, values: dict, where: str):
                 fail(where, name, value, f"every component larger than {key.above} = {lo.tolist()} "
                      "(and a finite extent)")
         return vector
+    if key.kind == TEXT:
+        if not (isinstance(value, str) and value.strip()):
+            fail(where, name, value, "a non-empty string")
+        return value
     if key.kind == BOOL:
         if not isinstance(value, bool):
             fail(where, name, value, "true or false")
@@ -376,6 +389,8 @@ def type_text(key: Key) -> str:
                                                                        else "")
     elif key.kind == BOOL:
         text = "boolean"
+    elif key.kind == TEXT:
+        text = "string"
     elif key.kind == PAIR:
         text = "[lo, hi], hi > lo"
     else:

@@ -71,11 +71,16 @@ def load_state(path: Path) -> dict:
 
 
 def check_bed(scene: Scene, path: Path) -> dict:
-    """load_state, and the bed must be this scene's: its particle count, radii and fixed flags (DamagedFile)."""
+    """load_state, and the bed must be this scene's: its particle count, radii and fixed flags (a bed cut from
+    another scene's: its fixed beads' radii, the free ones being the cut's) (DamagedFile)."""
     state = load_state(path)
     p = scene.particles
-    if len(state["radius"]) != p.count or not (np.array_equal(state["radius"], p.radius)
-                                                and np.array_equal(state["fixed"], p.fixed)):
+    if scene.settle is not None and scene.settle.cut_from is not None:
+        mine = np.array_equal(state["radius"][state["fixed"]], p.radius[p.fixed])
+    else:
+        mine = len(state["radius"]) == p.count and np.array_equal(state["radius"], p.radius) \
+            and np.array_equal(state["fixed"], p.fixed)
+    if not mine:
         raise DamagedFile(f"{path}: a bed of {len(state['radius'])} particles that are not this scene's "
                           f"{p.count} (it belongs to another scene)")
     attrs = state["attrs"]

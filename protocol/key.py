@@ -19,11 +19,38 @@ def state_key(scene: Scene) -> str:
     particles generated, walls, box, material and contact as [settle] makes them, the time step's inputs) and its
     rest test ([settle] rest_speed), and the code that settles it (`settling_code`). Not the file's text: a
     comment, the [statistics] window, the run's duration or drag zone do not change the bed (nor does the
-    [hopper] table, whose plates are among the walls)."""
+    [hopper] table, whose plates are among the walls). A bed cut from another scene's: `cut_key`."""
+    if scene.settle is not None and scene.settle.cut_from is not None:
+        return cut_key(scene)
     h = hashlib.sha256(settling_code().encode())
     stage = settling_scene(scene) if scene.settle is not None else scene
     _feed(h, dataclasses.replace(stage, statistics=None, hopper=None, preset="", text="", source=""))
     _feed(h, scene.settle)
+    return h.hexdigest()[:16]
+
+
+def cut_key(scene: Scene) -> str:
+    """The key of a bed cut from another scene's (`protocol.cut`): the parent bed's key, the cut height and the
+    cut's code, and what the cut then settles in: the scene as it settles (walls, box, material, contact, dt's
+    inputs, its rest test) with its own fixed beads but not the free beads its [sample] generates (the cut's
+    replace them), and the code that settles it."""
+    from granval.protocol import cut
+    h = hashlib.sha256(settling_code().encode())
+    h.update(inspect.getsource(cut).encode())
+    h.update(state_key(cut.parent_of(scene)).encode())
+    stage = settling_scene(scene)
+    skipped = ("statistics", "hopper", "preset", "text", "source", "particles")
+    for f in dataclasses.fields(stage):
+        if f.compare and f.name not in skipped:
+            h.update(f.name.encode())
+            _feed(h, getattr(stage, f.name))
+    p = stage.particles
+    for a in (p.position, p.radius):
+        _feed(h, a[p.fixed])
+    for f in dataclasses.fields(scene.settle):
+        if f.name not in ("cut_from", "cut_preset"):    # the parent is its bed's key
+            h.update(f.name.encode())
+            _feed(h, getattr(scene.settle, f.name))
     return h.hexdigest()[:16]
 
 

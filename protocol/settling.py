@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from granval.overrides import settling_scene
+from granval.overrides import settling_scene, with_bed
 from granval.physics import rest_frames
 from granval.scene import Scene, SceneError
 
@@ -20,8 +20,9 @@ class MovingBed(SceneError):
     """The settled bed is not at rest by the [settle] cap (and moving beds were not allowed)."""
 
 
-def settle(scene: Scene, *, progress: bool = False) -> dict:
+def settle(scene: Scene, *, progress: bool = False, start: dict | None = None) -> dict:
     """Run the settling stage with the Numba engine until the bed is at rest, at most [settle] duration (the cap).
+    `start`: a bed (a cut one, `protocol.cut`) to settle from instead of the scene's own particles.
 
     At rest: the fastest free particle slower than rest_speed in `rest_frames` consecutive frames. After as many
     frames below QUENCH_BELOW rest_speeds, the last of them above rest_speed, every free bead's velocity and spin is
@@ -29,11 +30,12 @@ def settle(scene: Scene, *, progress: bool = False) -> dict:
     spring without damping) would otherwise keep one bead moving for ever. The springs keep their stretch.
     """
     from granval.solver.engine import advance, build_model, check_finite, initial_state
-    model = build_model(settling_scene(scene))
+    stage = settling_scene(scene) if start is None else with_bed(settling_scene(scene), start)
+    model = build_model(stage)
     state = initial_state(model)
     ts = model.timestep
     free = ~model.fixed
-    needed, quiet, calm, quenches = rest_frames(scene), 0, 0, 0
+    needed, quiet, calm, quenches = rest_frames(stage), 0, 0, 0
     max_speed = float("inf")
     bar = None
     if progress:

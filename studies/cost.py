@@ -48,6 +48,8 @@ class Stage:
     steps: int         # what the engine steps (settle: at most, the cap)
     kind: str          # the bench scene it resembles: bed-static, channel-history, ...
     frames: int = 0    # frames stored (settle: none, it keeps the bed only)
+    note: str = ""     # what plan says of it besides (a bed cut from another scene's: where from)
+    at_most: bool = False   # particles an upper bound (a cut not made yet)
 
     @property
     def particle_steps(self) -> int:
@@ -74,19 +76,59 @@ def _tangential(scene: Scene) -> str:
     return {0: "frictionless", 1: "static", 2: "history", 3: "static"}[effects_of(scene).tangential]
 
 
-def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1) -> list[Stage]:
-    """The settling (when the scene has a [settle] stage) and the run, with the steps their engine takes."""
+def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1,
+           states: Path | None = None) -> list[Stage]:
+    """The settling (when the scene has a [settle] stage) and the run, with the steps their engine takes. A bed
+    cut from another scene's (`protocol.cut`): that scene's settling where its bed is not in `states` yet, then the
+    settling of the cut, on the beads it keeps (counted from that bed where it is there, else at most all of its
+    free beads)."""
     from granval.overrides import settling_scene
     from granval.physics import time_step
-    out = []
-    if scene.settle is not None:
+    out, count, at_most = [], scene.particles.count, False
+    if scene.settle is not None and scene.settle.cut_from is not None:
+        out, count, at_most = _cut_stages(scene, threads, states)
+    elif scene.settle is not None:
         bed = settling_scene(scene)
         out.append(Stage("settle", "numba", threads, bed.particles.count, time_step(bed).total_steps,
                          f"bed-{_tangential(bed)}"))
     ts = time_step(scene)
-    out.append(Stage("run", engine, threads if engine == "numba" else ranks, scene.particles.count,
-                     ts.total_steps, f"channel-{_tangential(scene)}", ts.frames + 1))
+    out.append(Stage("run", engine, threads if engine == "numba" else ranks, count,
+                     ts.total_steps, f"channel-{_tangential(scene)}", ts.frames + 1, at_most=at_most))
     return out
+
+
+def _cut_stages(scene: Scene, threads: int, states: Path | None) -> tuple[list[Stage], int, bool]:
+    """(stages, beads of the cut bed, whether that count is an upper bound) of a bed cut from another scene's."""
+    import numpy as np
+
+    from granval.integrity import DamagedFile
+    from granval.overrides import settling_scene
+    from granval.physics import time_step
+    from granval.protocol.bed import check_bed, settled_state_path
+    from granval.protocol.cut import parent_of
+    s, parent = scene.settle, parent_of(scene)
+    own = int(scene.particles.fixed.sum())
+    where = f"{s.cut_from} (preset {s.cut_preset or 'base'})"
+    path = settled_state_path(parent, Path(states or "states"))
+    out, state = [], None
+    if path.exists():
+        try:
+            state = check_bed(parent, path)
+        except DamagedFile:
+            state = None
+    if state is None:
+        bed = settling_scene(parent)
+        out.append(Stage(f"settle {where}", "numba", threads, bed.particles.count, time_step(bed).total_steps,
+                         f"bed-{_tangential(bed)}", note=f"its bed is not in {path.parent} yet: settled first"))
+        kept, at_most, said = int((~parent.particles.fixed).sum()), True, "at most its free beads"
+    else:
+        kept = int((~state["fixed"] & (state["position"][:, 1] < s.cut_below_y)).sum())
+        at_most, said = False, f"{kept} of its {int(np.sum(~state['fixed']))} free beads, from {path}"
+    bed = settling_scene(scene)
+    out.append(Stage("settle the cut", "numba", threads, kept + own, time_step(bed).total_steps,
+                     f"bed-{_tangential(bed)}", note=f"the bed of {where} cut at y = {s.cut_below_y:g} m: {said}",
+                     at_most=at_most))
+    return out, kept + own, at_most
 
 
 def read_bench(path: Path) -> list[dict]:
@@ -242,7 +284,8 @@ def watch_rate(progress, planned_s: float, total: int, *, after: float = 60.0, f
     return thread
 
 
-def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Path | None) -> list[str]:
+def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Path | None,
+               states: Path | None = None) -> list[str]:
     """The cost part of `granval plan`: per stage particles x steps, its rate and time, and the total.
     `bench` None: the default CSV if it exists (else the nominal rate); a given path must exist."""
     rows, where = bench_rows(bench)
@@ -250,13 +293,16 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
     lines = [f"cost of {scene.source}{preset} ({engine}, {threads} thread{'s' * (threads > 1)}"
              + (f", {ranks} rank{'s' * (ranks > 1)}" if engine != "numba" else "") + "):"]
     total_steps, total_s = 0, 0.0
-    for stage in stages(scene, engine, threads, ranks):
+    for stage in stages(scene, engine, threads, ranks, states):
         est = estimate(stage, rows, where)
-        cap = "at most " if stage.name == "settle" else ""
+        cap = "at most " if stage.name.startswith("settle") or stage.at_most else ""
         unit = "thread" if stage.engine == "numba" else "rank"
         lines.append(f"  {stage.name} ({stage.engine}, {stage.workers} {unit}{'s' * (stage.workers > 1)}): {cap}"
                      f"{stage.particles} particles x {stage.steps} steps = {stage.particle_steps:.3e} particle-steps"
-                     + (" (the [settle] cap; it stops once the bed is at rest)" if cap else ""))
+                     + (" (the [settle] cap; it stops once the bed is at rest)" if stage.name.startswith("settle")
+                        else " (at most: the cut is not made yet)" if stage.at_most else ""))
+        if stage.note:
+            lines.append(f"    {stage.note}")
         lines.append(f"    {cap}~{human_time(est.seconds(stage))} at {est.rate / 1e6:.3g} M particle-steps/s "
                      f"({est.source})")
         lines.append(f"    with {est.step_s * 1e6:.3g} us a step ({human_time(stage.steps * est.step_s)}), "

@@ -19,7 +19,8 @@ sys.path.insert(0, str(HERE))
 from scene_snapshot import SNAPSHOT, fingerprint            # noqa: E402
 from test_robust_input import BASE, to_toml                  # noqa: E402
 
-NEW_FIELDS = {"hopper.z_range", "hopper.z_range[0]", "hopper.z_range[1]"}   # kept since the snapshot (not rebuilt)
+NEW_FIELDS = {"hopper.z_range", "hopper.z_range[0]", "hopper.z_range[1]",   # kept since the snapshot (not rebuilt)
+              "settle.cut_from", "settle.cut_preset", "settle.cut_below_y"}
 
 
 def test_every_scene_parses_to_the_scene_the_parser_before_the_schema_gave():
@@ -68,7 +69,7 @@ def test_the_readme_writer_fills_its_markers_and_refuses_a_file_without_them(tmp
 
 def _wrong(key):
     """A value of the wrong type for `key`."""
-    return "x" if key.kind != schema.CHOICE else 3
+    return "x" if key.kind not in (schema.CHOICE, schema.TEXT) else 3
 
 
 @pytest.mark.parametrize("table,key", [(t, k) for t in TABLES for k in t.keys], ids=lambda v: getattr(v, "name", v))
