@@ -466,7 +466,8 @@ def cut_source(scene: Scene) -> Path:
 
 
 def _check_cut(scene: Scene):
-    """[settle]'s rule between its cut keys: cut_below_y and cut_preset come with cut_from, whose file exists."""
+    """[settle]'s rule between its cut keys: cut_below_y and cut_preset come with cut_from (whose file the protocol
+    opens: granval.protocol.cut)."""
     s = scene.settle
     if s.cut_from is None:
         for key in ("cut_preset", "cut_below_y"):
@@ -475,8 +476,6 @@ def _check_cut(scene: Scene):
         return
     if s.cut_below_y is None:
         raise SceneError("[settle]: missing key 'cut_below_y' (the height below which cut_from's bed is kept)")
-    if not cut_source(scene).is_file():
-        fail("[settle]", "cut_from", s.cut_from, f"a scene file (there is none at {cut_source(scene)})")
 
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:

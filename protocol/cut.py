@@ -28,6 +28,8 @@ def parent_of(scene: Scene) -> Scene:
     """The scene `cut_from` names at `cut_preset`, as the replica the scene is (its [sample] seed shifted alike)."""
     s = scene.settle
     path = cut_source(scene)
+    if not path.is_file():
+        _refuse(scene, "cut_from", s.cut_from, f"a scene file (there is none at {path})")
     replica = int(dict(scene.overrides).get("replica", 1))
     text = path.read_text()
     memo = (str(path.resolve()), text, s.cut_preset, replica)

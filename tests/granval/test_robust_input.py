@@ -46,7 +46,9 @@ BASE = {
                "tangential": "history"},
     "statistics": {"y_window": [0.0, 0.01], "slit_y": 0.0, "start": 0.0},
     "presets": {"ci": {"sample": {"count": 2, "placement": "random"}, "time": {"duration": 5.0e-4}},
-                "quick": {"statistics": {"start": 1.0e-4}, "material": {"friction": 0.0}}},
+                "quick": {"statistics": {"start": 1.0e-4}, "material": {"friction": 0.0}},
+                # a bed cut from another scene's (a file the protocol opens, so no run of BASE takes this preset)
+                "cut": {"settle": {"cut_from": "parent.toml", "cut_preset": "ci", "cut_below_y": 0.01}}},
 }
 
 
