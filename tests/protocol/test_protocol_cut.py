@@ -293,3 +293,22 @@ def test_plan_prices_the_parents_settling_only_while_its_bed_is_missing(scenes, 
     assert "settle drain.toml" not in out and "cut at y = 0.006 m" in out
     assert f"{kept} of its {int((~parent['fixed']).sum())} free beads" in out
     assert re.search(rf"run \(numba, \d+ threads?\): {kept} particles", out), out
+
+
+def test_a_box_that_does_not_hold_the_kept_beads_is_refused(scenes, tmp_path, capsys):
+    low = CURTAIN.replace("lo = [-0.004, -0.03, 0.0]", "lo = [-0.004, 0.002, 0.0]").replace(
+        "periodic = [false, true, true]", "periodic = [false, false, true]")
+    (scenes / "short_box.toml").write_text(low)
+    code, _, err = granval(capsys, "settle", scenes / "short_box.toml", "--states", scenes / "states", "--out",
+                           tmp_path / "bed.h5", "--quiet")
+    line = error_line(err)
+    assert code == 2 and "cut_below_y = 0.006 is not allowed" in line and "outside [box]" in line, err
+
+
+def test_a_replica_is_cut_from_the_parents_replica(scenes):
+    from granval.overrides import with_replica
+    child = load_scene(scenes / "curtain.toml")
+    second = with_replica(child, 2)
+    assert not np.array_equal(parent_of(second).particles.position, parent_of(child).particles.position)
+    assert state_key(parent_of(second)) == state_key(with_replica(load_scene(scenes / "drain.toml"), 2))
+    assert state_key(second) != state_key(child)
