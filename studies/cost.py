@@ -125,7 +125,7 @@ def _cut_stages(scene: Scene, threads: int, states: Path | None) -> tuple[list[S
         kept = int((~state["fixed"] & (state["position"][:, 1] < s.cut_below_y)).sum())
         at_most, said = False, f"{kept} of its {int(np.sum(~state['fixed']))} free beads, from {path}"
     bed = settling_scene(scene)
-    out.append(Stage("settle the cut", "numba", threads, kept + own, time_step(bed).total_steps,
+    out.append(Stage("settle", "numba", threads, kept + own, time_step(bed).total_steps,
                      f"bed-{_tangential(bed)}", note=f"the bed of {where} cut at y = {s.cut_below_y:g} m: {said}",
                      at_most=at_most))
     return out, kept + own, at_most
