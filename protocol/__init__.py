@@ -22,7 +22,8 @@ from granval.scene import Scene, SceneError
 
 def bed_attrs(info: dict) -> dict:
     """What a run records of the bed it started from (H5MD run attributes): the settled bed's facts."""
-    keys = ("settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed")
+    keys = ("settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed", "settled_cut_parent_key",
+            "settled_cut_below_y")
     return {key: info[key] for key in keys if key in info}
 
 
@@ -32,9 +33,13 @@ def _opened(scene: Scene, path: Path, allow_moving: bool) -> tuple[Scene, dict]:
     state = load_state(path)
     check_at_rest(scene, state, allow_moving=allow_moving, where=str(path))
     opened = with_bed(scene, state)
-    return opened, dict(settled_state=str(path), settled_time=float(state["time"]),
-                        settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]),
-                        allow_moving_bed=bool(allow_moving))
+    info = dict(settled_state=str(path), settled_time=float(state["time"]),
+                settled_max_speed=float(state["max_speed"]), settled_at_rest=bool(state["rested"]),
+                allow_moving_bed=bool(allow_moving))
+    if "cut_below_y" in state["attrs"]:     # a bed cut from another scene's: which bed, and where
+        info.update(settled_cut_parent_key=state["attrs"]["cut_parent_key"],
+                    settled_cut_below_y=float(state["attrs"]["cut_below_y"]))
+    return opened, info
 
 
 def prepare(scene: Scene, state_folder: Path, *, progress: bool = False, log=print,

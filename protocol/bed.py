@@ -16,6 +16,7 @@ from granval.trajectory import hdf5_reason
 
 STATE_ARRAYS = ("position", "velocity", "angular_velocity", "radius", "fixed")
 STATE_ATTRS = ("time", "max_speed", "rested")
+CUT_ATTRS = ("cut_parent", "cut_parent_key", "cut_below_y", "cut_kept")   # a bed cut from another's (protocol.cut)
 
 
 def _bed_digest(state: dict) -> str:
@@ -52,7 +53,7 @@ def load_state(path: Path) -> dict:
             state = {key: f[key][()] for key in STATE_ARRAYS}
             state.update({key: f.attrs[key] for key in STATE_ATTRS})
             stored = f.attrs.get("sha256")
-            attrs = {key: f.attrs[key] for key in ("scene", "preset", "key") if key in f.attrs}
+            attrs = {key: f.attrs[key] for key in ("scene", "preset", "key", *CUT_ATTRS) if key in f.attrs}
     except SceneError as err:
         raise DamagedFile(str(err)) from None
     except Exception as err:   # OSError (a truncated dataset), ...

@@ -191,6 +191,10 @@ def test_the_cut_bed_is_the_parents_beads_below_y_and_the_run_starts_from_it(sce
     assert json.loads(first.attrs["overrides"])["settled"] == str(cut_path)
     np.testing.assert_array_equal(first.radius, cut["radius"])
     np.testing.assert_array_equal(first.position[0], cut["position"])   # frame 0 is the cut bed, slit open
+    # the run records which bed it was cut from, and where
+    assert first.attrs["settled_cut_below_y"] == CUT_Y
+    assert first.attrs["settled_cut_parent_key"] == state_key(parent) == cut["attrs"]["cut_parent_key"]
+    assert int(cut["attrs"]["cut_kept"]) == below.sum()
 
 
 def test_the_key_is_the_parents_key_the_height_and_the_code_not_the_childs_own_sample(scenes):
