@@ -565,7 +565,8 @@ def main(argv=None) -> int:
     run.add_argument("--variant", choices=VARIANTS,
                      help="override [contact] variant (the law set)")
     run.add_argument("--stiffness", type=POSITIVE, metavar="KN",
-                     help="override [contact] normal_stiffness k_n, N/m (after settling: dt = tau/N again)")
+                     help="override [contact] normal_stiffness k_n, N/m, k_t scaled with it (the scene's k_t/k_n, "
+                          "2/7 by default; after settling: dt = tau/N again)")
     run.add_argument("--steps-per-collision", type=_number(float, lo=4.0), metavar="N",
                      help="override [time] steps_per_collision N (dt = tau/N, Eq. 17)")
     run.add_argument("--duration", type=POSITIVE, metavar="T", help="override [time] duration: seconds after opening")

@@ -168,9 +168,9 @@ def with_model(scene: Scene, *, tangential: str | None = None, friction: float |
         friction=scene.material.friction if friction is None else float(friction),
         restitution=scene.material.restitution if restitution is None else float(restitution))
     contact = dataclasses.replace(scene.contact, tangential=tangential or scene.contact.tangential,
-                                  variant=variant or scene.contact.variant,
-                                  normal_stiffness=scene.contact.normal_stiffness if stiffness is None
-                                  else float(stiffness))
+                                  variant=variant or scene.contact.variant)
+    if stiffness is not None:
+        contact = with_normal_stiffness(dataclasses.replace(scene, contact=contact), float(stiffness)).contact
     time = scene.time
     if stiffness is not None or steps_per_collision is not None:
         time = dataclasses.replace(time, dt=None, steps_per_collision=time.steps_per_collision
@@ -238,6 +238,16 @@ def settling_scene(scene: Scene) -> Scene:
 
 # --- the studies' cases (granval bench, granval accuracy) -----------------------------------------------------
 
+def with_normal_stiffness(scene: Scene, k_n: float) -> Scene:
+    """The scene at another normal stiffness k_n, its tangential spring k_t scaled with it: the ratio k_t/k_n is the
+    scene's (2/7 unless [contact] sets k_t, Eq. 14), as a softened or stiffened contact keeps its shape. (A scene's
+    k_t is a number once read, so changing k_n alone would keep the old k_t: at k_n = 1e5 from a 2e3 scene, a
+    tangential spring 50 times too soft; the other way, one the time step cannot hold.)"""
+    c = scene.contact
+    ratio = c.tangential_stiffness / c.normal_stiffness
+    return with_contact(scene, normal_stiffness=float(k_n), tangential_stiffness=ratio * float(k_n))
+
+
 def with_contact(scene: Scene, **changes) -> Scene:
     """The scene with `changes` to its [contact] (as given: dt is not recomputed unless the scene derives it)."""
     return dataclasses.replace(scene, contact=dataclasses.replace(scene.contact, **changes))
@@ -269,7 +279,7 @@ def with_friction(scene: Scene, mu: float) -> Scene:
 
 def with_case(scene: Scene, c: dict) -> Scene:
     """An accuracy case `c` (granval accuracy): its k_n, tangential model, N and integrator; dt from tau/N."""
-    scene = with_contact(scene, normal_stiffness=c["k_n"], tangential=c["tangential"])
+    scene = with_contact(with_normal_stiffness(scene, c["k_n"]), tangential=c["tangential"])
     return with_time(scene, steps_per_collision=float(c["N"]), integrator=c["integrator"], dt=None)
 
 

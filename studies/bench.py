@@ -45,7 +45,8 @@ from pathlib import Path
 import numpy as np
 
 from granval.overrides import (closed, deeper, lowest, timed, with_bed, with_contact, with_drag_everywhere,
-                               with_fixed_bottom, with_friction, with_settle, with_time, without_walls)
+                               with_fixed_bottom, with_friction, with_normal_stiffness, with_settle, with_time,
+                               without_walls)
 from granval.scene import Scene, load_scene
 from granval.scenes import scene_path
 
@@ -61,7 +62,7 @@ MEMORY_ROWS = ("memory-static", "memory-history")
 
 def _soft(scene: Scene) -> Scene:
     """As the bench bed settles and starts to flow: k_n = 1e4, N = 20 (soft and coarse; the measurement is not)."""
-    return with_time(with_contact(scene, normal_stiffness=1.0e4), steps_per_collision=20.0)
+    return with_time(with_normal_stiffness(scene, 1.0e4), steps_per_collision=20.0)
 
 
 def settled_bed(cache: Path, *, count: int | None = None, log=print) -> Scene:

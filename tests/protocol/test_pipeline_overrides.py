@@ -103,3 +103,24 @@ def test_stiffness_steps_and_duration_recompute_dt_and_are_read_back_from_the_ru
                        (dict(duration=1e-9), "--duration")):
         with pytest.raises(SceneError, match=field):
             with_model(scene, **bad)
+
+
+def test_a_stiffness_override_scales_the_tangential_spring_with_k_n():
+    """k_t follows k_n at the scene's ratio (2/7 by default, Eq. 14; an explicit k_t keeps its own ratio): a
+    softened or stiffened history run has the contact's shape, and its time step holds the sticking mode."""
+    from granval.overrides import with_case
+    from granval.physics import time_step
+    flow = load_scene(SCENES / "channel_smooth.toml", "flow")
+    assert flow.contact.normal_stiffness == 2.0e3
+    stiff = with_model(flow, tangential="history", stiffness=1.0e5, steps_per_collision=50)
+    assert stiff.contact.tangential_stiffness == pytest.approx(2.0 / 7.0 * 1.0e5, rel=1e-15)
+    case = with_case(flow, dict(k_n=1.0e5, N=50, integrator="verlet", tangential="history"))
+    assert case.contact == stiff.contact
+    bounce = load_scene(SCENES / "bounce.toml")                    # k_t set in the file: its own ratio is kept
+    ratio = bounce.contact.tangential_stiffness / bounce.contact.normal_stiffness
+    soft = with_model(bounce, stiffness=10.0)
+    assert soft.contact.tangential_stiffness / 10.0 == pytest.approx(ratio, rel=1e-15)
+    # the paper's channel softened to 2e3 N/m at the paper's N = 15 with the history model: its sticking mode is the
+    # 2e3 N/m contact's, so dt = tau/15 is below the stability limit (with k_t left at 2/7 of 1e5 it was refused)
+    paper = load_scene(SCENES / "channel_smooth.toml", "paper")
+    time_step(with_model(paper, tangential="history", stiffness=2.0e3, steps_per_collision=15))

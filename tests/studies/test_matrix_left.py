@@ -226,8 +226,8 @@ def test_the_totals_add_the_rows_per_study_and_overall(fake):
 
 
 def test_a_run_is_priced_from_its_opened_bed_not_a_settling_at_its_own_model(tmp_path):
-    """A run starts from a bed the scene's own model settled: its k_n = 0.5 N/m (ci's Fig. 9 study) is priced,
-    though a settling at that k_n would be refused (its dt above the stability limit)."""
+    """A run starts from a bed the scene's own model settled: its k_n = 0.5 N/m (ci's Fig. 9 study) is priced at
+    its own steps alone, not with a settling at that k_n (which its bed never goes through)."""
     matrix = tmp_path / "matrix.toml"
     matrix.write_text(MATRIX.replace('presets = {}\n\n[soft]', 'presets = { ci = ["numba-static-kn0.5"] }\n\n[soft]'))
     (tmp_path / "ci").mkdir()
@@ -235,8 +235,8 @@ def test_a_run_is_priced_from_its_opened_bed_not_a_settling_at_its_own_model(tmp
     soft = rows["curtain-d3.r1.numba-static-kn0.5"]
     scene = with_model(with_depth(load_scene(scene_path("curtain.toml"), "ci"), 3.0), tangential="static",
                        stiffness=0.5)
-    with pytest.raises(SceneError, match="stability limit"):
-        stages(scene, "numba", 1)                         # the settling stage at k_n = 0.5
+    settle = [stage for stage in stages(scene, "numba", 1) if stage.name == "settle"]
+    assert settle and settle[0].steps > 0                  # a scene of its own would settle first: not priced here
     assert (soft.study, soft.status) == ("kn_study", "not started")
     assert soft.steps_total == time_step(scene).total_steps
     assert soft.particle_steps_left == scene.particles.count * soft.steps_total
