@@ -177,7 +177,7 @@ $(R)/claims.csv: $(ALL_STATS) $(R)/agreement.csv $(STATS_CODE) $(REPORT_CODE) $(
 # optional parts, shown when made: make bench, make accuracy, make rose-tanaka
 FIG2 ?= $(wildcard $(R)/figures/fig2-rose-tanaka.png)
 # the regime check's H_c (make hopper-drain PRESET=<preset>: the channel's hopper drained), read beside the runs
-APPENDIX_DRAIN := $(wildcard $(R)/hopper_drain.numba.drain.json)
+APPENDIX_DRAIN := $(wildcard $(R)/hopper_drain.numba.drain.json $(R)/hopper_drain-rough.numba.drain.json)
 # and the price of its k_n, N and integrator where make softening has measured it (runs/<preset>/softening-errors.csv)
 APPENDIX_SOFTENING := $(wildcard $(R)/softening-errors.csv)
 $(REPORT).html: $(ALL_STATS) $(FIGURES) $(R)/agreement.csv $(R)/claims.csv $(REPORT_CODE) $(BENCH) $(ACCURACY) $(FIG2) \
@@ -206,8 +206,11 @@ paper-plan:
 	Numba sweep tags x $(words $(MATRIX_REPLICAS)) replicas: about that many times the costs above"
 # the published channel-flow report: built like `make report`, then copied with its agreement table
 PUBLISHED := reports/published
-# a published report has its regime check's H_c: the drain first, then the report that reads it
-publish: $(R)/hopper_drain.numba.drain.png
+# a published report has its regime check's H_c: the drains first (the smooth hopper's, and the rough one's where
+# the preset has a <preset>-rough drain), then the report that reads them
+ROUGH_DRAIN := $(if $(shell grep -q '^\[presets\.$(PRESET)-rough\]' $(SCENES)/hopper_drain.toml && echo y),\
+  $(R)/hopper_drain-rough.numba.drain.png)
+publish: $(R)/hopper_drain.numba.drain.png $(ROUGH_DRAIN)
 	$(MAKE) $(REPORT).html $(REPORT).pdf PRESET=$(PRESET)
 	@mkdir -p $(PUBLISHED)
 	cp $(REPORT).html $(PUBLISHED)/appendix-a-$(PRESET).html
@@ -215,6 +218,8 @@ publish: $(R)/hopper_drain.numba.drain.png
 	cp $(R)/agreement.csv $(PUBLISHED)/agreement-$(PRESET).csv
 	cp $(R)/claims.csv $(PUBLISHED)/claims-$(PRESET).csv
 	for f in json csv png; do cp $(R)/hopper_drain.numba.drain.$$f $(PUBLISHED)/hopper-drain-$(PRESET).$$f; done
+	$(if $(ROUGH_DRAIN),for f in json csv png; do cp $(R)/hopper_drain-rough.numba.drain.$$f \
+	  $(PUBLISHED)/hopper-drain-rough-$(PRESET).$$f; done)
 
 # the PDF is the HTML printed by headless Chromium; pdftoppm (poppler) is what the report tests look with
 install-report-tools: $(REPORT_TOOLS)
@@ -228,6 +233,14 @@ hopper-drain: $(R)/hopper_drain.numba.drain.png
 $(R)/hopper_drain.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
 	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET) --engine numba --out $@ --quiet
 $(R)/hopper_drain.numba.drain.png: $(R)/hopper_drain.numba.h5 $(STATS_CODE)
+	$(GRANVAL) drain $< --out-dir $(R)
+#   make hopper-drain-rough [PRESET=flow]   the rough channel's hopper (its angle and walls: the <preset>-rough
+#                                           preset): the rough cases' H_c
+.PHONY: hopper-drain-rough
+hopper-drain-rough: $(R)/hopper_drain-rough.numba.drain.png
+$(R)/hopper_drain-rough.numba.h5: $(SCENES)/hopper_drain.toml $(SOLVER_CODE)
+	$(RUN_LAUNCHER) $(GRANVAL) run $< --preset $(PRESET)-rough --engine numba --out $@ --quiet
+$(R)/hopper_drain-rough.numba.drain.png: $(R)/hopper_drain-rough.numba.h5 $(STATS_CODE)
 	$(GRANVAL) drain $< --out-dir $(R)
 # the curtain's hopper (scenes/curtain_drain.toml, the slab preset's geometry): make curtain-drain PRESET=slab
 .PHONY: curtain-drain

@@ -64,6 +64,13 @@ def sweep_label(tag: str, info: dict) -> str:
 # --- the bed's top (the regime check's landing and critical-height criteria) --------------------------------------
 
 DRAIN_RUN = "hopper_drain.numba"   # `make hopper-drain PRESET=<preset>`: granval drain's RUN.drain.json / .csv
+ROUGH_DRAIN_RUN = "hopper_drain-rough.numba"   # `make hopper-drain-rough`: the rough channel's hopper (angle, walls)
+
+
+def drain_runs(case: str) -> tuple[str, ...]:
+    """The drains whose H_c a case's bed is set beside, its own hopper's first: a rough-walled case's is the rough
+    hopper's drain, then (where none ran) the smooth one's, named as such."""
+    return (ROUGH_DRAIN_RUN, DRAIN_RUN) if case.startswith("channel_rough") else (DRAIN_RUN,)
 
 # the one bed height the regime check sets beside H_c, stated once in the report
 BED_HEIGHT_DEFINITION = ("Bed height, for the runs and for granval drain's H<sub>c</sub> alike: the bed's surface, "
@@ -72,12 +79,13 @@ BED_HEIGHT_DEFINITION = ("Bed height, for the runs and for granval drain's H<sub
                          "tops stand a few D higher.")
 
 
-def critical_height(stats) -> tuple[float | None, str]:
-    """(H_c in m or None, where from): the critical height `granval drain` measured for the preset, beside the
-    runs, on the bed's surface: its RUN.drain.json's `critical_height` (`height_measure` "surface"), else
-    comparison/drain.py's analysis of the windows in its RUN.drain.csv (one with a `bed_top` column: its
-    `bed_height` is the surface). None where no drain ran for the preset, or an older drain measured the bead tops
-    (not the height the runs' surface is: it would set two different heights side by side)."""
+def critical_height(stats, case: str = "channel_smooth") -> tuple[float | None, str]:
+    """(H_c in m or None, where from): the critical height `granval drain` measured for the case's hopper
+    (`drain_runs`), beside the runs, on the bed's surface: its RUN.drain.json's `critical_height`
+    (`height_measure` "surface"), else comparison/drain.py's analysis of the windows in its RUN.drain.csv (one with
+    a `bed_top` column: its `bed_height` is the surface). None where no drain ran for the preset, or an older
+    drain measured the bead tops (not the height the runs' surface is: it would set two different heights side by
+    side). A rough case read beside the smooth hopper's drain says so."""
     import json
     from pathlib import Path
 
@@ -87,20 +95,23 @@ def critical_height(stats) -> tuple[float | None, str]:
     folders = sorted({Path(s["run"]).parent for _, s in stats if s.get("run")})
     older = (" was measured on the bead tops by an older granval drain, not on the bed's surface: granval drain "
              "RUN measures it again")
-    for folder in folders:
-        summary, windows = folder / f"{DRAIN_RUN}.drain.json", folder / f"{DRAIN_RUN}.drain.csv"
-        if summary.exists():
-            found = json.loads(summary.read_text())
-            if not on_surface(found):
-                return None, f"not measured on the surface ({summary.name}{older})"
-            angle = f", alpha = {found['angle']:g} deg" if found.get("angle") is not None else ""
-            return float(found["critical_height"]), summary.name + angle
-        if windows.exists():
-            history = pd.read_csv(windows)
-            if "bed_top" not in history:
-                return None, f"not measured on the surface ({windows.name}{older})"
-            return drain_of_history(history).critical_height, windows.name
-    return None, f"not measured (no {DRAIN_RUN}.drain.csv beside the runs: make hopper-drain PRESET=<preset>)"
+    own = drain_runs(case)[0]
+    for run in drain_runs(case):
+        other = "" if run == own else f" (the smooth hopper's: no {own}.drain.json, make hopper-drain-rough)"
+        for folder in folders:
+            summary, windows = folder / f"{run}.drain.json", folder / f"{run}.drain.csv"
+            if summary.exists():
+                found = json.loads(summary.read_text())
+                if not on_surface(found):
+                    return None, f"not measured on the surface ({summary.name}{older})"
+                angle = f", alpha = {found['angle']:g} deg" if found.get("angle") is not None else ""
+                return float(found["critical_height"]), summary.name + angle + other
+            if windows.exists():
+                history = pd.read_csv(windows)
+                if "bed_top" not in history:
+                    return None, f"not measured on the surface ({windows.name}{older})"
+                return drain_of_history(history).critical_height, windows.name + other
+    return None, f"not measured (no {own}.drain.csv beside the runs: make hopper-drain PRESET=<preset>)"
 
 
 def bed_top(runs: list[dict], critical: float | None) -> dict:

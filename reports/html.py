@@ -473,11 +473,11 @@ def _regime(stats) -> str:
     groups: dict[tuple, list] = {}
     for (case, replica, tag), s in stats:
         groups.setdefault((case, tag), []).append(s)
-    critical, source = critical_height(stats)
     rows, lines = [], []
     for (case, tag), runs in groups.items():
         if not regime_checked(tag) or "estimates" not in runs[0]:
             continue
+        critical, source = critical_height(stats, case)
         reg = channel_regime(pooled_profile(runs), runs[0]["statistics"]["y_window"], runs[0]["info"].get("hopper_top"))
         top = bed_top(runs, critical)
         reg.update(top["regime"] if top["arrival"] is not None else {})

@@ -82,3 +82,27 @@ def test_a_drain_measured_on_the_bead_tops_is_not_set_beside_the_surface(tmp_pat
     critical, source = critical_height(stats)
     assert critical is None and source.startswith("not measured on the surface (hopper_drain.numba.drain.json")
     assert "not established" in _regime(stats)
+
+
+def test_a_rough_case_reads_its_own_hoppers_drain_and_else_names_the_smooth_one(tmp_path):
+    """Each case's bed is set beside its own hopper's H_c: a rough case beside the rough hopper's drain
+    (make hopper-drain-rough), and where none ran, beside the smooth one's, named as the smooth hopper's."""
+    rng = np.random.default_rng(4)
+    smooth = runs_with_top(tmp_path, rng, low=0.15)
+    rough = [(("channel_rough", k, tag), dict(s, run=s["run"].replace("channel_smooth", "channel_rough")))
+             for (_, k, tag), s in runs_with_top(tmp_path, rng, low=0.15)]
+    stats = smooth + rough
+    (tmp_path / "hopper_drain.numba.drain.json").write_text(
+        '{"critical_height": 0.14, "angle": 49.4, "height_measure": "surface"}')
+    assert critical_height(stats, "channel_smooth") == (0.14, "hopper_drain.numba.drain.json, alpha = 49.4 deg")
+    critical, source = critical_height(stats, "channel_rough")
+    assert critical == 0.14 and "the smooth hopper's: no hopper_drain-rough.numba.drain.json" in source
+    (tmp_path / "hopper_drain-rough.numba.drain.json").write_text(
+        '{"critical_height": 0.16, "angle": 54.2, "height_measure": "surface"}')
+    assert critical_height(stats, "channel_rough") == (0.16, "hopper_drain-rough.numba.drain.json, alpha = 54.2 deg")
+    assert critical_height(stats, "channel_rough-a49.4")[0] == 0.16
+    assert critical_height(stats, "channel_smooth")[0] == 0.14            # the smooth case keeps its own
+    html = _regime(stats)
+    # the smooth beds (15.1-15.4 cm at their lowest) stand above 14 cm; the rough ones, as low, not above 16 cm
+    assert html.count("alpha = 54.2 deg") == 1 and "NOT above H_c = 16.0 cm" in html
+    assert "above H_c = 14.0 cm" in html
