@@ -605,6 +605,18 @@ def _words(paths) -> str:
     return " ".join(f"$(RUNS)/{p}" for p in paths)
 
 
+def _cut_parent(bed: Bed) -> str | None:
+    """The scene file a bed is cut from ([settle] cut_from at its preset: protocol/cut.py), or None: the bed's rule
+    lists it, so make settles the bed again when the parent's scene changes. A preset the scene lacks has none."""
+    from granval.scene import parse_sections
+    from granval.scenes import scene_path
+    try:
+        settle = parse_sections(scene_path(f"{bed.case.scene}.toml").read_text(), bed.preset).settle
+    except (SceneError, OSError):
+        return None
+    return settle.cut_from if settle is not None else None
+
+
 def make_rules(x: Expansion, made_with: str = "") -> str:
     """The makefile of a preset's runs: each bed's and run's rule (its scene, its engine's code: SOLVER_CODE,
     LIGGGHTS_CODE or LAMMPS_CODE, its bed; an external engine's ranks: LIGGGHTS_RANKS, LAMMPS_RANKS; the
@@ -637,7 +649,9 @@ def make_rules(x: Expansion, made_with: str = "") -> str:
     var("SOFTENING_CHEAPEST", f"$(RUNS)/{x.preset}/cheapest-within-5.csv" if table else "")
     lines.append("")
     for path, bed in x.beds().items():
-        lines += [f"$(RUNS)/{path}: $(SCENES)/{bed.case.scene}.toml $(SOLVER_CODE)",
+        parent = _cut_parent(bed)
+        lines += [f"$(RUNS)/{path}: $(SCENES)/{bed.case.scene}.toml{f' $(SCENES)/{parent}' if parent else ''} "
+                  "$(SOLVER_CODE)",
                   "\t$(RUN_LAUNCHER) $(GRANVAL) " + " ".join(bed.args(scene="$<", out="$@"))]
     for path, run in x.runs.items():
         bed = f"$(RUNS)/{run.preset}/{run.bed.name}"
