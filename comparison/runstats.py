@@ -31,7 +31,7 @@ from granval.trajectory import read_trajectory
 
 RUN_KEYS = ("engine", "engine_version", "tangential", "liggghts_tangential", "variant", "integrator", "dt",
             "steps", "run_seconds", "compile_seconds", "wall_s", "particle_steps_per_s", "ranks", "model_differences",
-            "settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed")
+            "settled_time", "settled_max_speed", "settled_at_rest", "allow_moving_bed", "code_commit")
 
 
 def run_statistics(run: str | Path, preset: str | None = None, *, n_blocks: int | None = None) -> dict:

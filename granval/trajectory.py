@@ -36,6 +36,7 @@ import numpy as np
 from granval import __version__, claim
 from granval.integrity import partial_name
 from granval.limits import check_memory
+from granval.provenance import code_revision
 from granval.xdmf import write_views
 
 TIME_SERIES = ("position", "image", "velocity", "angular_velocity")
@@ -101,6 +102,7 @@ class TrajectoryWriter:
         for name in self.observables:
             self.series[name] = self._element(f.require_group("observables"), name, (), np.float64)
         params = f.create_group("parameters/granval")
+        params.attrs["code_commit"] = code_revision()     # the code that wrote it (granval.provenance)
         for key, value in attrs.items():
             params.attrs[key] = value
         self.frames = 0

@@ -735,20 +735,19 @@ def _accuracy(accuracy: str | None) -> str:
 def provenance(stats) -> str:
     """Commit, machine, engines and the total run time: what a published report must state."""
     import platform
-    import subprocess
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, timeout=10).stdout.strip() or "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=Path(__file__).parent, timeout=10).stdout.strip()
-        commit += " (with uncommitted changes)" if dirty else ""
-    except (OSError, subprocess.SubprocessError):
-        commit = "unknown"
+
+    from granval.provenance import code_revision
+    commit = code_revision(str(Path(__file__).parent)).replace("+changes", " (with uncommitted changes)")
+    made = {}
+    for _, s in stats:
+        at = s["info"].get("code_commit") or "not recorded"
+        made[at] = made.get(at, 0) + 1
+    runs_at = ", ".join(f"{_esc(c)} ({n})" for c, n in sorted(made.items()))
     engines = sorted({_engine(s["info"]) for _, s in stats})
     total = sum(float(s["info"].get("run_seconds") or s["info"].get("wall_s") or 0.0) for _, s in stats)
     compiling = sum(float(s["info"].get("compile_seconds") or 0.0) for _, s in stats)
     cpus = os.cpu_count()
-    return (f"commit {_esc(commit)}; machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
+    return (f"commit {_esc(commit)} (the runs: {runs_at}); machine {_esc(platform.node())} ({_esc(platform.machine())}, {cpus} cores, "
             f"{_esc(platform.python_implementation())} {_esc(platform.python_version())}); engines "
             f"{_esc(', '.join(engines))}; {len(stats)} runs, {total / 3600:.2f} h of run time in all (warm time "
             f"stepping; {compiling / 3600:.2f} h more of JIT compile and set-up). Each run time is the wall clock "
