@@ -80,69 +80,15 @@ tangential = "history"
 slit_y = 0.0
 """
 
-CURTAIN = """# a tiny curtain below the same hopper, its bed cut from drain.toml's
-[material]
-density = 2600.0
-restitution = 0.97
-friction = 0.092
-
-[contact]
-normal_stiffness = 32.0
-tangential = "static"
-
-[time]
-steps_per_collision = 15
-duration = 0.02
-output_interval = 0.005
-
-[gravity]
-acceleration = [0.0, -9.81, 0.0]
-
-[box]
-lo = [-0.004, -0.03, 0.0]
-hi = [0.004, 0.05, 0.003]
-periodic = [false, true, true]
-
-[[walls.plane]]
-point = [-0.004, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-[[walls.plane]]
-point = [0.004, 0.0, 0.0]
-normal = [-1.0, 0.0, 0.0]
-
-[hopper]
-half_width = 0.004
-slit = 0.002
-angle = 60.0
-z_range = [0.0, 0.003]
-
-[sample]
-count = 200
-mean_diameter = 1.0e-3
-std_fraction = 0.04
-cutoff_sigma = 2.0
-region_lo = [-0.004, 0.006, 0.0]
-region_hi = [0.004, 0.049, 0.003]
-seed = 7
-
-[drag]
-lo = [-0.004, 0.03, 0.0]
-hi = [0.004, 0.04, 0.003]
-terminal_velocity = 0.2
-
-[settle]
-duration = 0.4
-rest_speed = 0.01
-floor_y = 0.0
-restitution = 0.5
-friction = 0.5
-tangential = "history"
-cut_from = "drain.toml"
-cut_below_y = 0.006
-
-[statistics]
-slit_y = 0.0
-"""
+# the child: the same hopper in a box periodic in y (no bin floor), a drag zone, its bed cut from drain.toml's
+CURTAIN = (DRAIN.replace("# a tiny hopper drained into a bin: the parent of a cut bed",
+                         "# a tiny curtain below the same hopper, its bed cut from drain.toml's")
+           .replace("periodic = [false, false, true]", "periodic = [false, true, true]")
+           .replace("[[walls.plane]]\npoint = [0.0, -0.025, 0.0]\nnormal = [0.0, 1.0, 0.0]\n", "")
+           .replace("[settle]", "[drag]\nlo = [-0.004, 0.03, 0.0]\nhi = [0.004, 0.04, 0.003]\n"
+                    "terminal_velocity = 0.2\n\n[settle]")
+           .replace('tangential = "history"\n',
+                    'tangential = "history"\ncut_from = "drain.toml"\ncut_below_y = 0.006\n'))
 CUT_Y = 0.006
 
 
