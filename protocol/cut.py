@@ -49,6 +49,11 @@ def surface(state: dict) -> float:
     return float(np.quantile(state["position"][free, 1] + state["radius"][free], SURFACE_QUANTILE))
 
 
+def kept(state: dict, below_y: float) -> np.ndarray:
+    """Which beads of a settled `state` a cut at `below_y` keeps: the free ones whose centre lies below it."""
+    return ~state["fixed"] & (state["position"][:, 1] < below_y)
+
+
 def cut_bed(scene: Scene, parent: Scene, state: dict) -> dict:
     """The parent's settled `state` cut for `scene`: its free beads below cut_below_y (their velocities and spins as
     they were), then the scene's own fixed beads; checked (`check_cut`). A bed dict as settling.settle takes it."""
@@ -58,7 +63,7 @@ def cut_bed(scene: Scene, parent: Scene, state: dict) -> dict:
         _refuse(scene, "cut_below_y", s.cut_below_y, f"a height in ({s.floor_y:g}, {top:.6g}) m: above the closed "
                 f"slit ([settle] floor_y) and below the surface of {s.cut_from}'s bed (the "
                 f"{SURFACE_QUANTILE:g} quantile of its beads' tops)")
-    keep = ~state["fixed"] & (state["position"][:, 1] < s.cut_below_y)
+    keep = kept(state, s.cut_below_y)
     check_cut(scene, parent, state["position"][keep], state["radius"][keep])
     p = scene.particles
     own = p.fixed

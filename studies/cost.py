@@ -105,6 +105,7 @@ def _cut_stages(scene: Scene, threads: int, states: Path | None) -> tuple[list[S
     from granval.overrides import settling_scene
     from granval.physics import time_step
     from granval.protocol.bed import check_bed, settled_state_path
+    from granval.protocol.cut import kept as kept_beads
     from granval.protocol.cut import parent_of
     s, parent = scene.settle, parent_of(scene)
     own = int(scene.particles.fixed.sum())
@@ -122,7 +123,7 @@ def _cut_stages(scene: Scene, threads: int, states: Path | None) -> tuple[list[S
                          f"bed-{_tangential(bed)}", note=f"its bed is not in {path.parent} yet: settled first"))
         kept, at_most, said = int((~parent.particles.fixed).sum()), True, "at most its free beads"
     else:
-        kept = int((~state["fixed"] & (state["position"][:, 1] < s.cut_below_y)).sum())
+        kept = int(kept_beads(state, s.cut_below_y).sum())
         at_most, said = False, f"{kept} of its {int(np.sum(~state['fixed']))} free beads, from {path}"
     bed = settling_scene(scene)
     out.append(Stage("settle", "numba", threads, kept + own, time_step(bed).total_steps,
