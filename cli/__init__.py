@@ -33,6 +33,7 @@ def _plan(args) -> int:
         threads = numba.config.NUMBA_NUM_THREADS   # what a run started now would use
     # work no machine can do is refused as `granval run` refuses it (the frames, the bytes, the dt)
     _check_work(scene, Path("RUN.h5"), args, args.engine)
+    _check_sink_engine(scene, args.engine)
     # the cost first: a bad --bench is refused before anything is printed
     cost = plan_lines(scene, engine=args.engine, threads=threads, ranks=args.ranks,
                       bench=Path(args.bench) if args.bench else None, states=Path(args.states))
@@ -43,6 +44,10 @@ def _plan(args) -> int:
     print(f"scene: {args.scene} ({scene.particles.count} particles, {int(scene.particles.fixed.sum())} fixed)")
     for line in effects_of(scene).describe():
         print(f"  {line}")
+    if scene.sink is not None:
+        print(f"  sink: a free bead whose centre falls below y = {scene.sink.below_y:g} m leaves the run at the next "
+              f"list rebuild (parked at y = {scene.box.lo[1]:g} m + R, fixed); from then on it costs nothing, so the "
+              "run costs at most what is priced below")
     print(f"  collision time tau (Eq. 17, smallest pair): {ts.collision_time:.6e} s")
     print(f"  dt = tau/N lowered to fit the output interval: {ts.dt:.6e} s "
           f"(N = {ts.collision_time / ts.dt:.2f} >= {scene.time.steps_per_collision:g})")
@@ -115,6 +120,7 @@ def _run(args) -> int:
         # Eq. 16 capped at sticking is this engine's variant alone: refused before the bed settles
         raise SceneError(f"--tangential staticcap: engine {args.engine} has no such law (Eq. 16 capped at sticking "
                          "is not the paper's discrete model); use static or history, or --engine numba")
+    _check_sink_engine(scene, args.engine)   # as is a [sink]: before the bed settles
     if args.engine == "liggghts":
         from granval.liggghts_inputs.runner import find_liggghts, launcher_command
         find_liggghts()            # a missing LIGGGHTS is found before the bed settles
@@ -183,6 +189,11 @@ def _run(args) -> int:
     print(f"wrote {out}: {meta['steps']} steps in {meta['run_seconds']:.2f} s "
           f"({meta['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s; compile and set-up "
           f"{meta['compile_seconds']:.2f} s more)")
+    if "sink_removed" in meta:
+        planned = meta["steps"] * scene.particles.count
+        free = int((~scene.particles.fixed).sum())
+        print(f"  the sink removed {meta['sink_removed']} of {free} free beads; the free beads took "
+              f"{meta['sink_free_particle_steps']:.3e} particle-steps of the {planned:.3e} priced")
     return 0
 
 
@@ -498,6 +509,14 @@ def _work_options(parser):
                         help="run even if [time] output_interval forces dt more than 10x below tau/N")
     parser.add_argument("--no-disk-check", action="store_true",
                         help="run even if the output and scratch files would not fit the free disk space")
+
+
+def _check_sink_engine(scene, engine: str):
+    """A [sink] is the Numba engine's alone (solver/sink.py): another engine is refused in one line."""
+    if scene.sink is not None and engine != "numba":
+        raise SceneError(f"{scene.source}: [sink] below_y = {scene.sink.below_y!r}: engine {engine} has no sink "
+                         "(free beads below it leaving the run is the Numba engine's alone); remove [sink], or "
+                         "--engine numba")
 
 
 def _check_work(scene, out: Path, args, engine: str):

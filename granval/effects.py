@@ -25,6 +25,9 @@ class Effects:
     periodic: bool
     drag: bool
     gravity: bool
+    # the [sink]: not a switch of the kernels (a removed bead is a fixed one out of every free bead's reach,
+    # solver/sink.py), so two scenes that differ only by it share their compiled kernels
+    sink: bool = False
 
     @property
     def rotation(self) -> bool:
@@ -49,7 +52,8 @@ class Effects:
                  f"contact history storage: {'on' if self.history else 'off'}"]
         for flag, name in [(self.planes, "plane walls"), (self.segments, "plane segments"),
                            (self.fixed_particles, "fixed particles"), (self.periodic, "periodic boundaries"),
-                           (self.drag, "drag zone (Eq. 18)"), (self.gravity, "gravity")]:
+                           (self.drag, "drag zone (Eq. 18)"), (self.gravity, "gravity"),
+                           (self.sink, "sink (free beads below [sink] below_y leave the run)")]:
             lines.append(f"{name}: {'on' if flag else 'off'}")
         return lines
 
@@ -64,4 +68,5 @@ def effects_of(scene: Scene) -> Effects:
                    fixed_particles=bool(scene.particles.fixed.any()),
                    periodic=scene.box is not None and any(scene.box.periodic),
                    drag=scene.drag is not None,
-                   gravity=bool(abs(scene.gravity).sum() > 0.0))
+                   gravity=bool(abs(scene.gravity).sum() > 0.0),
+                   sink=scene.sink is not None)

@@ -223,7 +223,8 @@ def scene_of_run(attrs: dict, preset: str | None = None) -> Scene | None:
 
 def settling_scene(scene: Scene) -> Scene:
     """The scene as it settles: a temporary floor closes the slit, e, mu and the tangential model as [settle] asks,
-    no drag zone, at most [settle] duration."""
+    no drag zone, no [sink] (the slit is closed: nothing falls; so the bed's key does not depend on it), at most
+    [settle] duration."""
     s = scene.settle
     floor = Plane(point=np.array([0.0, s.floor_y, 0.0]), normal=np.array([0.0, 1.0, 0.0]))
     material = Material(density=scene.material.density,
@@ -233,7 +234,7 @@ def settling_scene(scene: Scene) -> Scene:
     frames = max(1, round(s.duration / scene.time.output_interval))
     time = dataclasses.replace(scene.time, duration=frames * scene.time.output_interval)
     return dataclasses.replace(scene, material=material, contact=contact, time=time, planes=scene.planes + (floor,),
-                               drag=None, settle=None)
+                               drag=None, sink=None, settle=None)
 
 
 # --- the studies' cases (granval bench, granval accuracy) -----------------------------------------------------

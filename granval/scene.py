@@ -83,6 +83,12 @@ class DragZone:
 
 
 @dataclass(frozen=True)
+class Sink:
+    """Free beads whose centre falls below y = below_y leave the run (the Numba engine: solver/sink.py)."""
+    below_y: float
+
+
+@dataclass(frozen=True)
 class Hopper:
     """Two plates at angle alpha (degrees from horizontal) closing a channel of half-width W to a slit at height y,
     spanning the depth z_range."""
@@ -173,6 +179,7 @@ class Scene:
     hopper: Hopper | None = None
     settle: Settle | None = None
     statistics: Statistics | None = None
+    sink: Sink | None = None
     preset: str = ""
     text: str = field(default="", compare=False)  # the file as written, stored with every run
     source: str = field(default="<string>", compare=False)
@@ -201,12 +208,13 @@ class Sections:
     hopper: Hopper | None
     settle: Settle | None
     statistics: Statistics | None
+    sink: Sink | None = None
 
 
 # each table's dataclass: its fields are the table's keys (tests/granval/test_scene_schema.py checks they agree)
 DATACLASSES = {"material": Material, "contact": Contact, "time": Time, "walls.plane": Plane,
-               "walls.segment": Segment, "box": Box, "drag": DragZone, "sample": Sample, "rough_wall": RoughWall,
-               "hopper": Hopper, "settle": Settle, "statistics": Statistics}
+               "walls.segment": Segment, "box": Box, "drag": DragZone, "sink": Sink, "sample": Sample,
+               "rough_wall": RoughWall, "hopper": Hopper, "settle": Settle, "statistics": Statistics}
 # the tables of one key that is a field of the Scene itself (table -> (key, Scene field))
 SCENE_FIELDS = {"gravity": ("acceleration", "gravity"), "neighbours": ("skin", "skin")}
 
@@ -261,7 +269,7 @@ def parse_sections(text: str, preset: str | None = None, seed_offset: int = 0) -
     return Sections(material=material, contact=contact, time=time, gravity=gravity, skin=skin, planes=planes,
                     segments=segments, box=box, drag=_one("drag", data), particles=particles, sample=sample,
                     rough_walls=rough_walls, hopper=hopper, settle=_one("settle", data),
-                    statistics=_one("statistics", data))
+                    statistics=_one("statistics", data), sink=_one("sink", data))
 
 
 def _one(name: str, data: dict):
@@ -353,8 +361,8 @@ def build(sections: Sections, text: str = "", source: str = "<string>", preset: 
         groups.append(_layer(wall, f"[[rough_wall]] #{k + 1}", reserve))
     scene = Scene(material=s.material, contact=s.contact, time=s.time, gravity=s.gravity, planes=s.planes,
                   segments=segments, box=s.box, drag=s.drag, particles=_concatenate(groups), skin=s.skin,
-                  hopper=s.hopper, settle=s.settle, statistics=s.statistics, preset=preset, text=text,
-                  source=source)
+                  hopper=s.hopper, settle=s.settle, statistics=s.statistics, sink=s.sink, preset=preset,
+                  text=text, source=source)
     _check_consistency(scene)
     return scene
 
@@ -442,6 +450,8 @@ def _check_consistency(scene: Scene):
                     k = int(np.argmax(outside))
                     raise SceneError(f"[[particles]] #{k + 1}: position[{axis}] = {p.position[k, axis]!r} is "
                                      f"outside the periodic box [{box.lo[axis]}, {box.hi[axis]})")
+    if scene.sink is not None:
+        _check_sink(scene)
     if scene.settle is not None:
         _check_cut(scene)
         frames = rest_frames(scene)
@@ -456,6 +466,32 @@ def _check_consistency(scene: Scene):
             i = int(np.argmin(side))
             raise SceneError(f"[[particles]] #{i + 1}: position {p.position[i].tolist()} lies behind "
                              f"[[walls.plane]] #{k + 1} (particles must be on the side the normal points to)")
+
+
+def sink_floor(scene: Scene) -> float:
+    """The lowest [sink] below_y the scene allows (m): skin + 3 R_max above its box's lo y. A removed bead is parked
+    with its centre at lo y + R_j, and at a rebuild every free bead i stands at or above below_y, so their centres
+    are more than R_i + R_j + skin apart (the neighbour list's cut-off): no list names a removed bead."""
+    largest = float(scene.particles.radius.max())
+    return float(scene.box.lo[1]) + scene.skin * 2.0 * largest + 3.0 * largest
+
+
+def _check_sink(scene: Scene):
+    """[sink]'s rules: a box to park in, not periodic along y; below_y above the parking room, below the box's top
+    and the hopper's slit."""
+    y, box = scene.sink.below_y, scene.box
+    if box is None:
+        fail("[sink]", "below_y", y, "a scene with a [box] (removed beads are parked at its bottom)")
+    if box.periodic[1]:
+        fail("[sink]", "below_y", y, "no [sink] in a [box] periodic along y (its beads recycle through the bottom)")
+    lowest = sink_floor(scene)
+    highest, what = float(box.hi[1]), "[box] hi y"
+    if scene.hopper is not None and scene.hopper.y < highest:
+        highest, what = scene.hopper.y, "[hopper] y, the slit"
+    if not lowest < y < highest:
+        fail("[sink]", "below_y", y, f"a height in ({lowest:.6g}, {highest:.6g}) m: more than skin + 3 R_max = "
+             f"{lowest - box.lo[1]:.4g} m above [box] lo y = {box.lo[1]:g} (room to park the removed beads out of "
+             f"every free bead's reach) and below {what}")
 
 
 def cut_source(scene: Scene) -> Path:

@@ -154,6 +154,13 @@ TABLES = (
         Key("hi", VECTOR, "upper corner of the zone", "m", above="lo"),
         Key("terminal_velocity", NUMBER, "v_t; c = m abs(g) / v_t^2 per particle", "m/s", lo=0.0, lo_open=True),
     )),
+    Table("sink", (
+        Key("below_y", NUMBER, "free beads whose centre falls below this height leave the run at the next "
+            "neighbour-list rebuild: fixed, at rest, parked at the box's bottom (Numba engine only; "
+            "docs/scene-schema.md)", "m",
+            rule="a [box] not periodic along y; more than skin + 3 R_max above its lo y; below its hi y and the "
+            "hopper's slit"),
+    )),
     Table("particles", (
         Key("position", VECTOR, "centre", "m"),
         Key("velocity", VECTOR, "initial velocity", "m/s", default=ZERO),
@@ -357,7 +364,7 @@ def _value(key: Key, value, values: dict, where: str):
 # scenes/README.md: the tables between each pair of markers, and the sections each holds
 README = scene_path("README.md")
 GROUPS = {"base": ("material", "contact", "time", "gravity", "neighbours", "walls.plane", "walls.segment", "box",
-                   "drag", "particles"),
+                   "drag", "sink", "particles"),
           "generated": ("sample", "rough_wall", "hopper", "settle", "statistics")}
 PRESETS_ROW = ("| `[presets.NAME]` | any of the above | | | | merged into the scene by `--preset NAME`; tables "
                "merge key by key, other values replace (dotted keys such as `sample.count = 1500` are fine) |")

@@ -252,6 +252,10 @@ def render_scene(scene: Scene, folder, *, thermo_every: int | None = None,
         raise LiggghtsError(f"{scene.source}: [contact] tangential = \"staticcap\" (Eq. 16 capped at sticking, "
                             f"not the paper's discrete model) has no LIGGGHTS law: use \"static\" or \"history\", or "
                             "--engine numba")
+    if scene.sink is not None:  # the Numba engine's alone (solver/sink.py): refused, never run without it
+        raise LiggghtsError(f"{scene.source}: [sink] below_y = {scene.sink.below_y!r} (free beads below it leave "
+                            f"the run) is the Numba engine's alone, the LIGGGHTS deck has none: remove [sink], or "
+                            "--engine numba")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ts = time_step(scene)

@@ -6,7 +6,8 @@ Files next to the output RUN.h5 while a run is under way:
                       leave an unreadable file), and truncating to k records gives exactly the first k frames.
   RUN.h5.checkpoint   the full solver State (positions, velocities, spins, images, forces and torques of the last
                       step, the neighbour list with its springs, the list's build positions, the wall springs, the
-                      energy budget: dissipated energy, last dissipation rate and elastic energy) plus
+                      energy budget: dissipated energy, last dissipation rate and elastic energy; the beads a
+                      [sink] removed, which the resumed run's Model takes as fixed again) plus
                       the number of frames in the log, the scene's SHA-256 and the solver's source digest. Written
                       to a temporary name, fsync'ed and renamed, so it is always a whole checkpoint or the old one.
 Neither is trusted when read back: the checkpoint stores the SHA-256 of its arrays and meta, and the CRC-32 of
@@ -31,9 +32,10 @@ from granval.scene import scene_hash  # noqa: F401  (what a checkpoint belongs t
 from granval.trajectory import OBSERVABLES
 
 # 2: the half neighbour list (start, index, shear, tstart, tentry); 3: SHA-256 and the log's CRC-32; 4: the energy
-# budget (State.budget) and the energy observables in the frame log; 5: the full neighbour list (start, index, shear)
-FORMAT = 5
-STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear", "budget")
+# budget (State.budget) and the energy observables in the frame log; 5: the full neighbour list (start, index, shear);
+# 6: the beads a [sink] removed (State.removed)
+FORMAT = 6
+STATE_ARRAYS = ("x", "v", "w", "image", "force", "torque", "x_built", "wall_shear", "budget", "removed")
 NBR_ARRAYS = ("nbr_start", "nbr_index", "nbr_shear")
 
 

@@ -3,7 +3,8 @@
 `build_model(scene)` lowers the scene into the `Model` (compiled kernels and constant arrays, grouped as the
 kernels take them: `data`), `initial_state(model)` into a `State` of plain arrays; `run_scene(scene, out)` advances
 it frame by frame, guarded against instabilities (`guards.EnergyGuard`), logging frames crash-safely and
-checkpointing the State (`checkpoint`), and finally writes the H5MD trajectory atomically.
+checkpointing the State (`checkpoint`), and finally writes the H5MD trajectory atomically. A scene's [sink] removes
+the free beads below it at each rebuild of the neighbour list (`sink`).
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from granval.scene import Scene
 from granval.trajectory import OBSERVABLES, TrajectoryWriter
 
 from . import checkpoint as ckpt
+from . import sink
 from . import startup
 from .data import Bodies, Field, Springs
 from .guards import ContactWarning, EnergyGuard, check_initial_overlaps, impact_warnings
@@ -58,6 +60,7 @@ class State:
     x_built: np.ndarray
     wall_shear: np.ndarray
     budget: np.ndarray     # (3,): dissipated energy so far, dissipation rate and elastic energy at the last forces
+    removed: np.ndarray    # (n,) bool: the beads the [sink] took (solver/sink.py); all false without one
     rebuilds: int = 0
 
 
@@ -70,7 +73,7 @@ class Model:
     mass: np.ndarray
     inv_mass: np.ndarray
     inv_inertia: np.ndarray
-    fixed: np.ndarray
+    fixed: np.ndarray       # the scene's fixed beads and, with a [sink], those it removed (`sink.match`)
     planes: np.ndarray
     segments: np.ndarray
     box_lo: np.ndarray
@@ -100,8 +103,7 @@ def build_model(scene: Scene) -> Model:
     p = scene.particles
     mass = particle_masses(scene)
     fixed = p.fixed.copy()
-    inv_mass = np.where(fixed, 0.0, 1.0 / mass)
-    inv_inertia = np.where(fixed, 0.0, 1.0 / (INERTIA_FACTOR * mass * p.radius ** 2))
+    inv_mass, inv_inertia = sink.inverse_masses(mass, p.radius, fixed)
     box_lo, box_len = np.zeros(3), np.zeros(3)
     if scene.box is not None:
         box_lo = scene.box.lo.copy()
@@ -120,7 +122,8 @@ def build_model(scene: Scene) -> Model:
 
 
 def initial_state(model: Model) -> State:
-    """The scene's particles at step 0, with the list built and the forces evaluated (springs untouched)."""
+    """The scene's particles at step 0, with the list built and the forces evaluated (springs untouched); with a
+    [sink], the beads below it removed before the list is built."""
     from .neighbours import build_neighbours
     p = model.scene.particles
     n = p.count
@@ -129,14 +132,17 @@ def initial_state(model: Model) -> State:
     image = np.zeros((n, 3), np.int32)
     w = p.angular_velocity.copy() if rot else np.zeros((0, 3))
     if rot:
-        w[model.fixed] = 0.0
+        w[p.fixed] = 0.0
     v = p.velocity.copy()
-    v[model.fixed] = 0.0
+    v[p.fixed] = 0.0
     n_walls = len(model.planes) + len(model.segments)
     wall_shear = np.zeros((n, n_walls, 3) if model.effects.history else (0, 0, 3))
     state = State(step=0, x=x, v=v, w=w, image=image, force=np.zeros((n, 3)),
                   torque=np.zeros((n, 3)) if rot else np.zeros((0, 3)), nbr=startup.empty_list(n), x_built=x.copy(),
-                  wall_shear=wall_shear, budget=np.zeros(3))
+                  wall_shear=wall_shear, budget=np.zeros(3), removed=np.zeros(n, bool))
+    if model.effects.sink:
+        sink.match(model, state)
+        sink.remove_below(model, state)
     first_list = (x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin, model.effects.history,
                   *startup.empty_list(0))  # no old list to carry springs from
     if getattr(model.kernels, "NEW_HERE", False) and not model.kernels.compute_forces.overloads:
@@ -215,6 +221,8 @@ def advance(model: Model, state: State, n_steps: int):
     """n_steps steps of the scene (`kernels.advance`), the list rebuilt between calls of the kernel wherever a
     step finds it due (`rebuild`)."""
     m = model
+    if m.effects.sink:
+        sink.match(m, state)    # the Model's fixed beads are this State's (a copy may have removed others)
     check_near_box(m, state.x)
     scratch = (np.empty_like(state.v), np.empty_like(state.w))
     done, drifted = 0, False
@@ -235,8 +243,11 @@ def advance(model: Model, state: State, n_steps: int):
 
 
 def rebuild(model: Model, state: State):
-    """The neighbour list built anew at the state's positions (its springs carried over), x_built set to them."""
+    """The neighbour list built anew at the state's positions (its springs carried over), x_built set to them;
+    with a [sink], the free beads below it removed first (`sink.remove_below`)."""
     from .neighbours import build_neighbours
+    if model.effects.sink:
+        sink.remove_below(model, state)
     state.nbr = build_neighbours(state.x, model.radius, model.fixed, model.box_lo, model.box_len, model.skin,
                                  model.effects.history, *state.nbr)
     state.x_built[:] = state.x
@@ -283,7 +294,8 @@ def rotational_energy(model: Model, state: State) -> float:
 
 
 def energies(model: Model, state: State) -> dict:
-    """The frame's energy observables (trajectory.OBSERVABLES): the budget E_kin + E_grav + E_el + E_diss is constant."""
+    """The frame's energy observables (trajectory.OBSERVABLES): the budget E_kin + E_grav + E_el + E_diss is constant.
+    The sums are over the free beads: those a [sink] removed leave them, and the budget drops by what they carried."""
     return dict(kinetic_energy=kinetic_energy(model, state), rotational_energy=rotational_energy(model, state),
                 gravitational_energy=gravitational_energy(model, state),
                 elastic_energy=elastic_energy(model, state), dissipated_energy=float(state.budget[0]))
@@ -309,14 +321,17 @@ def copy_state(state: State) -> State:
     """A deep copy (the kernels work in place)."""
     return replace(state, x=state.x.copy(), v=state.v.copy(), w=state.w.copy(), image=state.image.copy(),
                    force=state.force.copy(), torque=state.torque.copy(), nbr=tuple(a.copy() for a in state.nbr),
-                   x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy(), budget=state.budget.copy())
+                   x_built=state.x_built.copy(), wall_shear=state.wall_shear.copy(), budget=state.budget.copy(),
+                   removed=state.removed.copy())
 
 
 def warm_up(model: Model, state: State):
     """One step on a copy of `state`: compiles (or loads from the cache) every kernel the run calls and starts the
     thread pool, so that a timed run measures the physics, not the JIT (docs/performance.md). `state` itself is
-    untouched."""
-    advance(model, copy_state(state), 1)
+    untouched, and so are the model's masses (the step may remove beads into a [sink])."""
+    masses = replace(model, fixed=model.fixed.copy(), inv_mass=model.inv_mass.copy(),
+                     inv_inertia=model.inv_inertia.copy())
+    advance(masses, copy_state(state), 1)
 
 
 def _first_bad_step(model: Model, guard: EnergyGuard, good: State, n_steps: int) -> tuple[int, str]:
@@ -363,7 +378,8 @@ class _StopFlag:
 
 
 def _try_resume(scene, model, out, digest, say):
-    """(state, frames logged, guard budget) from a valid checkpoint next to `out`, else None (said why)."""
+    """(state, frames logged, guard budget, the log's CRC-32, the sink's free particle-steps so far) from a valid
+    checkpoint next to `out`, else None (said why); the model's fixed beads are then the state's (its sink's)."""
     path = ckpt.checkpoint_path(out)
     try:
         loaded = ckpt.load_checkpoint(path)
@@ -384,7 +400,9 @@ def _try_resume(scene, model, out, digest, say):
     state = initial_state(model)
     try:
         ckpt.restore_state(state, arrays, meta)
-        return state, int(meta["frames"]), meta["guard"], meta.get("frames_crc32")
+        if model.effects.sink:
+            sink.match(model, state)
+        return state, int(meta["frames"]), meta["guard"], meta.get("frames_crc32"), int(meta.get("free_steps", 0))
     except (KeyError, TypeError, ValueError) as err:   # a checkpoint of another layout
         set_aside(path, f"{type(err).__name__}: {err}", "the run starts over")
         return None
@@ -430,8 +448,9 @@ def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_fr
     log_path, ckpt_path = ckpt.frames_path(out), ckpt.checkpoint_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     resumed = _try_resume(scene, model, out, digest, say) if resume else None
+    free_steps = 0   # with a [sink]: the free beads' particle-steps, each frame's counted from its start
     if resumed is not None:
-        state, logged, (budget0, floor), crc = resumed
+        state, logged, (budget0, floor), crc, free_steps = resumed
         guard = EnergyGuard(budget0, floor, scene.particles.position.copy())
         try:
             log = ckpt.FrameLog(log_path, scene.particles.count, keep_frames=logged, crc=crc)
@@ -446,7 +465,7 @@ def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_fr
         if not resume and ckpt_path.exists():
             say(f"starting over: removing the checkpoint {ckpt_path}")
         remove_with_partials(ckpt_path)  # and what a killed save left
-        state = initial_state(model)
+        state, free_steps = initial_state(model), 0
         guard = EnergyGuard.for_scene(scene, kinetic_energy(model, state))
         log = ckpt.FrameLog(log_path, scene.particles.count)
     resumed_from = state.step
@@ -462,7 +481,7 @@ def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_fr
         log.sync()
         meta = dict(scene_sha256=ckpt.scene_hash(scene), solver=digest, particles=scene.particles.count,
                     dt=ts.dt, steps_per_frame=ts.steps_per_frame, frames=log.frames, frames_crc32=log.crc,
-                    guard=[guard.budget0, guard.floor])
+                    guard=[guard.budget0, guard.floor], free_steps=free_steps)
         ckpt.save_checkpoint(ckpt_path, meta, state)
 
     finished = failed = False
@@ -478,6 +497,8 @@ def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_fr
         with _StopFlag() as stop:
             while log.frames < ts.frames + 1:
                 good = copy_state(state)
+                if model.effects.sink:
+                    free_steps += int(np.count_nonzero(~model.fixed)) * ts.steps_per_frame
                 advance(model, state, ts.steps_per_frame)
                 if guard.problem(model, state, kinetic_energy(model, state)) is not None:
                     failed = True
@@ -510,6 +531,10 @@ def _run_claimed(scene: Scene, out: Path, *, progress, scene_path, checkpoint_fr
         meta = dict(run_seconds=run_s, compile_seconds=compile_s, wall_s=run_s, setup_s=compile_s,
                     steps=ts.total_steps, rebuilds=state.rebuilds,
                     particle_steps_per_s=steps * scene.particles.count / max(run_s, 1e-12))
+        if model.effects.sink:
+            # what the sink saved: `granval plan` prices every bead for every step (at most); these beads did not
+            # take the steps after their removal
+            meta.update(sink_removed=int(state.removed.sum()), sink_free_particle_steps=int(free_steps))
         # (the attributes stay those LIGGGHTS' runner writes too: the two layouts must match)
         _write_trajectory(scene, model, log, out, dict(attrs_of(scene, model, scene_path), **(attrs or {}), **meta))
         meta["resumed_from_step"] = resumed_from
@@ -534,8 +559,10 @@ def attrs_of(scene: Scene, model: Model, scene_path: str) -> dict:
 
 
 def _writer(scene: Scene, model: Model, out: Path, attrs: dict) -> TrajectoryWriter:
+    """The trajectory's fixed beads are the scene's: a bead the [sink] removed is a free bead of the run, written
+    at its parking place (every slot is kept: H5MD's fixed N), so the statistics count it as drained."""
     box = scene.box
-    return TrajectoryWriter(out, radius=model.radius, mass=model.mass, fixed=model.fixed,
+    return TrajectoryWriter(out, radius=model.radius, mass=model.mass, fixed=scene.particles.fixed,
                             box_lo=box.lo if box is not None else np.zeros(3),
                             box_hi=box.hi if box is not None else np.zeros(3),
                             periodic=box.periodic if box is not None else (False, False, False), attrs=attrs,

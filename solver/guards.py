@@ -140,8 +140,9 @@ def impact_warnings(scene: Scene) -> list[str]:
 class EnergyGuard:
     """Stops runs whose kinetic energy leaves the budget KE_0 + E_elastic,0 + W_gravity(t).
 
-    W_gravity(t) = sum_i m_i g . (x_i(t) - x_i(0)) over free particles, with periodic image counts, is exact,
-    so the budget follows a falling bed or an accelerating channel flow. `floor` (the energy of lifting every
+    W_gravity(t) = sum_i m_i g . (x_i(t) - x_i(0)) over the scene's free particles, with periodic image counts, is
+    exact, so the budget follows a falling bed or an accelerating channel flow (a bead a [sink] removed counts at
+    its parking place: `gravity_work`). `floor` (the energy of lifting every
     particle by the smallest radius) keeps round-off in a resting scene from counting.
     """
 
@@ -159,7 +160,10 @@ class EnergyGuard:
         return cls(kinetic0 + elastic0, max(floor, 1e-300), scene.particles.position.copy())
 
     def gravity_work(self, model, state) -> float:
-        free = ~model.fixed
+        """Over the scene's free beads, those a [sink] removed among them at their parking place: gravity's work on
+        a removed bead down to there exceeds its work down to the removal, so removal can only loosen the bound
+        (the removed beads' kinetic energy leaves the free beads' sum)."""
+        free = ~model.scene.particles.fixed
         moved = state.x + state.image * model.box_len - self.x0
         return float(np.sum(model.mass[free] * (moved[free] @ model.gravity)))
 

@@ -3,7 +3,9 @@
 A run is its stages: the settling of the bed (Section 2.4, always in the Numba engine; it stops once the bed is at
 rest, so its steps are an upper bound, the [settle] cap) and the run itself in the chosen engine. Each stage takes
 particles x steps particle-steps, the steps being those the engine takes: `time_step` (dt = tau/N lowered to fit
-the output interval) of the scene as it settles (`settling_scene`) and as it runs.
+the output interval) of the scene as it settles (`settling_scene`) and as it runs. A run with a [sink] is priced with
+every bead for every step: the beads it removes cost nothing from then on, so its price is an upper bound (the run
+records the free beads' particle-steps it took, `sink_free_particle_steps`).
 
 Its time is particle-steps / rate, the rate measured by `granval bench` (a bench CSV, the columns of `bench`) in
 the row of the same engine and worker count (threads or ranks) whose scene is closest: the settling bed is a bed at
@@ -50,6 +52,7 @@ class Stage:
     frames: int = 0    # frames stored (settle: none, it keeps the bed only)
     note: str = ""     # what plan says of it besides (a bed cut from another scene's: where from)
     at_most: bool = False   # particles an upper bound (a cut not made yet)
+    sink: bool = False      # a [sink] removes beads as they fall: every bead priced for every step, at most
 
     @property
     def particle_steps(self) -> int:
@@ -93,7 +96,8 @@ def stages(scene: Scene, engine: str = "numba", threads: int = 1, ranks: int = 1
                          f"bed-{_tangential(bed)}"))
     ts = time_step(scene)
     out.append(Stage("run", engine, threads if engine == "numba" else ranks, count,
-                     ts.total_steps, f"channel-{_tangential(scene)}", ts.frames + 1, at_most=at_most))
+                     ts.total_steps, f"channel-{_tangential(scene)}", ts.frames + 1, at_most=at_most,
+                     sink=scene.sink is not None))
     return out
 
 
@@ -296,12 +300,14 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
     total_steps, total_s = 0, 0.0
     for stage in stages(scene, engine, threads, ranks, states):
         est = estimate(stage, rows, where)
-        cap = "at most " if stage.name.startswith("settle") or stage.at_most else ""
+        cap = "at most " if stage.name.startswith("settle") or stage.at_most or stage.sink else ""
         unit = "thread" if stage.engine == "numba" else "rank"
         lines.append(f"  {stage.name} ({stage.engine}, {stage.workers} {unit}{'s' * (stage.workers > 1)}): {cap}"
                      f"{stage.particles} particles x {stage.steps} steps = {stage.particle_steps:.3e} particle-steps"
                      + (" (the [settle] cap; it stops once the bed is at rest)" if stage.name.startswith("settle")
-                        else " (at most: the cut is not made yet)" if stage.at_most else ""))
+                        else " (at most: the cut is not made yet)" if stage.at_most
+                        else " (at most: the beads the [sink] removes cost nothing from then on)" if stage.sink
+                        else ""))
         if stage.note:
             lines.append(f"    {stage.note}")
         lines.append(f"    {cap}~{human_time(est.seconds(stage))} at {est.rate / 1e6:.3g} M particle-steps/s "
@@ -314,6 +320,6 @@ def plan_lines(scene: Scene, *, engine: str, threads: int, ranks: int, bench: Pa
                      f"({est.costs})")
         total_steps += stage.particle_steps
         total_s += est.seconds(stage)
-    cap = "at most " if scene.settle is not None else ""
+    cap = "at most " if scene.settle is not None or scene.sink is not None else ""
     lines.append(f"  total: {cap}{total_steps:.3e} particle-steps, {cap}~{human_time(total_s)} on this machine")
     return lines

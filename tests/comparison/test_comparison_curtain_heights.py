@@ -249,6 +249,6 @@ def test_the_drain_scene_is_the_slab_hopper_without_recycling():
                  (drain.box.hi[2] - drain.box.lo[2], slab.box.hi[2] - slab.box.lo[2])):
         assert a == pytest.approx(b)
     assert drain.box.periodic == (False, False, True) and drain.drag is None
-    floor = [p for p in drain.planes if p.normal[1] > 0.5]
-    heap = (4 / 3 * np.pi * drain.particles.radius ** 3).sum() / 0.5 / (2 * drain.hopper.half_width * 3 * D)
-    assert len(floor) == 1 and floor[0].point[1] + heap < -0.01 and floor[0].point[1] > drain.box.lo[1]
+    # the drained beads leave the run through the sink, six slit widths below the slit: no bin floor, no heap
+    assert not [p for p in drain.planes if p.normal[1] > 0.5]
+    assert drain.sink is not None and drain.sink.below_y <= drain.hopper.y - 6 * drain.hopper.slit

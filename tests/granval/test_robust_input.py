@@ -29,8 +29,9 @@ BASE = {
     "neighbours": {"skin": 0.3},
     "walls": {"plane": [{"point": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0]}],
               "segment": [{"corner": [0.0, 0.0, 0.0], "edge1": [0.01, 0.0, 0.0], "edge2": [0.0, 0.0, 0.01]}]},
-    "box": {"lo": [0.0, 0.0, 0.0], "hi": [0.02, 0.02, 0.02], "periodic": [True, False, False]},
+    "box": {"lo": [0.0, -0.03, 0.0], "hi": [0.02, 0.02, 0.02], "periodic": [True, False, False]},
     "drag": {"lo": [0.0, 0.0, 0.0], "hi": [0.02, 0.01, 0.02], "terminal_velocity": 1.0},
+    "sink": {"below_y": -0.02},   # below the hopper's slit, above the room to park its beads
     "particles": [{"position": [0.005, 0.005, 0.005], "velocity": [0.1, -0.5, 0.0],
                    "angular_velocity": [0.0, 0.0, 10.0], "radius": 0.0015, "fixed": False},
                   {"position": [0.01, 0.004, 0.005], "radius": 0.001, "fixed": True}],
@@ -272,9 +273,13 @@ def test_unwritable_outputs(tmp_path):
     locked.chmod(stat.S_IRWXU)
 
 
+# BASE for LIGGGHTS, which has no [sink] (refused before LIGGGHTS is looked for: tests/solver/test_solver_sink.py)
+FOR_LIGGGHTS = {section: table for section, table in BASE.items() if section != "sink"}
+
+
 def test_liggghts_missing_from_path(tmp_path):
     scene = tmp_path / "ok.toml"
-    scene.write_text(to_toml(BASE))
+    scene.write_text(to_toml(FOR_LIGGGHTS))
     env = dict(os.environ, PATH=str(tmp_path))  # nothing on PATH: no liggghts (python is called by full path)
     done = cli("run", str(scene), "--engine", "liggghts", "--out", str(tmp_path / "r.h5"), "--quiet", env=env)
     assert done.returncode == 2 and "Traceback" not in done.stderr
@@ -284,7 +289,7 @@ def test_liggghts_missing_from_path(tmp_path):
 
 def test_liggghts_failing(tmp_path):
     scene = tmp_path / "ok.toml"
-    scene.write_text(to_toml(BASE))
+    scene.write_text(to_toml(FOR_LIGGGHTS))
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     fake = bin_dir / "liggghts"

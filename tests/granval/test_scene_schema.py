@@ -20,7 +20,7 @@ from scene_snapshot import SNAPSHOT, fingerprint            # noqa: E402
 from test_robust_input import BASE, to_toml                  # noqa: E402
 
 NEW_FIELDS = {"hopper.z_range", "hopper.z_range[0]", "hopper.z_range[1]",   # kept since the snapshot (not rebuilt)
-              "settle.cut_from", "settle.cut_preset", "settle.cut_below_y"}
+              "settle.cut_from", "settle.cut_preset", "settle.cut_below_y", "sink"}
 
 
 def test_every_scene_parses_to_the_scene_the_parser_before_the_schema_gave():
@@ -96,7 +96,7 @@ def test_every_keys_wrong_value_is_one_line_naming_the_table_and_the_key(table, 
     ("sample", "seed", 1.5, ["a whole number in [0, inf]"]),
     ("sample", "count", 2.5, ["a whole number in [1, inf]"]),
     ("sample", "region_hi", [0.02, 0.012, 0.02], ["every component larger than region_lo"]),
-    ("box", "hi", [0.02, 0.0, 0.02], ["every component larger than lo = [0.0, 0.0, 0.0]"]),
+    ("box", "hi", [0.02, -0.04, 0.02], ["every component larger than lo = [0.0, -0.03, 0.0]"]),
     ("box", "periodic", [True, 1, False], ["three booleans"]),
 ])
 def test_ranges_pairs_and_whole_numbers_are_checked(section, key, value, words):

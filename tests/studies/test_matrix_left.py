@@ -73,7 +73,8 @@ def checkpoint_at(path: Path, step: int, *, scene, frames: int, dt=None):
     ts = time_step(scene)
     a = np.zeros((2, 3))
     state = SimpleNamespace(x=a, v=a, w=a, image=np.zeros((2, 3), np.int32), force=a, torque=a, x_built=a,
-                            wall_shear=np.zeros((2, 1, 3)), budget=np.zeros(3), step=step, rebuilds=0,
+                            wall_shear=np.zeros((2, 1, 3)), budget=np.zeros(3), removed=np.zeros(2, bool), step=step,
+                            rebuilds=0,
                             nbr=(np.zeros(3, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))))
     meta = dict(scene_sha256="x", solver="x", particles=scene.particles.count, dt=dt or ts.dt,
                 steps_per_frame=ts.steps_per_frame, frames=frames, frames_crc32=0, guard=[0.0, 0.0])
