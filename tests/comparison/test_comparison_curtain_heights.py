@@ -252,3 +252,34 @@ def test_the_drain_scene_is_the_slab_hopper_without_recycling():
     # the drained beads leave the run through the sink, six slit widths below the slit: no bin floor, no heap
     assert not [p for p in drain.planes if p.normal[1] > 0.5]
     assert drain.sink is not None and drain.sink.below_y <= drain.hopper.y - 6 * drain.hopper.slit
+
+
+def test_the_ci_drains_bed_stays_above_the_plates_for_the_six_windows_granval_drain_needs():
+    """`make curtain-drain PRESET=ci` (`granval drain --window W --t-start T`, the Makefile's) keeps the windows
+    whose centre is past T and whose bed surface stands above the plates' top, and needs 6: the ci run lasts until the
+    sixth ends, and its bed, packed at most at random close packing, still stands 2 D above the plates by then
+    though draining at twice the top of the periodic Beverloo band (the ci run drains at 1.86 times it)."""
+    import math
+    import re
+    from pathlib import Path
+    from granval.comparison.drain import beverloo_band, drain_geometry
+    from granval.scene import load_scene
+    from granval.scenes import scene_path
+    make = (Path(__file__).parents[2] / "Makefile").read_text()
+    window, t_start = map(float, re.search(r"drain \$< --window (\S+) --t-start (\S+)", make).groups())
+    scene = load_scene(scene_path("curtain_drain.toml"), preset="ci")
+    first = math.ceil(t_start / window - 0.5 - 1e-9)        # the first window whose centre is past t_start
+    needed = (first + 6) * window                          # the end of the sixth
+    assert scene.time.duration >= needed - 1e-9
+    h, free = scene.hopper, ~scene.particles.fixed
+    diameter = float(2.0 * scene.particles.radius[free].mean())
+    solid = float((4.0 / 3.0 * np.pi * scene.particles.radius[free] ** 3).sum())
+    floor, section = drain_geometry(scene)
+    depth = float(h.z_range[1] - h.z_range[0])
+    hopper_volume = 0.5 * (h.slit + 2.0 * h.half_width) * (floor - h.y) * depth     # the V below the plates' top
+    top_rate = beverloo_band(density=scene.material.density, gravity=9.81, slit_width=h.slit, slit_length=depth,
+                             diameter=diameter, periodic=True)[1]
+    drained = 2.0 * top_rate * needed / scene.material.density                     # solid volume, m^3
+    packing = 0.64                                   # the densest bed stands lowest
+    height = ((solid - drained) / packing - hopper_volume) / section              # above the plates at `needed`
+    assert height >= 2.0 * diameter, f"{height * 1e3:.2f} mm above the plates at t = {needed:g} s"
