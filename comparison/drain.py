@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from granval.comparison.flow import mass_flow_history
-from granval.comparison.regime import hopper_top
+from granval.generators import hopper_top
 from granval.trajectory import Trajectory
 
 # Beverloo's constants as found for rectangular slots (Nedderman 1992, Ch. 10): C for the discharge, k for the

@@ -27,11 +27,6 @@ DENSE_BETA = 0.55
 LANDING_RATIO = 1.5
 
 
-def hopper_top(y: float, half_width: float, slit: float, angle_deg: float) -> float:
-    """Height of the plates' upper edge: they rise from the slit edge to the wall at alpha from the horizontal."""
-    return y + (half_width - 0.5 * slit) * math.tan(math.radians(angle_deg))
-
-
 def channel_regime(profile: pd.DataFrame, y_window, top: float | None) -> dict:
     """{criterion: (measured, limit, met)} for one case's (pooled) profile; see the module docstring."""
     p = profile[np.isfinite(profile["v_mean"])]

@@ -21,8 +21,8 @@ from granval.comparison.blocks import blocks_for
 from granval.comparison.flow import mass_flow_rate
 from granval.comparison.noise import channel_estimates, to_json
 from granval.comparison.profiles import channel_profile
-from granval.comparison.regime import hopper_top
 from granval.comparison.surface import trajectory_surface
+from granval.generators import hopper_top
 from granval.integrity import written_whole
 from granval.limits import bytes_per_particle
 from granval.overrides import overrides_of

@@ -27,11 +27,14 @@ def truncated_gaussian_diameters(count: int, mean: float, std: float, cutoff: fl
         out[bad] = rng.normal(mean, std, int(bad.sum()))
 
 
-def lattice_positions(count: int, lo, hi, spacing: float, jitter: float, rng, where="[sample]") -> np.ndarray:
+def lattice_positions(count: int, lo, hi, spacing: float, jitter: float, rng, where="[sample]",
+                      admissible=None) -> np.ndarray:
     """The `count` lowest sites (in y) of a cubic lattice of `spacing` inside [lo, hi], each jittered a little.
 
     Layers fill from the bottom, each row by row along x then z; site k is found by arithmetic, so a region
-    far larger than the sample costs nothing."""
+    far larger than the sample costs nothing. `admissible` (sites (n, 3) -> bool (n,)), where given, leaves out
+    the sites it refuses (those behind a hopper's plates: `above_plates`); where it refuses none of the `count`
+    lowest sites the result is the same as without it."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     n = np.floor((hi - lo) / spacing + 1e-9)
     if np.any(n < 1) or float(np.prod(n)) < count:
@@ -42,7 +45,43 @@ def lattice_positions(count: int, lo, hi, spacing: float, jitter: float, rng, wh
     k = np.arange(count)
     sites = np.stack([(k % (nx * nz)) // nz, k // (nx * nz), k % nz], axis=1)
     start = lo + 0.5 * (hi - lo - (n - 1) * spacing)
-    return start + sites * spacing + rng.uniform(-jitter, jitter, (count, 3))
+    chosen = start + sites * spacing
+    if admissible is not None and not admissible(chosen).all():
+        chosen = _admissible_sites(count, start, n, spacing, admissible, where)
+    return chosen + rng.uniform(-jitter, jitter, (count, 3))
+
+
+def _admissible_sites(count: int, start, n, spacing: float, admissible, where: str) -> np.ndarray:
+    """The `count` lowest admissible sites of the lattice (`lattice_positions`), layer by layer from the bottom."""
+    nx, ny, nz = (int(v) for v in n)
+    m = np.arange(nx * nz)
+    layer = np.stack([m // nz, np.zeros_like(m), m % nz], axis=1)
+    taken, found = [], 0
+    for j in range(ny):
+        sites = start + (layer + [0, j, 0]) * spacing
+        sites = sites[admissible(sites)]
+        taken.append(sites[:count - found])
+        found += len(taken[-1])
+        if found == count:
+            return np.concatenate(taken)
+    raise GeneratorError(f"{where}: count = {count} does not fit the region above the hopper's plates (at most "
+                         f"{found} lattice sites at spacing {spacing:g} m lie inside the hopper); enlarge the region "
+                         "or lower the count")
+
+
+def above_plates(half_width: float, slit: float, angle_deg: float, y: float, clearance: float):
+    """The sites (n, 3) -> bool (n,) inside a hopper (`hopper_segments`): on the inner side of both plates'
+    lines and at least `clearance` (m) from each plate, so that no bead placed there starts behind or in a plate."""
+    a = math.radians(angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    length = (half_width - 0.5 * slit) / c
+
+    def admissible(sites: np.ndarray) -> np.ndarray:
+        rx, ry = np.abs(sites[:, 0]) - 0.5 * slit, sites[:, 1] - y   # from the slit's edge on the site's side
+        along = np.clip(rx * c + ry * s, 0.0, length)
+        distance = np.hypot(rx - along * c, ry - along * s)
+        return (ry * c - rx * s > 0.0) & (distance >= clearance)
+    return admissible
 
 
 def random_positions(radius: np.ndarray, lo, hi, rng, max_tries: int = 200, where="[sample]") -> np.ndarray:
@@ -106,6 +145,11 @@ def hcp_layer(point, normal, u, v, u_range, v_range, diameter: float) -> np.ndar
             centres.append(point + a * u + b * v + 0.5 * diameter * normal)
             a += diameter
     return np.array(centres).reshape(-1, 3)
+
+
+def hopper_top(y: float, half_width: float, slit: float, angle_deg: float) -> float:
+    """Height of the plates' upper edge: they rise from the slit edge to the wall at alpha from the horizontal."""
+    return y + (half_width - 0.5 * slit) * math.tan(math.radians(angle_deg))
 
 
 def hopper_segments(half_width: float, slit: float, angle_deg: float, y: float, z_lo: float, z_hi: float):

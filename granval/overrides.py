@@ -67,7 +67,9 @@ def with_replica(scene: Scene, replica: int | None) -> Scene:
 
 def with_angle(scene: Scene, angle: float | None) -> Scene:
     """The hopper plates rebuilt at alpha = `angle` degrees over the hopper's own z_range (the plates are the
-    scene's last two segments, granval.scene.build)."""
+    scene's last two segments, granval.scene.build). Where steeper plates rise into the [sample] region (its beads
+    were placed above the scene's own plates), the beads are placed again, none behind or in the new plates
+    (`_regenerated`); otherwise they stay as they are."""
     if angle is None:
         return scene
     if scene.hopper is None:
@@ -75,11 +77,31 @@ def with_angle(scene: Scene, angle: float | None) -> Scene:
     if not 0.0 < angle < 90.0:
         raise SceneError(f"--angle {angle!r}: alpha must lie in (0, 90) degrees")
     h = scene.hopper
+    if angle > h.angle and "[sample]" in scene.text:
+        return note(_regenerated(scene, float(angle)), angle=f"{angle:g}")
     plates = tuple(Segment(corner=c, edge1=e1, edge2=e2)
                    for c, e1, e2 in hopper_segments(h.half_width, h.slit, angle, h.y, *h.z_range))
     opened = dataclasses.replace(scene, segments=scene.segments[:-2] + plates,
                                  hopper=dataclasses.replace(h, angle=float(angle)))
     return note(opened, angle=f"{angle:g}")
+
+
+def _regenerated(scene: Scene, angle: float) -> Scene:
+    """The scene built again from its text at alpha = `angle`, with its replica's seed and its periodic depth
+    (`scene.overrides`): the lattice leaves out the sites behind or in the plates (granval.generators
+    `above_plates`), so the beads keep the count, and those the old plates left room for keep their places. A
+    region whose sites inside the hopper cannot hold the count is refused in one line naming --angle."""
+    done = dict(scene.overrides)
+    source = scene.source or "<scene>"
+    try:
+        sections = parse_sections(scene.text, scene.preset or None, int(done.get("replica", 1)) - 1)
+        if done.get("depth_diameters") is not None:
+            sections = periodic_depth(sections, float(done["depth_diameters"]))
+        sections = dataclasses.replace(sections, hopper=dataclasses.replace(sections.hopper, angle=angle))
+        built = build(sections, scene.text, source, scene.preset or "")
+    except (SceneError, GeneratorError) as err:
+        raise SceneError(f"--angle {angle:g}: {source}: {err}") from None
+    return dataclasses.replace(built, overrides=scene.overrides)
 
 
 def with_depth(scene: Scene, diameters: float | None) -> Scene:

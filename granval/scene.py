@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from granval.generators import (GeneratorError, hcp_layer, hcp_layer_count, hopper_segments, lattice_positions,
-                                random_positions, truncated_gaussian_diameters)
+from granval.generators import (GeneratorError, above_plates, hcp_layer, hcp_layer_count, hopper_segments,
+                                lattice_positions, random_positions, truncated_gaussian_diameters)
 from granval.limits import (MemoryLimitError, bytes_per_particle, check_memory, lattice_capacity,
                             random_capacity)
 from granval.physics import rest_frames
@@ -356,7 +356,7 @@ def build(sections: Sections, text: str = "", source: str = "<string>", preset: 
                                                   else float) for name in rows[0]}))
         reserve(groups[-1].count, "[[particles]]")
     if s.sample is not None:
-        groups.append(_sample(s.sample, reserve))
+        groups.append(_sample(s.sample, reserve, s.hopper))
     for k, wall in enumerate(s.rough_walls):
         groups.append(_layer(wall, f"[[rough_wall]] #{k + 1}", reserve))
     scene = Scene(material=s.material, contact=s.contact, time=s.time, gravity=s.gravity, planes=s.planes,
@@ -393,8 +393,9 @@ def _concatenate(groups: list[Particles]) -> Particles:
                        for name in ("position", "velocity", "angular_velocity", "radius", "fixed")))
 
 
-def _sample(t: Sample, reserve) -> Particles:
-    """[sample]: `count` free particles, truncated-Gaussian diameters, placed without overlap in a region.
+def _sample(t: Sample, reserve, hopper: Hopper | None = None) -> Particles:
+    """[sample]: `count` free particles, truncated-Gaussian diameters, placed without overlap in a region; on a
+    lattice, none behind or in the `hopper`'s plates (a region reaching below their top: steeper plates, --angle).
 
     The count is checked against what the region can hold and against the memory before anything is drawn."""
     w = "[sample]"
@@ -416,7 +417,10 @@ def _sample(t: Sample, reserve) -> Particles:
     diameter = truncated_gaussian_diameters(count, mean, std, cutoff, rng) if std > 0 else np.full(count, mean)
     radius = 0.5 * diameter
     if t.placement == "lattice":
-        position = lattice_positions(count, lo + inset, hi - inset, spacing, 0.01 * largest, rng)
+        # a bead's centre at least 0.52 largest from a plate: its radius and the jitter (0.01 largest per axis)
+        inside = None if hopper is None else above_plates(hopper.half_width, hopper.slit, hopper.angle, hopper.y,
+                                                          0.52 * largest)
+        position = lattice_positions(count, lo + inset, hi - inset, spacing, 0.01 * largest, rng, admissible=inside)
     else:
         position = random_positions(radius, lo, hi, rng)
     return Particles(position=position, velocity=np.tile(t.velocity, (count, 1)), angular_velocity=np.zeros((count, 3)),

@@ -179,7 +179,8 @@ TABLES = (
             default=2.0, lo=0.0, lo_open=True, rule="below 1 / std_fraction"),
         Key("region_lo", VECTOR, "where the particles are placed: lower corner", "m"),
         Key("region_hi", VECTOR, "upper corner", "m", above="region_lo"),
-        Key("placement", CHOICE, "jittered cubic lattice filled from the bottom, or random sequential addition",
+        Key("placement", CHOICE, "jittered cubic lattice filled from the bottom (none of its sites behind or in "
+            "the [hopper] plates), or random sequential addition",
             default="lattice", choices=PLACEMENTS),
         Key("seed", WHOLE, "the same seed always gives the same particles", default=12345, lo=0),
         Key("velocity", VECTOR, "initial velocity of every generated particle", "m/s", default=ZERO),
